@@ -29,7 +29,7 @@ def config_dir() -> pathlib.Path:
     otherwise ``<prefix>/share/mpc_landing/config`` where setup.py installs it.
     """
     src = pathlib.Path(__file__).resolve().parents[2] / "config"
-    if (src / "mpc").is_dir():
+    if (src / "mpc_controller.yaml").is_file():
         return src
     return pathlib.Path(sys.prefix) / "share" / "mpc_landing" / "config"
 

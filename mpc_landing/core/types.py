@@ -97,3 +97,37 @@ class Mode(str, enum.Enum):
     LANDED = "LANDED"
     #: Search cap reached or geofence breach: hold position, then land in place.
     ABORT = "ABORT"
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """The UAV state the controller consumes (``uav/pose`` + ``uav/twist``).
+
+    t: stamp of the measurement [s]; position: (3,) [m; map]; velocity: (3,) [m/s; map];
+    orientation: (4,) (w, x, y, z) FLU -> map.
+    """
+
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray
+    orientation: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The target estimator's output (``target/pose``, ``target/twist``, ``target/detected``).
+
+    t: time the estimate refers to [s] (the estimator's update time; between measurements
+    the state is predicted forward to it); position: (3,) pad centre, top surface [m; map];
+    velocity: (3,) [m/s; map]; acceleration: (3,) [m/s^2; map] (zero for the
+    constant-velocity and the paper's estimator); detected: a measurement arrived within
+    the estimator's ``lost_timeout``; age: time since the last accepted measurement [s]
+    (``inf`` before the first one).
+    """
+
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    detected: bool = False
+    age: float = math.inf

@@ -1,0 +1,35 @@
+# mpc_controller, flight default: what lands in this project's simulator (README, "Tuning").
+# ROS 2 params-file layout: `ros2 run mpc_landing mpc_controller --ros-args --params-file <this>`.
+# The `mpc` block is also what the ROS-free core loads as the `default` configuration.
+# Beyond the paper: a first-order roll/pitch lag in the prediction model (the inner attitude
+# loop is not instantaneous), heavier move weights on the angles, a 0.5 s horizon, a
+# constant-acceleration preview of the platform, delay compensation, disturbance observer.
+mpc_controller:
+  ros__parameters:
+    rate_hz: 50.0                 # [Hz] control rate (read-only)
+    stale_timeout_s: 0.1          # [s] pose/twist/reference older than this -> no setpoint
+    diagnostics_period_s: 1.0     # [s]
+    frame_id: map                 # frame of the published attitude
+    mpc:
+      name: default
+      model: attitude_lag         # "paper" (eq. 17) or "attitude_lag"
+      mass_kg: 0.538              # [kg] (paper)
+      gravity: 9.81               # [m/s^2]
+      ts_s: 0.02                  # [s] 50 Hz (paper)
+      tau_attitude_s: 0.13        # [s] roll/pitch lag of the inner loop
+      n_p: 25                     # [steps] prediction horizon, 0.5 s
+      n_c: 25                     # [steps] control horizon
+      w_y: [8.0, 8.0, 6.0, 2.0, 2.0, 2.0]     # [-] weights of [x, y, z, vx, vy, vz] errors
+      w_du: [0.8, 30.0, 30.0, 0.1]            # [-] weights of [u, phi, theta, psi] moves
+      u_max: [0.5, 45.0, 45.0, 180.0]         # [m*g, deg, deg, deg]
+      u_min: [-0.5, -45.0, -45.0, -180.0]     # [m*g, deg, deg, deg]
+      solver: proxsuite           # proxsuite | daqp | unconstrained (eq. 31)
+      preview: acceleration       # constant | velocity | acceleration
+      hover_thrust: 0.5           # [0..1] normalised thrust that hovers
+      tilt_max_deg: 35.0          # [deg] combined tilt bound
+      input_delay_s: 0.03         # [s] command path delay compensated
+      observer:
+        enabled: true
+        q_state: 1.0e-6           # [-] per-step variance of the physical states
+        q_disturbance: 1.0e-4     # [-] per-step random walk of the disturbances
+        r_measurement: 1.0e-4     # [-] measurement variance

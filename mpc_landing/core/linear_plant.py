@@ -1,0 +1,86 @@
+"""A light plant for exercising the MPC alone: point mass + attitude lag + command delay.
+
+Frames: ``map`` (Z-up), attitude FLU -> map.
+
+This is not the mission simulator (:mod:`mpc_landing.core.plant`): it is the smallest plant
+on which the MPC's claims can be checked exactly — the paper's linear model when
+``tau_s = 0`` and ``delay_s = 0``, and the "PX4-like inner loop" case with a first-order
+roll/pitch lag and a pure command delay. The thrust acts along the achieved body z axis
+(``a = thrust_scale * thrust/hover * g * R e_z - g e_z + disturbance``), so tilt and
+thrust interact as on the vehicle.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import frames
+from .types import AttitudeThrustSetpoint, VehicleState
+
+
+@dataclass(frozen=True)
+class LinearPlantParams:
+    """tau_s: roll/pitch lag [s] (0 = instantaneous); delay_s: command delay [s];
+    hover_thrust: normalised thrust that hovers for this plant; thrust_scale: true thrust
+    divided by what the controller believes (1.15 = 15 % stronger motors);
+    disturbance: constant acceleration [m/s^2; map]; dt_s: integration step [s]."""
+
+    tau_s: float = 0.0
+    delay_s: float = 0.0
+    hover_thrust: float = 0.5
+    thrust_scale: float = 1.0
+    gravity: float = 9.81
+    disturbance: tuple = (0.0, 0.0, 0.0)
+    dt_s: float = 0.002
+
+
+class LinearPlant:
+    """Integrates the light plant; ``step(t, dt, setpoint)`` with explicit time."""
+
+    def __init__(self, params: LinearPlantParams, position=(0.0, 0.0, 0.0), yaw: float = 0.0):
+        self.p = params
+        self.t = 0.0
+        self.position = np.array(position, dtype=float)
+        self.velocity = np.zeros(3)
+        self.roll = 0.0
+        self.pitch = 0.0
+        self.yaw = yaw
+        self._queue: collections.deque = collections.deque()
+        self._active = AttitudeThrustSetpoint(0.0, frames.quat_from_euler(0, 0, yaw),
+                                              params.hover_thrust)
+
+    def state(self) -> VehicleState:
+        return VehicleState(self.t, self.position.copy(), self.velocity.copy(),
+                            frames.quat_from_euler(self.roll, self.pitch, self.yaw))
+
+    def send(self, sp: AttitudeThrustSetpoint) -> None:
+        """Queue a setpoint; it acts ``delay_s`` after its stamp."""
+        self._queue.append(sp)
+
+    def step(self, dt: float) -> None:
+        p = self.p
+        n = max(1, int(round(dt / p.dt_s)))
+        h = dt / n
+        d = np.asarray(p.disturbance, dtype=float)
+        for _ in range(n):
+            while self._queue and self._queue[0].t + p.delay_s <= self.t + 1e-9:
+                self._active = self._queue.popleft()
+            r_cmd, p_cmd, y_cmd = frames.euler_from_quat(self._active.orientation)
+            if p.tau_s > 0.0:
+                k = 1.0 - math.exp(-h / p.tau_s)
+                self.roll += k * (r_cmd - self.roll)
+                self.pitch += k * (p_cmd - self.pitch)
+            else:
+                self.roll, self.pitch = r_cmd, p_cmd
+            self.yaw = y_cmd
+            rot = frames.rotmat_from_quat(frames.quat_from_euler(self.roll, self.pitch, self.yaw))
+            acc = (p.thrust_scale * self._active.thrust / p.hover_thrust * p.gravity) * rot[:, 2]
+            acc[2] -= p.gravity
+            acc += d
+            self.position += self.velocity * h + 0.5 * acc * h * h
+            self.velocity += acc * h
+            self.t += h

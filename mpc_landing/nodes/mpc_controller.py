@@ -1,0 +1,224 @@
+"""mpc_controller: the 50 Hz MPC position loop as an rclpy node (thin wrapper over the core).
+
+Subscribes ``uav/pose``, ``uav/twist`` (the vehicle, ``map``), ``guidance/reference/pose``,
+``guidance/reference/twist`` (r(k); yaw from the pose orientation), the optional
+``guidance/reference/accel`` (feed-forward for the horizon preview) and ``guidance/arm``.
+Publishes ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> map) and
+``mpc/thrust_setpoint`` (Vector3Stamped, z = normalised collective thrust 0..1) with the
+same stamp, and ``mpc/diagnostics``.
+
+Setpoints are published only while armed and while pose, twist and reference are fresh
+(``stale_timeout_s`` by the node clock): a stale input stops the stream so that the PX4
+bridge, and then PX4's own offboard-loss failsafe, take over.
+"""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from rclpy.node import Node
+from std_msgs.msg import Bool
+
+from mpc_landing.core.config import ConfigError, from_mapping
+from mpc_landing.core.inputs import InputGuard
+from mpc_landing.core.mpc import MPCSettings, PositionMPC, Status
+from mpc_landing.core.types import AttitudeThrustSetpoint
+from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.params import ParamSpec, StartupError, declare, nested
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+from mpc_landing.nodes.runtime import run_node
+
+_D = MPCSettings()
+_O = _D.observer
+
+#: Node parameters (names relative to the node). Units in each description.
+PARAMS = (
+    ParamSpec("rate_hz", 50.0, "control rate [Hz]; must equal 1/mpc.ts_s", 1.0, 1000.0, read_only=True),
+    ParamSpec("stale_timeout_s", 0.1, "max age of pose/twist/reference [s]", 0.005, 5.0),
+    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0),
+    ParamSpec("frame_id", "map", "frame of the attitude setpoint", read_only=True),
+    ParamSpec("mpc.name", _D.name, "configuration label"),
+    ParamSpec("mpc.model", _D.model, "prediction model: paper | attitude_lag", read_only=True),
+    ParamSpec("mpc.mass_kg", _D.mass_kg, "vehicle mass [kg]", 0.01, 100.0, read_only=True),
+    ParamSpec("mpc.gravity", _D.gravity, "gravity [m/s^2]", 0.1, 100.0, read_only=True),
+    ParamSpec("mpc.ts_s", _D.ts_s, "sampling time [s]", 0.001, 1.0, read_only=True),
+    ParamSpec("mpc.tau_attitude_s", _D.tau_attitude_s, "roll/pitch lag of the inner loop [s]",
+              0.005, 5.0, read_only=True),
+    ParamSpec("mpc.n_p", _D.n_p, "prediction horizon [steps]", 1, 400, read_only=True),
+    ParamSpec("mpc.n_c", _D.n_c, "control horizon [steps]", 1, 200, read_only=True),
+    ParamSpec("mpc.w_y", _D.w_y, "weights of [x, y, z, vx, vy, vz] errors [-], each >= 0",
+              read_only=True),
+    ParamSpec("mpc.w_du", _D.w_du, "weights of [u, phi, theta, psi] moves [-], each > 0",
+              read_only=True),
+    ParamSpec("mpc.u_max", _D.u_max, "upper input bounds [m*g, deg, deg, deg]", read_only=True),
+    ParamSpec("mpc.u_min", _D.u_min, "lower input bounds [m*g, deg, deg, deg]", read_only=True),
+    ParamSpec("mpc.solver", _D.solver, "proxsuite | daqp | unconstrained", read_only=True),
+    ParamSpec("mpc.preview", _D.preview, "reference over the horizon: constant | velocity | "
+              "acceleration", read_only=True),
+    ParamSpec("mpc.hover_thrust", _D.hover_thrust, "normalised hover thrust [0..1]", 0.05, 0.95,
+              read_only=True),
+    ParamSpec("mpc.tilt_max_deg", _D.tilt_max_deg, "combined tilt bound [deg]", 1.0, 89.0,
+              read_only=True),
+    ParamSpec("mpc.input_delay_s", _D.input_delay_s, "command path delay to compensate [s]",
+              0.0, 1.0, read_only=True),
+    ParamSpec("mpc.observer.enabled", _O.enabled, "disturbance observer on/off", read_only=True),
+    ParamSpec("mpc.observer.q_state", _O.q_state, "observer state noise [-]", 1e-15, 1e3,
+              read_only=True),
+    ParamSpec("mpc.observer.q_disturbance", _O.q_disturbance, "observer disturbance noise [-]",
+              1e-15, 1e3, read_only=True),
+    ParamSpec("mpc.observer.r_measurement", _O.r_measurement, "observer measurement noise [-]",
+              1e-15, 1e3, read_only=True),
+)
+
+
+def settings_from_params(values: dict) -> MPCSettings:
+    """The core settings from the declared parameters; StartupError naming the parameter."""
+    try:
+        settings = from_mapping(MPCSettings, nested(values, "mpc."), "mpc.")
+    except ConfigError as exc:
+        raise StartupError(f"parameter {exc}") from None
+    if abs(values["rate_hz"] * settings.ts_s - 1.0) > 1e-6:
+        raise StartupError(f"parameter 'rate_hz': {values['rate_hz']} Hz does not match "
+                           f"mpc.ts_s = {settings.ts_s} s")
+    return settings
+
+
+class MpcController(Node):
+    """Wires topics and a 50 Hz timer to :class:`PositionMPC`."""
+
+    NODE_NAME = "mpc_controller"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.params = declare(self, PARAMS)
+        self.settings = settings_from_params(self.params)
+        self.mpc = PositionMPC(self.settings)
+        self.guard = InputGuard()
+        self.frame_id = self.params["frame_id"]
+        self._pose = self._twist = None
+        self._ref_pose = self._ref_twist = None
+        self._ref_accel: tuple[float, np.ndarray] | None = None
+        self._armed = False
+        self.counts: collections.Counter = collections.Counter()
+        self._solve_us: collections.deque = collections.deque(maxlen=500)
+        self._last_status = "none"
+        qos = pipeline_qos()
+        self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
+        self.create_subscription(TwistStamped, "uav/twist", self._on_twist, qos)
+        self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
+        self.create_subscription(TwistStamped, "guidance/reference/twist", self._on_ref_twist, qos)
+        self.create_subscription(AccelStamped, "guidance/reference/accel", self._on_ref_accel, qos)
+        self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
+        self.pub_att = self.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", qos)
+        self.pub_thr = self.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "mpc/diagnostics", qos)
+        self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+        self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
+        self.get_logger().info(
+            f"MPC '{self.settings.name}': model {self.settings.model}, n_p={self.settings.n_p}, "
+            f"n_c={self.settings.n_c}, solver {self.settings.solver}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- inputs: rejected samples never replace the last good one --------------------
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        sample = conv.pose_from_msg(msg)
+        if self.guard.accept("uav_pose", sample, self._now()):
+            self._pose = sample
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        sample = conv.twist_from_msg(msg)
+        if self.guard.accept("uav_twist", sample, self._now()):
+            self._twist = sample
+
+    def _on_ref_pose(self, msg: PoseStamped) -> None:
+        if self.guard.accept("reference_pose", conv.pose_from_msg(msg), self._now()):
+            self._ref_pose = msg
+
+    def _on_ref_twist(self, msg: TwistStamped) -> None:
+        if self.guard.accept("reference_twist", conv.twist_from_msg(msg), self._now()):
+            self._ref_twist = msg
+
+    def _on_ref_accel(self, msg: AccelStamped) -> None:
+        a = conv.accel_from_msg(msg)
+        if np.all(np.isfinite(a)):
+            self._ref_accel = (conv.stamp_to_sec(msg.header.stamp), a)
+        else:
+            self.guard.rejected["reference_accel.non_finite"] += 1
+
+    def _on_arm(self, msg: Bool) -> None:
+        if msg.data != self._armed:
+            self.get_logger().info(f"arm request: {msg.data}")
+            self.mpc.reset()
+        self._armed = bool(msg.data)
+
+    # --- the loop ------------------------------------------------------------------------
+
+    def _on_timer(self) -> None:
+        if not self._armed:
+            return
+        now = self._now()
+        timeout = self.params["stale_timeout_s"]
+        fresh = InputGuard.fresh
+        missing = [name for name, t in (
+            ("uav/pose", None if self._pose is None else self._pose.t),
+            ("uav/twist", None if self._twist is None else self._twist.t),
+            ("reference/pose", None if self._ref_pose is None else conv.stamp_to_sec(self._ref_pose.header.stamp)),
+            ("reference/twist", None if self._ref_twist is None else conv.stamp_to_sec(self._ref_twist.header.stamp)),
+        ) if not fresh(t, now, timeout)]
+        if missing:
+            self.counts["skipped_stale"] += 1
+            self.get_logger().warn(f"no setpoint: stale or missing {', '.join(missing)}",
+                                   throttle_duration_sec=1.0)
+            return
+        accel = None
+        if self._ref_accel is not None and fresh(self._ref_accel[0], now, timeout):
+            accel = self._ref_accel[1]
+        ref = conv.reference_from_msgs(self._ref_pose, self._ref_twist, accel)
+        cmd = self.mpc.step(now, conv.vehicle_state(self._pose, self._twist), ref)
+        self._last_status = cmd.status.value
+        if cmd.status is Status.INVALID_INPUT:
+            self.counts["invalid_input"] += 1
+            self.get_logger().error(f"no setpoint: {cmd.detail}", throttle_duration_sec=1.0)
+            return
+        if cmd.status is Status.FALLBACK_QP_FAILED:
+            self.counts["qp_fallback"] += 1
+            self.get_logger().warn(f"QP failed ({cmd.detail}), bounded fallback sent",
+                                   throttle_duration_sec=1.0)
+        self._solve_us.append(cmd.step_time_s * 1e6)
+        att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(now, cmd.orientation, cmd.thrust),
+                                         self.frame_id)
+        self.pub_att.publish(att)
+        self.pub_thr.publish(thr)
+        self.counts["published"] += 1
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name="mpc_controller: mpc", hardware_id="mpc_landing")
+        bad = self.counts["qp_fallback"] + self.counts["invalid_input"]
+        st.level = DiagnosticStatus.OK if not bad else DiagnosticStatus.WARN
+        st.message = f"last status {self._last_status}"
+        times = np.array(self._solve_us) if self._solve_us else np.zeros(1)
+        values = {
+            "armed": self._armed,
+            "step_us_median": f"{np.median(times):.1f}",
+            "step_us_max": f"{times.max():.1f}",
+            **{f"count.{k}": v for k, v in sorted(self.counts.items())},
+            **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
+        }
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def main(args=None) -> int:
+    return run_node(MpcController, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
