@@ -84,3 +84,55 @@ class LinearPlant:
             self.position += self.velocity * h + 0.5 * acc * h * h
             self.velocity += acc * h
             self.t += h
+
+
+@dataclass(frozen=True)
+class ClosedLoopLog:
+    """Arrays over the run, one row per 50 Hz step: t [s]; position, velocity [m, m/s; map];
+    reference position [m; map]; u (n, 4) the paper's [u N, phi, theta rad (heading frame),
+    psi rad]; thrust normalised; tilt [rad] of the command; status strings; step_time_s."""
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    reference: np.ndarray
+    u: np.ndarray
+    thrust: np.ndarray
+    tilt: np.ndarray
+    status: tuple
+    step_time_s: np.ndarray
+    solve_time_s: np.ndarray
+    active: np.ndarray
+
+
+def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: float) -> ClosedLoopLog:
+    """Fly ``controller`` (anything with ``step(t, state, ref) -> command``) on ``plant``.
+
+    reference_fn(t) -> Reference. The command is sent with the step's stamp and the plant
+    integrates one controller period between steps.
+    """
+    ts = controller.settings.ts_s
+    n = int(round(duration_s / ts))
+    rows = {k: [] for k in ("t", "p", "v", "r", "u", "thr", "tilt", "st", "dt", "sdt", "act")}
+    for k in range(n):
+        t = plant.t
+        state = plant.state()
+        ref = reference_fn(t)
+        cmd = controller.step(t, state, ref)
+        plant.send(AttitudeThrustSetpoint(t, cmd.orientation, cmd.thrust))
+        rows["t"].append(t)
+        rows["p"].append(state.position)
+        rows["v"].append(state.velocity)
+        rows["r"].append(ref.position)
+        rows["u"].append(cmd.u)
+        rows["thr"].append(cmd.thrust)
+        r, p, _ = frames.euler_from_quat(cmd.orientation)
+        rows["tilt"].append(math.acos(max(-1.0, min(1.0, math.cos(r) * math.cos(p)))))
+        rows["st"].append(cmd.status.value)
+        rows["dt"].append(cmd.step_time_s)
+        rows["sdt"].append(cmd.solve_time_s)
+        rows["act"].append(cmd.active_constraints)
+        plant.step(ts)
+    a = {k: np.array(v) for k, v in rows.items() if k != "st"}
+    return ClosedLoopLog(a["t"], a["p"], a["v"], a["r"], a["u"], a["thr"], a["tilt"],
+                         tuple(rows["st"]), a["dt"], a["sdt"], a["act"])

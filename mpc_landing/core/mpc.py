@@ -85,8 +85,8 @@ class MPCSettings:
     solver: str = "proxsuite"              #: "proxsuite", "daqp" or "unconstrained" (eq. 31)
     preview: str = "acceleration"          #: reference over the horizon
     hover_thrust: float = 0.5              #: normalised thrust that hovers (0..1)
-    tilt_max_deg: float = 45.0             #: [deg] bound on the combined tilt
-    input_delay_s: float = 0.0             #: [s] command path delay to compensate
+    tilt_max_deg: float = 35.0             #: [deg] bound on the combined tilt
+    input_delay_s: float = 0.03            #: [s] command path delay to compensate
     observer: ObserverSettings = field(default_factory=ObserverSettings)
 
     def __post_init__(self):
@@ -404,8 +404,12 @@ class PositionMPC:
         tilt_max = math.radians(s.tilt_max_deg)
         cos_tilt = math.cos(phi) * math.cos(theta)
         if cos_tilt < math.cos(tilt_max):
-            # Scale roll and pitch together so the combined tilt meets the bound.
-            k = tilt_max / math.acos(max(-1.0, min(1.0, cos_tilt)))
+            # Scale roll and pitch together until the combined tilt meets the bound (the
+            # fixed-point iteration converges in a few steps for tilts below 90 deg).
+            k = 1.0
+            for _ in range(6):
+                tilt = math.acos(max(-1.0, min(1.0, math.cos(k * phi) * math.cos(k * theta))))
+                k *= tilt_max / tilt
             phi, theta = phi * k, theta * k
             cos_tilt = math.cos(phi) * math.cos(theta)
         thrust = s.hover_thrust * (mg + thrust_n) / mg / max(cos_tilt, 0.1)

@@ -1,0 +1,8 @@
+"""Test isolation: each test process gets its own ROS domain, discovery kept on localhost,
+so runs in parallel on one machine never see each other's topics."""
+
+import os
+
+os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("MPLBACKEND", "Agg")

@@ -1,0 +1,85 @@
+"""Frame conversions with hand-computed values (as MAVROS tests them) and invariants."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mpc_landing.core import frames
+
+angles = st.floats(-math.pi, math.pi, allow_nan=False)
+
+
+def test_vectors_by_permutation_and_sign():
+    np.testing.assert_array_equal(frames.enu_to_ned(np.array([1.0, 2.0, 3.0])), [2.0, 1.0, -3.0])
+    np.testing.assert_array_equal(frames.ned_to_enu(np.array([2.0, 1.0, -3.0])), [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(frames.flu_to_frd(np.array([1.0, 2.0, 3.0])), [1.0, -2.0, -3.0])
+    np.testing.assert_array_equal(frames.frd_to_flu(np.array([1.0, -2.0, -3.0])), [1.0, 2.0, 3.0])
+
+
+def test_attitude_hand_cases():
+    s = math.sqrt(0.5)
+    # Level, nose along ENU x (east): in NED that is yaw +90 deg about down.
+    q = frames.quat_map_flu_to_ned_frd(np.array([1.0, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(q, [s, 0.0, 0.0, s], atol=1e-12)
+    # Level, nose north (ENU yaw +90 deg): NED yaw 0 -> identity.
+    q = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(0.0, 0.0, math.pi / 2))
+    np.testing.assert_allclose(q, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+    # Nose north, rolled right wing down by 10 deg in FRD terms: FLU roll -10 deg about x...
+    # FLU roll +r (left wing up? no: right-handed about forward: y-left goes up) equals
+    # FRD roll +r about the same forward axis, since both are right-handed about x.
+    r = math.radians(10.0)
+    q = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(r, 0.0, math.pi / 2))
+    roll, pitch, yaw = frames.euler_from_quat(q)
+    assert math.isclose(roll, r, abs_tol=1e-12) and abs(pitch) < 1e-12 and abs(yaw) < 1e-12
+    # FLU pitch +p (nose down, accelerates forward) is FRD pitch -p (FRD +pitch = nose up).
+    q = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(0.0, r, math.pi / 2))
+    roll, pitch, yaw = frames.euler_from_quat(q)
+    assert math.isclose(pitch, -r, abs_tol=1e-12) and abs(roll) < 1e-12
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles, st.floats(-1.5, 1.5), angles)
+def test_round_trips_and_norm(roll, pitch, yaw):
+    q = frames.quat_from_euler(roll, pitch, yaw)
+    assert math.isclose(np.linalg.norm(q), 1.0, abs_tol=1e-12)
+    r2, p2, y2 = frames.euler_from_quat(q)
+    np.testing.assert_allclose(frames.quat_normalize(frames.quat_from_euler(r2, p2, y2)),
+                               frames.quat_normalize(q), atol=1e-9)
+    q_ned = frames.quat_map_flu_to_ned_frd(q)
+    assert math.isclose(np.linalg.norm(q_ned), 1.0, abs_tol=1e-12)
+    np.testing.assert_allclose(frames.quat_ned_frd_to_map_flu(q_ned), frames.quat_normalize(q), atol=1e-9)
+    # The conversion is a change of frames: body vectors map consistently.
+    v_flu = np.array([0.3, -1.2, 2.0])
+    lhs = frames.enu_to_ned(frames.rotmat_from_quat(q) @ v_flu)
+    rhs = frames.rotmat_from_quat(q_ned) @ frames.flu_to_frd(v_flu)
+    np.testing.assert_allclose(lhs, rhs, atol=1e-9)
+    np.testing.assert_allclose(frames.quat_from_rotmat(frames.rotmat_from_quat(q)),
+                               frames.quat_normalize(q), atol=1e-9)
+
+
+def test_euler_matches_paper_eq16_thrust_direction():
+    # eq. (16): thrust direction = [s(phi)s(psi) + c(phi)s(theta)c(psi),
+    #                                -s(phi)c(psi) + c(phi)s(theta)s(psi), c(phi)c(theta)]
+    phi, theta, psi = 0.2, -0.3, 1.1
+    z = frames.rotmat_from_quat(frames.quat_from_euler(phi, theta, psi))[:, 2]
+    expected = [math.sin(phi) * math.sin(psi) + math.cos(phi) * math.sin(theta) * math.cos(psi),
+                -math.sin(phi) * math.cos(psi) + math.cos(phi) * math.sin(theta) * math.sin(psi),
+                math.cos(phi) * math.cos(theta)]
+    np.testing.assert_allclose(z, expected, atol=1e-12)
+
+
+def test_yup_to_zup_hand_case():
+    # Y-up (x right, y up, z toward viewer): a point 2 m up, 1 m toward the viewer
+    p, q = frames.yup_to_zup(np.array([0.5, 2.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(p, [0.5, -1.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(q, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_normalize_rejects_bad_quaternions():
+    import pytest
+    with pytest.raises(ValueError, match="zero norm"):
+        frames.quat_normalize(np.zeros(4))
+    with pytest.raises(ValueError, match="not finite"):
+        frames.quat_normalize(np.array([np.nan, 0, 0, 1.0]))

@@ -1,0 +1,282 @@
+"""The MPC step and closed loops: eq. (31), KKT, bounds, the paper vs the flight default."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mpc_landing.core import frames
+from mpc_landing.core.config import ConfigError, from_mapping
+from mpc_landing.core.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
+from mpc_landing.core.mpc import MPCSettings, PositionMPC, Status, load_settings
+from mpc_landing.core.types import Reference, VehicleState
+
+PAPER = load_settings("paper")
+DEFAULT = load_settings("default")
+LAG_PLANT = LinearPlantParams(tau_s=0.13, delay_s=0.03)   # PX4-like inner loop + link delay
+
+
+def state(p=(0.0, 0.0, 1.0), v=(0.0, 0.0, 0.0), yaw=0.0, t=0.0):
+    return VehicleState(t, np.array(p, float), np.array(v, float), frames.quat_from_euler(0, 0, yaw))
+
+
+def ref(p, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0), t=0.0, yaw=None):
+    return Reference(t, np.array(p, float), np.array(v, float), np.array(a, float), yaw)
+
+
+def test_paper_config_is_the_printed_tuning():
+    assert (PAPER.n_p, PAPER.n_c, PAPER.model, PAPER.ts_s) == (10, 10, "paper", 0.02)
+    assert PAPER.w_y == (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
+    assert PAPER.w_du == (0.8, 0.5, 0.1, 0.1)
+    c = PositionMPC(PAPER)
+    np.testing.assert_allclose(c.u_hi, [0.5 * 0.538 * 9.81, math.radians(45), math.radians(45), math.pi])
+    np.testing.assert_allclose(c.u_lo, -c.u_hi)
+
+
+def test_default_yaml_equals_dataclass_defaults():
+    """The node's declared defaults (from MPCSettings) are the shipped flight default."""
+    assert DEFAULT == dataclasses.replace(MPCSettings(), name="default")
+
+
+@pytest.mark.parametrize("solver", ["proxsuite", "daqp"])
+def test_qp_equals_eq31_when_no_constraint_is_active(solver):
+    for cfg in (PAPER, DEFAULT):
+        qp = PositionMPC(dataclasses.replace(cfg, solver=solver))
+        closed = PositionMPC(dataclasses.replace(cfg, solver="unconstrained"))
+        s, r = state(v=(0.05, -0.02, 0.0)), ref((0.03, -0.02, 1.01), (0.01, 0.0, 0.0))
+        a, b = qp.step(0.0, s, r), closed.step(0.0, s, r)
+        assert a.ok and a.active_constraints == 0
+        np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+        np.testing.assert_allclose(qp._z_prev, closed._z_prev, atol=1e-6)
+
+
+def test_closed_form_is_eq31_literally():
+    """dU = -(Phi' Wy^2 Phi + Wdu^2)^-1 Phi' Wy^2 (F x - r), built here from the matrices."""
+    c = PositionMPC(dataclasses.replace(PAPER, solver="unconstrained"))
+    x = np.array([0.01, -0.02, 0.99, 0.0, 0.01, 0.0])   # small: nothing clips
+    r = np.tile([0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 10)
+    xa = np.concatenate([x, np.zeros(3), np.zeros(4)])
+    q = np.kron(np.eye(10), np.diag(np.square(PAPER.w_y)))
+    s = np.kron(np.eye(10), np.diag(np.square(PAPER.w_du)))
+    du = -np.linalg.solve(c.Phi.T @ q @ c.Phi + s, c.Phi.T @ q @ (c.F @ xa - r))
+    cmd = c.step(0.0, state(p=x[:3], v=x[3:]), ref((0.0, 0.0, 1.0)))
+    np.testing.assert_allclose(cmd.u[:3], du[:3], atol=1e-12)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+def test_active_constraints_respect_bounds_and_kkt(cfg):
+    cp = PositionMPC(dataclasses.replace(cfg, solver="proxsuite"))
+    cd = PositionMPC(dataclasses.replace(cfg, solver="daqp"))
+    s, r = state(), ref((3.0, -2.0, 2.5))
+    a, b = cp.step(0.0, s, r), cd.step(0.0, s, r)
+    assert a.ok and b.ok and a.active_constraints > 0
+    z = cp._z_prev
+    assert np.all(z <= cp.ub + 1e-9) and np.all(z >= cp.lb - 1e-9)
+    np.testing.assert_allclose(cp._z_prev, cd._z_prev, atol=1e-6)     # backends agree
+    # KKT of min 1/2 z'Hz + g'z, lb <= z <= ub: grad >= 0 at lb, <= 0 at ub, 0 inside.
+    d = np.zeros(cp.nd)
+    w = np.concatenate([cp._rotate_state(np.concatenate([s.position, s.velocity,
+                                                          np.zeros(cp.nx - 6)]), 0.0),
+                        d, np.zeros(4), r.position, r.velocity, r.acceleration])
+    grad = cp.H @ z + cp._g @ w
+    scale = np.abs(grad).max()
+    at_lo, at_hi = z <= cp.lb + 1e-7, z >= cp.ub - 1e-7
+    free = ~(at_lo | at_hi)
+    assert np.all(np.abs(grad[free]) <= 1e-6 * scale)
+    assert np.all(grad[at_lo] >= -1e-6 * scale) and np.all(grad[at_hi] <= 1e-6 * scale)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-20, 20), min_size=3, max_size=3),
+       st.lists(st.floats(-5, 5), min_size=3, max_size=3),
+       st.floats(-math.pi, math.pi), st.sampled_from(["proxsuite", "daqp", "unconstrained"]))
+def test_commands_always_bounded_and_finite(p, v, yaw, solver):
+    c = PositionMPC(dataclasses.replace(DEFAULT, solver=solver))
+    for k in range(3):
+        cmd = c.step(0.02 * k, state(p=p, v=v, yaw=yaw, t=0.02 * k), ref((0.0, 0.0, 1.0), t=0.02 * k))
+        assert np.all(np.isfinite(cmd.orientation)) and math.isfinite(cmd.thrust)
+        assert 0.0 <= cmd.thrust <= 1.0
+        assert math.isclose(np.linalg.norm(cmd.orientation), 1.0, abs_tol=1e-9)
+        roll, pitch, _ = frames.euler_from_quat(cmd.orientation)
+        tilt = math.degrees(math.acos(math.cos(roll) * math.cos(pitch)))
+        assert tilt <= DEFAULT.tilt_max_deg + 1e-6
+        assert abs(cmd.u[0]) <= 0.5 * 0.538 * 9.81 + 1e-9
+
+
+def _step_run(cfg, plant_params, target=(2.0, 0.0, 1.0), yaw=0.0, duration=8.0):
+    c = PositionMPC(cfg)
+    plant = LinearPlant(plant_params, position=(0.0, 0.0, 1.0), yaw=yaw)
+    return run_closed_loop(c, plant, lambda t: ref(target, yaw=yaw), duration), c
+
+
+def test_paper_closed_loop_on_eq17_settles_a_2m_step():
+    log, c = _step_run(PAPER, LinearPlantParams())
+    x = log.position[:, 0]
+    err = np.abs(x - 2.0)
+    settled = np.where(err > 0.01)[0][-1] * 0.02 + 0.02
+    assert settled < 3.0                        # measured 2.38 s
+    assert np.all(err[-100:] < 0.01) and abs(x[-1] - 2.0) < 1e-4
+    assert x.max() - 2.0 < 0.005                # no overshoot on the model it was designed for
+    assert np.all(log.u <= c.u_hi[None] + 1e-9) and np.all(log.u[:, :3] >= c.u_lo[None, :3] - 1e-9)
+    assert np.abs(log.position[:, 1]).max() < 1e-9 and np.abs(log.position[:, 2] - 1.0).max() < 1e-6
+
+
+def test_heading_90_deg_gives_the_rotated_result():
+    yaw = math.pi / 2
+    a, _ = _step_run(PAPER, LinearPlantParams(), target=(2.0, 0.0, 1.0))
+    b, _ = _step_run(PAPER, LinearPlantParams(), target=(0.0, 2.0, 1.0), yaw=yaw)
+    rotated = np.array([frames.rotate_z(p, yaw) for p in a.position])
+    np.testing.assert_allclose(b.position, rotated, atol=1e-6)
+    np.testing.assert_allclose(b.u[:, :3], a.u[:, :3], atol=1e-6)   # same heading-frame inputs
+    np.testing.assert_allclose(b.u[:, 3], yaw)
+
+
+def _circle(t, radius=1.0, speed=1.0):
+    w = speed / radius
+    c, s = math.cos(w * t), math.sin(w * t)
+    return ref((radius * c, radius * s, 1.0), (-speed * s, speed * c, 0.0),
+               (-speed * w * c, -speed * w * s, 0.0), t=t)
+
+
+@pytest.mark.parametrize("cfg,bound", [(PAPER, 0.12), (DEFAULT, 0.03)], ids=["paper", "default"])
+def test_circle_1mps_steady_error(cfg, bound):
+    """Measured: paper 10.8 cm (constant reference over the horizon lags the target),
+    flight default 2.2 cm (constant-acceleration preview)."""
+    plant = LinearPlant(LinearPlantParams(), position=(1.0, 0.0, 1.0))
+    log = run_closed_loop(PositionMPC(cfg), plant, _circle, 20.0)
+    err = np.linalg.norm(log.position[-250:, :2] - log.reference[-250:, :2], axis=1)
+    assert err.max() - err.min() < 0.01         # steady, not oscillating
+    assert err.mean() < bound
+    if cfg is PAPER:
+        assert err.mean() > 0.08                # the printed design does lag by ~0.1 s
+
+
+def _oscillation(x, target):
+    tail = x[-150:] - target
+    return tail.max() - tail.min()
+
+
+def test_flight_default_settles_against_lag_and_delay():
+    log, c = _step_run(DEFAULT, LAG_PLANT, target=(0.5, 0.0, 1.0), duration=6.0)
+    x = log.position[:, 0]
+    assert x.max() - 0.5 < 0.05 * 0.5           # < 5 % overshoot
+    assert _oscillation(x, 0.5) < 0.002         # no sustained oscillation
+    assert abs(x[-1] - 0.5) < 0.002
+    assert np.degrees(log.tilt.max()) <= DEFAULT.tilt_max_deg + 1e-6
+    t_settle = (np.where(np.abs(x - 0.5) > 0.025)[0][-1] + 1) * 0.02
+    assert t_settle < 2.0                       # 5 % band
+
+
+def test_paper_tuning_oscillates_against_lag_and_delay():
+    """The documented difference: the printed tuning limit-cycles at +-45 deg."""
+    log, _ = _step_run(PAPER, LAG_PLANT, target=(0.5, 0.0, 1.0), duration=6.0)
+    x = log.position[:, 0]
+    assert _oscillation(x, 0.5) > 0.02
+    assert np.degrees(np.abs(log.u[-150:, 2]).max()) > 40.0
+
+
+@pytest.mark.parametrize("observer", [True, False])
+def test_offset_free_with_observer(observer):
+    cfg = dataclasses.replace(DEFAULT, observer=dataclasses.replace(DEFAULT.observer, enabled=observer))
+    plant = LinearPlantParams(tau_s=0.13, delay_s=0.03, thrust_scale=1.15, disturbance=(0.5, 0.0, 0.0))
+    log, _ = _step_run(cfg, plant, target=(0.0, 0.0, 1.0), duration=12.0)
+    err = np.linalg.norm(log.position[-100:] - np.array([0.0, 0.0, 1.0]), axis=1)
+    if observer:
+        assert err.max() < 0.01
+    else:
+        assert err.min() > 0.03
+
+
+def test_delay_compensation_predicts_the_plant():
+    """With the true delay in the model, the forward prediction equals the plant's state."""
+    cfg = dataclasses.replace(DEFAULT, input_delay_s=0.03, observer=dataclasses.replace(
+        DEFAULT.observer, enabled=False))
+    c = PositionMPC(cfg)
+    plant = LinearPlant(LinearPlantParams(tau_s=0.13, delay_s=0.03), position=(0.0, 0.0, 1.0))
+    # fly a few steps so there is a command history, then compare prediction to reality
+    log = run_closed_loop(c, plant, lambda t: ref((0.3, 0.2, 1.0)), 0.4)
+    s = plant.state()
+    x = np.concatenate([s.position, s.velocity, frames.euler_from_quat(s.orientation)[:2]])
+    pred = c._predict_delay(plant.t, s.t, x, np.zeros(c.nd))
+    # the plant, continued with the commands already sent, over the same 30 ms
+    plant.step(0.03)
+    truth = np.concatenate([plant.position, plant.velocity, [plant.roll, plant.pitch]])
+    horizontal = [0, 1, 2, 3, 4, 6, 7]
+    np.testing.assert_allclose(pred[horizontal], truth[horizontal], atol=3e-4)
+    # vz differs by the tilt-thrust coupling the linear model leaves out (cos of the lagging
+    # tilt), ~2 mm/s here
+    assert abs(pred[5] - truth[5]) < 3e-3
+    assert np.linalg.norm(pred[:6] - x[:6]) > 1e-3   # the prediction did move the state
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("n_c", 0, "n_c"), ("n_p", 5, "n_p"), ("n_c", 2.5, "n_c"),
+    ("w_y", (8.0, 8.0, -6.0, 2.0, 2.0, 2.0), r"w_y\[2\]"),
+    ("w_y", (8.0, 8.0), "w_y"), ("w_du", (0.8, 0.0, 0.1, 0.1), r"w_du\[1\]"),
+    ("u_max", (0.5, 45.0, 45.0, -180.0), r"u_min\[3\]"),
+    ("u_min", (-0.5, 50.0, -45.0, -180.0), r"u_min\[1\]"),
+    ("ts_s", 0.0, "ts_s"), ("mass_kg", float("nan"), "mass_kg"),
+    ("model", "nonlinear", "model"), ("solver", "osqp", "solver"), ("preview", "jerk", "preview"),
+    ("hover_thrust", 1.2, "hover_thrust"), ("tilt_max_deg", 95.0, "tilt_max_deg"),
+    ("input_delay_s", -0.1, "input_delay_s"), ("du_max", (1.0, 0.0, 1.0, 1.0), r"du_max\[1\]"),
+])
+def test_every_bad_setting_is_rejected_by_name(field, value, message):
+    with pytest.raises(ConfigError, match=message):
+        dataclasses.replace(DEFAULT, **{field: value})
+
+
+def test_unknown_and_nested_keys_are_named():
+    with pytest.raises(ConfigError, match="mpc.n_pp: unknown key"):
+        from_mapping(MPCSettings, {"n_pp": 3}, "mpc.")
+    with pytest.raises(ConfigError, match="mpc.observer.q_state"):
+        from_mapping(MPCSettings, {"observer": {"q_state": -1.0}}, "mpc.")
+    with pytest.raises(ConfigError, match="mpc.observer.gain: unknown key"):
+        from_mapping(MPCSettings, {"observer": {"gain": 1.0}}, "mpc.")
+
+
+@pytest.mark.parametrize("bad", [
+    dict(p=(np.nan, 0.0, 1.0)), dict(v=(0.0, np.inf, 0.0)), dict(rp=(0.0, np.nan, 1.0)),
+    dict(rv=(np.inf, 0.0, 0.0)), dict(q=(0.0, 0.0, 0.0, 0.0)), dict(q=(np.nan, 0.0, 0.0, 1.0)),
+    dict(t=np.nan), dict(yaw=np.nan), dict(p=(1.0, 2.0)),
+])
+def test_non_finite_input_gives_bounded_fallback(bad):
+    c = PositionMPC(DEFAULT)
+    good = c.step(0.0, state(yaw=0.3), ref((0.0, 0.0, 1.0)))
+    s = state(p=bad.get("p", (0.0, 0.0, 1.0)), v=bad.get("v", (0.0, 0.0, 0.0)), yaw=0.3)
+    if "q" in bad:
+        s = dataclasses.replace(s, orientation=np.array(bad["q"]))
+    r = ref(bad.get("rp", (0.0, 0.0, 1.0)), bad.get("rv", (0.0, 0.0, 0.0)), yaw=bad.get("yaw"))
+    cmd = c.step(bad.get("t", 0.02), s, r)
+    assert cmd.status is Status.INVALID_INPUT and cmd.detail
+    assert np.all(np.isfinite(cmd.orientation)) and cmd.thrust == DEFAULT.hover_thrust
+    _, _, yaw = frames.euler_from_quat(cmd.orientation)
+    assert math.isclose(yaw, frames.yaw_from_quat(good.orientation), abs_tol=1e-9)
+
+
+def test_qp_failure_falls_back_to_bounded_closed_form():
+    c = PositionMPC(DEFAULT)
+    real = c.backend.solve
+
+    def failing(*args, **kwargs):
+        res = real(*args, **kwargs)
+        return dataclasses.replace(res, success=False, status="PROXQP_MAX_ITER_REACHED")
+
+    c.backend.solve = failing
+    cmd = c.step(0.0, state(), ref((5.0, 0.0, 1.0)))
+    assert cmd.status is Status.FALLBACK_QP_FAILED and "MAX_ITER" in cmd.detail
+    assert np.all(np.abs(cmd.u[:3]) <= c.u_hi[:3] + 1e-9) and 0.0 <= cmd.thrust <= 1.0
+
+
+def test_move_limits_are_respected():
+    cfg = dataclasses.replace(PAPER, du_max=(0.05, 2.0, 2.0, 10.0))
+    for solver in ("proxsuite", "daqp"):
+        c = PositionMPC(dataclasses.replace(cfg, solver=solver))
+        log = run_closed_loop(c, LinearPlant(LinearPlantParams(), position=(0, 0, 1)),
+                              lambda t: ref((1.0, 0.0, 1.5)), 1.0)
+        du = np.diff(np.vstack([np.zeros(4), log.u[:, :3].tolist() and np.column_stack(
+            [log.u[:, :3], np.zeros(len(log.u))])]), axis=0)
+        assert np.degrees(np.abs(du[:, 2]).max()) <= 2.0 + 1e-6
+        assert np.abs(du[:, 0]).max() <= 0.05 * 0.538 * 9.81 + 1e-6
