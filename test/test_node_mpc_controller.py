@@ -1,0 +1,156 @@
+"""mpc_controller in a private context: paired setpoints equal the core's, stale input
+stops them, bad parameters refuse to start naming the parameter."""
+
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import Bool
+
+from mpc_landing.core import frames
+from mpc_landing.core.config import config_dir
+from mpc_landing.core.mpc import PositionMPC, load_settings
+from mpc_landing.core.types import PoseSample, Reference, TwistSample, VehicleState
+from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.mpc_controller import MpcController
+from mpc_landing.nodes.params import StartupError
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+
+from ros_helpers import private_context, spin_until
+
+PARAMS = str(config_dir() / "mpc_controller.yaml")
+POS, REF = np.array([0.2, -0.1, 0.8]), np.array([0.5, 0.3, 1.0])
+YAW = 0.4
+
+
+class Rig:
+    """The controller plus a helper node that feeds it and records its output."""
+
+    def __init__(self, ctx):
+        self.node = MpcController(context=ctx)
+        self.helper = rclpy.create_node("test_helper", context=ctx)
+        qos = pipeline_qos()
+        h = self.helper
+        self.pub_pose = h.create_publisher(PoseStamped, "uav/pose", qos)
+        self.pub_twist = h.create_publisher(TwistStamped, "uav/twist", qos)
+        self.pub_rpose = h.create_publisher(PoseStamped, "guidance/reference/pose", qos)
+        self.pub_rtwist = h.create_publisher(TwistStamped, "guidance/reference/twist", qos)
+        self.pub_arm = h.create_publisher(Bool, "guidance/arm", latched_qos())
+        self.att, self.thr = [], []
+        h.create_subscription(QuaternionStamped, "mpc/attitude_setpoint", self.att.append, qos)
+        h.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self.thr.append, qos)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(h)
+        self.send_pose = True
+
+    def now(self):
+        return self.helper.get_clock().now().nanoseconds * 1e-9
+
+    def feed(self):
+        t = self.now()
+        q = frames.quat_from_euler(0.0, 0.0, YAW)
+        if self.send_pose:
+            self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, POS, q), "map"))
+        self.pub_twist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
+        self.pub_rpose.publish(conv.pose_to_msg(PoseSample(t, REF, q), "map"))
+        self.pub_rtwist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.helper.destroy_node()
+
+
+def test_paired_setpoints_equal_the_core():
+    with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
+        rig = Rig(ctx)
+        try:
+            rig.pub_arm.publish(Bool(data=True))
+            assert spin_until(rig.ex, lambda: len(rig.att) >= 3 and len(rig.thr) >= 3, 10.0,
+                              between=rig.feed)
+            for a, b in zip(rig.att, rig.thr):
+                assert a.header.stamp == b.header.stamp
+            # The first command after arming, recomputed by the core from the same inputs.
+            core = PositionMPC(load_settings("default"))
+            t = conv.stamp_to_sec(rig.att[0].header.stamp)
+            q = frames.quat_from_euler(0.0, 0.0, YAW)
+            cmd = core.step(t, VehicleState(t, POS, np.zeros(3), q), Reference(t, REF, yaw=YAW))
+            np.testing.assert_allclose(conv.quat_from_msg(rig.att[0].quaternion), cmd.orientation,
+                                       atol=1e-9)
+            assert rig.thr[0].vector.z == pytest.approx(cmd.thrust, abs=1e-9)
+            assert rig.att[0].header.frame_id == "map"
+        finally:
+            rig.close()
+
+
+def test_stale_pose_stops_setpoints_and_disarm_silences():
+    with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
+        rig = Rig(ctx)
+        try:
+            rig.pub_arm.publish(Bool(data=True))
+            assert spin_until(rig.ex, lambda: len(rig.att) >= 5, 10.0, between=rig.feed)
+            rig.send_pose = False
+            spin_until(rig.ex, lambda: False, 0.3, between=rig.feed)     # pose goes stale
+            n = len(rig.att)
+            spin_until(rig.ex, lambda: False, 0.5, between=rig.feed)
+            assert len(rig.att) == n                                    # nothing more
+            assert rig.node.counts["skipped_stale"] >= 10
+            rig.send_pose = True
+            assert spin_until(rig.ex, lambda: len(rig.att) > n, 5.0, between=rig.feed)
+            rig.pub_arm.publish(Bool(data=False))
+            spin_until(rig.ex, lambda: not rig.node._armed, 5.0, between=rig.feed)
+            n = len(rig.att)
+            spin_until(rig.ex, lambda: False, 0.3, between=rig.feed)
+            assert len(rig.att) == n
+        finally:
+            rig.close()
+
+
+def test_nan_pose_is_rejected_and_counted():
+    with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
+        rig = Rig(ctx)
+        try:
+            msg = conv.pose_to_msg(PoseSample(rig.now(), np.array([np.nan, 0.0, 1.0])), "map")
+            rig.pub_pose.publish(msg)
+            assert spin_until(rig.ex, lambda: rig.node.guard.rejected["uav_pose.non_finite"] == 1, 5.0)
+            assert rig.node._pose is None
+        finally:
+            rig.close()
+
+
+def _bad_params(tmp_path, edit):
+    data = yaml.safe_load(pathlib.Path(PARAMS).read_text())
+    edit(data["mpc_controller"]["ros__parameters"])
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+@pytest.mark.parametrize("edit,message", [
+    (lambda p: p["mpc"].__setitem__("w_du", [0.8, -30.0, 30.0, 0.1]), r"mpc.w_du\[1\]"),
+    (lambda p: p.__setitem__("stale_timeout_s", 99.0), "stale_timeout_s"),
+    (lambda p: p["mpc"].__setitem__("n_p", 5), "mpc.n_p"),
+    (lambda p: p["mpc"].__setitem__("hover_thrust", 2.0), "mpc.hover_thrust"),
+])
+def test_bad_params_file_fails_at_startup_naming_the_parameter(tmp_path, edit, message):
+    with private_context(["--ros-args", "--params-file", _bad_params(tmp_path, edit)]) as ctx:
+        with pytest.raises(StartupError, match=message):
+            MpcController(context=ctx)
+
+
+def test_ros2_run_executable_refuses_bad_params(tmp_path):
+    """The installed `lib/mpc_landing/mpc_controller` (what ros2 run executes) exits 2."""
+    exe = pathlib.Path(sys.prefix) / "lib" / "mpc_landing" / "mpc_controller"
+    assert exe.exists(), "package not installed into this environment (pip install .)"
+    bad = _bad_params(tmp_path, lambda p: p["mpc"].__setitem__("w_y", [8.0, 8.0, -1.0, 2.0, 2.0, 2.0]))
+    proc = subprocess.run([str(exe), "--ros-args", "--params-file", bad], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "mpc.w_y[2]" in proc.stderr + proc.stdout
