@@ -27,6 +27,7 @@ mpc_controller:
       preview: acceleration       # constant | velocity | acceleration
       hover_thrust: 0.5           # [0..1] normalised thrust that hovers
       tilt_max_deg: 35.0          # [deg] combined tilt bound
+      compensate_delay: true      # predict over measurement age + input delay
       input_delay_s: 0.03         # [s] command path delay compensated
       observer:
         enabled: true

@@ -23,6 +23,7 @@ mpc_controller:
       preview: constant           # the paper holds r(k) over the horizon
       hover_thrust: 0.5           # [0..1]
       tilt_max_deg: 45.0          # [deg]
-      input_delay_s: 0.0          # [s] the paper compensates no delay
+      compensate_delay: false     # the paper compensates no delay
+      input_delay_s: 0.0          # [s]
       observer:
         enabled: false            # the paper has no disturbance estimate

@@ -40,6 +40,8 @@ from .types import Reference, VehicleState
 MODELS = ("paper", "attitude_lag")
 SOLVERS = ("proxsuite", "daqp", "unconstrained")
 PREVIEWS = ("constant", "velocity", "acceleration")
+#: [s] the oldest measurement the delay compensation extrapolates from.
+MAX_PREDICTION_AGE_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,7 @@ class MPCSettings:
     preview: str = "acceleration"          #: reference over the horizon
     hover_thrust: float = 0.5              #: normalised thrust that hovers (0..1)
     tilt_max_deg: float = 35.0             #: [deg] bound on the combined tilt
+    compensate_delay: bool = True          #: predict over measurement age + input delay
     input_delay_s: float = 0.03            #: [s] command path delay to compensate
     observer: ObserverSettings = field(default_factory=ObserverSettings)
 
@@ -122,6 +125,8 @@ class MPCSettings:
         check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
         check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
         check_range("input_delay_s", self.input_delay_s, 0.0, 1.0)
+        if not isinstance(self.compensate_delay, bool):
+            raise ConfigError(f"compensate_delay: expected true/false, got {self.compensate_delay!r}")
 
     @property
     def u_scale(self) -> np.ndarray:
@@ -245,6 +250,7 @@ class PositionMPC:
         self.u_lo = np.array(s.u_min) * s.u_scale
         self.lb = np.tile(self.u_lo, n_c)
         self.ub = np.tile(self.u_hi, n_c)
+        self._lb_tol, self._ub_tol = self.lb + 1e-7, self.ub - 1e-7   # "at the bound"
         self.du_hi = None if s.du_max is None else np.array(s.du_max) * s.u_scale
         self.backend = None
         if s.solver != "unconstrained":
@@ -253,6 +259,11 @@ class PositionMPC:
             else:
                 cl, cu = self._move_bounds(np.zeros(nu))
                 self.backend = BACKENDS[s.solver](self.H, self.lb, self.ub, self.D, cl, cu)
+        self._rot_t = np.eye(3)
+        self._mg = s.mass_kg * s.gravity
+        self._tilt_max = math.radians(s.tilt_max_deg)
+        self._cos_tilt_max = math.cos(self._tilt_max)
+        self._zero_d = np.zeros(nd)
         self.observer = None
         if s.observer.enabled:
             o = s.observer
@@ -306,8 +317,8 @@ class PositionMPC:
         if problem:
             return self._fallback_hover(t, problem, t0)
         s = self.settings
-        q_meas = frames.quat_normalize(state.orientation)
-        yaw_meas = frames.yaw_from_quat(q_meas)
+        roll_m, pitch_m, yaw_meas = frames.euler_from_quat(state.orientation / math.sqrt(
+            float(state.orientation @ state.orientation)))
         if ref.yaw is not None:
             yaw = frames.wrap_angle(ref.yaw)
         else:
@@ -321,23 +332,31 @@ class PositionMPC:
                 self.observer.rotate(lambda xo: self._rotate_state(xo, turn))
         self._yaw_frame = yaw
 
-        # Measured model state in the heading frame.
-        x = np.empty(self.nx)
-        x[0:3] = frames.rotate_z(state.position, -yaw)
-        x[3:6] = frames.rotate_z(state.velocity, -yaw)
+        # map -> heading frame for the five vectors at once (rows).
+        c, sn = math.cos(yaw), math.sin(yaw)
+        rot_t = self._rot_t
+        rot_t[0, 0] = c
+        rot_t[1, 0] = sn
+        rot_t[0, 1] = -sn
+        rot_t[1, 1] = c
+        vecs = np.array((state.position, state.velocity, ref.position, ref.velocity,
+                         ref.acceleration), dtype=float) @ rot_t
         if self.nx == 8:
-            q_rel = frames.quat_multiply(frames.quat_from_euler(0.0, 0.0, -yaw), q_meas)
-            x[6], x[7], _ = frames.euler_from_quat(q_rel)
+            # ZYX roll/pitch are unchanged by a turn about z; a heading that differs from the
+            # frame's turns the tilt vector with it.
+            yaw_rel = yaw_meas - yaw
+            if abs(yaw_rel) > 1e-9:
+                roll_m, pitch_m = _rotate_tilt(roll_m, pitch_m, yaw_rel)
+            x = np.concatenate((vecs[0], vecs[1], (roll_m, pitch_m)))
+        else:
+            x = np.concatenate((vecs[0], vecs[1]))
 
-        d = np.zeros(self.nd)
+        d = self._zero_d
         if self.observer is not None:
             d = self.observer.update(x, self._u_prev if self._last_cmd is not None else None)
 
         x = self._predict_delay(t, state.t, x, d)
-
-        w = np.concatenate([x, d, self._u_prev, frames.rotate_z(ref.position, -yaw),
-                            frames.rotate_z(ref.velocity, -yaw),
-                            frames.rotate_z(ref.acceleration, -yaw)])
+        w = np.concatenate((x, d, self._u_prev, vecs[2:].ravel()))
         status, detail, active, iters, solve_dt = Status.OK, "", 0, 0, 0.0
         if self.backend is None:
             du = self._k @ w
@@ -352,11 +371,11 @@ class PositionMPC:
             else:
                 res = self.backend.solve(g, z_warm, self.nu)
             iters, solve_dt = res.iterations, res.solve_time_s
-            if res.success and np.all(np.isfinite(res.z)):
-                z = np.clip(res.z, self.lb, self.ub)
-                active = int(np.sum((z <= self.lb + 1e-7) | (z >= self.ub - 1e-7)))
+            if res.success and np.isfinite(res.z).all():
+                z = np.minimum(np.maximum(res.z, self.lb), self.ub)
+                active = int(np.count_nonzero((z <= self._lb_tol) | (z >= self._ub_tol)))
             else:
-                z = np.clip(-self._h_inv @ g, self.lb, self.ub)
+                z = np.minimum(np.maximum(-self._h_inv @ g, self.lb), self.ub)
                 status = Status.FALLBACK_QP_FAILED
                 detail = f"{self.backend.name}: {res.status}"
             u0 = z[:self.nu]
@@ -370,40 +389,53 @@ class PositionMPC:
         The command issued now reaches the vehicle ``input_delay_s`` later; the commands
         acting until then are those issued in the last ``age + input_delay_s`` seconds.
         """
-        horizon = max(0.0, t - t_meas) + self.settings.input_delay_s
-        if horizon < 1e-6 or not self._history:
+        if not self.settings.compensate_delay or not self._history:
             return x
         delay = self.settings.input_delay_s
-        t_start = t_meas
+        # An old measurement is not extrapolated far: staleness is the caller's guard (the
+        # node refuses inputs older than its stale_timeout_s), this bound only keeps the
+        # loop below short.
+        t_start = max(t_meas, t - MAX_PREDICTION_AGE_S)
+        if t + delay - t_start < 1e-6:
+            return x
         t_end = t + delay
-        # Breakpoints where the acting command changes, within (t_start, t_end).
-        acts = [(ti + delay, u) for ti, u in self._history]
-        x = x.copy()
+        # The commands acting over (t_start, t_end): the newest one issued before the
+        # window opened, then each later one from its arrival time on.
+        acts = []
+        for ti, u in reversed(self._history):
+            acts.append((ti + delay, u))
+            if ti + delay <= t_start:
+                break
+        acts.reverse()
         tcur = t_start
         u_act = None
-        for t_on, u in acts:
+        for k, (t_on, u) in enumerate(acts):
             if t_on <= tcur:
                 u_act = u
-        for t_on, u in acts + [(t_end, None)]:
-            if t_on <= tcur:
                 continue
-            t_next = min(t_on, t_end)
-            if u_act is not None and t_next - tcur > 1e-6:
-                a_dt, b_dt, bd_dt = self.model.discretize(t_next - tcur)
-                x = a_dt @ x + b_dt @ u_act + bd_dt @ d
-            tcur = t_next
-            if u is None or tcur >= t_end:
-                break
+            if u_act is not None:
+                x = self._propagate(x, u_act, d, min(t_on, t_end) - tcur)
+            tcur = min(t_on, t_end)
+            if tcur >= t_end:
+                return x
             u_act = u
+        if u_act is not None and t_end - tcur > 1e-6:
+            x = self._propagate(x, u_act, d, t_end - tcur)
         return x
+
+    def _propagate(self, x, u, d, dt):
+        if dt <= 1e-6:
+            return x
+        a_dt, b_dt, bd_dt = self.model.discretize(dt)
+        return a_dt @ x + b_dt @ u + bd_dt @ d
 
     def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0) -> MPCCommand:
         s = self.settings
-        mg = s.mass_kg * s.gravity
+        mg = self._mg
         thrust_n, phi, theta = float(u0[0]), float(u0[1]), float(u0[2])
-        tilt_max = math.radians(s.tilt_max_deg)
+        tilt_max = self._tilt_max
         cos_tilt = math.cos(phi) * math.cos(theta)
-        if cos_tilt < math.cos(tilt_max):
+        if cos_tilt < self._cos_tilt_max:
             # Scale roll and pitch together until the combined tilt meets the bound (the
             # fixed-point iteration converges in a few steps for tilts below 90 deg).
             k = 1.0
@@ -416,7 +448,7 @@ class PositionMPC:
         thrust = min(1.0, max(0.0, thrust))
         applied = np.array([thrust_n, phi, theta, float(u0[3])])
         self._u_prev = applied
-        self._history.append((t, applied.copy()))
+        self._history.append((t, applied))
         q = frames.quat_from_euler(phi, theta, yaw)
         d_map = frames.rotate_z(d[:3], yaw) if self.nd else np.zeros(3)
         cmd = MPCCommand(t=t, status=status, u=np.array([thrust_n, phi, theta, yaw]),

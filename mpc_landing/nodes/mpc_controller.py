@@ -62,6 +62,8 @@ PARAMS = (
               read_only=True),
     ParamSpec("mpc.tilt_max_deg", _D.tilt_max_deg, "combined tilt bound [deg]", 1.0, 89.0,
               read_only=True),
+    ParamSpec("mpc.compensate_delay", _D.compensate_delay, "predict the state over the "
+              "measurement age and the input delay", read_only=True),
     ParamSpec("mpc.input_delay_s", _D.input_delay_s, "command path delay to compensate [s]",
               0.0, 1.0, read_only=True),
     ParamSpec("mpc.observer.enabled", _O.enabled, "disturbance observer on/off", read_only=True),

@@ -1,0 +1,24 @@
+# Robot on a figure-eight 6 m long and 3 m wide at 0.8 m/s ground speed: the turns
+# (tightest radius ~0.63 m) give lateral accelerations up to ~1.0 m/s^2.
+name: figure8_0p8
+description: figure-eight 6 m x 3 m at 0.8 m/s
+seed: 4
+time_limit_s: 120.0            # [s]
+arena: {half_x_m: 5.0, half_y_m: 5.0, ceiling_m: 3.0}
+platform:
+  size_m: 0.5                  # [m]
+  height_m: 0.3                # [m]
+  accel_max: 0.5               # [m/s^2] along the path
+  trajectory:
+    type: figure8
+    centre: [0.0, 0.0]         # [m; map] crossing point, where the robot starts
+    size_m: 3.0                # [m] half-length (x in [-3, 3], y in [-1.5, 1.5])
+    speed: 0.8                 # [m/s]
+    heading_deg: 0.0           # [deg] long axis along +x
+uav:
+  start: ground
+  start_position: [0.0, 2.5, 0.0]   # [m; map] 2.5 m from the robot
+plant: {thrust_scale: 0.98, tilt_bias_deg: [0.5, 0.5]}
+mocap: {rate_hz: 100.0, pos_noise_std_m: 0.0015, att_noise_std_deg: 0.1}
+link: {delay_s: 0.025, jitter_s: 0.005}
+detection: {fov_half_angle_deg: 35.0, range_m: 3.0}

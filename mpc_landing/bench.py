@@ -1,0 +1,98 @@
+"""``mpc-landing bench mpc``: controller step and QP solve timings, printed and as JSON.
+
+A closed loop of the ``paper`` configuration on the ideal plant with 2 m steps every 3 s,
+so the tilt bounds are active in part of the steps; then the flight default on the PX4-like
+plant; then the paper's weights at n_p = n_c = 10, 20, 50. "step" is the whole controller
+step (state in -> QP update -> solve -> command out), "solve" the QP call alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+
+import numpy as np
+
+from .core.linear_plant import LinearPlant, LinearPlantParams
+from .core.mpc import PositionMPC, load_settings
+from .core.types import AttitudeThrustSetpoint, Reference
+
+STEPS = 3000
+
+
+def stats_us(seconds) -> dict:
+    a = np.asarray(seconds) * 1e6
+    return {"median": round(float(np.median(a)), 2), "p90": round(float(np.percentile(a, 90)), 2),
+            "p99": round(float(np.percentile(a, 99)), 2), "max": round(float(a.max()), 2)}
+
+
+def closed_loop_timings(settings, plant_params, steps: int = STEPS):
+    """(step times, solve times, fraction of steps with an active bound) [s]."""
+    mpc = PositionMPC(settings)
+    plant = LinearPlant(plant_params, position=(0.0, 0.0, 1.0))
+    step_t, solve_t, active = [], [], 0
+    for k in range(steps):
+        target = np.array([2.0 if (k // 150) % 2 else 0.0, 0.0, 1.0])
+        t = plant.t
+        cmd = mpc.step(t, plant.state(), Reference(t, target, yaw=0.0))
+        plant.send(AttitudeThrustSetpoint(t, cmd.orientation, cmd.thrust))
+        plant.step(settings.ts_s)
+        step_t.append(cmd.step_time_s)
+        solve_t.append(cmd.solve_time_s)
+        active += cmd.active_constraints > 0
+    return np.array(step_t), np.array(solve_t), active / steps
+
+
+def run_bench(steps: int = STEPS, progress=None) -> dict:
+    paper = load_settings("paper")
+    default = load_settings("default")
+    ideal, px4 = LinearPlantParams(), LinearPlantParams(tau_s=0.13, delay_s=0.03)
+    out: dict = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine()}}
+    active_fraction = None
+    for backend in ("proxsuite", "daqp"):
+        st, so, act = closed_loop_timings(dataclasses.replace(paper, solver=backend), ideal, steps)
+        active_fraction = act if active_fraction is None else active_fraction
+        dst, dso, _ = closed_loop_timings(dataclasses.replace(default, solver=backend), px4, steps)
+        block = {"step_us": stats_us(st), "solve_us": stats_us(so), "default_step_us": stats_us(dst),
+                 "default_solve_us": stats_us(dso), "active_fraction": round(act, 3),
+                 "horizon_scaling": {}}
+        for n in (10, 20, 50):
+            cfg = dataclasses.replace(paper, solver=backend, n_p=n, n_c=n)
+            hs, hso, _ = closed_loop_timings(cfg, ideal, max(steps // 3, 500))
+            block["horizon_scaling"][str(n)] = {"step_us": stats_us(hs), "solve_us": stats_us(hso)}
+        out[backend] = block
+        if progress:
+            progress(backend)
+    st, _, _ = closed_loop_timings(dataclasses.replace(paper, solver="unconstrained"), ideal, steps)
+    out["closed_form_us"] = stats_us(st)
+    out["active_fraction"] = round(active_fraction, 3)
+    out["steps"] = steps
+    return out
+
+
+def print_table(res: dict) -> None:
+    def row(name, s):
+        return f"  {name:<34} {s['median']:>9.1f} {s['p90']:>9.1f} {s['p99']:>9.1f} {s['max']:>9.1f}"
+    print(f"MPC timings over {res['steps']} closed-loop steps [us]; "
+          f"active bound in {100 * res['active_fraction']:.0f} % of the paper steps")
+    print(f"  {'':<34} {'median':>9} {'p90':>9} {'p99':>9} {'max':>9}")
+    for b in ("proxsuite", "daqp"):
+        blk = res[b]
+        print(row(f"{b}: paper step", blk["step_us"]))
+        print(row(f"{b}: paper solve", blk["solve_us"]))
+        print(row(f"{b}: default step (n_p=25)", blk["default_step_us"]))
+        for n, h in blk["horizon_scaling"].items():
+            print(row(f"{b}: step at n_p=n_c={n}", h["step_us"]))
+    print(row("closed form eq. (31): step", res["closed_form_us"]))
+
+
+def main(args) -> int:
+    from tqdm import tqdm
+    with tqdm(total=2, desc="bench mpc", unit="backend") as bar:
+        res = run_bench(args.steps, progress=lambda _b: bar.update(1))
+    print_table(res)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+    return 0

@@ -1,0 +1,47 @@
+"""``mpc-landing``: the project's command line (ROS-free evaluations and tools)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mpc-landing",
+        description="Landing a quadrotor on a moving platform with linear MPC (ROS 2 Jazzy).")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    d = sub.add_parser("mpc-demo", help="the MPC alone on the light plant: the paper-style "
+                       "waypoint sequence and a 1 m/s circular target, with a plot",
+                       description="Fly the MPC on the light plant (ROS-free). The paper "
+                       "configuration flies the ideal eq. (17) plant, the flight default a plant "
+                       "with a PX4-like attitude lag and 30 ms delay (override with --plant).")
+    d.add_argument("--config", default="default", help="MPC configuration: default | paper | "
+                   "path to a params file (default: default)")
+    d.add_argument("--plant", choices=("ideal", "px4"), default=None,
+                   help="light plant: ideal = eq. (17), px4 = 0.13 s attitude lag + 30 ms delay")
+    d.add_argument("--plot", help="write the figure to this PNG")
+    d.add_argument("--json", help="write the metrics to this JSON file")
+
+    b = sub.add_parser("bench", help="benchmarks that print figures",
+                       description="Benchmarks. 'mpc': controller step and QP solve timings.")
+    b.add_argument("what", choices=("mpc",), help="what to benchmark")
+    b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
+    b.add_argument("--json", help="write the figures to this JSON file")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "mpc-demo":
+        from . import demo
+        return demo.main(args)
+    if args.command == "bench":
+        from . import bench
+        return bench.main(args)
+    raise AssertionError(args.command)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
