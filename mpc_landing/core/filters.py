@@ -1,0 +1,206 @@
+"""Second-order low-pass filter and the paper's "finite difference + low-pass" differentiator.
+
+Frames touched: none. The filters act component-wise on whatever vector they are given
+(positions [m; map], velocities [m/s; map], ...); they never mix components, so the frame
+of the output is the frame of the input.
+
+Both filters take explicit stamps ``t`` [s] and compute their own ``dt`` from consecutive
+stamps, so they stay exact when samples arrive irregularly (mocap jitter, dropped camera
+frames). The continuous prototype is
+
+    H(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2),   wn = 2 pi cutoff_hz,
+
+discretised *exactly* for each actual ``dt`` with the input taken as linear between two
+samples (first-order hold), via the matrix exponential of the augmented system. With the
+default damping 1/sqrt(2) this is a Butterworth filter and ``cutoff_hz`` is its -3 dB
+frequency; with any other damping ``cutoff_hz`` is the natural frequency.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+#: Butterworth damping: maximally flat pass band, -3 dB at the natural frequency.
+BUTTERWORTH_DAMPING = 1.0 / math.sqrt(2.0)
+
+
+def lowpass_gain(f_hz: float, cutoff_hz: float, damping: float = BUTTERWORTH_DAMPING) -> float:
+    """Magnitude |H(j 2 pi f)| of the continuous second-order low-pass prototype."""
+    r = f_hz / cutoff_hz
+    return 1.0 / math.sqrt((1.0 - r * r) ** 2 + (2.0 * damping * r) ** 2)
+
+
+def lowpass_step_response(t: np.ndarray, cutoff_hz: float,
+                          damping: float = BUTTERWORTH_DAMPING) -> np.ndarray:
+    """Analytic unit-step response y(t) of the continuous prototype (t [s] since the step)."""
+    t = np.asarray(t, dtype=float)
+    wn = 2.0 * math.pi * cutoff_hz
+    z = damping
+    if z < 1.0:
+        wd = wn * math.sqrt(1.0 - z * z)
+        return 1.0 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / math.sqrt(1.0 - z * z)
+                                            * np.sin(wd * t))
+    if z == 1.0:
+        return 1.0 - np.exp(-wn * t) * (1.0 + wn * t)
+    s = math.sqrt(z * z - 1.0)
+    p1, p2 = -wn * (z - s), -wn * (z + s)
+    return 1.0 + (p2 * np.exp(p1 * t) - p1 * np.exp(p2 * t)) / (p1 - p2)
+
+
+class SecondOrderLowPass:
+    """Exact-discretised second-order low-pass filter with variable ``dt`` from stamps.
+
+    The state per component is (y, dy/dt) of the continuous filter. The first sample
+    initialises the filter at rest on that value (no start-up transient from zero), which
+    is what a position or velocity filter wants when a track starts.
+
+    Parameters
+    ----------
+    cutoff_hz
+        Natural frequency [Hz] (the -3 dB point for the Butterworth damping).
+    damping
+        Damping ratio zeta [-], > 0; 1/sqrt(2) Butterworth, 1.0 critically damped.
+    """
+
+    def __init__(self, cutoff_hz: float, damping: float = BUTTERWORTH_DAMPING) -> None:
+        if not (math.isfinite(cutoff_hz) and cutoff_hz > 0.0):
+            raise ValueError(f"cutoff_hz: must be a finite number > 0, got {cutoff_hz!r}")
+        if not (math.isfinite(damping) and damping > 0.0):
+            raise ValueError(f"damping: must be a finite number > 0, got {damping!r}")
+        self.cutoff_hz = float(cutoff_hz)
+        self.damping = float(damping)
+        wn = 2.0 * math.pi * self.cutoff_hz
+        # Augmented continuous system [x; u; du/dt] so that one expm gives the exact
+        # first-order-hold transition for any dt.
+        self._aug = np.zeros((4, 4))
+        self._aug[0:2, 0:2] = [[0.0, 1.0], [-wn * wn, -2.0 * self.damping * wn]]
+        self._aug[0:2, 2] = [0.0, wn * wn]
+        self._aug[2, 3] = 1.0
+        self._cached_dt: float | None = None
+        self._phi = np.eye(2)
+        self._g0 = np.zeros(2)
+        self._g1 = np.zeros(2)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the state; the next sample re-initialises the filter at rest."""
+        self._t: float | None = None
+        self._u: np.ndarray | None = None
+        self._x: np.ndarray | None = None  # shape (2, n): rows y, dy/dt
+
+    @property
+    def initialized(self) -> bool:
+        """True once a sample has been seen since the last reset."""
+        return self._x is not None
+
+    @property
+    def value(self) -> np.ndarray:
+        """Current output y (same shape/unit/frame as the input)."""
+        if self._x is None:
+            raise ValueError("SecondOrderLowPass.value: no sample yet")
+        return self._x[0].copy()
+
+    @property
+    def rate(self) -> np.ndarray:
+        """Current dy/dt of the output (input unit per second)."""
+        if self._x is None:
+            raise ValueError("SecondOrderLowPass.rate: no sample yet")
+        return self._x[1].copy()
+
+    def _matrices(self, dt: float) -> None:
+        # Stamps jitter at the 1e-9 s level only through float rounding; reuse the
+        # exponential when dt is effectively the same as last time (the usual case).
+        if self._cached_dt is not None and abs(dt - self._cached_dt) <= 1e-9 * max(dt, 1e-3):
+            return
+        e = expm(self._aug * dt)
+        self._phi = e[0:2, 0:2]
+        g_u, g_du = e[0:2, 2], e[0:2, 3]
+        # x+ = phi x + g_u u0 + g_du (u1 - u0)/dt
+        self._g1 = g_du / dt
+        self._g0 = g_u - self._g1
+        self._cached_dt = dt
+
+    def update(self, t: float, u) -> np.ndarray:
+        """Feed sample ``u`` stamped ``t`` [s]; returns the filtered value.
+
+        Raises ValueError if ``u`` is not finite, changes shape, or ``t`` does not
+        increase.
+        """
+        u = np.atleast_1d(np.asarray(u, dtype=float)).copy()
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"SecondOrderLowPass.update: non-finite input {u.tolist()}")
+        if not math.isfinite(t):
+            raise ValueError(f"SecondOrderLowPass.update: non-finite stamp {t!r}")
+        if self._x is None:
+            self._t, self._u = float(t), u
+            self._x = np.vstack([u, np.zeros_like(u)])
+            return u.copy()
+        if u.shape != self._u.shape:
+            raise ValueError(f"SecondOrderLowPass.update: input shape {u.shape} != {self._u.shape}")
+        dt = float(t) - self._t
+        if dt <= 0.0:
+            raise ValueError(f"SecondOrderLowPass.update: stamp {t!r} is not after {self._t!r}")
+        self._matrices(dt)
+        self._x = (self._phi @ self._x + np.outer(self._g0, self._u) + np.outer(self._g1, u))
+        self._t, self._u = float(t), u
+        return self._x[0].copy()
+
+
+class FilteredDifferentiator:
+    """The paper's velocity estimate: finite difference of samples, then a 2nd-order LPF.
+
+    ``update(t, x)`` returns d x / d t [unit of x per s]. The first sample only stores the
+    position (the output is zero); the first finite difference initialises the low-pass at
+    rest on that value so a target already moving is not reported as accelerating from
+    zero. A gap longer than ``max_dt`` [s] restarts the filter, because a difference over a
+    long gap is an average, not a velocity.
+    """
+
+    def __init__(self, cutoff_hz: float, damping: float = BUTTERWORTH_DAMPING,
+                 max_dt: float = math.inf) -> None:
+        if not (max_dt > 0.0):
+            raise ValueError(f"max_dt: must be > 0, got {max_dt!r}")
+        self.max_dt = float(max_dt)
+        self._lpf = SecondOrderLowPass(cutoff_hz, damping)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last sample and the filter state."""
+        self._lpf.reset()
+        self._t: float | None = None
+        self._x: np.ndarray | None = None
+        self._out: np.ndarray | None = None
+
+    @property
+    def value(self) -> np.ndarray:
+        """Last derivative estimate (zeros before the second sample)."""
+        if self._x is None:
+            raise ValueError("FilteredDifferentiator.value: no sample yet")
+        return self._out.copy()
+
+    def update(self, t: float, x) -> np.ndarray:
+        """Feed sample ``x`` stamped ``t`` [s]; returns the filtered derivative."""
+        x = np.atleast_1d(np.asarray(x, dtype=float)).copy()
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"FilteredDifferentiator.update: non-finite input {x.tolist()}")
+        if self._x is not None and x.shape != self._x.shape:
+            raise ValueError(f"FilteredDifferentiator.update: input shape {x.shape} != "
+                             f"{self._x.shape}")
+        if self._x is None:
+            self._t, self._x, self._out = float(t), x, np.zeros_like(x)
+            return self._out.copy()
+        dt = float(t) - self._t
+        if not dt > 0.0:
+            raise ValueError(f"FilteredDifferentiator.update: stamp {t!r} is not after {self._t!r}")
+        if dt > self.max_dt:
+            self.reset()
+            return self.update(t, x)
+        fd = (x - self._x) / dt
+        self._t, self._x = float(t), x
+        # The difference is the mean velocity over (t - dt, t], i.e. the velocity at the
+        # interval midpoint; the LPF's own lag dominates, so no midpoint correction.
+        self._out = self._lpf.update(t, fd)
+        return self._out.copy()

@@ -1,0 +1,795 @@
+"""Guidance state machine of the paper's §IV, with PX4-precland-style safety knobs.
+
+Frames touched: ``map`` only. Inputs are the UAV pose/twist [m, m/s; map] and the target
+estimate (pad centre, top surface) [m, m/s, m/s^2; map]; the output reference r(k) =
+[x_r, y_r, z_r, vx_r, vy_r, vz_r] is in ``map`` [m, m/s], with an acceleration
+feed-forward [m/s^2; map] and ``yaw = None`` (hold the current heading).
+
+Modes (``types.Mode``) and their switching conditions:
+
+- IDLE: disarmed, reference = current pose, until :meth:`Guidance.start`.
+- TAKEOFF (paper §IV-1): climb at ``vz_track`` to ``z_track`` over the take-off point
+  (x(0), y(0)); -> PATROL once within ``takeoff_tolerance`` for ``takeoff_hold``.
+- PATROL (paper §IV-2): Archimedean spiral in the XY plane whose radius grows to
+  ``patrol_radius_max`` and shrinks back (variable amplitude), with the angular speed
+  reduced so the reference speed stays under ``patrol_speed_max`` (variable frequency);
+  the reference velocity is the spiral's analytic derivative. After a target loss it
+  first searches around the platform's *predicted* position for ``search_timeout``
+  (PX4 PLD_BTOUT), then restarts the spiral there. -> TRACKING on detection.
+- TRACKING (paper §IV-3): reference = estimated platform position/velocity/acceleration
+  at ``z_track``; lost target -> PATROL (the paper's rule); centred within
+  ``hacc_rad`` for ``track_settle_time`` -> LANDING.
+- LANDING (paper §IV-4): descend in the platform frame only while the landing gate is
+  open: platform speed under ``vx_max``/``vy_max`` (the paper's x_rdb_max, y_rdb_max),
+  horizontal error within ``hacc_rad`` (PLD_HACC_RAD), and, beyond the paper, the
+  relative horizontal velocity and the error predicted ``gate_horizon`` ahead both small;
+  otherwise hold the current height (the paper's "wait"). Below ``flare_height`` the
+  descent slows to ``flare_speed``. Lost target above ``final_approach_height``
+  (PLD_FAPPR_ALT) -> PATROL; below it the descent continues on the predicted platform
+  for up to ``final_approach_timeout``. Touchdown is decided in the platform frame
+  (height above the pad top minus gear height, relative vertical speed) for
+  ``touchdown_ticks`` consecutive ticks -> motors off -> LANDED.
+- ABORT (safe end): after ``max_searches`` losses (PLD_MAX_SRCH), a patrol or take-off
+  timeout, or a geofence breach: hold position for ``abort_hold_time``, descend slowly to
+  the ground in place, motors off on contact (mode stays ABORT, disarmed).
+
+Every switch is hysteretic: detection needs ``acquire_ticks`` consecutive detected ticks,
+a loss ``lost_ticks`` consecutive undetected ones, and a mode must be held ``min_dwell``
+before a non-safety switch. All references are clipped to the geofence box. Time comes
+only from the ``t`` arguments; ``dt`` is the difference of consecutive update times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpc_landing.core.config import (ConfigError, check_int, check_positive, check_range,
+                                     check_vector)
+from mpc_landing.core.estimator import extrapolate
+from mpc_landing.core.types import Mode, PoseSample, Reference, TargetEstimate, TwistSample
+
+#: Integration steps are capped at this [s] so a stalled caller cannot make a ramp jump.
+MAX_STEP = 0.1
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """Guidance parameters (``guidance`` node). Every value SI; origin in brackets.
+
+    Take-off
+      z_track: tracking/patrol altitude [m; map] [paper's z_track, not printed; with the
+        printed 63 s -> 65 s descent it is ~1 m].
+      vz_track: climb/return-to-altitude speed [m/s] [paper's v_z_track, not printed;
+        below PX4 MPC_TKO_SPEED 1.5 m/s for an indoor arena].
+      takeoff_tolerance: |z - z_track| [m] counted as "reached" [choice].
+      takeoff_hold: time within tolerance [s] before PATROL [choice; hysteresis].
+      takeoff_timeout: take-off not finished after this [s] -> ABORT [choice; paper
+        reaches z_track 5 s after take-off].
+    Patrol
+      patrol_center: spiral centre (x, y) [m; map]; empty = the take-off point [choice].
+      patrol_angular_speed: nominal spiral angular speed [rad/s] [choice].
+      patrol_radial_speed: radius growth/shrink rate [m/s] [choice: spiral pitch
+        2 pi 0.05/0.6 = 0.52 m, less than the camera footprint diameter at 1 m].
+      patrol_radius_min, patrol_radius_max: spiral radius bounds [m] [choice].
+      patrol_speed_max: bound on the patrol reference speed [m/s] [choice].
+      patrol_timeout: time in one PATROL visit [s] before ABORT [choice: battery].
+    Detection hysteresis and dwell
+      acquire_ticks: consecutive detected updates to accept a detection [-] [choice].
+      lost_ticks: consecutive undetected updates to declare a loss [-] [choice].
+      min_dwell: minimum time in a mode before a non-safety switch [s] [choice].
+    Tracking and landing gate
+      track_settle_time: centred within hacc_rad this long [s] before LANDING [choice].
+      hacc_rad: horizontal acceptance radius [m] [PX4 PLD_HACC_RAD = 0.2].
+      vx_max, vy_max: platform speed limits per axis [m/s; map] for descending [paper's
+        x_rdb_max, y_rdb_max, not printed].
+      rel_speed_max: relative horizontal speed UAV - platform allowed [m/s] [DESIGN §9].
+      gate_horizon: horizon of the predicted relative error [s] [DESIGN §9; ~the MPC
+        horizon np Ts = 0.2 s plus the ~0.3 s attitude-loop lag].
+      gate_open_ticks: consecutive passing updates to open the gate [-] [hysteresis].
+      gate_hysteresis: factor (>= 1) on the gate thresholds while it is open [-].
+    Descent
+      descent_speed: descent speed [m/s] [PX4 MPC_LAND_SPEED = 0.7].
+      flare_height: height above the pad below which the descent slows [m] [choice].
+      flare_speed: final descent speed [m/s] [PX4 MPC_LAND_CRWL = 0.3].
+      descent_lead: how far the height command may run ahead of the UAV [m]
+        [anti-windup choice].
+      final_approach_height: height above the pad [m] below which a brief loss does not
+        abort [PX4 PLD_FAPPR_ALT = 0.1, raised: the camera cone's footprint under 0.3 m
+        is smaller than the pad's motion between frames].
+      final_approach_timeout: how long (target age) the descent may continue on the
+        prediction below final_approach_height [s] [PX4 precland uses 0.5 s beacon age
+        there; 1.0 s gives the estimator's 0.5 s plus margin].
+    Touchdown (platform frame, DESIGN §9)
+      gear_height: body origin to the bottom of the landing gear [m] [AR.Drone 2.0, ~5 cm;
+        measure on the vehicle].
+      touchdown_height: gear height above the pad top counted as contact [m] [choice].
+      touchdown_vz: relative vertical speed counted as "stopped" [m/s] [choice; PX4
+        LNDMC_Z_VEL_MAX = 0.5 in world frame].
+      touchdown_radius: horizontal error allowed at touchdown [m] [choice: pad radius].
+      touchdown_ticks: consecutive contact updates before motors off [-] [choice].
+      touchdown_push: how far below contact the height command goes, so the controller
+        presses the gear onto the pad [m] [choice].
+    Re-acquisition and safe end
+      search_timeout: time searching around the predicted platform before the spiral
+        restarts [s] [PX4 PLD_BTOUT = 5].
+      search_radius: radius of the search spiral around the prediction [m] [choice].
+      search_radial_speed: its growth rate [m/s] [choice].
+      search_prediction_max: the platform is extrapolated at most this long past its
+        last estimate [s] [choice: a turning robot invalidates longer predictions].
+      max_searches: searches allowed before ABORT [-] [PX4 PLD_MAX_SRCH = 3].
+      abort_hold_time: hover time at the start of ABORT [s] [choice].
+      abort_descent_speed: descent speed to the ground in ABORT [m/s] [PX4 MPC_LAND_CRWL].
+      ground_z: floor height [m; map] [arena].
+    Geofence and limits
+      geofence_min, geofence_max: (x, y, z) corners of the arena box [m; map] [arena].
+      geofence_breach_margin: UAV outside the box by more than this [m] -> ABORT [choice].
+      reference_speed_max: bound on the horizontal reference speed [m/s] [choice].
+      pose_timeout: UAV pose older than this [s] -> the last reference is held and no
+        switch happens [DESIGN §8].
+    """
+
+    z_track: float = 1.0
+    vz_track: float = 0.5
+    takeoff_tolerance: float = 0.1
+    takeoff_hold: float = 1.0
+    takeoff_timeout: float = 15.0
+    patrol_center: tuple[float, ...] = ()
+    patrol_angular_speed: float = 0.6
+    patrol_radial_speed: float = 0.05
+    patrol_radius_min: float = 0.0
+    patrol_radius_max: float = 1.5
+    patrol_speed_max: float = 0.8
+    patrol_timeout: float = 120.0
+    acquire_ticks: int = 3
+    lost_ticks: int = 3
+    min_dwell: float = 0.5
+    track_settle_time: float = 1.0
+    hacc_rad: float = 0.2
+    vx_max: float = 1.0
+    vy_max: float = 1.0
+    rel_speed_max: float = 0.3
+    gate_horizon: float = 0.5
+    gate_open_ticks: int = 3
+    gate_hysteresis: float = 1.25
+    descent_speed: float = 0.7
+    flare_height: float = 0.4
+    flare_speed: float = 0.3
+    descent_lead: float = 0.3
+    final_approach_height: float = 0.3
+    final_approach_timeout: float = 1.0
+    gear_height: float = 0.05
+    touchdown_height: float = 0.05
+    touchdown_vz: float = 0.15
+    touchdown_radius: float = 0.25
+    touchdown_ticks: int = 5
+    touchdown_push: float = 0.1
+    search_timeout: float = 5.0
+    search_radius: float = 0.5
+    search_radial_speed: float = 0.1
+    search_prediction_max: float = 3.0
+    max_searches: int = 3
+    abort_hold_time: float = 2.0
+    abort_descent_speed: float = 0.3
+    ground_z: float = 0.0
+    geofence_min: tuple[float, ...] = (-4.0, -4.0, -0.2)
+    geofence_max: tuple[float, ...] = (4.0, 4.0, 3.0)
+    geofence_breach_margin: float = 0.5
+    reference_speed_max: float = 2.0
+    pose_timeout: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("z_track", "vz_track", "takeoff_tolerance", "takeoff_timeout",
+                     "patrol_angular_speed", "patrol_radial_speed", "patrol_radius_max",
+                     "patrol_speed_max", "patrol_timeout", "hacc_rad", "vx_max", "vy_max",
+                     "rel_speed_max", "descent_speed", "flare_speed", "descent_lead",
+                     "touchdown_height", "touchdown_vz", "touchdown_radius",
+                     "search_timeout", "search_radius", "search_radial_speed",
+                     "abort_descent_speed", "reference_speed_max", "pose_timeout"):
+            check_positive(name, getattr(self, name))
+        for name in ("takeoff_hold", "min_dwell", "track_settle_time", "gate_horizon",
+                     "flare_height", "final_approach_height", "final_approach_timeout",
+                     "gear_height", "touchdown_push", "search_prediction_max",
+                     "abort_hold_time", "geofence_breach_margin", "patrol_radius_min"):
+            check_range(name, getattr(self, name), 0.0)
+        check_range("ground_z", self.ground_z)
+        check_range("gate_hysteresis", self.gate_hysteresis, 1.0, 3.0)
+        for name in ("acquire_ticks", "lost_ticks", "gate_open_ticks", "touchdown_ticks"):
+            check_int(name, getattr(self, name), 1)
+        check_int("max_searches", self.max_searches, 0)
+        center = check_vector("patrol_center", self.patrol_center)
+        if len(center) not in (0, 2):
+            raise ConfigError(f"patrol_center: expected [] or [x, y], got {len(center)} values")
+        lo = check_vector("geofence_min", self.geofence_min, 3)
+        hi = check_vector("geofence_max", self.geofence_max, 3)
+        for i, axis in enumerate("xyz"):
+            if lo[i] >= hi[i]:
+                raise ConfigError(f"geofence_min: {axis} = {lo[i]:g} must be < geofence_max "
+                                  f"{axis} = {hi[i]:g}")
+        check_range("z_track", self.z_track, max(lo[2], self.ground_z), hi[2], lo_open=True)
+        check_range("patrol_radius_min", self.patrol_radius_min, 0.0, self.patrol_radius_max)
+        check_range("patrol_radial_speed", self.patrol_radial_speed, 0.0,
+                    self.patrol_speed_max, lo_open=True, hi_open=True)
+        check_range("search_radial_speed", self.search_radial_speed, 0.0,
+                    self.reference_speed_max, lo_open=True, hi_open=True)
+        check_range("flare_speed", self.flare_speed, 0.0, self.descent_speed, lo_open=True)
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One mode switch: time [s], from, to, and why."""
+
+    t: float
+    from_mode: Mode
+    to_mode: Mode
+    reason: str
+
+
+@dataclass(frozen=True)
+class GuidanceOutput:
+    """One guidance tick: reference r(k) [map], mode, motor arm request, status text."""
+
+    t: float
+    reference: Reference
+    mode: Mode
+    armed: bool
+    reason: str
+
+
+class Spiral:
+    """Breathing Archimedean spiral generator in the XY plane [m; map].
+
+    The radius moves between ``r_min`` and ``r_max`` at ``radial_speed`` (growing, then
+    shrinking, then growing again); the angle advances at ``angular_speed`` reduced where
+    needed so that the speed sqrt(dr^2 + (r w)^2) never exceeds ``speed_max``. ``step``
+    returns the offset from the centre and its analytic first and second derivatives.
+    """
+
+    def __init__(self, angular_speed: float, radial_speed: float, r_min: float, r_max: float,
+                 speed_max: float) -> None:
+        self.angular_speed = angular_speed
+        self.radial_speed = radial_speed
+        self.r_min = r_min
+        self.r_max = r_max
+        self.speed_max = speed_max
+        self.r = r_min
+        self.theta = 0.0
+        self.direction = 1.0
+
+    def restart(self, offset_xy: np.ndarray) -> None:
+        """Start from ``offset_xy`` [m] relative to the centre (radius clipped to bounds)."""
+        rho = float(np.hypot(offset_xy[0], offset_xy[1]))
+        self.theta = math.atan2(offset_xy[1], offset_xy[0]) if rho > 1e-9 else 0.0
+        self.r = min(max(rho, self.r_min), self.r_max)
+        self.direction = -1.0 if self.r >= self.r_max else 1.0
+
+    def _omega(self) -> float:
+        tangential = math.sqrt(max(self.speed_max ** 2 - self.radial_speed ** 2, 0.0))
+        return self.angular_speed if self.r < 1e-9 else min(self.angular_speed,
+                                                               tangential / self.r)
+
+    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance by ``dt`` [s]; offset [m], velocity [m/s], acceleration [m/s^2]."""
+        self.theta += self._omega() * dt
+        self.r += self.direction * self.radial_speed * dt
+        if self.r >= self.r_max:
+            self.r, self.direction = self.r_max, -1.0
+        elif self.r <= self.r_min:
+            self.r, self.direction = self.r_min, 1.0
+        w = self._omega()
+        dr = self.direction * self.radial_speed
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        radial, tangent = np.array([c, s]), np.array([-s, c])
+        offset = self.r * radial
+        vel = dr * radial + self.r * w * tangent
+        # d/dt of vel with w held (its changes are slow and bounded): centripetal + Coriolis.
+        acc = -self.r * w * w * radial + 2.0 * dr * w * tangent
+        return offset, vel, acc
+
+
+def clip_to_geofence(ref: Reference, lo, hi) -> Reference:
+    """``ref`` with its position clipped to the box [lo, hi] [m; map].
+
+    On an axis where the position sits on (or beyond) a face, velocity and acceleration
+    components pointing further out are zeroed, so the controller is not asked to push
+    through the fence.
+    """
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    p = np.clip(ref.position, lo, hi)
+    v = np.array(ref.velocity, dtype=float)
+    a = np.array(ref.acceleration, dtype=float)
+    at_hi = ref.position >= hi
+    at_lo = ref.position <= lo
+    v[(at_hi & (v > 0)) | (at_lo & (v < 0))] = 0.0
+    a[(at_hi & (a > 0)) | (at_lo & (a < 0))] = 0.0
+    return Reference(ref.t, p, v, a, ref.yaw)
+
+
+def _approach(value: float, target: float, max_step: float) -> float:
+    """``value`` moved towards ``target`` by at most ``max_step``."""
+    if abs(target - value) <= max_step:
+        return target
+    return value + math.copysign(max_step, target - value)
+
+
+def _valid_target(target: TargetEstimate) -> bool:
+    return (bool(target.detected) and np.all(np.isfinite(target.position))
+            and np.all(np.isfinite(target.velocity))
+            and np.all(np.isfinite(target.acceleration)))
+
+
+PATROL_TRANSIT = "transit"
+PATROL_SPIRAL = "spiral"
+PATROL_SEARCH = "search"
+
+
+class Guidance:
+    """The mission state machine; ``update`` once per 50 Hz tick."""
+
+    def __init__(self, cfg: GuidanceConfig | None = None) -> None:
+        self.cfg = cfg if cfg is not None else GuidanceConfig()
+        c = self.cfg
+        self.transitions: list[Transition] = []
+        self.mode = Mode.IDLE
+        self.armed = False
+        self.search_count = 0
+        #: Time [s] the motors were switched off (touchdown or end of ABORT), or None.
+        self.disarmed_at: float | None = None
+        self._start_t: float | None = None
+        self._t: float | None = None
+        self._t_entry = 0.0
+        self._detect_in_row = 0
+        self._lost_in_row = 0
+        self._last_good: TargetEstimate | None = None
+        self._last_ref: Reference | None = None
+        self._lo = np.asarray(c.geofence_min, dtype=float)
+        self._hi = np.asarray(c.geofence_max, dtype=float)
+        # take-off
+        self._home = np.zeros(2)
+        self._z_cmd = 0.0
+        self._hold_since: float | None = None
+        # patrol
+        self._spiral = Spiral(c.patrol_angular_speed, c.patrol_radial_speed,
+                              c.patrol_radius_min, c.patrol_radius_max, c.patrol_speed_max)
+        self._search_spiral = Spiral(c.patrol_angular_speed, c.search_radial_speed, 0.0,
+                                     c.search_radius, c.reference_speed_max)
+        self._phase = PATROL_SPIRAL
+        self._center = np.zeros(2)
+        self._xy_cmd = np.zeros(2)
+        self._transit_goal = np.zeros(2)
+        self._search_since = 0.0
+        self._pending_search = False
+        # tracking / landing
+        self._settle_since: float | None = None
+        self._h_cmd = 0.0
+        self._gate_open = False
+        self._gate_pass = 0
+        self._touch = 0
+        # abort
+        self._abort_xy = np.zeros(2)
+        self._abort_since = 0.0
+
+    # --- public ---------------------------------------------------------------------------
+
+    def start(self, t: float) -> None:
+        """Take-off request at time ``t`` [s]; acted on by the next :meth:`update` in IDLE."""
+        if not math.isfinite(t):
+            raise ValueError(f"Guidance.start: non-finite time {t!r}")
+        if self._start_t is None:
+            self._start_t = float(t)
+
+    @property
+    def finished(self) -> bool:
+        """The mission is over: LANDED, or ABORT with the motors off."""
+        return self.mode == Mode.LANDED or (self.mode == Mode.ABORT and not self.armed)
+
+    def update(self, t: float, uav_pose: PoseSample, uav_twist: TwistSample,
+               target: TargetEstimate) -> GuidanceOutput:
+        """One tick at time ``t`` [s]; returns the reference and the mode.
+
+        Raises ValueError when ``t`` goes backwards or the UAV pose/twist is not finite.
+        """
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"Guidance.update: non-finite time {t!r}")
+        if self._t is not None and t < self._t:
+            raise ValueError(f"Guidance.update: time went backwards ({t!r} < {self._t!r})")
+        dt = 0.0 if self._t is None else min(t - self._t, MAX_STEP)
+        self._t = t
+        p = np.asarray(uav_pose.position, dtype=float)
+        v = np.asarray(uav_twist.linear, dtype=float)
+        if p.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(p))
+                                                     and np.all(np.isfinite(v))):
+            raise ValueError(f"Guidance.update: bad UAV state position={p.tolist()} "
+                             f"velocity={v.tolist()}")
+
+        if _valid_target(target):
+            self._detect_in_row += 1
+            self._lost_in_row = 0
+            self._last_good = target
+        else:
+            self._detect_in_row = 0
+            self._lost_in_row += 1
+
+        stale = max(t - float(uav_pose.t), t - float(uav_twist.t))
+        if stale > self.cfg.pose_timeout and self.mode != Mode.IDLE:
+            ref = self._last_ref if self._last_ref is not None else Reference(t, p.copy())
+            ref = Reference(t, ref.position, ref.velocity, ref.acceleration, ref.yaw)
+            return GuidanceOutput(t, ref, self.mode, self.armed,
+                                  f"stale UAV state ({stale:.3f} s old): holding last reference")
+
+        flying = self.mode in (Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING)
+        if flying and (np.any(p < self._lo - self.cfg.geofence_breach_margin)
+                       or np.any(p > self._hi + self.cfg.geofence_breach_margin)):
+            self._switch(t, Mode.ABORT, f"geofence breach at {np.round(p, 2).tolist()}", p)
+
+        handler = {
+            Mode.IDLE: self._idle,
+            Mode.TAKEOFF: self._takeoff,
+            Mode.PATROL: self._patrol,
+            Mode.TRACKING: self._tracking,
+            Mode.LANDING: self._landing,
+            Mode.LANDED: self._landed,
+            Mode.ABORT: self._abort,
+        }
+        # A handler may switch mode; the new mode's handler then produces this tick's
+        # reference so that no tick is emitted from a mode that was just left.
+        for _ in range(3):
+            mode = self.mode
+            ref, status = handler[mode](t, dt, p, v, target)
+            if self.mode == mode:
+                break
+        ref = self._limit(ref)
+        self._last_ref = ref
+        return GuidanceOutput(t, ref, self.mode, self.armed, status)
+
+    # --- helpers --------------------------------------------------------------------------
+
+    def _switch(self, t: float, to: Mode, reason: str, p: np.ndarray) -> None:
+        if to == self.mode:
+            return
+        self.transitions.append(Transition(t, self.mode, to, reason))
+        self.mode = to
+        self._t_entry = t
+        if to == Mode.TAKEOFF:
+            self.armed = True
+            self._home = p[:2].copy()
+            self._z_cmd = float(p[2])
+            self._hold_since = None
+        elif to == Mode.PATROL:
+            self._enter_patrol(t, p)
+        elif to == Mode.TRACKING:
+            self._settle_since = None
+            self._z_cmd = self._current_z_cmd(p)
+        elif to == Mode.LANDING:
+            tgt = self._last_good
+            self._h_cmd = float(p[2] - tgt.position[2] - self.cfg.gear_height)
+            self._gate_open = False
+            self._gate_pass = 0
+            self._touch = 0
+        elif to == Mode.LANDED:
+            self.armed = False
+            self.disarmed_at = t
+        elif to == Mode.ABORT:
+            self._abort_xy = np.clip(p[:2], self._lo[:2], self._hi[:2])
+            self._z_cmd = float(np.clip(p[2], self._lo[2], self._hi[2]))
+            self._abort_since = t
+            self._touch = 0
+
+    def _current_z_cmd(self, p: np.ndarray) -> float:
+        # Continue from the last reference altitude so a switch does not step z.
+        return float(self._last_ref.position[2]) if self._last_ref is not None else float(p[2])
+
+    def _dwell_ok(self, t: float) -> bool:
+        return t - self._t_entry >= self.cfg.min_dwell
+
+    @property
+    def _acquired(self) -> bool:
+        return self._detect_in_row >= self.cfg.acquire_ticks
+
+    @property
+    def _lost(self) -> bool:
+        return self._lost_in_row >= self.cfg.lost_ticks
+
+    def _climb(self, dt: float) -> tuple[float, float]:
+        """z_cmd slewed to z_track at vz_track; returns (z_ref [m], vz_ref [m/s])."""
+        before = self._z_cmd
+        self._z_cmd = _approach(self._z_cmd, self.cfg.z_track, self.cfg.vz_track * dt)
+        if self._z_cmd == self.cfg.z_track:
+            return self._z_cmd, 0.0
+        return self._z_cmd, math.copysign(self.cfg.vz_track, self.cfg.z_track - before)
+
+    def _target_now(self, t: float, target: TargetEstimate):
+        """(p, v, a) [map] of the platform: the estimate if usable, else the prediction."""
+        if _valid_target(target):
+            return (np.asarray(target.position, dtype=float),
+                    np.asarray(target.velocity, dtype=float),
+                    np.asarray(target.acceleration, dtype=float))
+        return self._predicted(t)
+
+    def _predicted(self, t: float):
+        """(p, v, a) [map] extrapolated from the last detected estimate.
+
+        The guidance node only sees the published estimate, so it predicts with the same
+        kinematics as the estimator (:func:`estimator.extrapolate`), for at most
+        ``search_prediction_max``; past that the platform is assumed to have stopped.
+        """
+        g = self._last_good
+        horizon = min(t, g.t + self.cfg.search_prediction_max)
+        pp, vv = extrapolate(g, horizon)
+        if horizon < t:
+            return pp, np.zeros(3), np.zeros(3)
+        return pp, vv, np.asarray(g.acceleration, dtype=float)
+
+    def _target_age(self, t: float, target: TargetEstimate) -> float:
+        if math.isfinite(target.age):
+            return float(target.age)
+        g = self._last_good
+        return g.age + (t - g.t)
+
+    def _on_lost(self, t: float, why: str, p: np.ndarray) -> None:
+        if self.search_count >= self.cfg.max_searches:
+            self._switch(t, Mode.ABORT, f"{why}; search cap reached "
+                                        f"({self.search_count}/{self.cfg.max_searches})", p)
+            return
+        self.search_count += 1
+        self._pending_search = True
+        self._switch(t, Mode.PATROL, f"{why}; search {self.search_count}/"
+                                     f"{self.cfg.max_searches} around the predicted platform", p)
+
+    def _limit(self, ref: Reference) -> Reference:
+        v = np.array(ref.velocity, dtype=float)
+        vh = float(np.hypot(v[0], v[1]))
+        if vh > self.cfg.reference_speed_max:
+            v[:2] *= self.cfg.reference_speed_max / vh
+        ref = Reference(ref.t, np.asarray(ref.position, dtype=float), v,
+                        np.asarray(ref.acceleration, dtype=float), ref.yaw)
+        return clip_to_geofence(ref, self._lo, self._hi)
+
+    # --- modes ----------------------------------------------------------------------------
+
+    def _hold_here(self, t: float, p: np.ndarray) -> Reference:
+        return Reference(t, p.copy())
+
+    def _idle(self, t, dt, p, v, target):
+        if self._start_t is not None and t >= self._start_t:
+            self._switch(t, Mode.TAKEOFF, "take-off requested", p)
+            return self._hold_here(t, p), "take-off requested"
+        return self._hold_here(t, p), "idle, disarmed"
+
+    def _takeoff(self, t, dt, p, v, target):
+        c = self.cfg
+        z_ref, vz_ref = self._climb(dt)
+        ref = Reference(t, np.array([self._home[0], self._home[1], z_ref]),
+                        np.array([0.0, 0.0, vz_ref]))
+        if abs(p[2] - c.z_track) <= c.takeoff_tolerance:
+            if self._hold_since is None:
+                self._hold_since = t
+            if t - self._hold_since >= c.takeoff_hold and self._dwell_ok(t):
+                self._switch(t, Mode.PATROL, f"reached z_track {c.z_track:g} m", p)
+                return ref, "z_track reached"
+        else:
+            self._hold_since = None
+        if t - self._t_entry > c.takeoff_timeout:
+            self._switch(t, Mode.ABORT, f"take-off not finished after {c.takeoff_timeout:g} s", p)
+        return ref, f"climbing to z_track {c.z_track:g} m"
+
+    def _enter_patrol(self, t: float, p: np.ndarray) -> None:
+        c = self.cfg
+        self._z_cmd = self._current_z_cmd(p)
+        start = (self._last_ref.position[:2].copy() if self._last_ref is not None
+                 else p[:2].copy())
+        self._xy_cmd = start
+        if self._pending_search and self._last_good is not None:
+            self._pending_search = False
+            self._phase = PATROL_SEARCH
+            self._search_since = t
+            centre, _, _ = self._predicted(t)
+            self._search_spiral.restart(start - centre[:2])
+            return
+        self._pending_search = False
+        self._center = (np.asarray(c.patrol_center, dtype=float) if c.patrol_center
+                        else self._home.copy())
+        self._begin_spiral(start)
+
+    def _begin_spiral(self, start: np.ndarray) -> None:
+        offset = start - self._center
+        rho = float(np.hypot(*offset))
+        self._spiral.restart(offset)
+        if rho > self.cfg.patrol_radius_max + 0.05:
+            # Far from the spiral: fly straight to its nearest point first.
+            self._phase = PATROL_TRANSIT
+            self._transit_goal = self._center + offset / rho * self.cfg.patrol_radius_max
+        else:
+            self._phase = PATROL_SPIRAL
+
+    def _patrol(self, t, dt, p, v, target):
+        c = self.cfg
+        if self._acquired and self._dwell_ok(t):
+            self._switch(t, Mode.TRACKING, "target detected", p)
+            return self._last_ref, "target detected"
+        if t - self._t_entry > c.patrol_timeout:
+            self._switch(t, Mode.ABORT, f"no target after {c.patrol_timeout:g} s of patrol", p)
+            return self._last_ref, "patrol timeout"
+        z_ref, vz_ref = self._climb(dt)
+        acc = np.zeros(3)
+        if self._phase == PATROL_SEARCH:
+            centre, cvel, _ = self._predicted(t)
+            centre = np.clip(centre, self._lo, self._hi)
+            off, sv, sa = self._search_spiral.step(dt)
+            self._xy_cmd = centre[:2] + off
+            vel = np.array([cvel[0] + sv[0], cvel[1] + sv[1], vz_ref])
+            acc[:2] = sa
+            status = (f"searching around the predicted platform ({t - self._search_since:.1f}/"
+                      f"{c.search_timeout:g} s, search {self.search_count}/{c.max_searches})")
+            if t - self._search_since >= c.search_timeout:
+                # Restart the patrol spiral where the platform was last predicted.
+                self._center = centre[:2].copy()
+                self._begin_spiral(self._xy_cmd.copy())
+                status = "search timed out: spiral restarted around the prediction"
+        elif self._phase == PATROL_TRANSIT:
+            d = self._transit_goal - self._xy_cmd
+            dist = float(np.hypot(*d))
+            step = c.patrol_speed_max * dt
+            if dist <= step:
+                self._xy_cmd = self._transit_goal.copy()
+                self._phase = PATROL_SPIRAL
+                vel = np.array([0.0, 0.0, vz_ref])
+            else:
+                self._xy_cmd = self._xy_cmd + d / dist * step
+                vxy = d / dist * c.patrol_speed_max
+                vel = np.array([vxy[0], vxy[1], vz_ref])
+            status = "patrol: transit to the spiral"
+        else:
+            off, sv, sa = self._spiral.step(dt)
+            self._xy_cmd = self._center + off
+            vel = np.array([sv[0], sv[1], vz_ref])
+            acc[:2] = sa
+            status = f"patrol spiral r = {self._spiral.r:.2f} m"
+        ref = Reference(t, np.array([self._xy_cmd[0], self._xy_cmd[1], z_ref]), vel, acc)
+        return ref, status
+
+    def _tracking(self, t, dt, p, v, target):
+        c = self.cfg
+        if self._lost and self._dwell_ok(t):
+            self._on_lost(t, "target lost in TRACKING", p)
+            return self._last_ref, "target lost"
+        tp, tv, ta = self._target_now(t, target)
+        z_ref, vz_ref = self._climb(dt)
+        ref = Reference(t, np.array([tp[0], tp[1], z_ref]), np.array([tv[0], tv[1], vz_ref]),
+                        np.array([ta[0], ta[1], 0.0]))
+        err = float(np.hypot(p[0] - tp[0], p[1] - tp[1]))
+        if not self._lost and err <= c.hacc_rad:
+            if self._settle_since is None:
+                self._settle_since = t
+            if t - self._settle_since >= c.track_settle_time and self._dwell_ok(t):
+                self._switch(t, Mode.LANDING, f"centred within {c.hacc_rad:g} m for "
+                                              f"{c.track_settle_time:g} s", p)
+                return ref, "start landing"
+        else:
+            self._settle_since = None
+        status = "tracking" if not self._lost else "tracking on prediction (target lost)"
+        return ref, f"{status}, horizontal error {err:.2f} m"
+
+    def _gate(self, p, v, tp, tv, ta) -> str:
+        """'' if descending is allowed now, else the reason it is not."""
+        c = self.cfg
+        k = c.gate_hysteresis if self._gate_open else 1.0
+        if abs(tv[0]) > c.vx_max * k:
+            return f"platform too fast: |vx| {abs(tv[0]):.2f} > {c.vx_max * k:.2f} m/s"
+        if abs(tv[1]) > c.vy_max * k:
+            return f"platform too fast: |vy| {abs(tv[1]):.2f} > {c.vy_max * k:.2f} m/s"
+        e = p[:2] - tp[:2]
+        if float(np.hypot(*e)) > c.hacc_rad * k:
+            return f"horizontal error {float(np.hypot(*e)):.2f} > {c.hacc_rad * k:.2f} m"
+        vrel = v[:2] - tv[:2]
+        if float(np.hypot(*vrel)) > c.rel_speed_max * k:
+            return (f"relative speed {float(np.hypot(*vrel)):.2f} > "
+                    f"{c.rel_speed_max * k:.2f} m/s")
+        h = c.gate_horizon
+        e_pred = e + vrel * h - 0.5 * ta[:2] * h * h
+        if float(np.hypot(*e_pred)) > c.hacc_rad * k:
+            return (f"predicted error in {h:g} s {float(np.hypot(*e_pred)):.2f} > "
+                    f"{c.hacc_rad * k:.2f} m")
+        return ""
+
+    def _landing(self, t, dt, p, v, target):
+        c = self.cfg
+        tp, tv, ta = self._target_now(t, target)
+        h_uav = float(p[2] - tp[2] - c.gear_height)  # gear above the pad top [m]
+        on_prediction = False
+        if self._lost:
+            age = self._target_age(t, target)
+            low = h_uav < c.final_approach_height
+            if low and age <= c.final_approach_timeout:
+                on_prediction = True
+            elif low:
+                self._on_lost(t, f"target lost for {age:.2f} s below the final-approach "
+                                 f"height {c.final_approach_height:g} m", p)
+                return self._last_ref, "target lost in final approach"
+            elif self._dwell_ok(t):
+                self._on_lost(t, "target lost in LANDING above the final-approach height", p)
+                return self._last_ref, "target lost"
+            else:
+                on_prediction = True
+        vz_rel = float(v[2] - tv[2])
+        err = float(np.hypot(p[0] - tp[0], p[1] - tp[1]))
+
+        if (h_uav < c.touchdown_height and abs(vz_rel) < c.touchdown_vz
+                and err < c.touchdown_radius):
+            self._touch += 1
+        else:
+            self._touch = 0
+        if self._touch >= c.touchdown_ticks:
+            self._switch(t, Mode.LANDED, f"touchdown on the platform: height {h_uav:.3f} m, "
+                                         f"relative vz {vz_rel:.2f} m/s", p)
+            return self._hold_here(t, p), "motors off"
+
+        why_not = self._gate(p, v, tp, tv, ta)
+        if why_not:
+            if self._gate_open:
+                # Gate closes at once (safety first) and holds the height reached.
+                self._gate_open = False
+                self._h_cmd = h_uav
+            self._gate_pass = 0
+        else:
+            self._gate_pass += 1
+            if self._gate_pass >= c.gate_open_ticks:
+                self._gate_open = True
+
+        vz_ref = float(tv[2])
+        if self._gate_open:
+            speed = c.flare_speed if h_uav < c.flare_height else c.descent_speed
+            if self._h_cmd > -c.touchdown_push:
+                vz_ref -= speed
+            # Ramp the height command down, never below the push depth, and never more
+            # than descent_lead below the UAV (anti-windup when the vehicle lags).
+            lower = max(-c.touchdown_push, h_uav - c.descent_lead)
+            self._h_cmd = max(self._h_cmd - speed * dt, min(self._h_cmd, lower))
+            status = "flare" if h_uav < c.flare_height else "descending"
+        elif why_not:
+            status = f"waiting at {h_uav:.2f} m: {why_not}"
+        else:
+            status = (f"waiting at {h_uav:.2f} m: gate opening "
+                      f"({self._gate_pass}/{c.gate_open_ticks})")
+        if on_prediction:
+            status += " (on the predicted platform)"
+        z_ref = float(tp[2]) + c.gear_height + self._h_cmd
+        ref = Reference(t, np.array([tp[0], tp[1], z_ref]), np.array([tv[0], tv[1], vz_ref]),
+                        np.array([ta[0], ta[1], 0.0]))
+        return ref, status
+
+    def _landed(self, t, dt, p, v, target):
+        return self._hold_here(t, p), "landed, motors off"
+
+    def _abort(self, t, dt, p, v, target):
+        c = self.cfg
+        if not self.armed:
+            return self._hold_here(t, p), "abort: on the ground, motors off"
+        vz_ref = 0.0
+        status = "abort: holding position"
+        if t - self._abort_since >= c.abort_hold_time:
+            floor = max(c.ground_z + c.gear_height - c.touchdown_push, float(p[2]) - c.descent_lead)
+            new = max(self._z_cmd - c.abort_descent_speed * dt, floor)
+            if new < self._z_cmd:
+                vz_ref = -c.abort_descent_speed
+                self._z_cmd = new
+            status = "abort: descending to land in place"
+            h_ground = float(p[2] - c.ground_z - c.gear_height)
+            # Contact: near the floor, or commanded down but not moving (landed on
+            # something, e.g. the platform).
+            stalled = float(p[2]) - self._z_cmd >= 0.9 * c.descent_lead
+            if abs(v[2]) < c.touchdown_vz and (h_ground < c.touchdown_height or stalled):
+                self._touch += 1
+            else:
+                self._touch = 0
+            if self._touch >= c.touchdown_ticks:
+                self.armed = False
+                self.disarmed_at = t
+                return self._hold_here(t, p), "abort: ground contact, motors off"
+        ref = Reference(t, np.array([self._abort_xy[0], self._abort_xy[1], self._z_cmd]),
+                        np.array([0.0, 0.0, vz_ref]))
+        return ref, status

@@ -1,0 +1,191 @@
+"""Target estimator: convergence (paper and Kalman), gating, gaps, loss, validation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.core.config import ConfigError, from_mapping
+from mpc_landing.core.estimator import EstimatorConfig, TargetEstimator, extrapolate
+from mpc_landing.core.types import PoseSample, TargetEstimate
+
+DT = 0.02
+P0 = np.array([1.0, 2.0, 0.2])
+V = np.array([0.5, -0.3, 0.0])
+
+
+def truth(t):
+    return P0 + V * t
+
+
+def run_line(est, t_end, noise=0.005, seed=0, t_start=0.0):
+    """Feed a constant-velocity platform at 50 Hz; returns the last estimate and errors."""
+    rng = np.random.default_rng(seed)
+    verr, perr, e = [], [], None
+    for k in range(int(round(t_start / DT)), int(round(t_end / DT)) + 1):
+        t = k * DT
+        e = est.update(t, PoseSample(t, truth(t) + rng.normal(0.0, noise, 3)))
+        if t >= t_end - 2.0:
+            verr.append(np.linalg.norm(e.velocity - V))
+            perr.append(np.linalg.norm(e.position - truth(t)))
+    return e, np.sqrt(np.mean(np.square(verr))), np.sqrt(np.mean(np.square(perr)))
+
+
+@pytest.mark.parametrize("method, v_rms_max, p_rms_max", [
+    # Measured over the last 2 s of 10 s, 5 mm noise per axis, 50 Hz, seed 0:
+    # kalman cv (q = 0.02): 0.039 m/s, 4.7 mm; paper (2 Hz): 0.029 m/s, 8.9 mm (raw noise).
+    ("kalman", 0.06, 0.006),
+    ("paper", 0.05, 0.011),
+])
+def test_converges_on_constant_velocity_platform(method, v_rms_max, p_rms_max):
+    est = TargetEstimator(EstimatorConfig(method=method))
+    e, v_rms, p_rms = run_line(est, 10.0)
+    assert v_rms < v_rms_max and p_rms < p_rms_max
+    assert e.detected and e.age == pytest.approx(0.0)
+    np.testing.assert_allclose(e.acceleration, 0.0)  # cv and paper carry no acceleration
+
+
+@pytest.mark.parametrize("method", ["kalman", "paper"])
+def test_noise_free_convergence_is_exact(method):
+    est = TargetEstimator(EstimatorConfig(method=method))
+    e, v_rms, p_rms = run_line(est, 10.0, noise=0.0)
+    assert v_rms < 1e-6 and p_rms < 1e-6
+
+
+def test_constant_acceleration_model_estimates_acceleration():
+    a = np.array([0.4, 0.0, 0.0])
+    est = TargetEstimator(EstimatorConfig(model="ca", process_noise=0.1))
+    for k in range(501):
+        t = k * DT
+        e = est.update(t, PoseSample(t, P0 + V * t + 0.5 * a * t * t))
+    np.testing.assert_allclose(e.acceleration, a, atol=1e-3)
+    np.testing.assert_allclose(e.velocity, V + a * 10.0, atol=1e-3)
+
+
+def test_kalman_gates_a_one_metre_outlier():
+    est = TargetEstimator()
+    run_line(est, 5.0)
+    t = 5.0 + DT
+    outlier = truth(t) + np.array([1.0, 0.0, 0.0])
+    e = est.update(t, PoseSample(t, outlier))
+    assert est.rejected_gate == 1
+    assert est.last_mahalanobis > 50.0  # measured 164: ~1 m over a ~6 mm innovation std
+    assert np.linalg.norm(e.position - truth(t)) < 0.02  # the outlier left no trace
+    # The next good measurement is accepted as usual.
+    e = est.update(t + DT, PoseSample(t + DT, truth(t + DT)))
+    assert est.rejected_gate == 1 and e.age == pytest.approx(0.0)
+
+
+def test_paper_method_has_no_gate():
+    est = TargetEstimator(EstimatorConfig(method="paper"))
+    run_line(est, 2.0, noise=0.0)
+    t = 2.0 + DT
+    e = est.update(t, PoseSample(t, truth(t) + [1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(e.position, truth(t) + [1.0, 0.0, 0.0])  # passed through
+    assert est.rejected_gate == 0
+
+
+def test_persistent_offset_reinitialises_after_gate_reset_count():
+    est = TargetEstimator(EstimatorConfig(gate_reset_count=5))
+    run_line(est, 3.0, noise=0.0)
+    moved = np.array([5.0, 5.0, 0.2])
+    for k in range(1, 6):
+        t = 3.0 + k * DT
+        e = est.update(t, PoseSample(t, moved))
+    assert est.rejected_gate == 4
+    np.testing.assert_allclose(e.position, moved)
+
+
+@pytest.mark.parametrize("method, tol", [("kalman", 0.02), ("paper", 0.03)])
+def test_prediction_through_a_short_gap(method, tol):
+    est = TargetEstimator(EstimatorConfig(method=method))
+    run_line(est, 5.0)
+    for k in range(1, 16):  # 0.3 s without measurements
+        t = 5.0 + k * DT
+        e = est.update(t, None)
+    assert e.detected and e.age == pytest.approx(0.3)
+    # CV prediction over 0.3 s: 15 cm travelled; measured error 4.3 mm (kalman), 1.3 mm
+    # (paper, seed 0), from the velocity estimate only.
+    assert np.linalg.norm(e.position - truth(t)) < tol
+    p, v = est.predict(t)
+    np.testing.assert_allclose(p, e.position)
+    np.testing.assert_allclose(v, e.velocity)
+    # Measurements resume without a reset (same track).
+    resets = est.resets
+    t += DT
+    est.update(t, PoseSample(t, truth(t)))
+    assert est.resets == resets
+
+
+@pytest.mark.parametrize("method", ["kalman", "paper"])
+def test_lost_after_lost_timeout(method):
+    est = TargetEstimator(EstimatorConfig(method=method, lost_timeout=0.5))
+    run_line(est, 2.0)
+    e = est.update(2.5, None)
+    assert e.detected and e.age == pytest.approx(0.5)
+    e = est.update(2.52, None)
+    assert not e.detected and e.age == pytest.approx(0.52)
+    # A measurement after the loss starts a new track, without gating.
+    far = np.array([-1.0, -1.0, 0.2])
+    e = est.update(3.0, PoseSample(3.0, far))
+    assert e.detected and est.rejected_gate == 0
+    np.testing.assert_allclose(e.position, far)
+
+
+def test_before_first_measurement():
+    est = TargetEstimator()
+    e = est.update(0.0, None)
+    assert not e.detected and math.isinf(e.age)
+    with pytest.raises(ValueError, match="no measurement"):
+        est.predict(1.0)
+
+
+def test_predict_is_constant_velocity_extrapolation():
+    est = TargetEstimator()
+    run_line(est, 3.0, noise=0.0)
+    p, v = est.predict(4.0)
+    np.testing.assert_allclose(p, truth(4.0), atol=1e-6)
+    np.testing.assert_allclose(v, V, atol=1e-6)
+
+
+def test_extrapolate_hand_values():
+    e = TargetEstimate(1.0, np.array([1.0, 0.0, 0.0]), np.array([0.5, 0.0, 0.0]),
+                       np.array([0.0, 2.0, 0.0]), True, 0.0)
+    p, v = extrapolate(e, 1.5)
+    np.testing.assert_allclose(p, [1.25, 0.25, 0.0])
+    np.testing.assert_allclose(v, [0.5, 1.0, 0.0])
+
+
+def test_late_and_out_of_order_measurements():
+    est = TargetEstimator()
+    est.update(1.0, PoseSample(1.0, P0))
+    e = est.update(1.02, PoseSample(0.99, P0))   # older than the state: dropped, counted
+    assert est.rejected_stale == 1
+    # A measurement stamped before the tick is used at its own stamp, output at the tick.
+    est.update(1.04, PoseSample(1.03, P0 + [0.01, 0, 0]))
+    assert est.estimate(1.04).age == pytest.approx(0.01)
+    assert e.detected
+
+
+def test_bad_time_and_measurement_raise():
+    est = TargetEstimator()
+    est.update(1.0, None)
+    with pytest.raises(ValueError, match="backwards"):
+        est.update(0.9, None)
+    with pytest.raises(ValueError, match="non-finite"):
+        est.update(1.1, PoseSample(1.1, np.array([math.nan, 0.0, 0.0])))
+
+
+def test_config_validation_names_the_key():
+    with pytest.raises(ConfigError, match="method"):
+        EstimatorConfig(method="magic")
+    with pytest.raises(ConfigError, match="model"):
+        EstimatorConfig(model="cj")
+    with pytest.raises(ConfigError, match="lost_timeout"):
+        EstimatorConfig(lost_timeout=0.0)
+    with pytest.raises(ConfigError, match="gate"):
+        EstimatorConfig(gate=0.5)
+    with pytest.raises(ConfigError, match="process_noise"):
+        from_mapping(EstimatorConfig, {"process_noise": -1.0})
+    with pytest.raises(ConfigError, match="cutof_hz"):
+        from_mapping(EstimatorConfig, {"cutof_hz": 2.0})

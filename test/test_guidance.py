@@ -1,0 +1,598 @@
+"""Guidance state machine driven by synthetic poses (no simulator, no estimator).
+
+The UAV in :class:`World` tracks the reference perfectly with one tick of delay and rests
+on the pad or the floor on contact; the target estimate is synthesised from the true
+platform motion, so every test controls exactly what the guidance sees.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.core.config import ConfigError, from_mapping
+from mpc_landing.core.guidance import (Guidance, GuidanceConfig, Spiral, clip_to_geofence)
+from mpc_landing.core.types import Mode, PoseSample, Reference, TargetEstimate, TwistSample
+
+DT = 0.02
+TAN30 = math.tan(math.radians(30.0))
+
+
+def cone_visible(t, uav, pad):
+    """Pad inside a 30 deg cone under a level UAV."""
+    h = uav[2] - pad[2]
+    return h > 0.0 and math.hypot(uav[0] - pad[0], uav[1] - pad[1]) <= h * TAN30
+
+
+class World:
+    """Perfect-tracking UAV + scripted platform + synthetic target estimate."""
+
+    def __init__(self, cfg=None, pad=None, visible=None, start=0.2, home=(0.0, 0.0)):
+        self.cfg = cfg if cfg is not None else GuidanceConfig()
+        self.g = Guidance(self.cfg)
+        # pad(t) -> (position [m; map] of the pad top, velocity [m/s; map])
+        self.pad = pad if pad is not None else (lambda t: (np.array([0.0, 0.0, 0.2]),
+                                                           np.zeros(3)))
+        self.visible = visible if visible is not None else (lambda t, u, p: True)
+        self.p = np.array([home[0], home[1], self.cfg.ground_z + self.cfg.gear_height])
+        self.v = np.zeros(3)
+        self.t = 0.0
+        self.follow = True
+        self.g.start(start)
+        self.out = None
+        self.outs = []
+        self._seen = None
+
+    def estimate(self):
+        pp, pv = self.pad(self.t)
+        if self.visible(self.t, self.p, pp):
+            self._seen = self.t
+            return TargetEstimate(self.t, pp, pv, np.zeros(3), True, 0.0)
+        age = math.inf if self._seen is None else self.t - self._seen
+        # NaNs prove the guidance never uses an estimate flagged undetected.
+        return TargetEstimate(self.t, np.full(3, np.nan), np.full(3, np.nan), np.zeros(3),
+                              False, age)
+
+    def step(self):
+        self.out = self.g.update(self.t, PoseSample(self.t, self.p.copy()),
+                                 TwistSample(self.t, self.v.copy()), self.estimate())
+        self.outs.append(self.out)
+        t_next = self.t + DT
+        if self.out.armed and self.follow:
+            r = self.out.reference
+            self.v = np.array(r.velocity, dtype=float)
+            self.p = np.array(r.position, dtype=float)
+        elif not self.out.armed:
+            self.v = np.zeros(3)
+        pp, pv = self.pad(t_next)
+        on_pad = math.hypot(self.p[0] - pp[0], self.p[1] - pp[1]) < 0.3
+        floor = self.cfg.ground_z + self.cfg.gear_height
+        if on_pad and self.p[2] < pp[2] + self.cfg.gear_height:
+            self.p[2] = pp[2] + self.cfg.gear_height
+            self.v[2] = pv[2]
+        elif self.p[2] < floor:
+            self.p[2], self.v[2] = floor, 0.0
+        if not self.out.armed and on_pad and self.p[2] <= pp[2] + self.cfg.gear_height + 1e-9:
+            self.p[:2] = pp[:2]  # carried by the platform once landed
+        self.t = t_next
+        return self.out
+
+    def run_until(self, cond, t_max=60.0):
+        while self.t < t_max:
+            self.step()
+            if cond(self):
+                return self.out
+        raise AssertionError(f"condition not met by t = {self.t:.2f} s, mode {self.g.mode}, "
+                             f"reason {self.out.reason!r}")
+
+    def run_for(self, duration):
+        for _ in range(int(round(duration / DT))):
+            self.step()
+        return self.out
+
+    def modes(self):
+        return [tr.to_mode for tr in self.g.transitions]
+
+
+def in_mode(mode):
+    return lambda w: w.g.mode == mode
+
+
+def moving_pad(v=(0.2, 0.0, 0.0), p0=(0.0, 0.0, 0.2)):
+    v, p0 = np.asarray(v, dtype=float), np.asarray(p0, dtype=float)
+    return lambda t: (p0 + v * t, v.copy())
+
+
+# --- take-off and the nominal mission --------------------------------------------------------
+
+def test_idle_until_start_then_takeoff_reference():
+    w = World(start=1.0)
+    p0 = w.p.copy()
+    out = w.step()
+    assert out.mode == Mode.IDLE and not out.armed
+    np.testing.assert_allclose(out.reference.position, p0)
+    w.run_until(in_mode(Mode.TAKEOFF))
+    assert w.out.armed and w.g.transitions[0].t == pytest.approx(1.0)
+    out = w.step()
+    # Paper §IV-1: [x(0), y(0), z ramp to z_track, 0, 0, vz_track].
+    np.testing.assert_allclose(out.reference.position[:2], [0.0, 0.0])
+    np.testing.assert_allclose(out.reference.velocity, [0.0, 0.0, w.cfg.vz_track])
+    assert out.reference.yaw is None
+
+
+def test_takeoff_switches_after_hold_time():
+    w = World(visible=lambda t, u, p: False,
+              pad=lambda t: (np.array([3.0, 3.0, 0.2]), np.zeros(3)))  # take off from the floor
+    w.run_until(in_mode(Mode.PATROL))
+    tr = w.g.transitions[-1]
+    assert (tr.from_mode, tr.to_mode) == (Mode.TAKEOFF, Mode.PATROL)
+    # Climb 0.05 -> 1.0 m at 0.5 m/s, tolerance 0.1 m: within tolerance at t = 0.2 + 1.7 s,
+    # then takeoff_hold = 1 s.
+    assert tr.t == pytest.approx(0.2 + (0.9 - 0.05) / 0.5 + 1.0, abs=2 * DT)
+
+
+def test_full_mission_lands_on_moving_platform():
+    # Platform circling the take-off point (r = 0.6 m, 0.12 m/s): found by the spiral.
+    def pad(t):
+        w = 0.2
+        return (np.array([0.6 * math.cos(w * t), 0.6 * math.sin(w * t), 0.2]),
+                np.array([-0.6 * w * math.sin(w * t), 0.6 * w * math.cos(w * t), 0.0]))
+
+    w = World(pad=pad, visible=cone_visible)
+    w.run_until(lambda w: w.g.finished, t_max=80.0)
+    assert w.modes() == [Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING, Mode.LANDED]
+    assert not w.out.armed and w.g.disarmed_at is not None
+    assert "touchdown" in w.g.transitions[-1].reason
+    pp, _ = pad(w.t)
+    assert math.hypot(w.p[0] - pp[0], w.p[1] - pp[1]) < w.cfg.hacc_rad
+    # Patrol references respected the speed bound.
+    patrol = [o for o in w.outs if o.mode == Mode.PATROL]
+    speeds = [math.hypot(*o.reference.velocity[:2]) for o in patrol]
+    assert max(speeds) <= w.cfg.patrol_speed_max + 1e-9
+
+
+# --- patrol spiral -------------------------------------------------------------------------
+
+def test_spiral_velocity_is_the_derivative_and_speed_is_bounded():
+    sp = Spiral(angular_speed=0.6, radial_speed=0.05, r_min=0.0, r_max=1.5, speed_max=0.8)
+    sp.restart(np.zeros(2))
+    offs, vels, radii = [], [], []
+    for _ in range(int(90.0 / DT)):
+        o, v, _ = sp.step(DT)
+        offs.append(o)
+        vels.append(v)
+        radii.append(sp.r)
+    offs, vels = np.array(offs), np.array(vels)
+    fd = np.diff(offs, axis=0) / DT
+    mid = 0.5 * (vels[1:] + vels[:-1])
+    assert np.max(np.linalg.norm(fd - mid, axis=1)) < 0.01   # analytic derivative
+    assert np.max(np.linalg.norm(vels, axis=1)) <= 0.8 + 1e-9
+    # Radius grows to r_max (at t = 30 s) then shrinks: variable amplitude.
+    k_max = int(np.argmax(radii))
+    assert radii[k_max] == pytest.approx(1.5)
+    assert k_max * DT == pytest.approx(30.0, abs=0.1)
+    k_min = k_max + int(np.argmin(radii[k_max:]))
+    assert radii[k_min] == pytest.approx(0.0, abs=1e-9)    # back to the centre at 60 s
+    assert k_min * DT == pytest.approx(60.0, abs=0.1)
+    assert radii[-1] == pytest.approx(1.5, abs=0.01)       # and out again at 90 s
+    # Angular speed reduced at large radius: 0.8 m/s / 1.5 m < 0.6 rad/s.
+    assert np.linalg.norm(vels[k_max]) == pytest.approx(0.8, rel=1e-6)
+
+
+def test_patrol_reference_is_continuous_from_takeoff():
+    w = World(visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.PATROL))
+    refs = [w.step().reference.position for _ in range(200)]
+    steps = np.linalg.norm(np.diff(np.array(refs), axis=0), axis=1)
+    assert np.max(steps) <= w.cfg.patrol_speed_max * DT + 1e-9
+    assert all(o.reference.position[2] == pytest.approx(w.cfg.z_track) for o in w.outs[-200:])
+
+
+def test_patrol_transit_to_far_center():
+    cfg = GuidanceConfig(patrol_center=(3.0, 0.0), patrol_radius_max=1.0)
+    w = World(cfg, visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.PATROL))
+    w.step()
+    assert "transit" in w.out.reason
+    refs = np.array([w.step().reference.position for _ in range(300)])
+    steps = np.linalg.norm(np.diff(refs, axis=0), axis=1)
+    assert np.max(steps) <= cfg.patrol_speed_max * DT + 1e-9
+    assert "spiral" in w.out.reason  # 2 m at 0.8 m/s: arrived within 6 s
+
+
+def test_patrol_timeout_aborts():
+    cfg = GuidanceConfig(patrol_timeout=5.0)
+    w = World(cfg, visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.ABORT))
+    assert "patrol" in w.g.transitions[-1].reason
+
+
+# --- detection hysteresis -------------------------------------------------------------------
+
+def test_acquisition_needs_consecutive_ticks_and_dwell():
+    flicker = {"on": set()}
+    w = World(visible=lambda t, u, p: round(t / DT) in flicker["on"])
+    w.run_until(in_mode(Mode.PATROL))
+    w.run_for(1.0)
+    k = round(w.t / DT)
+    flicker["on"] = {k + 1, k + 3, k + 5}  # isolated single-tick detections
+    w.run_for(0.5)
+    assert w.g.mode == Mode.PATROL
+    k = round(w.t / DT)
+    flicker["on"] = set(range(k, k + 1000))
+    w.run_until(in_mode(Mode.TRACKING))
+    assert round(w.g.transitions[-1].t / DT) == k + w.cfg.acquire_ticks - 1
+
+
+def test_min_dwell_delays_patrol_to_tracking():
+    w = World()  # platform visible all the time
+    w.run_until(in_mode(Mode.TRACKING))
+    t_patrol = [tr.t for tr in w.g.transitions if tr.to_mode == Mode.PATROL][0]
+    t_track = w.g.transitions[-1].t
+    assert t_track - t_patrol == pytest.approx(w.cfg.min_dwell, abs=DT + 1e-9)
+
+
+def test_single_tick_dropout_does_not_leave_tracking():
+    drop = {"k": None}
+    w = World(visible=lambda t, u, p: round(t / DT) != drop["k"])
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(0.6)
+    drop["k"] = round(w.t / DT)
+    w.run_for(0.2)
+    assert w.g.mode == Mode.TRACKING
+    assert all(np.all(np.isfinite(o.reference.position)) for o in w.outs)
+
+
+# --- tracking and its lost-target fallback -------------------------------------------------------
+
+def test_tracking_reference_is_platform_at_z_track():
+    w = World(pad=moving_pad((0.2, 0.1, 0.0)), visible=lambda t, u, p: True,
+              cfg=GuidanceConfig(track_settle_time=30.0))
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(1.0)
+    pp, pv = w.pad(w.out.t)
+    np.testing.assert_allclose(w.out.reference.position, [pp[0], pp[1], w.cfg.z_track])
+    np.testing.assert_allclose(w.out.reference.velocity, [pv[0], pv[1], 0.0])
+
+
+def test_lost_in_tracking_searches_predicted_position_then_patrols():
+    lost = {"t": math.inf}
+    cfg = GuidanceConfig(track_settle_time=30.0)
+    w = World(cfg, pad=moving_pad((0.3, 0.0, 0.0)),
+              visible=lambda t, u, p: t < lost["t"])
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(1.0)
+    lost["t"] = w.t
+    w.run_until(in_mode(Mode.PATROL))
+    tr = w.g.transitions[-1]
+    assert tr.from_mode == Mode.TRACKING and "search 1/3" in tr.reason
+    # Loss declared after lost_ticks undetected ticks.
+    assert tr.t - lost["t"] == pytest.approx((cfg.lost_ticks - 1) * DT, abs=1e-9)
+    assert w.g.search_count == 1
+    # During the search the reference stays within search_radius of the predicted platform
+    # (last estimate + v (t - t_last)), which here is the true platform.
+    w.step()
+    assert "searching" in w.out.reason
+    for _ in range(int(cfg.search_prediction_max / DT) - 10):
+        out = w.step()
+        pp, _ = w.pad(out.t)
+        assert math.hypot(*(out.reference.position[:2] - pp[:2])) <= cfg.search_radius + 0.02
+    # After search_timeout the spiral restarts around the prediction.
+    w.run_until(lambda w: "spiral" in w.out.reason)
+    assert w.t - tr.t == pytest.approx(cfg.search_timeout, abs=2 * DT)
+
+
+def test_reacquired_during_search_goes_back_to_tracking():
+    vis = {"on": True}
+    w = World(GuidanceConfig(track_settle_time=30.0), visible=lambda t, u, p: vis["on"])
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(1.0)
+    vis["on"] = False
+    w.run_until(in_mode(Mode.PATROL))
+    w.run_for(1.0)
+    vis["on"] = True
+    w.run_until(in_mode(Mode.TRACKING), t_max=w.t + 1.0)
+    assert w.modes()[-2:] == [Mode.PATROL, Mode.TRACKING]
+
+
+# --- landing -------------------------------------------------------------------------------
+
+def landing_world(cfg=None, pad=None, visible=None):
+    w = World(cfg, pad=pad if pad is not None else moving_pad((0.3, 0.0, 0.0)),
+              visible=visible)
+    w.run_until(in_mode(Mode.LANDING))
+    return w
+
+
+def test_descends_with_flare_and_lands():
+    w = landing_world()
+    w.run_for(0.2)
+    assert w.out.reason == "descending"
+    assert w.out.reference.velocity[2] == pytest.approx(-w.cfg.descent_speed)
+    w.run_until(lambda w: w.out.reason == "flare")
+    assert w.out.reference.velocity[2] == pytest.approx(-w.cfg.flare_speed)
+    pp, _ = w.pad(w.t)
+    assert w.p[2] - pp[2] - w.cfg.gear_height < w.cfg.flare_height + 0.02
+    w.run_until(in_mode(Mode.LANDED))
+    assert not w.out.armed
+
+
+def test_touchdown_needs_n_consecutive_contact_ticks():
+    w = landing_world()
+    cfg = w.cfg
+    contact = []
+    while w.g.mode == Mode.LANDING:
+        pp, pv = w.pad(w.t)
+        h = w.p[2] - pp[2] - cfg.gear_height  # platform frame: gear above the pad top
+        contact.append(h < cfg.touchdown_height and abs(w.v[2] - pv[2]) < cfg.touchdown_vz
+                       and math.hypot(*(w.p[:2] - pp[:2])) < cfg.touchdown_radius)
+        w.step()
+    # LANDED on the touchdown_ticks-th consecutive contact tick, not before.
+    assert contact[-cfg.touchdown_ticks:] == [True] * cfg.touchdown_ticks
+    assert not all(contact[-cfg.touchdown_ticks - 1:]) or len(contact) == cfg.touchdown_ticks
+    tr = w.g.transitions[-1]
+    assert tr.to_mode == Mode.LANDED and "relative vz" in tr.reason
+    assert w.g.disarmed_at == tr.t and not w.out.armed
+    # The height command pressed the gear onto the pad, never deeper than touchdown_push.
+    zs = [o.reference.position[2] for o in w.outs if o.mode == Mode.LANDING]
+    assert 0.2 + cfg.gear_height - cfg.touchdown_push - 1e-9 <= min(zs) < 0.2 + cfg.gear_height
+
+
+def test_no_touchdown_while_still_descending_fast():
+    # A UAV passing through the contact height at the descent speed is not "landed".
+    cfg = GuidanceConfig()
+    w = landing_world(cfg)
+    w.follow = False
+    pp, pv = w.pad(w.t)
+    w.p = np.array([pp[0], pp[1], pp[2] + cfg.gear_height + 0.02])
+    w.v = np.array([pv[0], pv[1], -0.5])
+    for _ in range(cfg.touchdown_ticks + 2):
+        pp, pv = w.pad(w.t)
+        w.p[:2] = pp[:2]
+        w.step()
+    assert w.g.mode == Mode.LANDING
+
+
+def test_velocity_gated_pause_and_resume():
+    speed = {"vx": 0.3}
+    x = {"x": 0.0, "t": 0.0}
+
+    def pad(t):
+        # Platform position integrates the scripted speed (continuous position).
+        if t > x["t"]:
+            x["x"] += speed["vx"] * (t - x["t"])
+            x["t"] = t
+        return np.array([x["x"], 0.0, 0.2]), np.array([speed["vx"], 0.0, 0.0])
+
+    w = landing_world(GuidanceConfig(reference_speed_max=3.0), pad=pad)
+    w.run_for(0.3)
+    z_before = w.out.reference.position[2]
+    assert w.out.reason == "descending"
+    speed["vx"] = 1.5  # > vx_max = 1.0: the paper's "wait"
+    w.run_for(0.1)
+    assert w.out.reason.startswith("waiting") and "vx" in w.out.reason
+    zs = [w.step().reference.position[2] for _ in range(50)]
+    # Holds the altitude it had when the gate closed (the UAV trails the ramp by a tick).
+    assert max(zs) - min(zs) < 1e-9 and zs[0] == pytest.approx(z_before, abs=1e-9)
+    assert all(o.reference.velocity[2] == 0.0 for o in w.outs[-50:])
+    assert w.g.mode == Mode.LANDING
+    speed["vx"] = 0.3
+    w.run_for(0.2)
+    assert w.out.reason == "descending"
+    assert w.out.reference.position[2] < zs[-1]
+    w.run_until(in_mode(Mode.LANDED))
+
+
+def test_gate_hysteresis_keeps_descending_just_over_the_limit():
+    speed = {"vx": 0.3}
+
+    def pad(t):
+        return np.array([0.0, 0.0, 0.2]), np.array([speed["vx"], 0.0, 0.0])
+
+    def set_speed(vx):
+        speed["vx"] = vx
+        w.v[0] = vx  # the UAV already matches it: only the platform-speed test changes
+
+    # Velocity reported, position fixed: the gate sees the platform speed only.
+    w = landing_world(pad=pad)
+    w.run_for(0.2)
+    assert w.out.reason == "descending"
+    set_speed(1.1)  # above vx_max = 1.0 but inside 1.25 x while the gate is open
+    w.run_for(0.1)
+    assert w.out.reason == "descending"
+    set_speed(1.3)
+    w.run_for(0.04)
+    assert w.out.reason.startswith("waiting")
+    set_speed(1.1)  # a closed gate uses the plain limit: keeps waiting
+    w.run_for(0.2)
+    assert w.out.reason.startswith("waiting") and "1.00 m/s" in w.out.reason
+    set_speed(0.9)
+    w.run_for(0.1)
+    assert w.out.reason == "descending"
+
+
+def test_gate_uses_relative_velocity_and_predicted_error():
+    w = landing_world()
+    w.follow = False
+    pp, pv = w.pad(w.t)
+    w.p = np.array([pp[0] + 0.1, pp[1], pp[2] + 0.6])
+    # Moving away from the platform at 0.25 m/s relative: within rel_speed_max (0.3), but
+    # the error predicted 0.5 s ahead is 0.1 + 0.125 > hacc_rad = 0.2.
+    w.v = pv + np.array([0.25, 0.0, 0.0])
+    for _ in range(3):
+        w.p[:2] = w.pad(w.t)[0][:2] + [0.1, 0.0]
+        w.step()
+    assert "predicted error" in w.out.reason
+    w.v = pv + np.array([0.4, 0.0, 0.0])
+    w.p[:2] = w.pad(w.t)[0][:2] + [0.1, 0.0]
+    w.step()
+    assert "relative speed" in w.out.reason
+
+
+def test_lost_in_landing_above_final_approach_returns_to_patrol():
+    vis = {"on": True}
+    w = landing_world(visible=lambda t, u, p: vis["on"])
+    w.run_for(0.3)
+    pp, _ = w.pad(w.t)
+    assert w.p[2] - pp[2] - w.cfg.gear_height > w.cfg.final_approach_height
+    vis["on"] = False
+    w.run_until(in_mode(Mode.PATROL), t_max=w.t + 0.5)
+    tr = w.g.transitions[-1]
+    assert tr.from_mode == Mode.LANDING and "above the final-approach" in tr.reason
+    # Back up to z_track at vz_track.
+    out = w.step()
+    assert out.reference.velocity[2] == pytest.approx(w.cfg.vz_track)
+
+
+def test_lost_below_final_approach_continues_on_prediction_and_lands():
+    vis = {"on": True}
+    w = landing_world(visible=lambda t, u, p: vis["on"])
+
+    def height(w):
+        return w.p[2] - w.pad(w.t)[0][2] - w.cfg.gear_height
+
+    w.run_until(lambda w: height(w) < w.cfg.final_approach_height - 0.05)
+    vis["on"] = False
+    w.run_for(0.1)
+    assert w.g.mode == Mode.LANDING and "predicted platform" in w.out.reason
+    w.run_until(lambda w: w.g.mode != Mode.LANDING, t_max=w.t + 1.0)
+    assert w.g.mode == Mode.LANDED  # touched down on the predicted pad, never patrolled
+    assert Mode.PATROL not in w.modes()[2:]
+
+
+def test_lost_below_final_approach_too_long_returns_to_patrol():
+    vis = {"on": True}
+    w = landing_world(visible=lambda t, u, p: vis["on"])
+
+    def height(w):
+        return w.p[2] - w.pad(w.t)[0][2] - w.cfg.gear_height
+
+    w.run_until(lambda w: height(w) < w.cfg.final_approach_height - 0.05)
+    w.follow = False  # e.g. ground effect: the UAV stays 0.2 m up
+    vis["on"] = False
+    t_lost = w.t
+    w.run_until(in_mode(Mode.PATROL), t_max=w.t + 3.0)
+    tr = w.g.transitions[-1]
+    assert tr.from_mode == Mode.LANDING and "below the final-approach" in tr.reason
+    assert tr.t - t_lost == pytest.approx(w.cfg.final_approach_timeout + DT, abs=2 * DT)
+
+
+# --- search cap and abort ------------------------------------------------------------------
+
+def test_search_cap_leads_to_abort_then_lands_in_place():
+    vis = {"on": True}
+    cfg = GuidanceConfig(track_settle_time=30.0, max_searches=3)
+    w = World(cfg, visible=lambda t, u, p: vis["on"])
+    for attempt in range(1, 4):
+        w.run_until(in_mode(Mode.TRACKING))
+        w.run_for(0.6)
+        vis["on"] = False
+        w.run_until(in_mode(Mode.PATROL))
+        assert w.g.search_count == attempt
+        w.run_for(0.5)
+        vis["on"] = True
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(0.6)
+    vis["on"] = False
+    w.run_until(in_mode(Mode.ABORT))
+    assert "search cap reached (3/3)" in w.g.transitions[-1].reason
+    # Hold position for abort_hold_time ...
+    t_abort = w.g.transitions[-1].t
+    xy = w.out.reference.position[:2].copy()
+    z0 = w.out.reference.position[2]
+    w.run_for(cfg.abort_hold_time - 0.1)
+    np.testing.assert_allclose(w.out.reference.position, [xy[0], xy[1], z0])
+    # ... then descend slowly in place ...
+    w.run_for(0.5)
+    assert w.out.reference.velocity[2] == pytest.approx(-cfg.abort_descent_speed)
+    np.testing.assert_allclose(w.out.reference.position[:2], xy)
+    # ... and switch the motors off on the ground (the platform moved away? no: it is at the
+    # origin here, so the UAV lands on it or next to it - either way contact stops it).
+    w.run_until(lambda w: w.g.finished, t_max=w.t + 10.0)
+    assert w.g.mode == Mode.ABORT and not w.out.armed
+    assert w.g.disarmed_at > t_abort + cfg.abort_hold_time
+
+
+def test_abort_lands_on_the_floor_away_from_the_platform():
+    cfg = GuidanceConfig(patrol_timeout=3.0)
+    w = World(cfg, pad=lambda t: (np.array([3.0, 3.0, 0.2]), np.zeros(3)),
+              visible=lambda t, u, p: False)
+    w.run_until(lambda w: w.g.finished, t_max=30.0)
+    assert w.g.mode == Mode.ABORT
+    assert w.p[2] == pytest.approx(cfg.ground_z + cfg.gear_height)
+
+
+# --- geofence ------------------------------------------------------------------------------
+
+def test_clip_to_geofence_hand_values():
+    ref = Reference(0.0, np.array([5.0, -0.5, 4.0]), np.array([1.0, -1.0, -0.5]),
+                    np.array([0.5, 0.2, 1.0]))
+    out = clip_to_geofence(ref, (-4.0, -4.0, 0.0), (4.0, 4.0, 3.0))
+    np.testing.assert_allclose(out.position, [4.0, -0.5, 3.0])
+    # x at the +x face moving out: zeroed; y inside: kept; z at the top moving down: kept.
+    np.testing.assert_allclose(out.velocity, [0.0, -1.0, -0.5])
+    np.testing.assert_allclose(out.acceleration, [0.0, 0.2, 0.0])
+
+
+def test_references_stay_inside_geofence():
+    cfg = GuidanceConfig(geofence_min=(-1.0, -1.0, -0.2), geofence_max=(1.0, 1.0, 2.0),
+                         patrol_center=(0.8, 0.0), patrol_radius_max=1.0)
+    w = World(cfg, visible=lambda t, u, p: False)
+    w.run_for(40.0)
+    pos = np.array([o.reference.position for o in w.outs])
+    assert np.all(pos >= np.array(cfg.geofence_min) - 1e-12)
+    assert np.all(pos <= np.array(cfg.geofence_max) + 1e-12)
+    assert np.max(pos[:, 0]) == pytest.approx(1.0)  # the spiral was really clipped
+
+
+def test_geofence_breach_aborts():
+    w = World(visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.PATROL))
+    w.follow = False
+    w.p = np.array([4.6, 0.0, 1.0])  # outside the 4 m box by more than the 0.5 m margin
+    w.step()
+    assert w.g.mode == Mode.ABORT and "geofence" in w.g.transitions[-1].reason
+    np.testing.assert_allclose(w.out.reference.position, [4.0, 0.0, 1.0])
+
+
+# --- input checks and configuration ----------------------------------------------------------
+
+def test_stale_uav_pose_holds_last_reference():
+    w = World(visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.PATROL))
+    last = w.out.reference
+    out = w.g.update(w.t, PoseSample(w.t - 0.5, w.p), TwistSample(w.t, w.v),
+                     TargetEstimate(w.t, np.zeros(3)))
+    assert "stale" in out.reason and out.mode == Mode.PATROL
+    np.testing.assert_allclose(out.reference.position, last.position)
+
+
+def test_time_backwards_and_bad_state_raise():
+    g = Guidance()
+    g.update(1.0, PoseSample(1.0, np.zeros(3)), TwistSample(1.0, np.zeros(3)),
+             TargetEstimate(1.0, np.zeros(3)))
+    with pytest.raises(ValueError, match="backwards"):
+        g.update(0.5, PoseSample(0.5, np.zeros(3)), TwistSample(0.5, np.zeros(3)),
+                 TargetEstimate(0.5, np.zeros(3)))
+    with pytest.raises(ValueError, match="bad UAV state"):
+        g.update(1.1, PoseSample(1.1, np.array([np.nan, 0, 0])),
+                 TwistSample(1.1, np.zeros(3)), TargetEstimate(1.1, np.zeros(3)))
+
+
+def test_config_validation_names_the_key():
+    with pytest.raises(ConfigError, match="hacc_rad"):
+        GuidanceConfig(hacc_rad=-0.2)
+    with pytest.raises(ConfigError, match="geofence_min"):
+        GuidanceConfig(geofence_min=(5.0, -4.0, 0.0))
+    with pytest.raises(ConfigError, match="z_track"):
+        GuidanceConfig(z_track=5.0)
+    with pytest.raises(ConfigError, match="patrol_center"):
+        GuidanceConfig(patrol_center=(1.0, 2.0, 3.0))
+    with pytest.raises(ConfigError, match="max_searches"):
+        GuidanceConfig(max_searches=1.5)
+    with pytest.raises(ConfigError, match="flare_speed"):
+        GuidanceConfig(flare_speed=1.0)
+    with pytest.raises(ConfigError, match="hac_rad"):
+        from_mapping(GuidanceConfig, {"hac_rad": 0.2})
+    cfg = from_mapping(GuidanceConfig, {"geofence_min": [-2.0, -2.0, -0.1], "vx_max": 0.5})
+    assert cfg.geofence_min == (-2.0, -2.0, -0.1) and cfg.vx_max == 0.5
