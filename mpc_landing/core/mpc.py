@@ -262,7 +262,6 @@ class PositionMPC:
         self._rot_t = np.eye(3)
         self._mg = s.mass_kg * s.gravity
         self._tilt_max = math.radians(s.tilt_max_deg)
-        self._cos_tilt_max = math.cos(self._tilt_max)
         self._zero_d = np.zeros(nd)
         self.observer = None
         if s.observer.enabled:
@@ -313,7 +312,7 @@ class PositionMPC:
     def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
         """One control step at time ``t`` [s] (the time the command is issued)."""
         t0 = time.perf_counter()
-        problem = _invalid(t, state, ref)
+        problem = invalid_input(t, state, ref)
         if problem:
             return self._fallback_hover(t, problem, t0)
         s = self.settings
@@ -430,26 +429,13 @@ class PositionMPC:
         return a_dt @ x + b_dt @ u + bd_dt @ d
 
     def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0) -> MPCCommand:
-        s = self.settings
-        mg = self._mg
-        thrust_n, phi, theta = float(u0[0]), float(u0[1]), float(u0[2])
-        tilt_max = self._tilt_max
-        cos_tilt = math.cos(phi) * math.cos(theta)
-        if cos_tilt < self._cos_tilt_max:
-            # Scale roll and pitch together until the combined tilt meets the bound (the
-            # fixed-point iteration converges in a few steps for tilts below 90 deg).
-            k = 1.0
-            for _ in range(6):
-                tilt = math.acos(max(-1.0, min(1.0, math.cos(k * phi) * math.cos(k * theta))))
-                k *= tilt_max / tilt
-            phi, theta = phi * k, theta * k
-            cos_tilt = math.cos(phi) * math.cos(theta)
-        thrust = s.hover_thrust * (mg + thrust_n) / mg / max(cos_tilt, 0.1)
-        thrust = min(1.0, max(0.0, thrust))
+        thrust_n = float(u0[0])
+        phi, theta, q, thrust = attitude_thrust(thrust_n, float(u0[1]), float(u0[2]), yaw,
+                                                self._mg, self.settings.hover_thrust,
+                                                self._tilt_max)
         applied = np.array([thrust_n, phi, theta, float(u0[3])])
         self._u_prev = applied
         self._history.append((t, applied))
-        q = frames.quat_from_euler(phi, theta, yaw)
         d_map = frames.rotate_z(d[:3], yaw) if self.nd else np.zeros(3)
         cmd = MPCCommand(t=t, status=status, u=np.array([thrust_n, phi, theta, yaw]),
                          orientation=q, thrust=thrust, active_constraints=active,
@@ -466,6 +452,29 @@ class PositionMPC:
                           orientation=frames.quat_from_euler(0.0, 0.0, yaw),
                           thrust=self.settings.hover_thrust,
                           step_time_s=time.perf_counter() - t0, detail=problem)
+
+
+def attitude_thrust(thrust_n: float, phi: float, theta: float, yaw: float, mg: float,
+                    hover_thrust: float, tilt_max: float) -> tuple[float, float, np.ndarray, float]:
+    """The paper's [u, phi, theta] + yaw setpoint -> (phi, theta, quaternion, thrust 0..1).
+
+    thrust_n: deviation from hover [N]; phi, theta: heading-frame roll/pitch [rad]; yaw
+    [rad; map]; mg: weight [N]; tilt_max [rad]: roll and pitch are scaled together until the
+    combined tilt meets it. The collective thrust is normalised with ``hover_thrust`` and
+    divided by cos(phi) cos(theta) so the vertical acceleration is the model's u/m.
+    """
+    cos_tilt = math.cos(phi) * math.cos(theta)
+    if cos_tilt < math.cos(tilt_max):
+        # Fixed-point iteration on the common scale; converges in a few steps below 90 deg.
+        k = 1.0
+        for _ in range(6):
+            tilt = math.acos(max(-1.0, min(1.0, math.cos(k * phi) * math.cos(k * theta))))
+            k *= tilt_max / tilt
+        phi, theta = phi * k, theta * k
+        cos_tilt = math.cos(phi) * math.cos(theta)
+    thrust = hover_thrust * (mg + thrust_n) / mg / max(cos_tilt, 0.1)
+    thrust = min(1.0, max(0.0, thrust))
+    return phi, theta, frames.quat_from_euler(phi, theta, yaw), thrust
 
 
 def _preview_matrix(mode: str, n_p: int, ts: float) -> np.ndarray:
@@ -489,7 +498,7 @@ def _preview_matrix(mode: str, n_p: int, ts: float) -> np.ndarray:
     return out
 
 
-def _invalid(t: float, state: VehicleState, ref: Reference) -> str:
+def invalid_input(t: float, state: VehicleState, ref: Reference) -> str:
     """Name of the first non-finite or malformed input, '' when all are usable."""
     try:
         flat = np.concatenate([[t, state.t], state.position, state.velocity,
