@@ -4,16 +4,17 @@
 guidance:
   ros__parameters:
     guidance:
-      z_track: 1.0   # tracking/patrol altitude [m; map] [paper's z_track, not printed; with the printed 63 s -> 65 s desce...
+      z_track: 2.0   # tracking/patrol altitude [m; map] [paper's z_track, not printed; with the printed 63 s -> 65 s desce...
       vz_track: 0.5   # climb/return-to-altitude speed [m/s] [paper's v_z_track, not printed; below PX4 MPC_TKO_SPEED 1.5 m/...
       takeoff_tolerance: 0.1   # |z - z_track| [m] counted as "reached" [choice].
       takeoff_hold: 1.0   # time within tolerance [s] before PATROL [choice; hysteresis].
       takeoff_timeout: 15.0   # take-off not finished after this [s] -> ABORT [choice; paper reaches z_track 5 s after take-off].
+      patrol_center: [0.0, 0.0]   # spiral centre (x, y) [m; map]; empty = the take-off point [choice].
       patrol_angular_speed: 0.6   # nominal spiral angular speed [rad/s] [choice].
-      patrol_radial_speed: 0.05   # radius growth/shrink rate [m/s] [choice: spiral pitch 2 pi 0.05/0.6 = 0.52 m, less than the camera f...
+      patrol_radial_speed: 0.12   # radius growth/shrink rate [m/s] [choice: spiral pitch 2 pi 0.05/0.6 = 0.52 m, less than the camera f...
       patrol_radius_min: 0.0   # spiral radius bounds [m] [choice].
-      patrol_radius_max: 1.5   # spiral radius bounds [m] [choice].
-      patrol_speed_max: 0.8   # bound on the patrol reference speed [m/s] [choice].
+      patrol_radius_max: 3.5   # spiral radius bounds [m] [choice].
+      patrol_speed_max: 1.0   # bound on the patrol reference speed [m/s] [choice].
       patrol_timeout: 120.0   # time in one PATROL visit [s] before ABORT [choice: battery].
       acquire_ticks: 3   # consecutive detected updates to accept a detection [-] [choice].
       lost_ticks: 3   # consecutive undetected updates to declare a loss [-] [choice].

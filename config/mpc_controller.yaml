@@ -16,19 +16,19 @@ mpc_controller:
       mass_kg: 0.538              # [kg] (paper)
       gravity: 9.81               # [m/s^2]
       ts_s: 0.02                  # [s] 50 Hz (paper)
-      tau_attitude_s: 0.13        # [s] roll/pitch lag of the inner loop
+      tau_attitude_s: 0.165       # [s] roll/pitch lag of the inner loop (fitted, README)
       n_p: 25                     # [steps] prediction horizon, 0.5 s
       n_c: 25                     # [steps] control horizon
       w_y: [8.0, 8.0, 6.0, 2.0, 2.0, 2.0]     # [-] weights of [x, y, z, vx, vy, vz] errors
       w_du: [0.8, 30.0, 30.0, 0.1]            # [-] weights of [u, phi, theta, psi] moves
       u_max: [0.5, 45.0, 45.0, 180.0]         # [m*g, deg, deg, deg]
       u_min: [-0.5, -45.0, -45.0, -180.0]     # [m*g, deg, deg, deg]
-      solver: proxsuite           # proxsuite | daqp | unconstrained (eq. 31)
+      solver: daqp                # proxsuite | daqp | unconstrained (eq. 31)
       preview: acceleration       # constant | velocity | acceleration
       hover_thrust: 0.5           # [0..1] normalised thrust that hovers
       tilt_max_deg: 35.0          # [deg] combined tilt bound
       compensate_delay: true      # predict over measurement age + input delay
-      input_delay_s: 0.03         # [s] command path delay compensated
+      input_delay_s: 0.08         # [s] link 25 ms + attitude-loop dead time 55 ms (fitted)
       observer:
         enabled: true
         q_state: 1.0e-6           # [-] per-step variance of the physical states

@@ -47,7 +47,7 @@ def closed_loop_timings(settings, plant_params, steps: int = STEPS):
 def run_bench(steps: int = STEPS, progress=None) -> dict:
     paper = load_settings("paper")
     default = load_settings("default")
-    ideal, px4 = LinearPlantParams(), LinearPlantParams(tau_s=0.13, delay_s=0.03)
+    ideal, px4 = LinearPlantParams(), LinearPlantParams(tau_s=0.165, delay_s=0.08)
     out: dict = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine()}}
     active_fraction = None
     for backend in ("proxsuite", "daqp"):

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+#: Position controllers the mission can fly (kept here so --help needs no heavy import).
+CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -24,6 +27,30 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--plot", help="write the figure to this PNG")
     d.add_argument("--json", help="write the metrics to this JSON file")
 
+    m = sub.add_parser("mission", help="one simulated landing mission (ROS-free), printing each "
+                       "mode change, with the paper's Fig. 8 as a plot",
+                       description="Fly one mission in the simulator with the guidance, estimator "
+                       "and a position controller. Exit code 0 if it landed.")
+    m.add_argument("--scenario", default="default", help="shipped scenario name or YAML file "
+                   "(default: default)")
+    m.add_argument("--controller", default="mpc", choices=CONTROLLERS,
+                   help="mpc (flight default), mpc_paper (printed tuning), pid, lqr")
+    m.add_argument("--mpc-config", help="MPC params file to fly instead of the shipped one")
+    m.add_argument("--seed", type=int, help="override the scenario's seed")
+    m.add_argument("--plot", help="write the figure to this PNG")
+    m.add_argument("--json", help="write the result to this JSON file")
+
+    e = sub.add_parser("eval", help="Monte Carlo over seeds and scenarios, with a table",
+                       description="Run N seeded missions per scenario in parallel processes and "
+                       "report success rate (Wilson 95 % interval), touchdown error, relative "
+                       "touchdown speed, time to land and failure reasons.")
+    e.add_argument("--scenario", action="append", help="scenario name or file (repeatable; "
+                   "default: every shipped scenario)")
+    e.add_argument("--seeds", type=int, default=50, help="missions per scenario (default 50)")
+    e.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
+    e.add_argument("--controller", default="mpc", choices=CONTROLLERS)
+    e.add_argument("--json", help="write the summary and every mission to this JSON file")
+
     b = sub.add_parser("bench", help="benchmarks that print figures",
                        description="Benchmarks. 'mpc': controller step and QP solve timings.")
     b.add_argument("what", choices=("mpc",), help="what to benchmark")
@@ -37,6 +64,12 @@ def main(argv=None) -> int:
     if args.command == "mpc-demo":
         from . import demo
         return demo.main(args)
+    if args.command == "mission":
+        from . import missions_cli
+        return missions_cli.mission_main(args)
+    if args.command == "eval":
+        from . import missions_cli
+        return missions_cli.eval_main(args)
     if args.command == "bench":
         from . import bench
         return bench.main(args)

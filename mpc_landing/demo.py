@@ -21,7 +21,7 @@ from .core.waypoints import WaypointSequencer
 
 PLANTS = {
     "ideal": LinearPlantParams(),                               # eq. (17)
-    "px4": LinearPlantParams(tau_s=0.13, delay_s=0.03),         # attitude lag + link delay
+    "px4": LinearPlantParams(tau_s=0.165, delay_s=0.08),         # the simulator's attitude loop, fitted: lag + dead time + link
 }
 
 

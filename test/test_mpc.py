@@ -16,7 +16,7 @@ from mpc_landing.core.types import Reference, VehicleState
 
 PAPER = load_settings("paper")
 DEFAULT = load_settings("default")
-LAG_PLANT = LinearPlantParams(tau_s=0.13, delay_s=0.03)   # PX4-like inner loop + link delay
+LAG_PLANT = LinearPlantParams(tau_s=0.165, delay_s=0.08)   # PX4-like inner loop + link delay
 
 
 def state(p=(0.0, 0.0, 1.0), v=(0.0, 0.0, 0.0), yaw=0.0, t=0.0):
@@ -141,11 +141,13 @@ def _circle(t, radius=1.0, speed=1.0):
                (-speed * w * c, -speed * w * s, 0.0), t=t)
 
 
-@pytest.mark.parametrize("cfg,bound", [(PAPER, 0.12), (DEFAULT, 0.03)], ids=["paper", "default"])
-def test_circle_1mps_steady_error(cfg, bound):
-    """Measured: paper 10.8 cm (constant reference over the horizon lags the target),
-    flight default 2.2 cm (constant-acceleration preview)."""
-    plant = LinearPlant(LinearPlantParams(), position=(1.0, 0.0, 1.0))
+@pytest.mark.parametrize("cfg,plant,bound", [(PAPER, LinearPlantParams(), 0.12), (DEFAULT, LAG_PLANT, 0.05)],
+                         ids=["paper", "default"])
+def test_circle_1mps_steady_error(cfg, plant, bound):
+    """Each on the plant its model describes. Measured: paper 10.8 cm (a constant reference
+    over the horizon lags the target), flight default 4.2 cm against 80 ms of delay and a
+    0.165 s attitude lag (constant-acceleration preview, reference led by the delay)."""
+    plant = LinearPlant(plant, position=(1.0, 0.0, 1.0))
     log = run_closed_loop(PositionMPC(cfg), plant, _circle, 20.0)
     err = np.linalg.norm(log.position[-250:, :2] - log.reference[-250:, :2], axis=1)
     assert err.max() - err.min() < 0.01         # steady, not oscillating
@@ -181,7 +183,7 @@ def test_paper_tuning_oscillates_against_lag_and_delay():
 @pytest.mark.parametrize("observer", [True, False])
 def test_offset_free_with_observer(observer):
     cfg = dataclasses.replace(DEFAULT, observer=dataclasses.replace(DEFAULT.observer, enabled=observer))
-    plant = LinearPlantParams(tau_s=0.13, delay_s=0.03, thrust_scale=1.15, disturbance=(0.5, 0.0, 0.0))
+    plant = dataclasses.replace(LAG_PLANT, thrust_scale=1.15, disturbance=(0.5, 0.0, 0.0))
     log, _ = _step_run(cfg, plant, target=(0.0, 0.0, 1.0), duration=12.0)
     err = np.linalg.norm(log.position[-100:] - np.array([0.0, 0.0, 1.0]), axis=1)
     if observer:
@@ -195,7 +197,8 @@ def test_delay_compensation_predicts_the_plant():
     cfg = dataclasses.replace(DEFAULT, input_delay_s=0.03, observer=dataclasses.replace(
         DEFAULT.observer, enabled=False))
     c = PositionMPC(cfg)
-    plant = LinearPlant(LinearPlantParams(tau_s=0.13, delay_s=0.03), position=(0.0, 0.0, 1.0))
+    plant = LinearPlant(LinearPlantParams(tau_s=DEFAULT.tau_attitude_s, delay_s=0.03),
+                        position=(0.0, 0.0, 1.0))
     # fly a few steps so there is a command history, then compare prediction to reality
     log = run_closed_loop(c, plant, lambda t: ref((0.3, 0.2, 1.0)), 0.4)
     s = plant.state()

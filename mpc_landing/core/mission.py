@@ -41,8 +41,16 @@ CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
 TILT_LIMIT_DEG = 60.0
 
 
-def make_controller(name: str):
-    """A fresh position controller by name: the MPC flight default, the paper's MPC, PID, LQR."""
+def make_controller(name: str, settings=None):
+    """A fresh position controller by name: the MPC flight default, the paper's MPC, PID, LQR.
+
+    ``settings`` overrides the shipped settings of that controller (an MPCSettings for the
+    MPCs, PIDSettings, LQRSettings), e.g. a tuning under test.
+    """
+    if settings is not None:
+        if name in ("mpc", "mpc_paper"):
+            return PositionMPC(settings)
+        return {"pid": PIDController, "lqr": LQRController}[name](settings)
     if name == "mpc":
         return PositionMPC(load_settings("default"))
     if name == "mpc_paper":
@@ -135,12 +143,13 @@ class MissionRunner:
     """Flies one scenario with one controller, ROS-free, faster than real time."""
 
     def __init__(self, scenario: Scenario, controller: str = "mpc",
-                 config: MissionConfig | None = None, log: bool = False):
+                 config: MissionConfig | None = None, log: bool = False,
+                 controller_settings=None):
         self.scenario = scenario
         self.controller_name = controller
         self.config = config or MissionConfig.shipped()
         self.sim = Simulator(scenario)
-        self.controller = make_controller(controller)
+        self.controller = make_controller(controller, controller_settings)
         self.ts = self.controller.settings.ts_s
         mc = dataclasses.replace(self.config.mocap, y_up=scenario.mocap.y_up)
         self.uav_proc = MocapProcessor(mc, "uav")
@@ -257,10 +266,10 @@ def evaluate(runner: MissionRunner, max_tilt_deg: float, first_detection: float 
 
 
 def run_mission(scenario: str | Scenario, controller: str = "mpc", seed: int | None = None,
-                log: bool = False, config: MissionConfig | None = None):
+                log: bool = False, config: MissionConfig | None = None, controller_settings=None):
     """Convenience: load, optionally reseed, run; returns (result, runner)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if seed is not None:
         sc = sc.with_overrides(seed=seed)
-    runner = MissionRunner(sc, controller, config, log=log)
+    runner = MissionRunner(sc, controller, config, log=log, controller_settings=controller_settings)
     return runner.run(), runner

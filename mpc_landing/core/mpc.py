@@ -76,7 +76,7 @@ class MPCSettings:
     mass_kg: float = 0.538                 #: [kg] (paper)
     gravity: float = 9.81                  #: [m/s^2] (paper)
     ts_s: float = 0.02                     #: [s] sampling time (paper: 50 Hz)
-    tau_attitude_s: float = 0.13           #: [s] roll/pitch lag of the inner loop
+    tau_attitude_s: float = 0.165          #: [s] roll/pitch lag of the inner loop
     n_p: int = 25                          #: prediction horizon [steps]
     n_c: int = 25                          #: control horizon [steps]
     w_y: tuple = (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
@@ -84,12 +84,12 @@ class MPCSettings:
     u_max: tuple = (0.5, 45.0, 45.0, 180.0)
     u_min: tuple = (-0.5, -45.0, -45.0, -180.0)
     du_max: tuple | None = None
-    solver: str = "proxsuite"              #: "proxsuite", "daqp" or "unconstrained" (eq. 31)
+    solver: str = "daqp"                   #: "proxsuite", "daqp" or "unconstrained" (eq. 31)
     preview: str = "acceleration"          #: reference over the horizon
     hover_thrust: float = 0.5              #: normalised thrust that hovers (0..1)
     tilt_max_deg: float = 35.0             #: [deg] bound on the combined tilt
     compensate_delay: bool = True          #: predict over measurement age + input delay
-    input_delay_s: float = 0.03            #: [s] command path delay to compensate
+    input_delay_s: float = 0.08            #: [s] command path delay to compensate
     observer: ObserverSettings = field(default_factory=ObserverSettings)
 
     def __post_init__(self):
@@ -261,6 +261,9 @@ class PositionMPC:
                 self.backend = BACKENDS[s.solver](self.H, self.lb, self.ub, self.D, cl, cu)
         self._rot_t = np.eye(3)
         self._mg = s.mass_kg * s.gravity
+        # Mean over one step of exp(-t/tau): the share of the attitude error still left.
+        r = s.ts_s / s.tau_attitude_s
+        self._lag_mean = (1.0 - math.exp(-r)) / r
         self._tilt_max = math.radians(s.tilt_max_deg)
         self._zero_d = np.zeros(nd)
         self.observer = None
@@ -352,9 +355,17 @@ class PositionMPC:
 
         d = self._zero_d
         if self.observer is not None:
-            d = self.observer.update(x, self._u_prev if self._last_cmd is not None else None)
+            d = self.observer.update(x, self._acting_input(state.t))
 
         x = self._predict_delay(t, state.t, x, d)
+        # The state now stands at the time the command will act; the reference must be taken
+        # at the same time, or a moving target is tracked that much late.
+        lead = t - ref.t + (s.input_delay_s if s.compensate_delay else 0.0)
+        if lead != 0.0 and s.preview != "constant":
+            vecs[2] += vecs[3] * lead
+            if s.preview == "acceleration":
+                vecs[2] += 0.5 * vecs[4] * lead * lead
+                vecs[3] += vecs[4] * lead
         w = np.concatenate((x, d, self._u_prev, vecs[2:].ravel()))
         status, detail, active, iters, solve_dt = Status.OK, "", 0, 0, 0.0
         if self.backend is None:
@@ -379,7 +390,8 @@ class PositionMPC:
                 detail = f"{self.backend.name}: {res.status}"
             u0 = z[:self.nu]
         self._z_prev = z
-        cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0)
+        tilt_now = (x[6], x[7]) if self.nx == 8 else None
+        cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0, tilt_now)
         return cmd
 
     def _predict_delay(self, t: float, t_meas: float, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -422,17 +434,38 @@ class PositionMPC:
             x = self._propagate(x, u_act, d, t_end - tcur)
         return x
 
+    def _acting_input(self, t_meas: float) -> np.ndarray | None:
+        """The command that acted on the vehicle just before ``t_meas`` (issued at least
+        ``input_delay_s`` earlier); None before any command. The observer must be driven by
+        what the vehicle felt, not by the newest command, or the delay reads as a disturbance.
+        """
+        if not self._history:
+            return None
+        delay = self.settings.input_delay_s if self.settings.compensate_delay else 0.0
+        for ti, u in reversed(self._history):
+            if ti + delay <= t_meas + 1e-9:
+                return u
+        return self._history[0][1]
+
     def _propagate(self, x, u, d, dt):
         if dt <= 1e-6:
             return x
         a_dt, b_dt, bd_dt = self.model.discretize(dt)
         return a_dt @ x + b_dt @ u + bd_dt @ d
 
-    def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0) -> MPCCommand:
+    def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0,
+                tilt_now=None) -> MPCCommand:
         thrust_n = float(u0[0])
+        tilt_act = None
+        if tilt_now is not None:
+            # The thrust acts at once, the attitude only through the lag: compensate the tilt
+            # the vehicle will have on average over the coming step, not the commanded one.
+            k = self._lag_mean
+            goal = (float(u0[1]) + d[3], float(u0[2]) + d[4])   # where the lag converges
+            tilt_act = (goal[0] + k * (tilt_now[0] - goal[0]), goal[1] + k * (tilt_now[1] - goal[1]))
         phi, theta, q, thrust = attitude_thrust(thrust_n, float(u0[1]), float(u0[2]), yaw,
                                                 self._mg, self.settings.hover_thrust,
-                                                self._tilt_max)
+                                                self._tilt_max, tilt_act)
         applied = np.array([thrust_n, phi, theta, float(u0[3])])
         self._u_prev = applied
         self._history.append((t, applied))
@@ -455,13 +488,16 @@ class PositionMPC:
 
 
 def attitude_thrust(thrust_n: float, phi: float, theta: float, yaw: float, mg: float,
-                    hover_thrust: float, tilt_max: float) -> tuple[float, float, np.ndarray, float]:
+                    hover_thrust: float, tilt_max: float, tilt_actual=None
+                    ) -> tuple[float, float, np.ndarray, float]:
     """The paper's [u, phi, theta] + yaw setpoint -> (phi, theta, quaternion, thrust 0..1).
 
     thrust_n: deviation from hover [N]; phi, theta: heading-frame roll/pitch [rad]; yaw
     [rad; map]; mg: weight [N]; tilt_max [rad]: roll and pitch are scaled together until the
     combined tilt meets it. The collective thrust is normalised with ``hover_thrust`` and
-    divided by cos(phi) cos(theta) so the vertical acceleration is the model's u/m.
+    divided by cos(phi) cos(theta) — of ``tilt_actual`` (phi, theta) when given, the attitude
+    the vehicle will really have while this thrust acts — so the vertical acceleration is
+    the model's u/m.
     """
     cos_tilt = math.cos(phi) * math.cos(theta)
     if cos_tilt < math.cos(tilt_max):
@@ -472,6 +508,8 @@ def attitude_thrust(thrust_n: float, phi: float, theta: float, yaw: float, mg: f
             k *= tilt_max / tilt
         phi, theta = phi * k, theta * k
         cos_tilt = math.cos(phi) * math.cos(theta)
+    if tilt_actual is not None:
+        cos_tilt = math.cos(tilt_actual[0]) * math.cos(tilt_actual[1])
     thrust = hover_thrust * (mg + thrust_n) / mg / max(cos_tilt, 0.1)
     thrust = min(1.0, max(0.0, thrust))
     return phi, theta, frames.quat_from_euler(phi, theta, yaw), thrust
