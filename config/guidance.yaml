@@ -29,12 +29,12 @@ guidance:
       gate_hysteresis: 1.25   # factor (>= 1) on the gate thresholds while it is open [-].
       descent_speed: 0.7   # descent speed [m/s] [PX4 MPC_LAND_SPEED = 0.7].
       flare_height: 0.4   # height above the pad below which the descent slows [m] [choice].
-      flare_speed: 0.3   # final descent speed [m/s] [PX4 MPC_LAND_CRWL = 0.3].
+      flare_speed: 0.15   # final descent speed [m/s] [PX4 MPC_LAND_CRWL = 0.3].
       descent_lead: 0.3   # how far the height command may run ahead of the UAV [m] [anti-windup choice].
       final_approach_height: 0.3   # height above the pad [m] below which a brief loss does not abort [PX4 PLD_FAPPR_ALT = 0.1, raised: t...
       final_approach_timeout: 1.0   # how long (target age) the descent may continue on the prediction below final_approach_height [s] [PX...
       gear_height: 0.05   # body origin to the bottom of the landing gear [m] [AR.Drone 2.0, ~5 cm; measure on the vehicle].
-      touchdown_height: 0.05   # gear height above the pad top counted as contact [m] [choice].
+      touchdown_height: 0.02   # gear height above the pad top counted as contact [m] [choice].
       touchdown_vz: 0.15   # relative vertical speed counted as "stopped" [m/s] [choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame...
       touchdown_radius: 0.25   # horizontal error allowed at touchdown [m] [choice: pad radius].
       touchdown_ticks: 5   # consecutive contact updates before motors off [-] [choice].

@@ -96,3 +96,33 @@ def main(args) -> int:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
     return 0
+
+
+def mission_speed(repeats: int = 3, scenarios=("default", "circle_0p5", "line_1p0")) -> dict:
+    """Sim-seconds per wall-second of the ROS-free mission runner (best of ``repeats``)."""
+    import time as _time
+
+    from .core.mission import run_mission
+
+    out = {}
+    for name in scenarios:
+        best = None
+        for _ in range(repeats):
+            t0 = _time.perf_counter()
+            res, _ = run_mission(name, "mpc")
+            wall = _time.perf_counter() - t0
+            ratio = res.sim_time_s / wall
+            best = ratio if best is None else max(best, ratio)
+        out[name] = {"sim_time_s": round(res.sim_time_s, 2), "realtime_factor": round(best, 1)}
+    return out
+
+
+def mission_main(args) -> int:
+    res = mission_speed()
+    print("ROS-free mission runner, controller mpc (best of 3):")
+    for name, r in res.items():
+        print(f"  {name:<12} {r['sim_time_s']:>7.1f} sim s   {r['realtime_factor']:>6.1f}x real time")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+    return 0

@@ -51,9 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--controller", default="mpc", choices=CONTROLLERS)
     e.add_argument("--json", help="write the summary and every mission to this JSON file")
 
+    c = sub.add_parser("compare", help="the paper's section VI-A: MPC vs PID vs LQR on a "
+                       "waypoint sequence in the simulator, with a table and a plot",
+                       description="Fly the waypoint sequence in the full simulator with the MPC "
+                       "flight default (mpc), the paper's tuning (mpc_paper), PID and LQR.")
+    c.add_argument("--json", help="write the metrics to this JSON file")
+    c.add_argument("--plot", help="write the figure to this PNG")
+
     b = sub.add_parser("bench", help="benchmarks that print figures",
-                       description="Benchmarks. 'mpc': controller step and QP solve timings.")
-    b.add_argument("what", choices=("mpc",), help="what to benchmark")
+                       description="Benchmarks that print figures (not timed tests).")
+    b.add_argument("what", choices=("mpc", "mission"), help="mpc: controller step and QP "
+                   "timings; mission: sim-seconds per wall-second of the ROS-free runner")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
     b.add_argument("--json", help="write the figures to this JSON file")
     return p
@@ -70,9 +78,12 @@ def main(argv=None) -> int:
     if args.command == "eval":
         from . import missions_cli
         return missions_cli.eval_main(args)
+    if args.command == "compare":
+        from . import missions_cli
+        return missions_cli.compare_main(args)
     if args.command == "bench":
         from . import bench
-        return bench.main(args)
+        return bench.main(args) if args.what == "mpc" else bench.mission_main(args)
     raise AssertionError(args.command)
 
 

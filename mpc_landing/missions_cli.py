@@ -70,3 +70,20 @@ def eval_main(args) -> int:
 def _write_json(path: str, data) -> None:
     with open(path, "w") as f:
         json.dump(data, f, indent=1)
+
+
+def compare_main(args) -> int:
+    from tqdm import tqdm
+
+    from .core.compare import COMPARED, format_table, run_compare
+    from .plots import plot_compare
+
+    with tqdm(total=len(COMPARED), desc="compare", unit="controller") as bar:
+        res, traces = run_compare(progress=lambda _n: bar.update(1))
+    print(format_table(res))
+    if args.json:
+        _write_json(args.json, res)
+    if args.plot:
+        plot_compare(traces, res, args.plot)
+        print(f"plot: {args.plot}")
+    return 0

@@ -63,7 +63,7 @@ def plot_compare(traces: dict, metrics: dict, path: str) -> None:
         if first:
             ref = np.array(tr["reference"])
             for i in range(3):
-                axes[i].plot(t, ref[:, i], "k--", lw=1, label="waypoint")
+                axes[i].plot(t, ref[:, i], "k--", lw=1, label="waypoints (timing of the first controller)")
             first = False
         m = metrics[name]
         label = f"{name} ({m['completion_time_s']} s)" if m["completion_time_s"] else f"{name} (not done)"

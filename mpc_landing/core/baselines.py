@@ -108,10 +108,11 @@ class PIDSettings:
     vel_max_xy: float = 2.0  #: [m/s] velocity setpoint bound (indoor)
     vel_max_z: float = 1.0   #: [m/s]
     integral_max: float = 3.0  #: [m/s^2] anti-windup bound of each integrator
+    d_cutoff_hz: float = 5.0   #: [Hz] low-pass on the velocity derivative (MPC_VELD_LP)
 
     def __post_init__(self):
         for f in ("ts_s", "mass_kg", "gravity", "kp_xy", "kp_z", "kv_xy", "kv_z", "vel_max_xy",
-                  "vel_max_z", "integral_max"):
+                  "vel_max_z", "integral_max", "d_cutoff_hz"):
             check_positive(f, getattr(self, f))
         for f in ("ki_xy", "kd_xy", "ki_z"):
             check_range(f, getattr(self, f), 0.0, None)
@@ -126,6 +127,7 @@ class PIDController(_Base):
         super().reset()
         self._integral = np.zeros(3)
         self._v_prev: np.ndarray | None = None
+        self._dv = np.zeros(3)
 
     def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
         t0 = time.perf_counter()
@@ -143,8 +145,12 @@ class PIDController(_Base):
         err = v_sp - v
         ki = np.array([s.ki_xy, s.ki_xy, s.ki_z])
         self._integral = np.clip(self._integral + ki * err * s.ts_s, -s.integral_max, s.integral_max)
-        dv = np.zeros(3) if self._v_prev is None else (v - self._v_prev) / s.ts_s
+        if self._v_prev is not None:
+            # derivative on the measurement, low-passed as PX4 does (MPC_VELD_LP)
+            alpha = 1.0 - math.exp(-2.0 * math.pi * s.d_cutoff_hz * s.ts_s)
+            self._dv += alpha * ((v - self._v_prev) / s.ts_s - self._dv)
         self._v_prev = v
+        dv = self._dv
         kv = np.array([s.kv_xy, s.kv_xy, s.kv_z])
         kd = np.array([s.kd_xy, s.kd_xy, 0.0])
         acc = ra + kv * err + self._integral - kd * dv
@@ -168,6 +174,8 @@ class LQRSettings:
     tau_attitude_s: float = 0.13
     q: tuple = (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
     r: tuple = (4.0, 40.0, 40.0)
+    q_integral: float = 2.0   #: weight of the integrated position error [1/s] (0: plain LQR)
+    integral_max: float = 0.5   #: [m s] anti-windup bound of each integrator
 
     def __post_init__(self):
         if self.model not in ("paper", "attitude_lag"):
@@ -180,10 +188,13 @@ class LQRSettings:
             check_range(f"r[{i}]", w, 0.0, None, lo_open=True)
         check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
         check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
+        check_range("q_integral", self.q_integral, 0.0, None)
+        check_positive("integral_max", self.integral_max)
 
 
 class LQRController(_Base):
-    """u = u_ff - K (x - x_ref), K from the discrete Riccati equation."""
+    """u = u_ff - K [x - x_ref; ∫(p - p_ref)], K from the discrete Riccati equation (an LQI:
+    without the integral a 2 % thrust error alone leaves centimetres of offset)."""
 
     def __init__(self, settings: LQRSettings):
         if settings.model == "paper":
@@ -191,14 +202,25 @@ class LQRController(_Base):
         else:
             m = attitude_lag_model(settings.mass_kg, settings.gravity, settings.ts_s,
                                    settings.tau_attitude_s)
-        b = m.b[:, :3]                      # psi has no effect
-        q = np.zeros((m.nx, m.nx))
+        n = m.nx
+        a = np.zeros((n + 3, n + 3))           # + integral of the position error
+        a[:n, :n] = m.a
+        a[n:, :3] = settings.ts_s * np.eye(3)
+        a[n:, n:] = np.eye(3)
+        b = np.zeros((n + 3, 3))
+        b[:n] = m.b[:, :3]                      # psi has no effect
+        q = np.zeros((n + 3, n + 3))
         q[:6, :6] = np.diag(np.square(settings.q))
+        q[n:, n:] = settings.q_integral ** 2 * np.eye(3)
         r = np.diag(np.square(settings.r))
-        p = scipy.linalg.solve_discrete_are(m.a, b, q, r)
-        self.K = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ m.a)
-        self.nx = m.nx
+        p = scipy.linalg.solve_discrete_are(a, b, q, r)
+        self.K = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+        self.nx = n
         super().__init__(settings)
+
+    def reset(self) -> None:
+        super().reset()
+        self._integral = np.zeros(3)
 
     def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
         t0 = time.perf_counter()
@@ -214,5 +236,7 @@ class LQRController(_Base):
         if self.nx == 8:
             roll, pitch, yaw_m = frames.euler_from_quat(state.orientation / np.linalg.norm(state.orientation))
             x = np.concatenate([x, [roll - phi_ff, pitch - theta_ff]])
-        du = -self.K @ x
+        lim = s.integral_max
+        self._integral = np.clip(self._integral + (p - rp) * s.ts_s, -lim, lim)
+        du = -self.K @ np.concatenate([x, self._integral])
         return self._command(t, u_ff + du[0], phi_ff + du[1], theta_ff + du[2], yaw, t0)

@@ -40,6 +40,9 @@ CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
 #: Tilt beyond which a run counts as lost control [deg].
 TILT_LIMIT_DEG = 60.0
 
+#: Simulated time after the guidance finished before the run is judged [s].
+SETTLE_S = 1.0
+
 
 def make_controller(name: str, settings=None):
     """A fresh position controller by name: the MPC flight default, the paper's MPC, PID, LQR.
@@ -213,6 +216,9 @@ class MissionRunner:
             if g.finished or tilt > TILT_LIMIT_DEG:
                 break
             self.sim.advance(self.ts)
+        # Let the last commands through the link and the vehicle come to rest, so "resting
+        # on the pad with motors off" is judged on settled physics.
+        self.sim.advance(SETTLE_S)
         return evaluate(self, max_tilt, first_detection)
 
     def _read_mocap(self, t: float) -> None:

@@ -1,0 +1,89 @@
+"""The ROS-free mission: the default scenario lands, determinism, the success definition."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.core.evaluation import summarize, wilson_interval
+from mpc_landing.core.mission import MissionConfig, MissionRunner, run_mission
+from mpc_landing.core.scenarios import load_scenario
+from mpc_landing.core.types import Mode
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    return run_mission("default", "mpc", log=True)
+
+
+def test_default_mission_lands_on_the_pad(default_run):
+    res, runner = default_run
+    assert res.landed and res.failure == ""
+    assert res.touchdown_error_m < 0.05                    # measured 0.2 cm
+    assert res.mission_time_s < 65.0                       # the paper's mission: ~65 s
+    assert res.relative_touchdown_speed_mps < 0.5
+    assert [m for _, m in res.modes][:6] == ["IDLE", "TAKEOFF", "PATROL", "TRACKING", "LANDING", "LANDED"]
+    truth = runner.sim.truth()
+    assert truth.contact == "pad" and not truth.armed       # resting on the pad, motors off
+    td = truth.first_touchdown
+    assert td.surface == "pad" and math.degrees(td.tilt) < 10.0
+
+
+def test_motors_off_only_at_touchdown(default_run):
+    res, runner = default_run
+    log = runner.log
+    # the UAV is above the pad top + gear until LANDED
+    modes = np.array(log.mode)
+    z_rel = np.array(log.uav)[:, 2] - np.array(log.platform)[:, 2]
+    flying = np.isin(modes, ["PATROL", "TRACKING"])
+    assert z_rel[flying].min() > 0.5
+
+
+def test_same_seed_same_run_and_seed_changes_it():
+    sc = load_scenario("circle_0p5")
+    a, _ = run_mission(sc, "mpc", seed=7)
+    b, _ = run_mission(sc, "mpc", seed=7)
+    c, _ = run_mission(sc, "mpc", seed=8)
+    assert a.touchdown_error_m == b.touchdown_error_m and a.modes == b.modes
+    assert a.touchdown_error_m != c.touchdown_error_m
+
+
+def test_paper_tuning_does_not_land_safely():
+    """The paper's printed MPC against this simulator's PX4-like inner loop."""
+    res, _ = run_mission("default", "mpc_paper")
+    assert not res.landed
+    assert res.max_tilt_deg > 40.0
+
+
+def test_undetectable_platform_ends_in_abort_not_landed():
+    sc = load_scenario("default").with_overrides(**{"detection.range_m": 0.1, "time_limit_s": 200.0})
+    res, runner = run_mission(sc, "mpc")
+    assert not res.landed and res.failure in ("ground_contact", "abort")
+    assert Mode.ABORT.value in [m for _, m in res.modes]
+    assert not runner.sim.truth().armed
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
+    lo, hi = wilson_interval(50, 50)
+    assert lo == pytest.approx(0.9287, abs=1e-3) and hi == 1.0
+    lo, hi = wilson_interval(49, 50)
+    assert lo == pytest.approx(0.8950, abs=1e-3) and hi == pytest.approx(0.9965, abs=1e-3)
+
+
+def test_summarize_counts_failures(default_run):
+    res, _ = default_run
+    bad = res.__class__(**{**res.__dict__, "landed": False, "failure": "ground_contact",
+                           "touchdown_error_m": None})
+    s = summarize([res, res, bad])["default"]
+    assert s["runs"] == 3 and s["success_rate"] == pytest.approx(2 / 3, abs=1e-4)
+    assert s["failures"] == {"ground_contact": 1}
+    assert s["touchdown_error_m"]["median"] == pytest.approx(res.touchdown_error_m, abs=1e-4)
+
+
+def test_shipped_params_are_what_the_runner_uses():
+    cfg = MissionConfig.shipped()
+    assert cfg.guidance.z_track == 2.0 and cfg.estimator.model == "ca"
+    runner = MissionRunner(load_scenario("default"), "mpc", cfg)
+    assert runner.controller.settings.name == "default"
