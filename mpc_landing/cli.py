@@ -69,6 +69,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from .core.config import ConfigError
+
+    try:
+        return _dispatch(args)
+    except (ConfigError, FileNotFoundError) as exc:
+        # Bad input (a scenario key, a params file, a number out of range): one clear line
+        # naming what was wrong, no traceback.
+        print(f"mpc-landing {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _dispatch(args) -> int:
     if args.command == "mpc-demo":
         from . import demo
         return demo.main(args)

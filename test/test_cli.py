@@ -1,0 +1,59 @@
+"""The mpc-landing command: help for every subcommand, and the JSON each one promises."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mpc_landing.cli import build_parser, main
+
+SUBCOMMANDS = ("mpc-demo", "mission", "eval", "compare", "bench")
+
+
+@pytest.mark.parametrize("sub", SUBCOMMANDS)
+def test_every_subcommand_has_help(sub, capsys):
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args([sub, "--help"])
+    assert exc.value.code == 0
+    assert len(capsys.readouterr().out) > 100
+
+
+def test_installed_console_script_lists_subcommands():
+    exe = __import__("pathlib").Path(sys.prefix) / "bin" / "mpc-landing"
+    out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0
+    for sub in SUBCOMMANDS:
+        assert sub in out.stdout
+
+
+def test_mission_json_keys(tmp_path, capsys):
+    path = tmp_path / "m.json"
+    assert main(["mission", "--scenario", "default", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    for key in ("landed", "touchdown_error_m", "mission_time_s", "time_to_land_after_detection_s",
+                "modes", "max_tilt_deg"):
+        assert key in data
+    assert data["landed"] is True and data["modes"][0] == [0.0, "IDLE"]
+    out = capsys.readouterr().out
+    assert "PATROL -> TRACKING" in out and "LANDED" in out
+
+
+def test_eval_json_keys(tmp_path):
+    path = tmp_path / "e.json"
+    assert main(["eval", "--scenario", "default", "--seeds", "2", "--jobs", "1", "--json", str(path)]) == 0
+    s = json.loads(path.read_text())["scenarios"]["default"]
+    for key in ("runs", "success_rate", "success_ci95", "touchdown_error_m",
+                "relative_touchdown_speed_mps", "time_to_land_s", "failures"):
+        assert key in s
+    assert s["runs"] == 2 and set(s["touchdown_error_m"]) == {"median", "p95", "max"}
+
+
+def test_bad_scenario_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nplatform:\n  trajectory:\n    type: circle\n    speed: -1.0\n")
+    exe = __import__("pathlib").Path(sys.prefix) / "bin" / "mpc-landing"
+    out = subprocess.run([str(exe), "mission", "--scenario", str(bad)], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2
+    assert "speed" in out.stderr and "Traceback" not in out.stderr
