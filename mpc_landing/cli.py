@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seeds", type=int, default=50, help="missions per scenario (default 50)")
     e.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
     e.add_argument("--controller", default="mpc", choices=CONTROLLERS)
+    e.add_argument("--speed", type=float, action="append", help="sweep: fly every scenario "
+                   "with its platform's top speed set to this [m/s] (repeatable; cells are "
+                   "named <scenario>@<speed>)")
     e.add_argument("--json", help="write the summary and every mission to this JSON file")
 
     c = sub.add_parser("compare", help="the paper's section VI-A: MPC vs PID vs LQR on a "

@@ -55,13 +55,15 @@ def eval_main(args) -> int:
 
     scenarios = args.scenario or list_scenarios()
     jobs = args.jobs or os.cpu_count() or 1
-    with tqdm(total=len(scenarios) * args.seeds, desc="eval", unit="mission") as bar:
+    cells = len(scenarios) * (len(args.speed) if args.speed else 1)
+    with tqdm(total=cells * args.seeds, desc="eval", unit="mission") as bar:
         results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs,
-                            progress=lambda r: bar.update(1))
+                            progress=lambda r: bar.update(1), speeds=args.speed)
     summary = summarize(results)
     print(format_table(summary))
     if args.json:
         _write_json(args.json, {"controller": args.controller, "seeds": args.seeds,
+                                "speeds": args.speed,
                                 "scenarios": summary,
                                 "missions": [r.to_json() | {"modes": None} for r in results]})
     return 0

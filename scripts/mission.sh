@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Set up (first run) and run the main job, writing its figure and metrics to out/.
+# Set up (first run) and fly the main job: the simulated landing mission on the default
+# scenario (ROS-free core, the same code the nodes run), writing its figure and result.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_env.sh
 mkdir -p out
-exec .venv/bin/mpc-landing mpc-demo --plot out/mpc_demo.png --json out/mpc_demo.json "$@"
+exec .venv/bin/mpc-landing mission --plot out/mission.png --json out/mission.json "$@"

@@ -27,6 +27,27 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def with_speed(scenario, speed: float):
+    """``scenario`` with its platform's top speed set to ``speed`` [m/s], named
+    ``<name>@<speed>``: ``speed`` for line/circle/figure8, the legs of a polyline scaled so the
+    fastest is ``speed``, ``speed_max`` (and ``speed_min`` scaled alike) for a random walk."""
+    traj = scenario.to_dict()["platform"]["trajectory"]
+    kind = traj["type"]
+    if kind in ("line", "circle", "figure8"):
+        changes = {"platform.trajectory.speed": speed}
+    elif kind == "polyline":
+        k = speed / max(traj["speeds"])
+        changes = {"platform.trajectory.speeds": [v * k for v in traj["speeds"]]}
+    elif kind == "random":
+        k = speed / traj["speed_max"]
+        changes = {"platform.trajectory.speed_max": speed,
+                   "platform.trajectory.speed_min": traj["speed_min"] * k}
+    else:
+        raise ValueError(f"platform.trajectory.type: {kind!r} has no speed to sweep")
+    changes["name"] = f"{scenario.name}@{speed:g}"
+    return scenario.with_overrides(changes)
+
+
 def _one(job):
     scenario, seed, controller, config, settings = job
     res, _ = run_mission(scenario, controller, seed=seed, config=config, controller_settings=settings)
@@ -35,15 +56,18 @@ def _one(job):
 
 def run_batch(scenarios, seeds: int, controller: str = "mpc", jobs: int = 2,
               config: MissionConfig | None = None, progress=None, seed0: int = 0,
-              controller_settings=None):
+              controller_settings=None, speeds=None):
     """Run ``seeds`` missions per scenario; returns the list of MissionResult.
 
     scenarios: names or paths; seeds are ``seed0 .. seed0 + seeds - 1`` (the scenario's own
     seed is replaced). ``progress(result)`` is called as each mission finishes.
     """
     config = config or MissionConfig.shipped()
-    work = [(load_scenario(s), seed0 + k, controller, config, controller_settings)
-            for s in scenarios for k in range(seeds)]
+    loaded = [load_scenario(s) if isinstance(s, str) else s for s in scenarios]
+    if speeds:
+        loaded = [with_speed(sc, v) for sc in loaded for v in speeds]
+    work = [(sc, seed0 + k, controller, config, controller_settings)
+            for sc in loaded for k in range(seeds)]
     results = []
     if jobs <= 1:
         for job in work:

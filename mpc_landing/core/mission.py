@@ -102,7 +102,8 @@ def camera_config(scenario: Scenario, base: CameraConfig | None = None) -> Camer
 @dataclass
 class MissionLog:
     """50 Hz rows for plots: t [s]; uav/platform truth positions [m; map]; reference [m;
-    map]; mode names; tilt [deg]; detected flags."""
+    map]; mode names; tilt [deg]; detected flags; thrust [0..1]; target: the estimator's
+    platform position [m; map] (what the guidance believes)."""
 
     t: list = field(default_factory=list)
     uav: list = field(default_factory=list)
@@ -112,6 +113,7 @@ class MissionLog:
     tilt_deg: list = field(default_factory=list)
     detected: list = field(default_factory=list)
     thrust: list = field(default_factory=list)
+    target: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -211,6 +213,7 @@ class MissionRunner:
                 lg.tilt_deg.append(tilt)
                 lg.detected.append(bool(est.detected))
                 lg.thrust.append(cmd.thrust if cmd is not None else 0.0)
+                lg.target.append(est.position.tolist())
             if progress is not None and k % int(round(1.0 / self.ts)) == 0:
                 progress(t)
             if g.finished or tilt > TILT_LIMIT_DEG:

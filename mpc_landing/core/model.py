@@ -104,16 +104,25 @@ _INPUTS = ("u_thrust", "phi", "theta", "psi")
 _OUTPUTS = ("x", "y", "z", "vx", "vy", "vz")
 
 
-def paper_model(mass: float, gravity: float, ts: float) -> LinearModel:
+def _drag(drag) -> np.ndarray:
+    d = np.zeros(3) if drag is None else np.asarray(drag, dtype=float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise ValueError(f"drag_per_s: expected 3 finite values >= 0, got {drag!r}")
+    return d
+
+
+def paper_model(mass: float, gravity: float, ts: float, drag=None) -> LinearModel:
     """The paper's eq. (17): a double integrator per axis driven by [u, phi, theta, psi].
 
     mass [kg], gravity [m/s^2], ts [s]. Disturbance: an acceleration [m/s^2] per axis.
+    drag: optional linear drag [1/s] per axis (``v' = ... - drag * v``; none in the paper).
     (Eq. 17 as printed has a stray seventh row in A; this is the 6-state model it means.)
     """
     check_positive("mass_kg", mass)
     check_positive("gravity", gravity)
     ac = np.zeros((6, 6))
     ac[0:3, 3:6] = np.eye(3)
+    ac[3:6, 3:6] = -np.diag(_drag(drag))
     bc = np.zeros((6, 4))
     bc[3, 2] = gravity          # ax = g * theta
     bc[4, 1] = -gravity         # ay = -g * phi
@@ -124,19 +133,21 @@ def paper_model(mass: float, gravity: float, ts: float) -> LinearModel:
                   (_OUTPUTS, _INPUTS, _OUTPUTS, ("dax", "day", "daz")))
 
 
-def attitude_lag_model(mass: float, gravity: float, ts: float, tau: float) -> LinearModel:
+def attitude_lag_model(mass: float, gravity: float, ts: float, tau: float, drag=None) -> LinearModel:
     """Eq. (17) with roll/pitch following their command through a first-order lag.
 
     States ``[x, y, z, vx, vy, vz, phi, theta]``; ``phi' = (phi_cmd + d_phi - phi)/tau``,
     tau [s] the closed-loop time constant of the inner attitude loop. Disturbances:
     acceleration [m/s^2] per axis, and a roll/pitch offset [rad] of the attitude loop (a
-    mis-trimmed vehicle), so both are removed without steady-state error.
+    mis-trimmed vehicle), so both are removed without steady-state error. drag: linear drag
+    [1/s] per axis, as in :func:`paper_model`.
     """
     check_positive("mass_kg", mass)
     check_positive("gravity", gravity)
     check_positive("tau_attitude_s", tau)
     ac = np.zeros((8, 8))
     ac[0:3, 3:6] = np.eye(3)
+    ac[3:6, 3:6] = -np.diag(_drag(drag))
     ac[3, 7] = gravity
     ac[4, 6] = -gravity
     ac[6, 6] = -1.0 / tau

@@ -77,6 +77,7 @@ class MPCSettings:
     gravity: float = 9.81                  #: [m/s^2] (paper)
     ts_s: float = 0.02                     #: [s] sampling time (paper: 50 Hz)
     tau_attitude_s: float = 0.165          #: [s] roll/pitch lag of the inner loop
+    drag_per_s: tuple = (0.0, 0.0, 0.0)    #: [1/s] linear drag per axis in the model
     n_p: int = 25                          #: prediction horizon [steps]
     n_c: int = 25                          #: control horizon [steps]
     w_y: tuple = (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
@@ -103,6 +104,8 @@ class MPCSettings:
         check_range("gravity", self.gravity, 0.1, 100.0)
         check_range("ts_s", self.ts_s, 0.001, 1.0)
         check_range("tau_attitude_s", self.tau_attitude_s, 0.005, 5.0)
+        for i, k in enumerate(check_vector("drag_per_s", self.drag_per_s, 3)):
+            check_range(f"drag_per_s[{i}]", k, 0.0, 10.0)
         n_c = check_int("n_c", self.n_c, 1, 200)
         check_int("n_p", self.n_p, n_c, 400)
         for i, w in enumerate(check_vector("w_y", self.w_y, 6)):
@@ -208,9 +211,10 @@ class PositionMPC:
     def __init__(self, settings: MPCSettings):
         self.settings = s = settings
         if s.model == "paper":
-            self.model: LinearModel = paper_model(s.mass_kg, s.gravity, s.ts_s)
+            self.model: LinearModel = paper_model(s.mass_kg, s.gravity, s.ts_s, s.drag_per_s)
         else:
-            self.model = attitude_lag_model(s.mass_kg, s.gravity, s.ts_s, s.tau_attitude_s)
+            self.model = attitude_lag_model(s.mass_kg, s.gravity, s.ts_s, s.tau_attitude_s,
+                                            s.drag_per_s)
         m = self.model
         nx, nu, nd = m.nx, m.nu, m.nd
         self.nx, self.nu, self.nd = nx, nu, nd
