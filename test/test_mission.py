@@ -87,3 +87,23 @@ def test_shipped_params_are_what_the_runner_uses():
     assert cfg.guidance.z_track == 2.0 and cfg.estimator.model == "ca"
     runner = MissionRunner(load_scenario("default"), "mpc", cfg)
     assert runner.controller.settings.name == "default"
+
+
+def test_flight_default_step_in_the_full_simulator():
+    """A 1 m step from hover on the nonlinear plant (PX4-like attitude loop, motor lag, drag,
+    link delay, mocap noise). Measured: 0.8 % overshoot, 1.7 s to the 5 % band, 27 deg."""
+    from mpc_landing.core.compare import fly_waypoints
+
+    tr = fly_waypoints("mpc", time_limit_s=6.0, waypoints=((0.0, 0.0, 1.0), (1.0, 0.0, 1.0)),
+                       stop_when_done=False)
+    t = np.array(tr["t"])
+    pos = np.array(tr["position"])
+    start = t[np.argmax(np.array(tr["reference"])[:, 0] > 0.5)]
+    x = pos[:, 0]
+    assert x.max() - 1.0 < 0.03                               # < 3 % overshoot
+    outside = np.where(np.abs(x - 1.0) > 0.05)[0]
+    assert t[outside[-1] + 1] - start < 2.5                   # 5 % band
+    tail = x[-100:]
+    assert tail.max() - tail.min() < 0.01                     # no limit cycle
+    assert np.abs(pos[:, 2] - 1.0).max() < 0.015              # altitude held while tilting
+    assert max(tr["tilt_deg"]) < 35.0

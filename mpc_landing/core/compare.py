@@ -24,16 +24,18 @@ COMPARED = ("mpc", "mpc_paper", "pid", "lqr")
 
 
 def fly_waypoints(controller: str, time_limit_s: float = 60.0, scenario: str = "default",
-                  seed: int = 1) -> dict:
-    """Fly the waypoint sequence with ``controller``; returns the trace (lists per 50 Hz step)."""
+                  seed: int = 1, waypoints=PAPER_WAYPOINTS, stop_when_done: bool = True,
+                  controller_settings=None) -> dict:
+    """Fly ``waypoints`` [m; map] with ``controller``, starting in hover at the first one;
+    returns the trace (lists per 50 Hz step, positions from the simulator's truth)."""
     sc = load_scenario(scenario).with_overrides(**{
-        "seed": seed, "uav.start": "air", "uav.start_position": list(PAPER_WAYPOINTS[0]),
+        "seed": seed, "uav.start": "air", "uav.start_position": list(waypoints[0]),
         "uav.start_yaw_deg": 0.0})
     sim = Simulator(sc)
-    ctrl = make_controller(controller)
+    ctrl = make_controller(controller, controller_settings)
     ts = ctrl.settings.ts_s
     proc = MocapProcessor(load_node_block("mocap_bridge.yaml", "mocap", MocapConfig), "uav")
-    seq = WaypointSequencer()
+    seq = WaypointSequencer(tuple(waypoints))
     sim.set_armed(True, 0.0)
     tr = {"t": [], "position": [], "reference": [], "u": [], "thrust": [], "tilt_deg": []}
     pose = twist = None
@@ -56,7 +58,7 @@ def fly_waypoints(controller: str, time_limit_s: float = 60.0, scenario: str = "
             tr["u"].append(cmd.u[:3].tolist())
             tr["thrust"].append(cmd.thrust)
             tr["tilt_deg"].append(math.degrees(truth.uav.tilt))
-            if seq.done:
+            if seq.done and stop_when_done:
                 break
         sim.advance(ts)
     tr["done"] = seq.done

@@ -123,6 +123,9 @@ def format_table(summary: dict) -> str:
     def fmt(x, k=100.0, unit=""):
         return "-" if x is None else f"{x * k:.1f}{unit}"
 
+    def fmtv(x):
+        return "-" if x is None else f"{x:.2f} m/s"
+
     for name, s in summary.items():
         e, v, t = s["touchdown_error_m"], s["relative_touchdown_speed_mps"], s["time_to_land_s"]
         lo, hi = s["success_ci95"]
@@ -130,5 +133,5 @@ def format_table(summary: dict) -> str:
         fails = ", ".join(f"{k} {n}" for k, n in s["failures"].items()) or "none"
         lines.append(f"{name:<14} {s['runs']:>4} {100 * s['success_rate']:>7.1f}% {ci:>13} "
                      f"{fmt(e['median'], unit='cm'):>8} {fmt(e['p95'], unit='cm'):>8} "
-                     f"{fmt(v['p95'], 1.0, ' m/s'):>9} {fmt(t['median'], 1.0, 's'):>6}  {fails}")
+                     f"{fmtv(v['p95']):>9} {fmt(t['median'], 1.0, 's'):>6}  {fails}")
     return "\n".join(lines)
