@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 
 from mpc_landing.core.config import ConfigError, check_int, check_positive, check_range
@@ -217,17 +216,51 @@ class TargetEstimator:
         return p.copy(), v.copy(), a.copy()
 
     def _transition(self, dt: float) -> np.ndarray:
+        """F = F1 (x) I3 for the state ordered by derivative (p xyz, v xyz, a xyz).
+
+        F1 = [[1, dt], [0, 1]] (cv) or [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]] (ca); the
+        Kronecker product is written out (identity plus dt on the super-diagonal blocks),
+        which is exact: every other product in it is with 1 or 0.
+        """
+        n = 3 * self._order
+        f = np.eye(n)
+        for k in range(n - 3):
+            f[k, k + 3] = dt
+        if self._order == 3:
+            dt2 = 0.5 * dt * dt
+            for k in range(3):
+                f[k, k + 6] = dt2
+        return f
+
+    def _process_noise(self, dt: float) -> np.ndarray:
+        """Q = Q1 (x) I3 with Q1 filterpy's ``Q_continuous_white_noise(order, dt, q)``.
+
+        Written out with the same formulas and operation order as filterpy (Q1 entries are
+        Python float powers of dt times the spectral density), then placed on the 3x3
+        diagonal blocks: the Kronecker product with the identity only copies them.
+        """
+        q = self.cfg.process_noise
         if self._order == 2:
-            f1 = np.array([[1.0, dt], [0.0, 1.0]])
+            q1 = [[(dt**3)/3., (dt**2)/2.],
+                  [(dt**2)/2., dt]]
         else:
-            f1 = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        # State ordered by derivative (p xyz, v xyz, a xyz): F = F1 (x) I3.
-        return np.kron(f1, np.eye(3))
+            q1 = [[(dt**5)/20., (dt**4)/8., (dt**3)/6.],
+                  [(dt**4)/8., (dt**3)/3., (dt**2)/2.],
+                  [(dt**3)/6., (dt**2)/2., dt]]
+        m = self._order
+        out = np.zeros((3 * m, 3 * m))
+        for i in range(m):
+            for j in range(m):
+                v = q1[i][j] * q
+                for k in range(3):
+                    out[3 * i + k, 3 * j + k] = v
+        return out
 
     def _ingest(self, m: PoseSample) -> None:
         tm = float(m.t)
         z = np.asarray(m.position, dtype=float).reshape(-1)
-        if not math.isfinite(tm) or z.shape != (3,) or not np.all(np.isfinite(z)):
+        if (not math.isfinite(tm) or z.shape != (3,)
+                or not all(math.isfinite(v) for v in z.tolist())):
             raise ValueError(f"TargetEstimator: non-finite or malformed measurement "
                              f"t={m.t!r} position={np.asarray(m.position).tolist()}")
         if self._t_meas is not None and tm <= self._t_meas:
@@ -251,9 +284,7 @@ class TargetEstimator:
         dt = tm - self._t_meas
         kf = self._kf
         kf.F = self._transition(dt)
-        q1 = Q_continuous_white_noise(dim=self._order, dt=dt,
-                                      spectral_density=self.cfg.process_noise)
-        kf.Q = np.kron(q1, np.eye(3))
+        kf.Q = self._process_noise(dt)
         x_prior, p_prior = kf.x.copy(), kf.P.copy()
         kf.predict()
         innov = z.reshape(3, 1) - kf.H @ kf.x

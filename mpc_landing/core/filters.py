@@ -50,12 +50,36 @@ def lowpass_step_response(t: np.ndarray, cutoff_hz: float,
     return 1.0 + (p2 * np.exp(p1 * t) - p1 * np.exp(p2 * t)) / (p1 - p2)
 
 
+def _float_list(u, who: str) -> list:
+    """``u`` (a scalar or a 1-D sequence) as a list of Python floats."""
+    if type(u) is np.ndarray and u.ndim == 1 and u.dtype == np.float64:
+        return u.tolist()
+    if type(u) is float:
+        return [u]
+    arr = np.atleast_1d(np.asarray(u, dtype=float))
+    if arr.ndim != 1:
+        raise ValueError(f"{who}: expected a scalar or a 1-D vector, got shape {arr.shape}")
+    return arr.tolist()
+
+
+def _all_finite(vals: list) -> bool:
+    for v in vals:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
 class SecondOrderLowPass:
     """Exact-discretised second-order low-pass filter with variable ``dt`` from stamps.
 
     The state per component is (y, dy/dt) of the continuous filter. The first sample
     initialises the filter at rest on that value (no start-up transient from zero), which
     is what a position or velocity filter wants when a track starts.
+
+    Inputs are scalars or 1-D vectors; a scalar is treated as a 1-vector; outputs are
+    fresh numpy arrays. The state x (rows y, dy/dt) is a (2, n) array propagated by one
+    matrix product per sample, the input terms are added on Python floats (the vectors
+    here have 1-3 entries, for which numpy's per-call overhead would dominate).
 
     Parameters
     ----------
@@ -80,15 +104,15 @@ class SecondOrderLowPass:
         self._aug[0:2, 2] = [0.0, wn * wn]
         self._aug[2, 3] = 1.0
         self._cached_dt: float | None = None
+        # Transition of one interval: x+ = phi x + g0 u0 + g1 u1 (see _matrices).
         self._phi = np.eye(2)
-        self._g0 = np.zeros(2)
-        self._g1 = np.zeros(2)
+        self._g = (0.0, 0.0, 0.0, 0.0)     # g0[0], g0[1], g1[0], g1[1] as floats
         self.reset()
 
     def reset(self) -> None:
         """Forget the state; the next sample re-initialises the filter at rest."""
         self._t: float | None = None
-        self._u: np.ndarray | None = None
+        self._u: list | None = None        # last input, per component
         self._x: np.ndarray | None = None  # shape (2, n): rows y, dy/dt
 
     @property
@@ -119,8 +143,9 @@ class SecondOrderLowPass:
         self._phi = e[0:2, 0:2]
         g_u, g_du = e[0:2, 2], e[0:2, 3]
         # x+ = phi x + g_u u0 + g_du (u1 - u0)/dt
-        self._g1 = g_du / dt
-        self._g0 = g_u - self._g1
+        g1 = g_du / dt
+        g0 = g_u - g1
+        self._g = (float(g0[0]), float(g0[1]), float(g1[0]), float(g1[1]))
         self._cached_dt = dt
 
     def update(self, t: float, u) -> np.ndarray:
@@ -129,24 +154,33 @@ class SecondOrderLowPass:
         Raises ValueError if ``u`` is not finite, changes shape, or ``t`` does not
         increase.
         """
-        u = np.atleast_1d(np.asarray(u, dtype=float)).copy()
-        if not np.all(np.isfinite(u)):
-            raise ValueError(f"SecondOrderLowPass.update: non-finite input {u.tolist()}")
+        return np.array(self._update(t, _float_list(u, "SecondOrderLowPass.update")))
+
+    def _update(self, t: float, u: list) -> list:
+        """:meth:`update` on a list of floats, returning a new list (the caller's hot path)."""
+        if not _all_finite(u):
+            raise ValueError(f"SecondOrderLowPass.update: non-finite input {list(u)}")
         if not math.isfinite(t):
             raise ValueError(f"SecondOrderLowPass.update: non-finite stamp {t!r}")
         if self._x is None:
-            self._t, self._u = float(t), u
-            self._x = np.vstack([u, np.zeros_like(u)])
-            return u.copy()
-        if u.shape != self._u.shape:
-            raise ValueError(f"SecondOrderLowPass.update: input shape {u.shape} != {self._u.shape}")
+            self._t, self._u = float(t), list(u)
+            self._x = np.array([u, [0.0] * len(u)], dtype=float)
+            return list(u)
+        if len(u) != len(self._u):
+            raise ValueError(f"SecondOrderLowPass.update: input shape {(len(u),)} != "
+                             f"{(len(self._u),)}")
         dt = float(t) - self._t
         if dt <= 0.0:
             raise ValueError(f"SecondOrderLowPass.update: stamp {t!r} is not after {self._t!r}")
         self._matrices(dt)
-        self._x = (self._phi @ self._x + np.outer(self._g0, self._u) + np.outer(self._g1, u))
-        self._t, self._u = float(t), u
-        return self._x[0].copy()
+        a0, a1, b0, b1 = self._g
+        # x+ = (phi @ x) + outer(g0, u0) + outer(g1, u1), the outer products per component.
+        m0, m1 = (self._phi @ self._x).tolist()
+        y_new = [m + a0 * u0 + b0 * u1 for m, u0, u1 in zip(m0, self._u, u)]
+        yd_new = [m + a1 * u0 + b1 * u1 for m, u0, u1 in zip(m1, self._u, u)]
+        self._x = np.array([y_new, yd_new])
+        self._t, self._u = float(t), list(u)
+        return y_new
 
 
 class FilteredDifferentiator:
@@ -156,7 +190,8 @@ class FilteredDifferentiator:
     position (the output is zero); the first finite difference initialises the low-pass at
     rest on that value so a target already moving is not reported as accelerating from
     zero. A gap longer than ``max_dt`` [s] restarts the filter, because a difference over a
-    long gap is an average, not a velocity.
+    long gap is an average, not a velocity. Inputs are scalars or 1-D vectors, as for
+    :class:`SecondOrderLowPass`.
     """
 
     def __init__(self, cutoff_hz: float, damping: float = BUTTERWORTH_DAMPING,
@@ -171,36 +206,39 @@ class FilteredDifferentiator:
         """Forget the last sample and the filter state."""
         self._lpf.reset()
         self._t: float | None = None
-        self._x: np.ndarray | None = None
-        self._out: np.ndarray | None = None
+        self._x: list | None = None
+        self._out: list | None = None
 
     @property
     def value(self) -> np.ndarray:
         """Last derivative estimate (zeros before the second sample)."""
         if self._x is None:
             raise ValueError("FilteredDifferentiator.value: no sample yet")
-        return self._out.copy()
+        return np.array(self._out)
 
     def update(self, t: float, x) -> np.ndarray:
         """Feed sample ``x`` stamped ``t`` [s]; returns the filtered derivative."""
-        x = np.atleast_1d(np.asarray(x, dtype=float)).copy()
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"FilteredDifferentiator.update: non-finite input {x.tolist()}")
-        if self._x is not None and x.shape != self._x.shape:
-            raise ValueError(f"FilteredDifferentiator.update: input shape {x.shape} != "
-                             f"{self._x.shape}")
+        return np.array(self._update(t, _float_list(x, "FilteredDifferentiator.update")))
+
+    def _update(self, t: float, x: list) -> list:
+        """:meth:`update` on a list of floats, returning a new list (the caller's hot path)."""
+        if not _all_finite(x):
+            raise ValueError(f"FilteredDifferentiator.update: non-finite input {list(x)}")
+        if self._x is not None and len(x) != len(self._x):
+            raise ValueError(f"FilteredDifferentiator.update: input shape {(len(x),)} != "
+                             f"{(len(self._x),)}")
         if self._x is None:
-            self._t, self._x, self._out = float(t), x, np.zeros_like(x)
-            return self._out.copy()
+            self._t, self._x, self._out = float(t), list(x), [0.0] * len(x)
+            return list(self._out)
         dt = float(t) - self._t
         if not dt > 0.0:
             raise ValueError(f"FilteredDifferentiator.update: stamp {t!r} is not after {self._t!r}")
         if dt > self.max_dt:
             self.reset()
-            return self.update(t, x)
-        fd = (x - self._x) / dt
-        self._t, self._x = float(t), x
+            return self._update(t, x)
+        fd = [(a - b) / dt for a, b in zip(x, self._x)]
+        self._t, self._x = float(t), list(x)
         # The difference is the mean velocity over (t - dt, t], i.e. the velocity at the
         # interval midpoint; the LPF's own lag dominates, so no midpoint correction.
-        self._out = self._lpf.update(t, fd)
-        return self._out.copy()
+        self._out = self._lpf._update(t, fd)
+        return list(self._out)

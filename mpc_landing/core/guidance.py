@@ -281,11 +281,14 @@ class Spiral:
         w = self._omega()
         dr = self.direction * self.radial_speed
         c, s = math.cos(self.theta), math.sin(self.theta)
-        radial, tangent = np.array([c, s]), np.array([-s, c])
-        offset = self.r * radial
-        vel = dr * radial + self.r * w * tangent
+        # Unit radial (c, s) and tangent (-s, c) vectors, per component on floats.
+        r = self.r
+        rw = r * w
+        offset = np.array([r * c, r * s])
+        vel = np.array([dr * c + rw * -s, dr * s + rw * c])
         # d/dt of vel with w held (its changes are slow and bounded): centripetal + Coriolis.
-        acc = -self.r * w * w * radial + 2.0 * dr * w * tangent
+        ka, kb = -r * w * w, 2.0 * dr * w
+        acc = np.array([ka * c + kb * -s, ka * s + kb * c])
         return offset, vel, acc
 
 
@@ -296,16 +299,33 @@ def clip_to_geofence(ref: Reference, lo, hi) -> Reference:
     components pointing further out are zeroed, so the controller is not asked to push
     through the fence.
     """
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    p = np.clip(ref.position, lo, hi)
-    v = np.array(ref.velocity, dtype=float)
-    a = np.array(ref.acceleration, dtype=float)
-    at_hi = ref.position >= hi
-    at_lo = ref.position <= lo
-    v[(at_hi & (v > 0)) | (at_lo & (v < 0))] = 0.0
-    a[(at_hi & (a > 0)) | (at_lo & (a < 0))] = 0.0
-    return Reference(ref.t, p, v, a, ref.yaw)
+    return _clipped(ref.t, _floats(ref.position), _floats(ref.velocity),
+                    _floats(ref.acceleration), ref.yaw, _floats(lo), _floats(hi))
+
+
+def _floats(x) -> list:
+    """Array-like ``x`` as a flat list of Python floats."""
+    return np.asarray(x, dtype=float).reshape(-1).tolist()
+
+
+def _all_finite(*vectors) -> bool:
+    for vec in vectors:
+        for x in vec:
+            if not math.isfinite(x):
+                return False
+    return True
+
+
+def _clipped(t: float, p: list, v: list, a: list, yaw, lo: list, hi: list) -> Reference:
+    """:func:`clip_to_geofence` on lists of floats (per axis, as np.clip and the masks)."""
+    pc, vc, ac = [], [], []
+    for x, vi, ai, l, h in zip(p, v, a, lo, hi):
+        at_hi = x >= h
+        at_lo = x <= l
+        pc.append(l if x < l else (h if x > h else x))
+        vc.append(0.0 if (at_hi and vi > 0) or (at_lo and vi < 0) else vi)
+        ac.append(0.0 if (at_hi and ai > 0) or (at_lo and ai < 0) else ai)
+    return Reference(t, np.array(pc), np.array(vc), np.array(ac), yaw)
 
 
 def _approach(value: float, target: float, max_step: float) -> float:
@@ -316,9 +336,9 @@ def _approach(value: float, target: float, max_step: float) -> float:
 
 
 def _valid_target(target: TargetEstimate) -> bool:
-    return (bool(target.detected) and np.all(np.isfinite(target.position))
-            and np.all(np.isfinite(target.velocity))
-            and np.all(np.isfinite(target.acceleration)))
+    return (bool(target.detected)
+            and _all_finite(_floats(target.position), _floats(target.velocity),
+                            _floats(target.acceleration)))
 
 
 PATROL_TRANSIT = "transit"
@@ -347,6 +367,14 @@ class Guidance:
         self._last_ref: Reference | None = None
         self._lo = np.asarray(c.geofence_min, dtype=float)
         self._hi = np.asarray(c.geofence_max, dtype=float)
+        # The same bounds as float lists for the per-tick checks [m; map].
+        self._lo_f = self._lo.tolist()
+        self._hi_f = self._hi.tolist()
+        self._breach_lo = (self._lo - c.geofence_breach_margin).tolist()
+        self._breach_hi = (self._hi + c.geofence_breach_margin).tolist()
+        # The target of the current tick and whether it is usable (see _target_now).
+        self._tick_target: TargetEstimate | None = None
+        self._tick_target_ok = False
         # take-off
         self._home = np.zeros(2)
         self._z_cmd = 0.0
@@ -371,6 +399,15 @@ class Guidance:
         # abort
         self._abort_xy = np.zeros(2)
         self._abort_since = 0.0
+        self._handlers = {
+            Mode.IDLE: self._idle,
+            Mode.TAKEOFF: self._takeoff,
+            Mode.PATROL: self._patrol,
+            Mode.TRACKING: self._tracking,
+            Mode.LANDING: self._landing,
+            Mode.LANDED: self._landed,
+            Mode.ABORT: self._abort,
+        }
 
     # --- public ---------------------------------------------------------------------------
 
@@ -401,12 +438,13 @@ class Guidance:
         self._t = t
         p = np.asarray(uav_pose.position, dtype=float)
         v = np.asarray(uav_twist.linear, dtype=float)
-        if p.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(p))
-                                                     and np.all(np.isfinite(v))):
+        if p.shape != (3,) or v.shape != (3,) or not _all_finite(p.tolist(), v.tolist()):
             raise ValueError(f"Guidance.update: bad UAV state position={p.tolist()} "
                              f"velocity={v.tolist()}")
 
-        if _valid_target(target):
+        valid = _valid_target(target)
+        self._tick_target, self._tick_target_ok = target, valid
+        if valid:
             self._detect_in_row += 1
             self._lost_in_row = 0
             self._last_good = target
@@ -422,19 +460,14 @@ class Guidance:
                                   f"stale UAV state ({stale:.3f} s old): holding last reference")
 
         flying = self.mode in (Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING)
-        if flying and (np.any(p < self._lo - self.cfg.geofence_breach_margin)
-                       or np.any(p > self._hi + self.cfg.geofence_breach_margin)):
-            self._switch(t, Mode.ABORT, f"geofence breach at {np.round(p, 2).tolist()}", p)
+        if flying:
+            px, py, pz = p.tolist()
+            blo, bhi = self._breach_lo, self._breach_hi
+            if (px < blo[0] or py < blo[1] or pz < blo[2]
+                    or px > bhi[0] or py > bhi[1] or pz > bhi[2]):
+                self._switch(t, Mode.ABORT, f"geofence breach at {np.round(p, 2).tolist()}", p)
 
-        handler = {
-            Mode.IDLE: self._idle,
-            Mode.TAKEOFF: self._takeoff,
-            Mode.PATROL: self._patrol,
-            Mode.TRACKING: self._tracking,
-            Mode.LANDING: self._landing,
-            Mode.LANDED: self._landed,
-            Mode.ABORT: self._abort,
-        }
+        handler = self._handlers
         # A handler may switch mode; the new mode's handler then produces this tick's
         # reference so that no tick is emitted from a mode that was just left.
         for _ in range(3):
@@ -504,7 +537,8 @@ class Guidance:
 
     def _target_now(self, t: float, target: TargetEstimate):
         """(p, v, a) [map] of the platform: the estimate if usable, else the prediction."""
-        if _valid_target(target):
+        ok = self._tick_target_ok if target is self._tick_target else _valid_target(target)
+        if ok:
             return (np.asarray(target.position, dtype=float),
                     np.asarray(target.velocity, dtype=float),
                     np.asarray(target.acceleration, dtype=float))
@@ -541,13 +575,17 @@ class Guidance:
                                      f"{self.cfg.max_searches} around the predicted platform", p)
 
     def _limit(self, ref: Reference) -> Reference:
-        v = np.array(ref.velocity, dtype=float)
-        vh = float(np.hypot(v[0], v[1]))
-        if vh > self.cfg.reference_speed_max:
-            v[:2] *= self.cfg.reference_speed_max / vh
-        ref = Reference(ref.t, np.asarray(ref.position, dtype=float), v,
-                        np.asarray(ref.acceleration, dtype=float), ref.yaw)
-        return clip_to_geofence(ref, self._lo, self._hi)
+        vx, vy, vz = _floats(ref.velocity)
+        vmax = self.cfg.reference_speed_max
+        # math.hypot and np.hypot agree to an ulp: away from the limit the fast one decides;
+        # near it (and for the scaling) numpy's, as always.
+        if math.hypot(vx, vy) > 0.999 * vmax:
+            vh = float(np.hypot(vx, vy))
+            if vh > vmax:
+                k = vmax / vh
+                vx, vy = vx * k, vy * k
+        return _clipped(ref.t, _floats(ref.position), [vx, vy, vz], _floats(ref.acceleration),
+                        ref.yaw, self._lo_f, self._hi_f)
 
     # --- modes ----------------------------------------------------------------------------
 
@@ -661,7 +699,7 @@ class Guidance:
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([tp[0], tp[1], z_ref]), np.array([tv[0], tv[1], vz_ref]),
                         np.array([ta[0], ta[1], 0.0]))
-        err = float(np.hypot(p[0] - tp[0], p[1] - tp[1]))
+        err = math.hypot(p[0] - tp[0], p[1] - tp[1])
         if not self._lost and err <= c.hacc_rad:
             if self._settle_since is None:
                 self._settle_since = t
@@ -682,17 +720,21 @@ class Guidance:
             return f"platform too fast: |vx| {abs(tv[0]):.2f} > {c.vx_max * k:.2f} m/s"
         if abs(tv[1]) > c.vy_max * k:
             return f"platform too fast: |vy| {abs(tv[1]):.2f} > {c.vy_max * k:.2f} m/s"
-        e = p[:2] - tp[:2]
-        if float(np.hypot(*e)) > c.hacc_rad * k:
-            return f"horizontal error {float(np.hypot(*e)):.2f} > {c.hacc_rad * k:.2f} m"
-        vrel = v[:2] - tv[:2]
-        if float(np.hypot(*vrel)) > c.rel_speed_max * k:
-            return (f"relative speed {float(np.hypot(*vrel)):.2f} > "
+        # Per component on floats (thresholds only, so math.hypot is as good as numpy's).
+        ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
+        err = math.hypot(ex, ey)
+        if err > c.hacc_rad * k:
+            return f"horizontal error {err:.2f} > {c.hacc_rad * k:.2f} m"
+        rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
+        vrel = math.hypot(rvx, rvy)
+        if vrel > c.rel_speed_max * k:
+            return (f"relative speed {vrel:.2f} > "
                     f"{c.rel_speed_max * k:.2f} m/s")
         h = c.gate_horizon
-        e_pred = e + vrel * h - 0.5 * ta[:2] * h * h
-        if float(np.hypot(*e_pred)) > c.hacc_rad * k:
-            return (f"predicted error in {h:g} s {float(np.hypot(*e_pred)):.2f} > "
+        e_pred = math.hypot(ex + rvx * h - 0.5 * float(ta[0]) * h * h,
+                            ey + rvy * h - 0.5 * float(ta[1]) * h * h)
+        if e_pred > c.hacc_rad * k:
+            return (f"predicted error in {h:g} s {e_pred:.2f} > "
                     f"{c.hacc_rad * k:.2f} m")
         return ""
 
@@ -716,7 +758,7 @@ class Guidance:
             else:
                 on_prediction = True
         vz_rel = float(v[2] - tv[2])
-        err = float(np.hypot(p[0] - tp[0], p[1] - tp[1]))
+        err = math.hypot(p[0] - tp[0], p[1] - tp[1])
 
         if (h_uav < c.touchdown_height and abs(vz_rel) < c.touchdown_vz
                 and err < c.touchdown_radius):

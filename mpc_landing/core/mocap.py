@@ -142,7 +142,8 @@ class MocapProcessor:
         self.outputs = 0
         self.last_reason = ""
         self._last: PoseSample | None = None
-        self._velocity = np.zeros(3)
+        self._last_pos = self._last_quat = None  # floats of self._last (position, orientation)
+        self._vel = [0.0, 0.0, 0.0]              # filtered velocity [m/s; map]
         self._repeat = 0
         self._jumps_in_row = 0
         self._next_tick: float | None = None
@@ -165,7 +166,8 @@ class MocapProcessor:
         """Drop the track (velocity filter, repeat/jump counters); counters of rejections stay."""
         self._diff.reset()
         self._last = None
-        self._velocity = np.zeros(3)
+        self._last_pos = self._last_quat = None
+        self._vel = [0.0, 0.0, 0.0]
         self._repeat = 0
         self._jumps_in_row = 0
         self._next_tick = None
@@ -190,23 +192,35 @@ class MocapProcessor:
             Receiver clock [s] for the stale/future checks; None skips them (replay of a
             bag whose stamps are not on the current clock).
         """
+        # The checks run on Python floats: one call per mocap sample (100-240 Hz per body)
+        # and numpy's per-call overhead on 3- and 4-vectors would dominate.
         try:
             t = float(t)
-            p = np.asarray(position, dtype=float).reshape(3)
+            px, py, pz = np.asarray(position, dtype=float).reshape(3).tolist()
             q = np.asarray(orientation, dtype=float).reshape(4)
         except (TypeError, ValueError) as exc:
             return self._reject(REJECT_NON_FINITE, f"malformed sample ({exc})")
-        if not (math.isfinite(t) and np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+        qw, qx, qy, qz = q.tolist()
+        isfinite = math.isfinite
+        if not (isfinite(t) and isfinite(px) and isfinite(py) and isfinite(pz) and isfinite(qw)
+                and isfinite(qx) and isfinite(qy) and isfinite(qz)):
             return self._reject(REJECT_NON_FINITE,
-                                f"non-finite sample t={t!r} p={p.tolist()} q={q.tolist()}")
-        n = float(np.linalg.norm(q))
+                                f"non-finite sample t={t!r} p={[px, py, pz]} q={[qw, qx, qy, qz]}")
+        # |q| exactly as np.linalg.norm computes it (the dot product), since it rescales q.
+        q = q.ravel(order="K")
+        n = math.sqrt(q.dot(q))
         if abs(n - 1.0) > self.cfg.quat_norm_tolerance:
             return self._reject(REJECT_BAD_QUATERNION,
                                 f"quaternion norm {n:.4g} differs from 1 by more than "
                                 f"{self.cfg.quat_norm_tolerance:g}")
-        q = frames.quat_normalize(q)
+        # Unit, w >= 0 (as frames.quat_normalize).
+        if qw < 0.0:
+            n = -n
+        qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
         if self.cfg.y_up:
-            p, q = frames.yup_to_zup(p, q)
+            p, q = frames.yup_to_zup(np.array([px, py, pz]), np.array([qw, qx, qy, qz]))
+            px, py, pz = p.tolist()
+            qw, qx, qy, qz = q.tolist()
         if t_now is not None:
             if t_now - t > self.cfg.max_age:
                 return self._reject(REJECT_STALE, f"sample {t_now - t:.3f} s old > max_age "
@@ -214,12 +228,13 @@ class MocapProcessor:
             if t - t_now > self.cfg.future_tolerance:
                 return self._reject(REJECT_FUTURE, f"stamp {t - t_now:.3f} s ahead of the clock")
         last = self._last
+        pos = (px, py, pz)
+        quat = (qw, qx, qy, qz)
         if last is not None and t <= last.t:
             return self._reject(REJECT_TIME_BACKWARDS,
                                 f"stamp {t!r} is not after the last accepted {last.t!r}")
         if last is not None and self.cfg.frozen_count > 0:
-            same = np.array_equal(p, last.position) and np.array_equal(q, last.orientation)
-            if same:
+            if pos == self._last_pos and quat == self._last_quat:
                 self._repeat += 1
                 if self._repeat >= self.cfg.frozen_count:
                     return self._reject(REJECT_FROZEN, f"pose repeated {self._repeat} times: "
@@ -227,7 +242,9 @@ class MocapProcessor:
             else:
                 self._repeat = 0
         if last is not None:
-            speed = float(np.linalg.norm(p - last.position)) / (t - last.t)
+            lx, ly, lz = self._last_pos
+            dx, dy, dz = px - lx, py - ly, pz - lz
+            speed = math.sqrt(dx * dx + dy * dy + dz * dz) / (t - last.t)
             if speed > self.cfg.max_speed:
                 self._jumps_in_row += 1
                 if self._jumps_in_row < self.cfg.jump_reacquire_count:
@@ -238,9 +255,10 @@ class MocapProcessor:
                 last = None
             else:
                 self._jumps_in_row = 0
-        self._velocity = self._diff.update(t, p)
-        sample = PoseSample(t, p, q)
+        self._vel = self._diff._update(t, pos)
+        sample = PoseSample(t, np.array(pos), np.array(quat))
         self._last = sample
+        self._last_pos, self._last_quat = pos, quat
         self.accepted += 1
         self.last_reason = ""
         return PushResult(True, output=self._due(sample))
@@ -257,7 +275,7 @@ class MocapProcessor:
         k = math.floor((sample.t + eps) / self._period)
         self._next_tick = (k + 1) * self._period
         self.outputs += 1
-        return MocapOutput(sample, TwistSample(sample.t, self._velocity.copy()))
+        return MocapOutput(sample, TwistSample(sample.t, np.array(self._vel)))
 
 
 # --- virtual downward camera -----------------------------------------------------------------
@@ -324,21 +342,40 @@ class CameraModel:
                              "numpy Generator (rng)")
         self._rng = rng
         self._cos_half = math.cos(math.radians(self.cfg.half_angle_deg))
-        self._offset = np.asarray(self.cfg.camera_offset, dtype=float)
+        self._offset = tuple(float(v) for v in self.cfg.camera_offset)  # [m; FLU]
 
     def detect(self, uav: PoseSample, pad_position) -> Detection:
         """Is the pad centre ``pad_position`` (3,) [m; map] inside the camera cone of ``uav``?
 
         The boundary is inclusive: a pad exactly at the half-angle or at max_range is seen.
         """
-        r = frames.rotmat_from_quat(frames.quat_normalize(uav.orientation))
-        cam = np.asarray(uav.position, dtype=float) + r @ self._offset
-        los = np.asarray(pad_position, dtype=float) - cam
-        dist = float(np.linalg.norm(los))
-        axis = -r[:, 2] if self.cfg.axis == AXIS_BODY else np.array([0.0, 0.0, -1.0])
+        # On Python floats (runs every 50 Hz tick): R = rotmat_from_quat(unit q), body -> map.
+        w, x, y, z = np.asarray(uav.orientation, dtype=float).reshape(4).tolist()
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if not math.isfinite(n) or n < 1e-9:
+            raise ValueError(f"quaternion {[w, x, y, z]} is not finite or has zero norm")
+        if w < 0.0:
+            n = -n
+        w, x, y, z = w / n, x / n, y / n, z / n
+        r02 = 2 * (x * z + w * y)
+        r12 = 2 * (y * z - w * x)
+        r22 = 1 - 2 * (x * x + y * y)
+        ux, uy, uz = np.asarray(uav.position, dtype=float).reshape(3).tolist()
+        ox, oy, oz = self._offset
+        if ox != 0.0 or oy != 0.0 or oz != 0.0:
+            # Camera position: UAV position + R @ camera_offset [m; map].
+            ux += (1 - 2 * (y * y + z * z)) * ox + 2 * (x * y - w * z) * oy + r02 * oz
+            uy += 2 * (x * y + w * z) * ox + (1 - 2 * (x * x + z * z)) * oy + r12 * oz
+            uz += 2 * (x * z - w * y) * ox + 2 * (y * z + w * x) * oy + r22 * oz
+        gx, gy, gz = np.asarray(pad_position, dtype=float).reshape(3).tolist()
+        lx, ly, lz = gx - ux, gy - uy, gz - uz   # line of sight [m; map]
+        dist = math.sqrt(lx * lx + ly * ly + lz * lz)
         if dist < 1e-9:
             return Detection(False, "too_close", 0.0, dist)
-        c = float(np.dot(axis, los)) / dist
+        if self.cfg.axis == AXIS_BODY:
+            c = -(r02 * lx + r12 * ly + r22 * lz) / dist   # axis = body -z in map
+        else:
+            c = -lz / dist                                 # axis = map -z
         angle = math.acos(max(-1.0, min(1.0, c)))
         if c <= 0.0:
             return Detection(False, "behind", angle, dist)

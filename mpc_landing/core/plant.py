@@ -273,7 +273,9 @@ class AttitudeController:
     times the nominal inertia gives the torque; the allocator inverts eq. (11) with
     roll/pitch before thrust before yaw, like PX4's mixer without airmode.
 
-    All arithmetic is on Python floats: it runs once per internal step.
+    All arithmetic is on Python floats: it runs once per internal step. The parameters
+    it reads are copied into plain attributes at construction (the params are frozen),
+    and the thrust axis of the setpoint is kept until the setpoint changes.
     """
 
     def __init__(self, params: QuadrotorParams) -> None:
@@ -283,11 +285,24 @@ class AttitudeController:
         self._kc = params.k_tau / params.k_f
         self._fmax = params.max_total_thrust / 4.0
         self._tmax = params.max_total_thrust
+        # Per-step constants of update() / allocate(), unpacked once.
+        self._yaw_weight = params.yaw_weight
+        self._rate_max = tuple(params.rate_max)
+        self._rate_i = tuple(params.rate_i)
+        self._rate_i_max = params.rate_i_max
+        self._rate_p = tuple(params.rate_p)
+        self._rate_d = tuple(params.rate_d)
+        self._inertia = tuple(params.inertia)
+        self._a4 = 4.0 * self._ka
+        self._c4 = 4.0 * self._kc
         br, bp = params.tilt_bias_deg
         if br != 0.0 or bp != 0.0:
             self._q_bias = tuple(frames.quat_from_euler(br * _DEG, bp * _DEG, 0.0))
         else:
             self._q_bias = None
+        # Setpoint tuple of the last call and its thrust axis (third column of R) in map.
+        self._sp_key = None
+        self._sp_axis = (0.0, 0.0, 1.0)
         self.reset()
 
     def reset(self) -> None:
@@ -303,7 +318,6 @@ class AttitudeController:
         h: period [s]; q: attitude (w, x, y, z) FLU -> map; w: body rates [rad/s; FLU];
         q_sp: attitude setpoint (unit, w >= 0); thrust: normalized collective 0..1.
         """
-        p = self.p
         qw, qx, qy, qz = q
         if self._q_bias is not None:
             bw, bx, by, bz = self._q_bias
@@ -316,9 +330,12 @@ class AttitudeController:
         ex = 2.0 * (qx * qz + qw * qy)
         ey = 2.0 * (qy * qz - qw * qx)
         ez = 1.0 - 2.0 * (qx * qx + qy * qy)
-        dx = 2.0 * (sx * sz + sw * sy)
-        dy = 2.0 * (sy * sz - sw * sx)
-        dz = 1.0 - 2.0 * (sx * sx + sy * sy)
+        if q_sp is not self._sp_key or type(q_sp) is not tuple:
+            # A tuple is immutable: the same object means the same setpoint as last step.
+            self._sp_key = q_sp
+            self._sp_axis = (2.0 * (sx * sz + sw * sy), 2.0 * (sy * sz - sw * sx),
+                             1.0 - 2.0 * (sx * sx + sy * sy))
+        dx, dy, dz = self._sp_axis
         dot = ex * dx + ey * dy + ez * dz
         if dot > -1.0 + 1e-6:
             # Shortest rotation e -> d (world frame), then applied to the current attitude:
@@ -338,7 +355,7 @@ class AttitudeController:
             yz = rw * sz - rx * sy + ry * sx - rz * sw
             if yw < 0.0:
                 yw, yz = -yw, -yz
-            half = p.yaw_weight * math.atan2(yz, yw)
+            half = self._yaw_weight * math.atan2(yz, yw)
             hw, hz = math.cos(half), math.sin(half)
             tw = rw * hw - rz * hz
             tx = rx * hw + ry * hz
@@ -353,15 +370,15 @@ class AttitudeController:
         e_y = qw * ty + qx * tz - qy * tw - qz * tx
         e_z = qw * tz - qx * ty + qy * tx - qz * tw
         s = 2.0 if e_w >= 0.0 else -2.0
-        kp = self._kp_att
-        rl = p.rate_max
+        kp0, kp1, kp2 = self._kp_att
+        rl0, rl1, rl2 = self._rate_max
         # Unrolled per axis: this runs once per internal step and dominates the cost.
-        r0 = s * e_x * kp[0]
-        r0 = rl[0] if r0 > rl[0] else (-rl[0] if r0 < -rl[0] else r0)
-        r1 = s * e_y * kp[1]
-        r1 = rl[1] if r1 > rl[1] else (-rl[1] if r1 < -rl[1] else r1)
-        r2 = s * e_z * kp[2]
-        r2 = rl[2] if r2 > rl[2] else (-rl[2] if r2 < -rl[2] else r2)
+        r0 = s * e_x * kp0
+        r0 = rl0 if r0 > rl0 else (-rl0 if r0 < -rl0 else r0)
+        r1 = s * e_y * kp1
+        r1 = rl1 if r1 > rl1 else (-rl1 if r1 < -rl1 else r1)
+        r2 = s * e_z * kp2
+        r2 = rl2 if r2 > rl2 else (-rl2 if r2 < -rl2 else r2)
         self.rate_setpoint = (r0, r1, r2)
 
         # Rate PID -> angular acceleration -> torque with the nominal inertia.
@@ -374,15 +391,15 @@ class AttitudeController:
         e0, e1, e2 = r0 - w0, r1 - w1, r2 - w2
         integ = self._integ
         if not freeze_integrator:
-            ilim = p.rate_i_max
-            ki = p.rate_i
-            i0 = integ[0] + ki[0] * e0 * h
-            i1 = integ[1] + ki[1] * e1 * h
-            i2 = integ[2] + ki[2] * e2 * h
+            ilim = self._rate_i_max
+            ki0, ki1, ki2 = self._rate_i
+            i0 = integ[0] + ki0 * e0 * h
+            i1 = integ[1] + ki1 * e1 * h
+            i2 = integ[2] + ki2 * e2 * h
             integ[0] = ilim if i0 > ilim else (-ilim if i0 < -ilim else i0)
             integ[1] = ilim if i1 > ilim else (-ilim if i1 < -ilim else i1)
             integ[2] = ilim if i2 > ilim else (-ilim if i2 < -ilim else i2)
-        kp_r, kd, ii = p.rate_p, p.rate_d, p.inertia
+        kp_r, kd, ii = self._rate_p, self._rate_d, self._inertia
         inv_h = 1.0 / h
         return self.allocate(
             thrust * self._tmax,
@@ -397,28 +414,30 @@ class AttitudeController:
         shifting the collective when a rotor saturates, yaw gets what is left.
         """
         fmax = self._fmax
-        a4 = 4.0 * self._ka
         base = thrust * 0.25
-        rx = tx / a4
-        ry = ty / a4
-        f = [base + rx - ry, base - rx - ry, base - rx + ry, base + rx + ry]
-        hi = max(f)
-        lo = min(f)
+        rx = tx / self._a4
+        ry = ty / self._a4
+        f1, f2, f3, f4 = base + rx - ry, base - rx - ry, base - rx + ry, base + rx + ry
+        hi = max(f1, f2, f3, f4)
+        lo = min(f1, f2, f3, f4)
         if hi - lo > fmax:
             # Not even the torques fit: scale them down around mid-range.
             k = fmax / (hi - lo)
-            f = [0.5 * fmax + (fi - base) * k for fi in f]
+            mid = 0.5 * fmax
+            f1, f2, f3, f4 = (mid + (f1 - base) * k, mid + (f2 - base) * k,
+                              mid + (f3 - base) * k, mid + (f4 - base) * k)
         elif hi > fmax:
-            f = [fi - (hi - fmax) for fi in f]
+            s = hi - fmax
+            f1, f2, f3, f4 = f1 - s, f2 - s, f3 - s, f4 - s
         elif lo < 0.0:
-            f = [fi - lo for fi in f]
+            f1, f2, f3, f4 = f1 - lo, f2 - lo, f3 - lo, f4 - lo
         # Yaw: +delta on M1/M3, -delta on M2/M4, limited so no rotor leaves [0, fmax].
-        d = tz / (4.0 * self._kc)
+        d = tz / self._c4
         if d > 0.0:
-            d = min(d, fmax - f[0], fmax - f[2], f[1], f[3])
+            d = min(d, fmax - f1, fmax - f3, f2, f4)
         elif d < 0.0:
-            d = max(d, -f[0], -f[2], f[1] - fmax, f[3] - fmax)
-        return (f[0] + d, f[1] - d, f[2] + d, f[3] - d)
+            d = max(d, -f1, -f3, f2 - fmax, f4 - fmax)
+        return (f1 + d, f2 - d, f3 + d, f4 - d)
 
 
 class QuadrotorPlant:
@@ -462,6 +481,9 @@ class QuadrotorPlant:
         self._drag = tuple(params.drag)
         self._has_drag = any(d != 0.0 for d in params.drag)
         self._h_cached = None
+        # Rotor speeds of the end of the last step and their wrench (see _substep).
+        self._w_end = None
+        self._u_end = None
 
     # -- state ----------------------------------------------------------------------
 
@@ -526,16 +548,20 @@ class QuadrotorPlant:
         if not isinstance(sp, AttitudeThrustSetpoint):
             raise ValueError(f"setpoint: expected AttitudeThrustSetpoint, got {type(sp).__name__}")
         q = np.asarray(sp.orientation, dtype=float).reshape(-1)
-        if q.shape != (4,) or not np.all(np.isfinite(q)):
+        if q.shape != (4,) or not all(math.isfinite(v) for v in q.tolist()):
             raise ValueError(f"setpoint.orientation: expected 4 finite values, got {q.tolist()}")
         thrust = float(sp.thrust)
         if not math.isfinite(thrust):
             raise ValueError(f"setpoint.thrust: non-finite value {sp.thrust!r}")
-        try:
-            q = frames.quat_normalize(q)
-        except ValueError:
-            raise ValueError(f"setpoint.orientation: zero-norm quaternion {q.tolist()}") from None
-        self._sp_q = tuple(float(v) for v in q)
+        # frames.quat_normalize on floats, with the norm taken as np.linalg.norm does.
+        qc = q.ravel(order="K")
+        n = math.sqrt(qc.dot(qc))
+        if not math.isfinite(n) or n < 1e-9:
+            raise ValueError(f"setpoint.orientation: zero-norm quaternion {q.tolist()}")
+        w, x, y, z = q.tolist()
+        if w / n < 0.0:
+            n = -n
+        self._sp_q = (w / n, x / n, y / n, z / n)
         # PX4 clamps the offboard thrust to 0..1 the same way.
         self._sp_thrust = min(1.0, max(0.0, thrust))
         self.setpoint = sp
@@ -595,7 +621,13 @@ class QuadrotorPlant:
                 math.sqrt(f3 * ikf) if f3 > 0.0 else 0.0, math.sqrt(f4 * ikf) if f4 > 0.0 else 0.0)
 
     def _substep(self, h: float, fx: float, fy: float, fz: float) -> None:
-        """One RK4 step of length h with the inner loop's command held."""
+        """One RK4 step of length h with the inner loop's command held.
+
+        Only velocity, attitude and body rates enter the derivative (:meth:`_deriv`), and
+        the derivative of the position is the velocity, so the stages carry the 10-state
+        y = (v, q, body rates) and the position is advanced with the stage velocities:
+        the same RK4 update as carrying the full 13-state.
+        """
         c1, c2, c3, c4 = self._motor_commands(h)
         if h != self._h_cached:
             self._h_cached = h
@@ -606,40 +638,55 @@ class QuadrotorPlant:
         # Exact first-order lag: speeds at the start, middle and end of the step.
         wm = (c1 + (w1 - c1) * eh, c2 + (w2 - c2) * eh, c3 + (w3 - c3) * eh, c4 + (w4 - c4) * eh)
         we = [c1 + (w1 - c1) * ef, c2 + (w2 - c2) * ef, c3 + (w3 - c3) * ef, c4 + (w4 - c4) * ef]
-        u0 = self._wrench(self._w)
-        um = self._wrench(wm)
-        ue = self._wrench(we)
+        wrench = self._wrench
+        # The wrench at the start of this step is the one at the end of the last step.
+        u0 = self._u_end if self._w is self._w_end else wrench(self._w)
+        um = wrench(wm)
+        ue = wrench(we)
         x = self._x
         d = self._deriv
         h2 = 0.5 * h
-        k1 = d(x, u0, fx, fy, fz)
-        k2 = d([a + h2 * b for a, b in zip(x, k1)], um, fx, fy, fz)
-        k3 = d([a + h2 * b for a, b in zip(x, k2)], um, fx, fy, fz)
-        k4 = d([a + h * b for a, b in zip(x, k3)], ue, fx, fy, fz)
+        y1 = x[3:13]
+        k1 = d(y1, u0, fx, fy, fz)
+        y2 = [a + h2 * b for a, b in zip(y1, k1)]
+        k2 = d(y2, um, fx, fy, fz)
+        y3 = [a + h2 * b for a, b in zip(y1, k2)]
+        k3 = d(y3, um, fx, fy, fz)
+        y4 = [a + h * b for a, b in zip(y1, k3)]
+        k4 = d(y4, ue, fx, fy, fz)
         h6 = h / 6.0
-        xn = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+        px = x[0] + h6 * (y1[0] + 2.0 * (y2[0] + y3[0]) + y4[0])
+        py = x[1] + h6 * (y1[1] + 2.0 * (y2[1] + y3[1]) + y4[1])
+        pz = x[2] + h6 * (y1[2] + 2.0 * (y2[2] + y3[2]) + y4[2])
+        vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = [
+            a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y1, k1, k2, k3, k4)]
         # Renormalize the quaternion: RK4 keeps it close to unit but not exactly.
-        qw, qx, qy, qz = xn[6], xn[7], xn[8], xn[9]
         n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         if qw < 0.0:
             n = -n
-        xn[6], xn[7], xn[8], xn[9] = qw * n, qx * n, qy * n, qz * n
         # Keep the same list object: the contact model holds a reference via ``raw``.
-        x[:] = xn
-        self._w = we
+        x[:] = (px, py, pz, vx, vy, vz, qw * n, qx * n, qy * n, qz * n, wx, wy, wz)
+        self._w = self._w_end = we
+        self._u_end = ue
         self._t += h
 
-    def _wrench(self, w: list) -> tuple:
+    def _wrench(self, w) -> tuple:
         """Collective thrust [N] and torques [N m; FLU] of eq. (5)-(11) from rotor speeds."""
         kf = self._kf_true
-        f1, f2, f3, f4 = kf * w[0] * w[0], kf * w[1] * w[1], kf * w[2] * w[2], kf * w[3] * w[3]
+        w1, w2, w3, w4 = w
+        f1, f2, f3, f4 = kf * w1 * w1, kf * w2 * w2, kf * w3 * w3, kf * w4 * w4
         ka, kc = self._ka, self._kc
         return (f1 + f2 + f3 + f4, ka * (f1 - f2 - f3 + f4), ka * (-f1 - f2 + f3 + f4),
                 kc * (f1 - f2 + f3 - f4))
 
-    def _deriv(self, x: list, u: tuple, fx: float, fy: float, fz: float) -> tuple:
-        """Time derivative of the rigid-body state, eq. (13)-(16) in quaternion form."""
-        vx, vy, vz, qw, qx, qy, qz, p, q, r = x[3:13]
+    def _deriv(self, y, u: tuple, fx: float, fy: float, fz: float) -> tuple:
+        """Time derivative of y = (velocity, quaternion, body rates), eq. (13)-(16).
+
+        y: the 10 floats (vx, vy, vz, qw, qx, qy, qz, p, q, r) of the state after the
+        position; u: (thrust [N], torques [N m; FLU]); fx, fy, fz: external force [N; map].
+        The position's derivative is the velocity itself (see :meth:`_substep`).
+        """
+        vx, vy, vz, qw, qx, qy, qz, p, q, r = y
         thrust, tx, ty, tz = u
         # Rotation matrix FLU -> map.
         xx, yy, zz = qx * qx, qy * qy, qz * qz
@@ -667,14 +714,13 @@ class QuadrotorPlant:
             ay += r10 * bx + r11 * by + r12 * bz
             az += r20 * bx + r21 * by + r22 * bz
         im = self._inv_m
-        ii = self._inv_i
-        gy = self._gyro
-        return (vx, vy, vz,
-                ax * im, ay * im, az * im - self._g,
+        ii0, ii1, ii2 = self._inv_i
+        gy0, gy1, gy2 = self._gyro
+        return (ax * im, ay * im, az * im - self._g,
                 -0.5 * (qx * p + qy * q + qz * r),
                 0.5 * (qw * p + qy * r - qz * q),
                 0.5 * (qw * q - qx * r + qz * p),
                 0.5 * (qw * r + qx * q - qy * p),
-                gy[0] * q * r + tx * ii[0],
-                gy[1] * p * r + ty * ii[1],
-                gy[2] * p * q + tz * ii[2])
+                gy0 * q * r + tx * ii0,
+                gy1 * p * r + ty * ii1,
+                gy2 * p * q + tz * ii2)

@@ -52,6 +52,25 @@ def _quat_euler(roll: float, pitch: float, yaw: float) -> tuple:
             cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr)
 
 
+def _unit_quat(w: float, x: float, y: float, z: float) -> tuple:
+    """:func:`frames.quat_normalize` on floats: unit norm, w >= 0; ValueError if zero.
+
+    The norm is taken as np.linalg.norm does (a dot product), so the result is the same
+    to the last bit.
+    """
+    q = np.array((w, x, y, z))
+    n = math.sqrt(q.dot(q))
+    if not math.isfinite(n) or n < 1e-9:
+        raise ValueError(f"quaternion {[w, x, y, z]} is not finite or has zero norm")
+    if w < 0.0:
+        n = -n
+    return w / n, x / n, y / n, z / n
+
+
+#: :data:`frames.Q_MAP_YUP` as floats.
+_Q_MAP_YUP = tuple(frames.Q_MAP_YUP.tolist())
+
+
 # --- speed profiles ---------------------------------------------------------------------
 
 class _Ramp:
@@ -764,6 +783,11 @@ class Simulator:
         self._mocap_out: list = []
         self._pos_std = mc.pos_noise_std_m
         self._att_std = math.radians(mc.att_noise_std_deg)
+        # Without mocap dropout the mocap stream only ever draws normals, so they can be
+        # drawn ahead in blocks: the same sequence as one rng.normal(0, std, 3) per use.
+        self._mocap_prefetch = mc.dropout_prob <= 0.0
+        self._mocap_buf: list = []
+        self._mocap_i = 0
         dist = scenario.disturbance
         m = params.mass
         self._f_const = tuple(m * a for a in dist.accel)
@@ -789,7 +813,12 @@ class Simulator:
         if not isinstance(sp, AttitudeThrustSetpoint):
             raise ValueError(f"sp: expected AttitudeThrustSetpoint, got {type(sp).__name__}")
         q = np.asarray(sp.orientation, dtype=float).reshape(-1)
-        if q.shape != (4,) or not np.all(np.isfinite(q)) or float(np.linalg.norm(q)) < 1e-9:
+        ok = q.shape == (4,)
+        if ok:
+            w, x, y, z = q.tolist()
+            ok = (math.isfinite(w) and math.isfinite(x) and math.isfinite(y)
+                  and math.isfinite(z) and math.sqrt(w * w + x * x + y * y + z * z) >= 1e-9)
+        if not ok:
             raise ValueError(f"sp.orientation: expected 4 finite values, not all zero, "
                              f"got {q.tolist()}")
         if not math.isfinite(float(sp.thrust)):
@@ -868,22 +897,57 @@ class Simulator:
     # -- outputs ------------------------------------------------------------------------
 
     def _noisy(self, p, q) -> tuple[np.ndarray, np.ndarray]:
-        rng = self._rng_mocap
-        p = np.asarray(p, dtype=float)
+        """Mocap sample of position ``p`` [m; map] and attitude ``q`` (w, x, y, z) FLU -> map.
+
+        Gaussian position noise, a small random body rotation, unit quaternion with
+        w >= 0, then the Y-up mocap frame if configured. On Python floats (it runs for
+        both bodies at the mocap rate), with the same random draws and arithmetic as the
+        numpy/frames form.
+        """
+        px, py, pz = p
         if self._pos_std > 0.0:
-            p = p + rng.normal(0.0, self._pos_std, 3)
-        q = np.asarray(q, dtype=float)
+            nx, ny, nz = self._mocap_normal3(self._pos_std)
+            px, py, pz = px + nx, py + ny, pz + nz
+        aw, ax, ay, az = q
         if self._att_std > 0.0:
-            half = 0.5 * rng.normal(0.0, self._att_std, 3)
-            q = frames.quat_multiply(q, np.array([1.0, half[0], half[1], half[2]]))
-        q = frames.quat_normalize(q)
+            # q * (1, half-angle vector): a small random rotation in the body frame.
+            bx, by, bz = self._mocap_normal3(self._att_std)
+            bx, by, bz = 0.5 * bx, 0.5 * by, 0.5 * bz
+            bw = 1.0
+            aw, ax, ay, az = (aw * bw - ax * bx - ay * by - az * bz,
+                              aw * bx + ax * bw + ay * bz - az * by,
+                              aw * by - ax * bz + ay * bw + az * bx,
+                              aw * bz + ax * by - ay * bx + az * bw)
+        aw, ax, ay, az = _unit_quat(aw, ax, ay, az)
         if self.scenario.mocap.y_up:
-            p = frames.R_MAP_YUP.T @ p
+            # p_yup = R_MAP_YUP^T p: (x, y, z) -> (x, z, -y).
+            px, py, pz = px, pz, -py
             # Inverse of frames.yup_to_zup: q_yup = Q_MAP_YUP^-1 * q_map * Q_MAP_YUP.
-            q_yup_map = frames.quat_conjugate(frames.Q_MAP_YUP)
-            q = frames.quat_normalize(frames.quat_multiply(frames.quat_multiply(q_yup_map, q),
-                                                           frames.Q_MAP_YUP))
-        return p, q
+            cw, cx, cy, cz = _Q_MAP_YUP
+            iw, ix, iy, iz = cw, -cx, -cy, -cz
+            aw, ax, ay, az = (iw * aw - ix * ax - iy * ay - iz * az,
+                              iw * ax + ix * aw + iy * az - iz * ay,
+                              iw * ay - ix * az + iy * aw + iz * ax,
+                              iw * az + ix * ay - iy * ax + iz * aw)
+            aw, ax, ay, az = _unit_quat(aw * cw - ax * cx - ay * cy - az * cz,
+                                        aw * cx + ax * cw + ay * cz - az * cy,
+                                        aw * cy - ax * cz + ay * cw + az * cx,
+                                        aw * cz + ax * cy - ay * cx + az * cw)
+        return np.array([px, py, pz]), np.array([aw, ax, ay, az])
+
+    def _mocap_normal3(self, std: float) -> tuple[float, float, float]:
+        """Three draws of ``self._rng_mocap.normal(0.0, std, 3)``, as floats."""
+        if not self._mocap_prefetch:
+            a, b, c = self._rng_mocap.normal(0.0, std, 3).tolist()
+            return a, b, c
+        i = self._mocap_i
+        if i + 3 > len(self._mocap_buf):
+            self._mocap_buf = self._rng_mocap.standard_normal(3 * 1024).tolist()
+            i = 0
+        a, b, c = self._mocap_buf[i:i + 3]
+        self._mocap_i = i + 3
+        # numpy's normal is loc + scale * z with loc = 0.0.
+        return 0.0 + std * a, 0.0 + std * b, 0.0 + std * c
 
     def _sample_mocap(self) -> None:
         mc = self.scenario.mocap
@@ -891,12 +955,11 @@ class Simulator:
         x = self.plant.raw
         rng = self._rng_mocap
         if mc.dropout_prob <= 0.0 or rng.random() >= mc.dropout_prob:
-            p, q = self._noisy(x[0:3], x[6:10])
+            p, q = self._noisy((x[0], x[1], x[2]), (x[6], x[7], x[8], x[9]))
             self._mocap_out.append(("uav", PoseSample(t=t, position=p, orientation=q)))
         if mc.dropout_prob <= 0.0 or rng.random() >= mc.dropout_prob:
             s = self.trajectory.xy(t)
-            p, q = self._noisy((s[0], s[1], self.trajectory.height),
-                               frames.quat_from_euler(0.0, 0.0, s[6]))
+            p, q = self._noisy((s[0], s[1], self.trajectory.height), _quat_euler(0.0, 0.0, s[6]))
             self._mocap_out.append(("platform", PoseSample(t=t, position=p, orientation=q)))
         self._mocap_k += 1
         # Skip sample slots the step grid jumped over (only when dt_internal > mocap period).
