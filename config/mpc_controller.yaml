@@ -17,6 +17,7 @@ mpc_controller:
       gravity: 9.81               # [m/s^2]
       ts_s: 0.02                  # [s] 50 Hz (paper)
       tau_attitude_s: 0.165       # [s] roll/pitch lag of the inner loop (fitted, README)
+      drag_per_s: [0.0, 0.0, 0.0]   # [1/s] linear drag in the model (0: left to the observer)
       n_p: 25                     # [steps] prediction horizon, 0.5 s
       n_c: 25                     # [steps] control horizon
       w_y: [8.0, 8.0, 6.0, 2.0, 2.0, 2.0]     # [-] weights of [x, y, z, vx, vy, vz] errors

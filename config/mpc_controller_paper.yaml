@@ -13,6 +13,8 @@ mpc_controller:
       mass_kg: 0.538              # [kg]
       gravity: 9.81               # [m/s^2]
       ts_s: 0.02                  # [s]
+      drag_per_s: [0.0, 0.0, 0.0]   # [1/s] none in the paper
+      tau_attitude_s: 0.165       # [s] unused by the paper model (no attitude states)
       n_p: 10                     # [steps]
       n_c: 10                     # [steps]
       w_y: [8.0, 8.0, 6.0, 2.0, 2.0, 2.0]     # [-]

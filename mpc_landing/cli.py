@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+# Every matrix here is small (at most 200 x 200): a multi-threaded BLAS only adds thread
+# wake-ups, and on a loaded 2-core machine it halved the mission runner's speed. Set before
+# numpy is imported; an explicit setting in the environment wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 #: Position controllers the mission can fly (kept here so --help needs no heavy import).
 CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")

@@ -596,3 +596,18 @@ def test_config_validation_names_the_key():
         from_mapping(GuidanceConfig, {"hac_rad": 0.2})
     cfg = from_mapping(GuidanceConfig, {"geofence_min": [-2.0, -2.0, -0.1], "vx_max": 0.5})
     assert cfg.geofence_min == (-2.0, -2.0, -0.1) and cfg.vx_max == 0.5
+
+
+def test_alternating_spiral_reverses_its_sense_at_each_bounce():
+    sp = Spiral(angular_speed=0.6, radial_speed=0.5, r_min=0.0, r_max=1.0, speed_max=5.0,
+                alternate=True)
+    thetas, spins = [], []
+    for _ in range(400):
+        sp.step(0.02)
+        thetas.append(sp.theta)
+        spins.append(sp.spin)
+    d = np.diff(thetas)
+    assert (d > 0).any() and (d < 0).any()            # turned both ways
+    assert spins.count(-1.0) > 50 and spins.count(1.0) > 50
+    fixed = Spiral(0.6, 0.5, 0.0, 1.0, 5.0)
+    assert all(np.diff([fixed.step(0.02) and fixed.theta for _ in range(400)]) > 0)

@@ -265,3 +265,16 @@ def test_camera_config_validation_names_the_key():
         CameraConfig(axis="sideways")
     with pytest.raises(ConfigError, match="dropout_probability"):
         CameraConfig(dropout_probability=1.5)
+
+
+def test_marker_radius_keeps_a_pad_in_view_at_close_range():
+    """5 cm above a pad whose centre is 8 cm off the axis: 58 deg off-axis, outside a 35 deg
+    cone; a 0.1 m marker still reaches into the cone (atan(0.1/0.094) = 47 deg)."""
+    from mpc_landing.core.mocap import CameraConfig, CameraModel
+    uav = PoseSample(0.0, np.array([0.0, 0.0, 0.35]), np.array([1.0, 0.0, 0.0, 0.0]))
+    pad = np.array([0.08, 0.0, 0.30])
+    assert not CameraModel(CameraConfig(half_angle_deg=35.0)).detect(uav, pad).detected
+    d = CameraModel(CameraConfig(half_angle_deg=35.0, marker_radius_m=0.1)).detect(uav, pad)
+    assert d.detected and math.degrees(d.angle) > 35.0
+    far = np.array([1.5, 0.0, 0.30])     # 88 deg off-axis: the marker does not help
+    assert not CameraModel(CameraConfig(half_angle_deg=35.0, marker_radius_m=0.1)).detect(uav, far).detected

@@ -81,6 +81,7 @@ class MissionConfig:
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     mocap: MocapConfig = field(default_factory=MocapConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
 
     @classmethod
     def shipped(cls) -> "MissionConfig":
@@ -88,11 +89,14 @@ class MissionConfig:
         mocap_bridge.yaml), which the nodes read too."""
         return cls(guidance=load_node_block("guidance.yaml", "guidance", GuidanceConfig),
                    estimator=load_node_block("target_estimator.yaml", "estimator", EstimatorConfig),
-                   mocap=load_node_block("mocap_bridge.yaml", "mocap", MocapConfig))
+                   mocap=load_node_block("mocap_bridge.yaml", "mocap", MocapConfig),
+                   camera=load_node_block("mocap_bridge.yaml", "camera", CameraConfig))
 
 
 def camera_config(scenario: Scenario, base: CameraConfig | None = None) -> CameraConfig:
-    """The camera model of a scenario (its ``detection`` block) over ``base``."""
+    """The camera model of a scenario over ``base`` (the mocap_bridge's camera block): the
+    scenario's ``detection`` block sets the cone, range and dropout; the rest (axis,
+    offset, marker size) stays the vehicle's."""
     det = scenario.detection
     base = base or CameraConfig()
     return dataclasses.replace(base, half_angle_deg=det.fov_half_angle_deg, max_range=det.range_m,
@@ -159,7 +163,8 @@ class MissionRunner:
         mc = dataclasses.replace(self.config.mocap, y_up=scenario.mocap.y_up)
         self.uav_proc = MocapProcessor(mc, "uav")
         self.pad_proc = MocapProcessor(mc, "platform")
-        self.camera = CameraModel(camera_config(scenario), rng=self.sim.rng_detection)
+        self.camera = CameraModel(camera_config(scenario, self.config.camera),
+                                  rng=self.sim.rng_detection)
         self.estimator = TargetEstimator(self.config.estimator)
         self.guidance = Guidance(self.config.guidance)
         self.log = MissionLog() if log else None

@@ -297,6 +297,10 @@ class CameraConfig:
     camera_offset: camera position in the body frame [m; FLU].
     dropout_probability: probability [-] that a frame that should see the pad does not
         (blur, occlusion); drawn from the Generator given to :class:`CameraModel`.
+    marker_radius_m: radius [m] of the marker around the pad centre that must be partly in
+        view: the pad counts as seen while the nearest marker point is inside the cone, so
+        a camera a few centimetres above a pad it overlaps still sees it; 0 = the centre
+        itself must be inside the cone.
     """
 
     half_angle_deg: float = 30.0
@@ -305,8 +309,10 @@ class CameraConfig:
     min_range: float = 0.0
     camera_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
     dropout_probability: float = 0.0
+    marker_radius_m: float = 0.0
 
     def __post_init__(self) -> None:
+        check_range("marker_radius_m", self.marker_radius_m, 0.0, 5.0)
         check_range("half_angle_deg", self.half_angle_deg, 0.0, 90.0, lo_open=True, hi_open=True)
         if self.axis not in (AXIS_BODY, AXIS_WORLD):
             raise ConfigError(f"axis: expected '{AXIS_BODY}' or '{AXIS_WORLD}', got {self.axis!r}")
@@ -341,7 +347,8 @@ class CameraModel:
             raise ValueError("CameraModel: dropout_probability > 0 needs a seeded "
                              "numpy Generator (rng)")
         self._rng = rng
-        self._cos_half = math.cos(math.radians(self.cfg.half_angle_deg))
+        self._half = math.radians(self.cfg.half_angle_deg)
+        self._cos_half = math.cos(self._half)
         self._offset = tuple(float(v) for v in self.cfg.camera_offset)  # [m; FLU]
 
     def detect(self, uav: PoseSample, pad_position) -> Detection:
@@ -381,7 +388,13 @@ class CameraModel:
             return Detection(False, "behind", angle, dist)
         # Compare cosines (with a 1e-12 slack) so that the boundary angle itself counts
         # as inside despite float rounding of acos.
-        if c < self._cos_half - 1e-12:
+        r_m = self.cfg.marker_radius_m
+        if r_m > 0.0:
+            # The marker subtends atan(r/d) around its centre: the cone may be that much
+            # narrower and still hold part of it.
+            if angle > self._half + math.atan2(r_m, dist) + 1e-12:
+                return Detection(False, "outside_cone", angle, dist)
+        elif c < self._cos_half - 1e-12:
             return Detection(False, "outside_cone", angle, dist)
         if dist > self.cfg.max_range:
             return Detection(False, "out_of_range", angle, dist)

@@ -47,6 +47,8 @@ PARAMS = (
     ParamSpec("mpc.ts_s", _D.ts_s, "sampling time [s]", 0.001, 1.0, read_only=True),
     ParamSpec("mpc.tau_attitude_s", _D.tau_attitude_s, "roll/pitch lag of the inner loop [s]",
               0.005, 5.0, read_only=True),
+    ParamSpec("mpc.drag_per_s", _D.drag_per_s, "linear drag per axis in the model [1/s], each "
+              ">= 0", read_only=True),
     ParamSpec("mpc.n_p", _D.n_p, "prediction horizon [steps]", 1, 400, read_only=True),
     ParamSpec("mpc.n_c", _D.n_c, "control horizon [steps]", 1, 200, read_only=True),
     ParamSpec("mpc.w_y", _D.w_y, "weights of [x, y, z, vx, vy, vz] errors [-], each >= 0",
