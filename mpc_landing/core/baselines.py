@@ -70,6 +70,12 @@ class _Base:
             self._yaw_hold = frames.yaw_from_quat(q)
         return self._yaw_hold
 
+    def _heading_frame(self, state: VehicleState, ref: Reference):
+        """(yaw setpoint, rows p, v, p_ref, v_ref, a_ref in the heading frame)."""
+        yaw = self._yaw(state, ref)
+        return yaw, _heading_vectors(yaw, state.position, state.velocity, ref.position,
+                                     ref.velocity, ref.acceleration)
+
     def _command(self, t, thrust_n, phi, theta, yaw, t0) -> MPCCommand:
         s = self.settings
         thrust_n = min(max(thrust_n, -0.5 * self._mg), 0.5 * self._mg)
@@ -135,9 +141,7 @@ class PIDController(_Base):
         if problem:
             return self._fallback(t, problem, t0)
         s = self.settings
-        yaw = self._yaw(state, ref)
-        p, v, rp, rv, ra = _heading_vectors(yaw, state.position, state.velocity, ref.position,
-                                            ref.velocity, ref.acceleration)
+        yaw, (p, v, rp, rv, ra) = self._heading_frame(state, ref)
         kp = np.array([s.kp_xy, s.kp_xy, s.kp_z])
         v_sp = rv + kp * (rp - p)
         v_sp[:2] = np.clip(v_sp[:2], -s.vel_max_xy, s.vel_max_xy)
@@ -228,9 +232,7 @@ class LQRController(_Base):
         if problem:
             return self._fallback(t, problem, t0)
         s = self.settings
-        yaw = self._yaw(state, ref)
-        p, v, rp, rv, ra = _heading_vectors(yaw, state.position, state.velocity, ref.position,
-                                            ref.velocity, ref.acceleration)
+        yaw, (p, v, rp, rv, ra) = self._heading_frame(state, ref)
         u_ff, phi_ff, theta_ff = _accel_to_input(ra, s.gravity, s.mass_kg)
         x = np.concatenate([p - rp, v - rv])
         if self.nx == 8:

@@ -204,6 +204,15 @@ class QuadrotorParams:
         return math.sqrt(self.mass * self.gravity / 4.0 / (self.k_f * self.thrust_scale))
 
 
+def substeps(dt: float, h0: float) -> tuple[int, float]:
+    """(n, h): ``dt`` [s] cut into ``n`` equal steps ``h`` of at most ``h0`` (exactly ``h0``
+    when ``dt`` is a multiple of it)."""
+    n = int(round(dt / h0))
+    if n < 1 or abs(n * h0 - dt) > 1e-9:
+        n = max(1, math.ceil(dt / h0 - 1e-9))
+    return n, dt / n
+
+
 def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
     """Eq. (11) in FLU: ``[u, tau_x, tau_y, tau_z] = M @ [f1, f2, f3, f4]``.
 
@@ -594,11 +603,7 @@ class QuadrotorPlant:
         self.armed = armed
         if dt == 0.0:
             return
-        h0 = self.params.dt_internal
-        n = int(round(dt / h0))
-        if n < 1 or abs(n * h0 - dt) > 1e-9:
-            n = max(1, math.ceil(dt / h0 - 1e-9))
-        h = dt / n
+        n, h = substeps(dt, self.params.dt_internal)
         t_end = self._t + dt
         for _ in range(n):
             self._substep(h, fx, fy, fz)

@@ -34,12 +34,13 @@ class ProxsuiteBackend:
     """Dense ProxQP with native box constraints, ``update(g=...)`` per step.
 
     Warm start: the shifted previous solution passed explicitly (``InitialGuess.WARM_START``,
-    primal only) with the duality-gap check on. Measured on the paper's QP over a
-    1500-step closed loop (``scripts/qp_warmstart_check.py``): without the duality-gap
-    check, ProxQP stopped early on a wrong active set in dozens of steps (input error up to
-    0.09) while reporting success; with it, every step matched daqp to 1e-8. Passing box
-    duals to ``solve`` is not supported in proxsuite 0.8 (an empty dual vector crashes the
-    process), so only the primal is warm-started.
+    primal only) with the duality-gap check on and eps_abs = 1e-9. Replaying the 1500 QPs of
+    a closed loop (``scripts/qp_warmstart_check.py``): every solution within 1.2e-8 of daqp's;
+    without the duality-gap check ProxQP stops early on a wrong active set while reporting
+    success (1 step off by 6e-3 at eps 1e-5, 215 steps off by up to 1.7e-2 at eps 1e-3).
+    proxsuite 0.8 cannot take box duals in ``solve`` (an empty dual vector crashes the
+    process) and ``WARM_START_WITH_PREVIOUS_RESULT`` crashes with box constraints, so only
+    the primal is warm-started, explicitly.
     """
 
     name = "proxsuite"

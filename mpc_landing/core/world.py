@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core import frames
-from mpc_landing.core.plant import QuadrotorParams, QuadrotorPlant, QuadState, hover_state
+from mpc_landing.core.plant import QuadrotorParams, QuadrotorPlant, QuadState, hover_state, substeps
 from mpc_landing.core.types import AttitudeThrustSetpoint, PoseSample
 
 _TWO_PI = 2.0 * math.pi
@@ -851,11 +851,7 @@ class Simulator:
             raise ValueError(f"dt: expected a finite value >= 0, got {dt!r}")
         if dt == 0.0:
             return
-        h0 = self.params.dt_internal
-        n = int(round(dt / h0))
-        if n < 1 or abs(n * h0 - dt) > 1e-9:
-            n = max(1, math.ceil(dt / h0 - 1e-9))
-        h = dt / n
+        n, h = substeps(dt, self.params.dt_internal)
         t_end = self._t + dt
         plant = self.plant
         contact = self.contact
