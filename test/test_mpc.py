@@ -283,3 +283,23 @@ def test_move_limits_are_respected():
             [log.u[:, :3], np.zeros(len(log.u))])]), axis=0)
         assert np.degrees(np.abs(du[:, 2]).max()) <= 2.0 + 1e-6
         assert np.abs(du[:, 0]).max() <= 0.05 * 0.538 * 9.81 + 1e-6
+
+
+@pytest.mark.parametrize("cfg", [DEFAULT, PAPER], ids=["default", "paper"])
+def test_turning_heading_keeps_position(cfg):
+    """The yaw setpoint sweeps 180 deg at 45 deg/s while the vehicle holds a point against a
+    steady 0.5 m/s^2 push (flight default; the paper's MPC, with no observer, without it):
+    the previous input, command history and disturbance estimate are carried into each new
+    heading frame, so the position does not move."""
+    push = (0.5, 0.0, 0.0) if cfg is DEFAULT else (0.0, 0.0, 0.0)
+    params = dataclasses.replace(LAG_PLANT if cfg is DEFAULT else LinearPlantParams(), disturbance=push)
+    plant = LinearPlant(params, position=(0.3, -0.2, 1.0))
+
+    def reference(t):   # the observer has 3 s to learn the push, then the turn
+        return ref((0.3, -0.2, 1.0), yaw=math.radians(min(180.0, 45.0 * max(0.0, t - 3.0))))
+
+    log = run_closed_loop(PositionMPC(cfg), plant, reference, 10.0)
+    err = np.linalg.norm(log.position - [0.3, -0.2, 1.0], axis=1)
+    assert err[150:].max() < 0.006          # measured 3.1 mm during the turn
+    assert abs(frames.wrap_angle(log.u[-1, 3] - math.pi)) < 1e-9
+    assert all(st == "OK" for st in log.status)

@@ -284,7 +284,8 @@ class PositionMPC:
         self._yaw_frame: float | None = None      # [rad; map] frame of _u_prev
         self._yaw_hold: float | None = None
         self._z_prev = np.tile(self._u_prev, self.settings.n_c)
-        self._history: collections.deque = collections.deque(maxlen=64)  # (t_issue, u, yaw)
+        # (t_issue [s], applied input), inputs in the current heading frame
+        self._history: collections.deque = collections.deque(maxlen=64)
         self._last_cmd: MPCCommand | None = None
         if self.observer is not None:
             self.observer.reset()
@@ -334,6 +335,8 @@ class PositionMPC:
         if self._yaw_frame is not None and self._yaw_frame != yaw:
             turn = self._yaw_frame - yaw
             self._u_prev = self._rotate_input(self._u_prev, turn)
+            self._history = collections.deque(
+                ((ti, self._rotate_input(u, turn)) for ti, u in self._history), maxlen=64)
             if self.observer is not None:
                 self.observer.rotate(lambda xo: self._rotate_state(xo, turn))
         self._yaw_frame = yaw
