@@ -26,9 +26,8 @@ def test_attitude_hand_cases():
     # Level, nose north (ENU yaw +90 deg): NED yaw 0 -> identity.
     q = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(0.0, 0.0, math.pi / 2))
     np.testing.assert_allclose(q, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
-    # Nose north, rolled right wing down by 10 deg in FRD terms: FLU roll -10 deg about x...
-    # FLU roll +r (left wing up? no: right-handed about forward: y-left goes up) equals
-    # FRD roll +r about the same forward axis, since both are right-handed about x.
+    # Nose north, FLU roll +r (right-handed about forward: the left wing goes up, the right
+    # wing down) is FRD roll +r: both rotate right-handed about the same forward axis.
     r = math.radians(10.0)
     q = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(r, 0.0, math.pi / 2))
     roll, pitch, yaw = frames.euler_from_quat(q)
