@@ -3,12 +3,17 @@
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mpc_landing.core import frames
 
 angles = st.floats(-math.pi, math.pi, allow_nan=False)
+
+
+def assert_same_rotation(q1, q2, tol=1e-9):
+    """q and -q are the same rotation (w = 0 leaves the sign to rounding)."""
+    assert abs(abs(float(np.dot(q1, q2))) - 1.0) < tol, (q1, q2)
 
 
 def test_vectors_by_permutation_and_sign():
@@ -38,24 +43,23 @@ def test_attitude_hand_cases():
     assert math.isclose(pitch, -r, abs_tol=1e-12) and abs(roll) < 1e-12
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
+@example(0.0, 0.0, math.pi)   # w = 0: the sign of q is arbitrary
 @given(angles, st.floats(-1.5, 1.5), angles)
 def test_round_trips_and_norm(roll, pitch, yaw):
     q = frames.quat_from_euler(roll, pitch, yaw)
     assert math.isclose(np.linalg.norm(q), 1.0, abs_tol=1e-12)
     r2, p2, y2 = frames.euler_from_quat(q)
-    np.testing.assert_allclose(frames.quat_normalize(frames.quat_from_euler(r2, p2, y2)),
-                               frames.quat_normalize(q), atol=1e-9)
+    assert_same_rotation(frames.quat_from_euler(r2, p2, y2), q)
     q_ned = frames.quat_map_flu_to_ned_frd(q)
     assert math.isclose(np.linalg.norm(q_ned), 1.0, abs_tol=1e-12)
-    np.testing.assert_allclose(frames.quat_ned_frd_to_map_flu(q_ned), frames.quat_normalize(q), atol=1e-9)
+    assert_same_rotation(frames.quat_ned_frd_to_map_flu(q_ned), q)
     # The conversion is a change of frames: body vectors map consistently.
     v_flu = np.array([0.3, -1.2, 2.0])
     lhs = frames.enu_to_ned(frames.rotmat_from_quat(q) @ v_flu)
     rhs = frames.rotmat_from_quat(q_ned) @ frames.flu_to_frd(v_flu)
     np.testing.assert_allclose(lhs, rhs, atol=1e-9)
-    np.testing.assert_allclose(frames.quat_from_rotmat(frames.rotmat_from_quat(q)),
-                               frames.quat_normalize(q), atol=1e-9)
+    assert_same_rotation(frames.quat_from_rotmat(frames.rotmat_from_quat(q)), q)
 
 
 def test_euler_matches_paper_eq16_thrust_direction():
