@@ -6,7 +6,6 @@ import json
 import os
 import sys
 
-from .core.mission import run_mission
 
 
 def mission_main(args) -> int:

@@ -200,7 +200,7 @@ def test_delay_compensation_predicts_the_plant():
     plant = LinearPlant(LinearPlantParams(tau_s=DEFAULT.tau_attitude_s, delay_s=0.03),
                         position=(0.0, 0.0, 1.0))
     # fly a few steps so there is a command history, then compare prediction to reality
-    log = run_closed_loop(c, plant, lambda t: ref((0.3, 0.2, 1.0)), 0.4)
+    run_closed_loop(c, plant, lambda t: ref((0.3, 0.2, 1.0)), 0.4)
     s = plant.state()
     x = np.concatenate([s.position, s.velocity, frames.euler_from_quat(s.orientation)[:2]])
     pred = c._predict_delay(plant.t, s.t, x, np.zeros(c.nd))

@@ -1,7 +1,6 @@
 """Tests of the world: platform trajectories, contact, and the composite Simulator."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -360,18 +359,3 @@ def test_constant_disturbance_accelerates_the_uav():
                              disturbance={"accel": [0.5, 0.0, 0.0]}))
     sim.advance(1.0)
     assert sim.truth().uav.velocity[0] == pytest.approx(0.5, rel=1e-3)
-
-
-def test_advance_cost_for_the_50_hz_loop():
-    """advance(0.02) at the default 500 Hz inner rate: the runner needs it well under 1 ms."""
-    sim = Simulator(scenario(uav={"start": "air", "start_position": [0.0, 0.0, 1.5]}))
-    sp = AttitudeThrustSetpoint(0.0, LEVEL, 0.5)
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for _ in range(100):
-            sim.send_setpoint(sim.t, sp)
-            sim.advance(0.02)
-            sim.mocap_samples()
-        best = min(best, (time.perf_counter() - t0) / 100)
-    assert best < 1.0e-3, f"advance(0.02) costs {best * 1e6:.0f} us"

@@ -31,7 +31,7 @@ from .guidance import Guidance, GuidanceConfig
 from .mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
 from .mpc import PositionMPC, load_settings
 from .scenarios import Scenario, load_scenario
-from .types import AttitudeThrustSetpoint, Mode, PoseSample, VehicleState
+from .types import AttitudeThrustSetpoint, Mode, VehicleState
 from .world import Simulator
 
 #: Position controllers that can fly the mission (``--controller``).

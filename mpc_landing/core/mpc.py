@@ -225,7 +225,7 @@ class PositionMPC:
         c_full = np.hstack([m.c, np.zeros((m.ny, nd))])
         self.a_aug, self.b_aug, self.c_aug = augment_delta_u(a_full, b_full, c_full)
         self.F, self.Phi = prediction_matrices(self.a_aug, self.b_aug, self.c_aug, s.n_p, s.n_c)
-        n_p, n_c, ny = s.n_p, s.n_c, m.ny
+        n_p, n_c = s.n_p, s.n_c
         self.qy = np.kron(np.eye(n_p), np.diag(np.square(s.w_y)))
         self.sdu = np.kron(np.eye(n_c), np.diag(np.square(s.w_du)))
         # ΔU = D U - E u(k-1)
