@@ -9,13 +9,16 @@ names the parameter too. ``StartupError`` carries either message out of ``main``
 
 from __future__ import annotations
 
+import dataclasses
+import re
 from dataclasses import dataclass
 from typing import Any, Iterable
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+                              ParameterException, ParameterUninitializedException)
+from rclpy.parameter import Parameter
 
 
 class StartupError(RuntimeError):
@@ -65,13 +68,24 @@ def declare(node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
         if isinstance(default, list):
             default = [float(v) for v in default]
+        # An empty list carries no type: declare the type only; unset means "the core's
+        # default" and the name is left out of the returned values.
+        empty = isinstance(default, list) and not default
         try:
-            node.declare_parameter(spec.name, default, _descriptor(spec))
+            if empty:
+                node.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                       ParameterDescriptor(description=spec.description,
+                                                           read_only=spec.read_only))
+            else:
+                node.declare_parameter(spec.name, default, _descriptor(spec))
         except (InvalidParameterValueException, InvalidParameterTypeException,
                 ParameterException) as exc:
             rng = "" if spec.lo is None and spec.hi is None else f" (allowed range [{spec.lo}, {spec.hi}])"
             raise StartupError(f"parameter '{spec.name}': {exc}{rng}") from None
-        value = node.get_parameter(spec.name).value
+        try:
+            value = node.get_parameter(spec.name).value
+        except ParameterUninitializedException:
+            continue
         values[spec.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
     return values
 
@@ -88,3 +102,55 @@ def nested(values: dict[str, Any], prefix: str) -> dict[str, Any]:
             cur = cur.setdefault(p, {})
         cur[parts[-1]] = value
     return out
+
+
+def field_docs(cls) -> dict[str, str]:
+    """``{field: description}`` from a config dataclass docstring of lines ``name: text``
+    (continuation lines indented deeper); the core documents every field this way."""
+    docs: dict[str, str] = {}
+    names, indent = None, 0
+    for line in (cls.__doc__ or "").splitlines():
+        m = re.match(r"(\s*)([a-z_][a-z0-9_]*(?:, [a-z_][a-z0-9_]*)*): (.*)", line)
+        lead = len(line) - len(line.lstrip())
+        if m:
+            names, indent = [n.strip() for n in m.group(2).split(",")], len(m.group(1))
+            for n in names:
+                docs[n] = m.group(3).strip()
+        elif names and line.strip() and lead > indent:
+            for n in names:
+                docs[n] += " " + line.strip()
+        else:
+            names = None
+    return docs
+
+
+def specs_from_dataclass(cls, prefix: str, read_only: bool = True) -> tuple[ParamSpec, ...]:
+    """One ParamSpec per field of config dataclass ``cls``, named ``<prefix>.<field>``.
+
+    Defaults are the dataclass defaults (the shipped params file overrides them);
+    descriptions come from the dataclass docstring (units included). Ranges are enforced by
+    the dataclass itself when the node builds it (:func:`build_config`), so a bad value still
+    fails at start-up naming the parameter. An empty-tuple default is declared by type only
+    (see :func:`declare`).
+    """
+    docs = field_docs(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        default = getattr(cls(), f.name)
+        if dataclasses.is_dataclass(default):
+            out.extend(specs_from_dataclass(type(default), f"{prefix}.{f.name}", read_only))
+            continue
+        out.append(ParamSpec(f"{prefix}.{f.name}", default, docs.get(f.name, f.name),
+                             read_only=read_only))
+    return tuple(out)
+
+
+def build_config(cls, values: dict[str, Any], prefix: str):
+    """The core's config dataclass from the declared parameters under ``prefix``;
+    StartupError naming the parameter when the dataclass rejects a value."""
+    from mpc_landing.core.config import ConfigError, from_mapping
+
+    try:
+        return from_mapping(cls, nested(values, f"{prefix}."), f"{prefix}.")
+    except ConfigError as exc:
+        raise StartupError(f"parameter {exc}") from None
