@@ -16,6 +16,12 @@ PACKAGE = "mpc_landing"
 #: One entry point per node: `ros2 run mpc_landing <name>`.
 NODES = {
     "mpc_controller": "mpc_landing.nodes.mpc_controller:main",
+    "mocap_bridge": "mpc_landing.nodes.mocap_bridge:main",
+    "target_estimator": "mpc_landing.nodes.target_estimator:main",
+    "guidance": "mpc_landing.nodes.guidance:main",
+    "sim_plant": "mpc_landing.nodes.sim_plant:main",
+    "recorder": "mpc_landing.nodes.recorder:main",
+    "replayer": "mpc_landing.nodes.replayer:main",
 }
 
 

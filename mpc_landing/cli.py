@@ -73,6 +73,33 @@ def build_parser() -> argparse.ArgumentParser:
                    "timings; mission: sim-seconds per wall-second of the ROS-free runner")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
     b.add_argument("--json", help="write the figures to this JSON file")
+
+    r = sub.add_parser("record", help="record topics into a rosbag2-compatible MCAP bag "
+                       "(ros2 bag record stand-in)",
+                       description="Run the recorder node until Ctrl-C or --duration: raw "
+                       "subscriptions, log time = receive time on the node clock, a bag folder "
+                       "with <name>_0.mcap and metadata.yaml that ros2 bag and Foxglove open.")
+    r.add_argument("--out", required=True, help="bag folder to create (must not exist)")
+    r.add_argument("--topic", action="append", help="topic, glob pattern ('mpc/*') or "
+                   "topic:pkg/msg/Type (repeatable; default: the pipeline's topics)")
+    r.add_argument("--duration", type=float, help="stop after this many seconds [s; wall]")
+    r.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
+
+    pl = sub.add_parser("replay", help="republish a bag with its original timing "
+                        "(ros2 bag play stand-in)",
+                        description="Run the replayer node: every message of the bag published "
+                        "raw at its original time scaled by --rate, optionally with /clock.")
+    pl.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    pl.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1.0)")
+    pl.add_argument("--topic", action="append", help="replay only this topic (repeatable)")
+    pl.add_argument("--clock", action="store_true", help="publish /clock from the log times")
+    pl.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
+    pl.add_argument("--delay", type=float, default=0.0, help="wait before playing [s]")
+
+    i = sub.add_parser("bag-info", help="what ros2 bag info prints, for a bag folder or .mcap",
+                       description="Duration, start and end, messages and type per topic, from "
+                       "metadata.yaml, checked against the MCAP summary.")
+    i.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
     return p
 
 
@@ -105,6 +132,15 @@ def _dispatch(args) -> int:
     if args.command == "bench":
         from . import bench
         return bench.main(args) if args.what == "mpc" else bench.mission_main(args)
+    if args.command == "record":
+        from .nodes import recorder
+        return recorder.run_cli(args)
+    if args.command == "replay":
+        from .nodes import replayer
+        return replayer.run_cli(args)
+    if args.command == "bag-info":
+        from . import bag
+        return bag.info_main(args)
     raise AssertionError(args.command)
 
 

@@ -103,6 +103,15 @@ def camera_config(scenario: Scenario, base: CameraConfig | None = None) -> Camer
                                dropout_probability=det.dropout_prob)
 
 
+def camera_params(scenario: Scenario) -> dict:
+    """The mocap_bridge parameters that make its camera the scenario's (``detection``
+    block), for a simulated graph: what :func:`camera_config` applies in the ROS-free run."""
+    det = scenario.detection
+    return {"camera.half_angle_deg": float(det.fov_half_angle_deg),
+            "camera.max_range": float(det.range_m),
+            "camera.dropout_probability": float(det.dropout_prob)}
+
+
 @dataclass
 class MissionLog:
     """50 Hz rows for plots: t [s]; uav/platform truth positions [m; map]; reference [m;

@@ -110,3 +110,122 @@ def setpoint_from_msgs(att: QuaternionStamped, thr: Vector3Stamped) -> AttitudeT
         raise ValueError("setpoint halves have different stamps")
     return AttitudeThrustSetpoint(stamp_to_sec(att.header.stamp), quat_from_msg(att.quaternion),
                                   float(thr.vector.z))
+
+
+# --- target estimate and guidance reference (target_estimator -> guidance -> mpc_controller)
+# Message types used only here are imported in the functions so this section stays an
+# appendix to the module (imports are cached by Python after the first call).
+
+
+def accel_to_msg(t: float, accel, frame_id: str) -> AccelStamped:
+    """Linear acceleration (3,) [m/s^2; frame_id] stamped ``t`` -> AccelStamped (angular 0)."""
+    msg = AccelStamped()
+    msg.header.stamp = sec_to_stamp(t)
+    msg.header.frame_id = frame_id
+    a = msg.accel.linear
+    a.x, a.y, a.z = (float(v) for v in np.asarray(accel, dtype=float).reshape(3))
+    return msg
+
+
+def reference_to_msgs(ref: Reference, frame_id: str, hold_yaw: float
+                      ) -> tuple[PoseStamped, TwistStamped, AccelStamped]:
+    """Reference -> ``guidance/reference/{pose,twist,accel}``, all stamped ``ref.t``.
+
+    The pose orientation carries the yaw setpoint (roll = pitch = 0): ``ref.yaw``, or
+    ``hold_yaw`` [rad] when the core says "hold the heading" (``ref.yaw is None``), since a
+    quaternion cannot say "hold" (``reference_from_msgs`` reads the yaw back).
+    """
+    from mpc_landing.core.frames import quat_from_euler
+
+    yaw = hold_yaw if ref.yaw is None else ref.yaw
+    pose = pose_to_msg(PoseSample(ref.t, ref.position, quat_from_euler(0.0, 0.0, yaw)), frame_id)
+    twist = twist_to_msg(TwistSample(ref.t, ref.velocity), frame_id)
+    return pose, twist, accel_to_msg(ref.t, ref.acceleration, frame_id)
+
+
+#: ``source`` of the ``target/last_measurement`` TimeReference.
+LAST_MEASUREMENT_SOURCE = "platform/pose"
+
+
+def target_to_msgs(est, frame_id: str):
+    """TargetEstimate -> (``target/pose``, ``target/twist``, ``target/accel``,
+    ``target/detected``, ``target/last_measurement``).
+
+    pose/twist/accel and the TimeReference's header are stamped ``est.t`` (the estimate
+    time); the pose orientation is identity (the estimator does not estimate the pad's
+    attitude). ``time_ref`` = ``est.t - est.age``, the stamp of the last accepted
+    measurement; before the first one (``age`` infinite) there is none and the fifth
+    element is None.
+    """
+    import math
+
+    from sensor_msgs.msg import TimeReference
+    from std_msgs.msg import Bool
+
+    pose = pose_to_msg(PoseSample(est.t, est.position), frame_id)
+    twist = twist_to_msg(TwistSample(est.t, est.velocity), frame_id)
+    accel = accel_to_msg(est.t, est.acceleration, frame_id)
+    last = None
+    if math.isfinite(est.age):
+        last = TimeReference(time_ref=sec_to_stamp(est.t - est.age),
+                             source=LAST_MEASUREMENT_SOURCE)
+        last.header.stamp = pose.header.stamp
+        last.header.frame_id = frame_id
+    return pose, twist, accel, Bool(data=bool(est.detected)), last
+
+
+def target_from_msgs(pose: PoseStamped, twist: TwistStamped, accel: AccelStamped,
+                     detected: bool, last_measurement_t: float | None, now: float):
+    """The guidance's TargetEstimate from the target topics (inverse of ``target_to_msgs``).
+
+    ``t`` = the pose stamp (the estimate time); ``age`` = ``now - last_measurement_t`` [s],
+    the time since the last accepted measurement at the consumer's tick ``now`` (inf when
+    none has been received), so it keeps growing if the estimator falls silent.
+    ``detected`` is passed through, but never true without a measurement time.
+    """
+    import math
+
+    from mpc_landing.core.types import TargetEstimate
+
+    ps = pose_from_msg(pose)
+    age = math.inf if last_measurement_t is None else max(0.0, now - last_measurement_t)
+    return TargetEstimate(ps.t, ps.position, twist_from_msg(twist).linear, accel_from_msg(accel),
+                          bool(detected) and last_measurement_t is not None, age)
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds (exact, for comparing stamps)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds (>= 0) -> builtin_interfaces/Time."""
+    ns = max(int(ns), 0)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def touchdown_to_msg(event, index: int, stamp_offset_s: float = 0.0):
+    """A :class:`mpc_landing.core.world.TouchdownEvent` -> std_msgs/String with a JSON object.
+
+    Keys: ``index`` (1 = first touchdown of the run), ``t`` [s; sim time plus
+    ``stamp_offset_s``], ``surface`` ("pad" | "ground"), ``position`` [m; map],
+    ``relative_velocity`` [m/s; map, UAV minus pad], ``relative_speed`` [m/s],
+    ``horizontal_offset`` [m; map, CoG minus pad centre], ``offset_pad`` [m; pad frame],
+    ``tilt`` [rad].
+    """
+    import json
+
+    from std_msgs.msg import String
+
+    payload = {
+        "index": int(index),
+        "t": float(event.t) + stamp_offset_s,
+        "surface": event.surface,
+        "position": [float(v) for v in event.position],
+        "relative_velocity": [float(v) for v in event.relative_velocity],
+        "relative_speed": float(event.relative_speed),
+        "horizontal_offset": [float(v) for v in event.horizontal_offset],
+        "offset_pad": [float(v) for v in event.offset_pad],
+        "tilt": float(event.tilt),
+    }
+    return String(data=json.dumps(payload))

@@ -37,8 +37,10 @@ _O = _D.observer
 #: Node parameters (names relative to the node). Units in each description.
 PARAMS = (
     ParamSpec("rate_hz", 50.0, "control rate [Hz]; must equal 1/mpc.ts_s", 1.0, 1000.0, read_only=True),
-    ParamSpec("stale_timeout_s", 0.1, "max age of pose/twist/reference [s]", 0.005, 5.0),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0),
+    ParamSpec("stale_timeout_s", 0.1, "max age of pose/twist/reference [s]", 0.005, 5.0,
+              read_only=True),
+    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
+              read_only=True),
     ParamSpec("frame_id", "map", "frame of the attitude setpoint", read_only=True),
     ParamSpec("mpc.name", _D.name, "configuration label"),
     ParamSpec("mpc.model", _D.model, "prediction model: paper | attitude_lag", read_only=True),

@@ -1,0 +1,315 @@
+"""guidance: the mission state machine of the paper's §IV as an rclpy node.
+
+A thin wrapper over :class:`core.guidance.Guidance`, called once per tick exactly as
+``core.mission.MissionRunner`` calls it: ``update(now, uav_pose, uav_twist, target)``.
+
+Topics (names relative):
+
+| | topic | type | QoS | frame / meaning |
+|---|---|---|---|---|
+| sub | ``uav/pose`` | geometry_msgs/PoseStamped | pipeline | [m; map], body FLU |
+| sub | ``uav/twist`` | geometry_msgs/TwistStamped | pipeline | linear [m/s; map] |
+| sub | ``target/pose``, ``target/twist``, ``target/accel`` | PoseStamped, TwistStamped, AccelStamped | pipeline | platform estimate [m, m/s, m/s^2; map], one stamp |
+| sub | ``target/last_measurement`` | sensor_msgs/TimeReference | pipeline | ``time_ref`` = last accepted camera measurement (the estimate's age) |
+| sub | ``target/detected`` | std_msgs/Bool | pipeline | |
+| pub | ``guidance/reference/pose`` | PoseStamped | pipeline | r(k) position [m; ``frame_id``]; orientation = yaw setpoint (roll = pitch = 0) |
+| pub | ``guidance/reference/twist`` | TwistStamped | pipeline | r(k) velocity [m/s; ``frame_id``] |
+| pub | ``guidance/reference/accel`` | AccelStamped | pipeline | feed-forward [m/s^2; ``frame_id``] |
+| pub | ``guidance/mode`` | std_msgs/String | latched | IDLE, TAKEOFF, PATROL, TRACKING, LANDING, LANDED, ABORT; on change |
+| pub | ``guidance/arm`` | std_msgs/Bool | latched | motors on/off; on change |
+| pub | ``guidance/status`` | std_msgs/String | latched | the core's reason text of the tick; on change |
+| pub | ``guidance/diagnostics`` | diagnostic_msgs/DiagnosticArray | pipeline | counts, rejected inputs by reason |
+| srv | ``guidance/start`` | std_srvs/Trigger | | take-off request when ``autostart`` is false |
+
+The three references share the stamp of the tick (node clock). The core's ``yaw = None``
+("hold the heading") cannot be said by a quaternion, so the pose then carries the UAV's
+heading latched when the mission left IDLE (before that, the current heading; the
+controller ignores references while disarmed).
+
+The target estimate: pose, twist and accel are used only as a set with one stamp (the
+newest complete set), with the ``target/detected`` value current when the set completed;
+its age is ``now - time_ref`` of ``target/last_measurement`` (see
+``nodes/target_estimator.py``). A set older than ``target_timeout_s`` counts as not
+detected, so the core falls back to its own prediction and loss handling.
+
+Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``autostart`` (true:
+``Guidance.start`` at the first tick with a fresh UAV pose; false: wait for
+``guidance/start``), ``stale_timeout_s`` (0.1 s), ``target_timeout_s`` (0.1 s),
+``diagnostics_period_s`` (1.0 s), and ``guidance.*``, the core's ``GuidanceConfig``
+(read-only; documented in ``core/guidance.py`` and ``config/guidance.yaml``).
+
+Safety: a rejected input (non-finite, zero quaternion, time going back, future stamp) is
+counted and never replaces the last good sample. With the UAV pose or twist older than
+``stale_timeout_s`` the core is not stepped and no reference is published (the controller
+stops its setpoints after its own timeout); mode and arm stay latched.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+from rclpy.node import Node
+from sensor_msgs.msg import TimeReference
+from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
+
+from mpc_landing.core import frames
+from mpc_landing.core.guidance import Guidance, GuidanceConfig
+from mpc_landing.core.inputs import InputGuard
+from mpc_landing.core.types import Mode, TargetEstimate
+from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.params import ParamSpec, build_config, declare, specs_from_dataclass
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+from mpc_landing.nodes.runtime import run_node
+
+#: Node parameters (names relative to the node). Units in each description.
+PARAMS = (
+    ParamSpec("rate_hz", 50.0, "guidance update and reference rate [Hz]", 1.0, 1000.0,
+              read_only=True),
+    ParamSpec("frame_id", "map", "frame of the published reference", read_only=True),
+    ParamSpec("autostart", True, "take off at the first tick with a fresh UAV pose; false: "
+              "wait for the guidance/start service", read_only=True),
+    ParamSpec("stale_timeout_s", 0.1, "max age of uav/pose and uav/twist [s]; older: no "
+              "reference", 0.005, 5.0),
+    ParamSpec("target_timeout_s", 0.1, "max age of the target estimate [s]; older: not "
+              "detected", 0.005, 5.0),
+    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
+              read_only=True),
+) + specs_from_dataclass(GuidanceConfig, "guidance")
+
+
+class GuidanceNode(Node):
+    """Wires the state and target topics and a ``rate_hz`` timer to :class:`Guidance`."""
+
+    NODE_NAME = "guidance"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.params = declare(self, PARAMS)
+        self.cfg = build_config(GuidanceConfig, self.params, "guidance")
+        self.guidance = Guidance(self.cfg)
+        self.guard = InputGuard()
+        self.frame_id = self.params["frame_id"]
+        self._pose = self._twist = None
+        # Target: pose, twist and accel of the last few stamps (they may be taken from
+        # their queues interleaved), and the newest set complete under one stamp.
+        self._parts: dict[tuple[int, int], list] = {}
+        self._tdetected = False
+        self._t_meas: float | None = None
+        self._target_set: tuple[PoseStamped, TwistStamped, AccelStamped, bool] | None = None
+        self._started = False
+        self._held_yaw: float | None = None     # UAV heading latched on leaving IDLE [rad]
+        self._n_transitions = 0
+        self._mode = self._armed = self._status = None   # last published values
+        self.counts: collections.Counter = collections.Counter()
+
+        qos, latched = pipeline_qos(), latched_qos()
+        self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
+        self.create_subscription(TwistStamped, "uav/twist", self._on_twist, qos)
+        self.create_subscription(PoseStamped, "target/pose", self._on_target_pose, qos)
+        self.create_subscription(TwistStamped, "target/twist", self._on_target_twist, qos)
+        self.create_subscription(AccelStamped, "target/accel", self._on_target_accel, qos)
+        self.create_subscription(TimeReference, "target/last_measurement",
+                                 self._on_last_measurement, qos)
+        self.create_subscription(Bool, "target/detected", self._on_detected, qos)
+        self.pub_ref_pose = self.create_publisher(PoseStamped, "guidance/reference/pose", qos)
+        self.pub_ref_twist = self.create_publisher(TwistStamped, "guidance/reference/twist", qos)
+        self.pub_ref_accel = self.create_publisher(AccelStamped, "guidance/reference/accel", qos)
+        self.pub_mode = self.create_publisher(String, "guidance/mode", latched)
+        self.pub_arm = self.create_publisher(Bool, "guidance/arm", latched)
+        self.pub_status = self.create_publisher(String, "guidance/status", latched)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "guidance/diagnostics", qos)
+        self.create_service(Trigger, "guidance/start", self._on_start)
+        # The timeouts are live (`ros2 param set`); the descriptors have checked the range.
+        self.add_post_set_parameters_callback(self._on_params_set)
+        self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+        self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
+        # Latch the initial state at once, so a late px4_bridge learns "disarmed, IDLE".
+        self._publish_state(self.guidance.mode, self.guidance.armed,
+                            "waiting for the UAV pose")
+        how = "at the first UAV pose" if self.params["autostart"] else "on guidance/start"
+        self.get_logger().info(f"guidance: z_track {self.cfg.z_track:g} m, take-off {how}")
+
+    def _on_params_set(self, parameters) -> None:
+        for param in parameters:
+            if param.name in self.params:
+                self.params[param.name] = param.value
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- inputs: rejected samples never replace the last good one --------------------
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        sample = conv.pose_from_msg(msg)
+        if self.guard.accept("uav_pose", sample, self._now()):
+            self._pose = sample
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        sample = conv.twist_from_msg(msg)
+        if self.guard.accept("uav_twist", sample, self._now()):
+            self._twist = sample
+
+    def _on_target_pose(self, msg: PoseStamped) -> None:
+        if self.guard.accept("target_pose", conv.pose_from_msg(msg), self._now()):
+            self._add_target_part(0, msg)
+
+    def _on_target_twist(self, msg: TwistStamped) -> None:
+        if self.guard.accept("target_twist", conv.twist_from_msg(msg), self._now()):
+            self._add_target_part(1, msg)
+
+    def _on_target_accel(self, msg: AccelStamped) -> None:
+        if np.all(np.isfinite(conv.accel_from_msg(msg))):
+            self._add_target_part(2, msg)
+        else:
+            self.guard.rejected["target_accel.non_finite"] += 1
+
+    def _on_last_measurement(self, msg: TimeReference) -> None:
+        t_meas = conv.stamp_to_sec(msg.time_ref)
+        if t_meas > self._now() + self.guard.future_tolerance_s:
+            self.guard.rejected["target_last_measurement.future_stamp"] += 1
+            return
+        self._t_meas = t_meas
+
+    def _on_detected(self, msg: Bool) -> None:
+        self._tdetected = bool(msg.data)
+
+    def _add_target_part(self, index: int, msg) -> None:
+        """File pose (0), twist (1) or accel (2) under its stamp; once a stamp has all
+        three and is the newest so far, it becomes the current estimate."""
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        current = self._target_set
+        if current is not None and key <= (current[0].header.stamp.sec,
+                                           current[0].header.stamp.nanosec):
+            return
+        parts = self._parts.setdefault(key, [None, None, None])
+        parts[index] = msg
+        if all(m is not None for m in parts):
+            self._target_set = (*parts, self._tdetected)
+            self._parts = {k: v for k, v in self._parts.items() if k > key}
+        elif len(self._parts) > 10:
+            # A part that never came (dropped message): forget the oldest stamp.
+            del self._parts[min(self._parts)]
+
+    def _target(self, now: float) -> TargetEstimate:
+        if self._target_set is None:
+            return TargetEstimate(now, np.zeros(3), detected=False)
+        p, tw, a, detected = self._target_set
+        if not InputGuard.fresh(conv.stamp_to_sec(p.header.stamp), now,
+                                self.params["target_timeout_s"]):
+            # The estimator fell silent: its last word says nothing about "now".
+            if detected:
+                self.counts["target_stale"] += 1
+                self.get_logger().warn("target estimate stale: treated as not detected",
+                                       throttle_duration_sec=1.0)
+            detected = False
+        return conv.target_from_msgs(p, tw, a, detected, self._t_meas, now)
+
+    def _on_start(self, request, response):
+        if self._started:
+            response.success = False
+            response.message = f"already started (mode {self.guidance.mode.value})"
+            return response
+        self._start(self._now(), "guidance/start service")
+        response.success = True
+        response.message = "take-off requested"
+        return response
+
+    def _start(self, now: float, why: str) -> None:
+        self.guidance.start(now)
+        self._started = True
+        self.get_logger().info(f"take-off requested ({why})")
+
+    # --- the loop ------------------------------------------------------------------------
+
+    def _on_timer(self) -> None:
+        now = self._now()
+        timeout = self.params["stale_timeout_s"]
+        fresh = InputGuard.fresh
+        if self._pose is None or self._twist is None:
+            self.counts["waiting_for_uav"] += 1
+            self.get_logger().info("waiting for uav/pose and uav/twist",
+                                   throttle_duration_sec=5.0)
+            return
+        stale = [name for name, s in (("uav/pose", self._pose), ("uav/twist", self._twist))
+                 if not fresh(s.t, now, timeout)]
+        if stale:
+            # Never a reference from stale state; mode and arm stay latched as they are.
+            self.counts["skipped_stale"] += 1
+            why = f"no reference: stale {', '.join(stale)}"
+            self.get_logger().warn(why, throttle_duration_sec=1.0)
+            self._publish_state(self._mode, self._armed, why)
+            return
+        if self.params["autostart"] and not self._started:
+            self._start(now, "autostart")
+        try:
+            out = self.guidance.update(now, self._pose, self._twist, self._target(now))
+        except ValueError as exc:
+            # Only a clock going back can get here (inputs are guarded): skip the tick.
+            self.counts["update_error"] += 1
+            self.get_logger().error(f"no reference: {exc}", throttle_duration_sec=1.0)
+            return
+        for tr in self.guidance.transitions[self._n_transitions:]:
+            self.get_logger().info(f"mode {tr.from_mode.value} -> {tr.to_mode.value}: "
+                                   f"{tr.reason}")
+        self._n_transitions = len(self.guidance.transitions)
+        heading = frames.yaw_from_quat(frames.quat_normalize(self._pose.orientation))
+        if out.mode is Mode.IDLE:
+            self._held_yaw = None
+        elif self._held_yaw is None:
+            self._held_yaw = heading
+        hold = heading if self._held_yaw is None else self._held_yaw
+        pose, twist, accel = conv.reference_to_msgs(out.reference, self.frame_id, hold)
+        self.pub_ref_pose.publish(pose)
+        self.pub_ref_twist.publish(twist)
+        self.pub_ref_accel.publish(accel)
+        self.counts["published"] += 1
+        self._publish_state(out.mode, out.armed, out.reason)
+
+    def _publish_state(self, mode: Mode, armed: bool, status: str) -> None:
+        """Mode, arm and status, each only when it changed (all latched)."""
+        if mode != self._mode:
+            self._mode = mode
+            self.pub_mode.publish(String(data=mode.value))
+        if armed != self._armed:
+            self._armed = armed
+            self.pub_arm.publish(Bool(data=bool(armed)))
+            self.get_logger().info(f"arm: {bool(armed)}")
+        if status != self._status:
+            self._status = status
+            self.pub_status.publish(String(data=status))
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name="guidance: state machine", hardware_id="mpc_landing")
+        g = self.guidance
+        bad = self.counts["skipped_stale"] + self.counts["update_error"]
+        st.level = (DiagnosticStatus.ERROR if g.mode is Mode.ABORT else
+                    DiagnosticStatus.WARN if bad else DiagnosticStatus.OK)
+        st.message = f"{g.mode.value}: {self._status}"
+        age = math.inf if self._t_meas is None else self._now() - self._t_meas
+        values = {
+            "mode": g.mode.value,
+            "armed": g.armed,
+            "started": self._started,
+            "search_count": g.search_count,
+            "transitions": len(g.transitions),
+            "target_age_s": f"{age:.3f}",
+            **{f"count.{k}": v for k, v in sorted(self.counts.items())},
+            **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
+        }
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def main(args=None) -> int:
+    return run_node(GuidanceNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

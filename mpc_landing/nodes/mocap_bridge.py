@@ -1,0 +1,192 @@
+"""mocap_bridge: motion capture -> the 50 Hz vehicle state and the virtual downward camera.
+
+A thin wrapper over :class:`core.mocap.MocapProcessor` (one per rigid body) and
+:class:`core.mocap.CameraModel`, wired exactly as ``core.mission.MissionRunner`` composes them.
+
+Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
+
+| | topic | type | frame / meaning |
+|---|---|---|---|
+| sub | ``mocap/<uav_body>/pose`` | geometry_msgs/PoseStamped | mocap frame (Y-up if ``mocap.y_up``), any rate (100-240 Hz) |
+| sub | ``mocap/<platform_body>/pose`` | geometry_msgs/PoseStamped | same |
+| pub | ``uav/pose`` | geometry_msgs/PoseStamped | ``frame_id`` (``map``, Z-up), body FLU; 50 Hz, stamp = the mocap sample's |
+| pub | ``uav/twist`` | geometry_msgs/TwistStamped | linear velocity [m/s; map] (filtered difference), angular 0; same stamp |
+| pub | ``platform/pose`` | geometry_msgs/PoseStamped | pad centre [m; map], 50 Hz *only while the camera cone sees it* |
+| pub | ``mocap_bridge/diagnostics`` | diagnostic_msgs/DiagnosticArray | per body: accepted, outputs, rejections by reason; camera: detections and why not |
+
+Parameters (node level; ``mocap.*`` and ``camera.*`` are the core's ``MocapConfig`` and
+``CameraConfig``, read-only, documented in ``core/mocap.py`` and ``config/mocap_bridge.yaml``):
+
+- ``uav_body`` ("uav"), ``platform_body`` ("platform"): mocap rigid-body names;
+- ``frame_id`` ("map"): frame of every output;
+- ``mocap_best_effort`` (false): subscribe with ``qos.sensor_qos()`` (best effort) for
+  drivers that publish best effort; a reliable subscription would not match them;
+- ``detection_seed`` (0): seed of the camera's dropout generator
+  (``camera.dropout_probability``), so a run is reproducible;
+- ``diagnostics_period_s`` (1.0 s).
+
+Each mocap sample goes to its body's processor with the node clock as ``t_now`` (stale and
+future stamps). A rejected sample (NaN, bad quaternion, time going back, stale, frozen,
+jump) is counted by reason and never published. Every platform output is checked against
+the newest UAV output with the camera model; without a UAV pose accepted within
+``mocap.max_age`` nothing is "seen".
+"""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.exceptions import NameValidationException
+from rclpy.node import Node
+
+from mpc_landing.core.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
+from mpc_landing.core.types import PoseSample
+from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.params import (ParamSpec, StartupError, build_config, declare,
+                                      specs_from_dataclass)
+from mpc_landing.nodes.qos import pipeline_qos, sensor_qos
+from mpc_landing.nodes.runtime import run_node
+
+#: Node parameters (names relative to the node). Units in each description.
+PARAMS = (
+    ParamSpec("uav_body", "uav", "mocap rigid-body name of the UAV: mocap/<uav_body>/pose",
+              read_only=True),
+    ParamSpec("platform_body", "platform", "mocap rigid-body name of the landing platform",
+              read_only=True),
+    ParamSpec("frame_id", "map", "frame of uav/pose, uav/twist, platform/pose", read_only=True),
+    ParamSpec("mocap_best_effort", False, "subscribe the mocap topics best effort (for drivers "
+              "that publish best effort)", read_only=True),
+    ParamSpec("detection_seed", 0, "seed of the camera dropout generator [-]", 0, 2**31 - 1,
+              read_only=True),
+    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
+              read_only=True),
+) + specs_from_dataclass(MocapConfig, "mocap") + specs_from_dataclass(CameraConfig, "camera")
+
+
+class MocapBridge(Node):
+    """Wires the mocap subscriptions to two :class:`MocapProcessor` and the camera model."""
+
+    NODE_NAME = "mocap_bridge"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.params = declare(self, PARAMS)
+        self.mocap_cfg = build_config(MocapConfig, self.params, "mocap")
+        self.camera_cfg = build_config(CameraConfig, self.params, "camera")
+        p = self.params
+        if p["uav_body"] == p["platform_body"]:
+            raise StartupError(f"parameter 'platform_body': '{p['platform_body']}' is the same "
+                               f"rigid body as uav_body")
+        self.frame_id = p["frame_id"]
+        self.uav_proc = MocapProcessor(self.mocap_cfg, "uav")
+        self.pad_proc = MocapProcessor(self.mocap_cfg, "platform")
+        # Always seeded: the generator is only drawn from when dropout_probability > 0.
+        self.camera = CameraModel(self.camera_cfg,
+                                  rng=np.random.default_rng(p["detection_seed"]))
+        self._uav: PoseSample | None = None           # newest UAV output (what uav/pose said)
+        #: Camera verdicts on platform outputs: 'detected' or the core's reason for not.
+        self.camera_counts: collections.Counter = collections.Counter()
+        self._last_view = "no platform output yet"     # the newest camera verdict
+        self._reported = {"uav": 0, "platform": 0}     # rejections at the last diagnostics
+
+        mocap_qos = sensor_qos() if p["mocap_best_effort"] else pipeline_qos()
+        qos = pipeline_qos()
+        for param in ("uav_body", "platform_body"):
+            topic = f"mocap/{p[param]}/pose"
+            callback = self._on_uav if param == "uav_body" else self._on_platform
+            try:
+                self.create_subscription(PoseStamped, topic, callback, mocap_qos)
+            except NameValidationException as exc:
+                raise StartupError(f"parameter '{param}': '{p[param]}' does not give a valid "
+                                   f"topic name {topic!r} ({exc})") from None
+        self.pub_pose = self.create_publisher(PoseStamped, "uav/pose", qos)
+        self.pub_twist = self.create_publisher(TwistStamped, "uav/twist", qos)
+        self.pub_platform = self.create_publisher(PoseStamped, "platform/pose", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "mocap_bridge/diagnostics", qos)
+        self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics)
+        self.get_logger().info(
+            f"mocap bodies '{p['uav_body']}' (UAV), '{p['platform_body']}' (platform) -> "
+            f"{self.mocap_cfg.output_rate_hz:g} Hz in '{self.frame_id}'"
+            f"{', Y-up input' if self.mocap_cfg.y_up else ''}; camera cone "
+            f"{self.camera_cfg.half_angle_deg:g} deg, range {self.camera_cfg.max_range:g} m")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _push(self, proc: MocapProcessor, msg: PoseStamped):
+        """The processor's 50 Hz output due at this sample, or None (rejected / off grid)."""
+        s = conv.pose_from_msg(msg)
+        res = proc.push(s.t, s.position, s.orientation, t_now=self._now())
+        if not res.accepted:
+            self.get_logger().warn(f"mocap sample rejected ({res.reason}): {res.detail}",
+                                   throttle_duration_sec=1.0)
+            return None
+        return res.output
+
+    def _on_uav(self, msg: PoseStamped) -> None:
+        out = self._push(self.uav_proc, msg)
+        if out is None:
+            return
+        self._uav = out.pose
+        self.pub_pose.publish(conv.pose_to_msg(out.pose, self.frame_id))
+        self.pub_twist.publish(conv.twist_to_msg(out.twist, self.frame_id))
+
+    def _on_platform(self, msg: PoseStamped) -> None:
+        out = self._push(self.pad_proc, msg)
+        if out is None:
+            return
+        # The camera rides on the UAV: without a current UAV pose nothing can be "seen".
+        if self._uav is None or self.uav_proc.is_stale(self._now()):
+            self.camera_counts["no_uav_pose"] += 1
+            self._last_view = "no current UAV pose"
+            return
+        detection = self.camera.detect(self._uav, out.pose.position)
+        if not detection.detected:
+            self.camera_counts[detection.reason] += 1
+            self._last_view = f"not seen: {detection.reason}"
+            return
+        self.camera_counts["detected"] += 1
+        self._last_view = "platform in view"
+        self.pub_platform.publish(conv.pose_to_msg(out.pose, self.frame_id))
+
+    def _body_status(self, proc: MocapProcessor, body: str, now: float) -> DiagnosticStatus:
+        st = DiagnosticStatus(name=f"mocap_bridge: {proc.name}", hardware_id=body)
+        stale = proc.is_stale(now)
+        fresh_rejections = proc.rejected_total > self._reported[proc.name]
+        self._reported[proc.name] = proc.rejected_total
+        # WARN while the body is not tracked or samples were rejected since the last report.
+        st.level = DiagnosticStatus.WARN if stale or fresh_rejections else DiagnosticStatus.OK
+        last = proc.last_reason
+        st.message = ("no sample within max_age" if stale else "tracking") + (
+            f"; last rejection: {last}" if last else "")
+        values = {"accepted": proc.accepted, "outputs": proc.outputs,
+                  "rejected_total": proc.rejected_total,
+                  **{f"rejected.{k}": v for k, v in proc.rejected.items()}}
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        return st
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now()
+        p = self.params
+        statuses = [self._body_status(self.uav_proc, p["uav_body"], now),
+                    self._body_status(self.pad_proc, p["platform_body"], now)]
+        cam = DiagnosticStatus(name="mocap_bridge: camera", hardware_id="camera",
+                               level=DiagnosticStatus.OK)
+        cam.message = self._last_view
+        cam.values = [KeyValue(key=f"count.{k}", value=str(v))
+                      for k, v in sorted(self.camera_counts.items())]
+        statuses.append(cam)
+        msg = DiagnosticArray(status=statuses)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def main(args=None) -> int:
+    return run_node(MocapBridge, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,313 @@
+"""recorder: records topics into a rosbag2-compatible MCAP bag (``ros2 bag record`` stand-in).
+
+Subscribes raw (``raw=True``), so every message is stored as the CDR bytes it arrived in,
+with log time = receive time on the node clock [ns] (sim time when ``use_sim_time``; while
+sim time has not started, messages are counted and dropped rather than logged at t = 0).
+``topics`` lists absolute or relative names, glob patterns matched against the graph every
+``discovery_period_s`` (types discovered with ``get_topic_names_and_types``), or
+``topic:pkg/msg/Type`` pairs subscribed at once. The subscription QoS follows the
+publishers' offers as rosbag2 does; a topic in ``latched_topics`` with no publisher yet is
+subscribed transient local. The bag folder, its ``<name>_0.mcap`` and ``metadata.yaml`` are
+laid out by :mod:`mpc_landing.bag`; ``metadata.yaml`` is written when the node is destroyed
+(Ctrl-C or ``destroy_node``). No frames are touched.
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import importlib
+import sys
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
+
+from mpc_landing import bag
+from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.nodes.runtime import run_node
+
+#: The pipeline's topics (DESIGN §2); patterns match every topic under the prefix.
+DEFAULT_TOPICS = ("uav/pose", "uav/twist", "platform/pose", "target/*", "guidance/*", "mpc/*",
+                  "/clock", "mocap/*", "sim/*")
+#: Latched in the graph (qos.latched_qos): subscribed transient local even before discovery.
+DEFAULT_LATCHED = ("guidance/mode", "guidance/arm")
+
+PARAMS = (
+    ParamSpec("out", "", "bag folder to create (must not exist); empty: "
+              "rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory", read_only=True),
+    ParamSpec("discovery_period_s", 0.5, "how often the graph is searched for topics matching "
+              "'topics' [s; steady time]", 0.01, 60.0, read_only=True),
+    ParamSpec("depth", 100, "history depth of each recording subscription [messages]",
+              1, 100000, read_only=True),
+    ParamSpec("compression", "none", "MCAP chunk compression: none | zstd | lz4",
+              read_only=True),
+)
+#: String-array parameters: (name, default, description).
+ARRAY_PARAMS = (
+    ("topics", DEFAULT_TOPICS, "topics to record: names (relative to the node namespace or "
+     "absolute), glob patterns ('mpc/*'), or 'topic:pkg/msg/Type' pairs"),
+    ("latched_topics", DEFAULT_LATCHED, "topics subscribed transient local when no publisher "
+     "is known yet"),
+)
+
+
+def declare_string_arrays(node: Node, specs) -> dict[str, list[str]]:
+    """Declare read-only string-array parameters ``(name, default, description)``."""
+    out = {}
+    for name, default, description in specs:
+        d = ParameterDescriptor(description=description, read_only=True,
+                                type=Parameter.Type.STRING_ARRAY.value)
+        try:
+            # An empty list would be typed as a byte array: declare by type, unset = [].
+            node.declare_parameter(name, list(default) if default else
+                                   Parameter.Type.STRING_ARRAY, d)
+            value = node.get_parameter(name).value
+        except ParameterUninitializedException:
+            value = []
+        except Exception as exc:   # rclpy raises several unrelated types here
+            raise StartupError(f"parameter '{name}': {exc}") from None
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise StartupError(f"parameter '{name}': {value!r} is not a list of strings")
+        out[name] = list(value)
+    return out
+
+
+# --- ROS <-> bag conversions (shared with the replayer) -----------------------------------
+
+
+def message_class(type_name: str):
+    """The message class of ``pkg/msg/Name``; ImportError naming the type when missing."""
+    parts = type_name.split("/")
+    if len(parts) != 3:
+        raise ImportError(f"message type '{type_name}' is not pkg/msg/Name")
+    pkg, ns, name = parts
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+    except (ImportError, AttributeError):
+        raise ImportError(f"message type '{type_name}' is not installed "
+                          f"(no {pkg}.{ns}.{name})") from None
+
+
+def _ns(d: Duration) -> int:
+    return min(int(d.nanoseconds), bag.INFINITE_NS)
+
+
+def qos_from_rclpy(q: QoSProfile) -> bag.QosProfile:
+    """An rclpy profile (e.g. a publisher's, from the graph) in the bag's form."""
+    return bag.QosProfile(
+        history=HistoryPolicy(q.history).short_key, depth=int(q.depth),
+        reliability=ReliabilityPolicy(q.reliability).short_key,
+        durability=DurabilityPolicy(q.durability).short_key,
+        deadline_ns=_ns(q.deadline), lifespan_ns=_ns(q.lifespan),
+        liveliness=LivelinessPolicy(q.liveliness).short_key,
+        liveliness_lease_duration_ns=_ns(q.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+
+
+def qos_to_rclpy(p: bag.QosProfile) -> QoSProfile:
+    """The bag's profile as an rclpy profile; infinite or unset durations left at default."""
+    q = QoSProfile(history=HistoryPolicy.get_from_short_key(p.history),
+                   depth=max(int(p.depth), 1),
+                   reliability=ReliabilityPolicy.get_from_short_key(p.reliability),
+                   durability=DurabilityPolicy.get_from_short_key(p.durability),
+                   liveliness=LivelinessPolicy.get_from_short_key(p.liveliness),
+                   avoid_ros_namespace_conventions=p.avoid_ros_namespace_conventions)
+    for attr, ns in (("deadline", p.deadline_ns), ("lifespan", p.lifespan_ns),
+                     ("liveliness_lease_duration", p.liveliness_lease_duration_ns)):
+        if 0 < ns < bag.INFINITE_NS:
+            setattr(q, attr, Duration(nanoseconds=ns))
+    return q
+
+
+class Recorder(Node):
+    """Raw subscriptions -> :class:`mpc_landing.bag.BagWriter`."""
+
+    NODE_NAME = "recorder"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.params = declare(self, PARAMS)
+        self.params.update(declare_string_arrays(self, ARRAY_PARAMS))
+        ns = self.get_namespace()
+        try:
+            self.specs = bag.parse_topic_specs(self.params["topics"], ns)
+        except ValueError as exc:
+            raise StartupError(f"parameter 'topics': {exc}") from None
+        if not self.specs:
+            raise StartupError("parameter 'topics': nothing to record")
+        self.latched = {bag.absolute_name(n, ns) for n in self.params["latched_topics"]}
+        out = self.params["out"] or bag.default_bag_name()
+        try:
+            self.writer = bag.BagWriter(out, compression=self.params["compression"],
+                                        library="mpc_landing recorder")
+        except bag.BagError as exc:
+            raise StartupError(str(exc)) from None
+        self.counts: collections.Counter = collections.Counter()
+        self._subs: dict[str, tuple[str, object, bag.QosProfile]] = {}  # topic: type, sub, qos
+        self._skipped: dict[str, str] = {}                                # topic: why not
+        self._type_hash: dict[str, str] = {}
+        self._closed_metadata: bag.BagMetadata | None = None
+        self._discover()
+        # Steady time: with use_sim_time, discovery must run before the first /clock.
+        self.create_timer(self.params["discovery_period_s"], self._discover,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"recording to {self.writer.folder}: "
+                               f"{', '.join(s.pattern for s in self.specs)}")
+
+    # --- discovery ---------------------------------------------------------------------
+
+    def _discover(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for spec in self.specs:
+            if spec.type is not None:
+                wanted = {spec.pattern: spec.type}
+            else:
+                wanted = {n: t[0] for n, t in graph.items() if spec.matches(n) and t}
+                for n in wanted:
+                    if len(graph[n]) > 1 and n not in self._subs:
+                        self.get_logger().warn(f"{n} has several types {graph[n]}; "
+                                               f"recording {graph[n][0]}")
+            for name, type_name in wanted.items():
+                if name not in self._subs and name not in self._skipped:
+                    self._subscribe(name, type_name)
+        for name, (type_name, sub, qos) in list(self._subs.items()):
+            offers = self._offers(name)
+            if bag.qos_incompatible(qos, offers):
+                # Subscribed before its publishers were known ('topic:type'), and they offer
+                # less than asked (best effort, volatile): subscribe again to match them.
+                self.destroy_subscription(sub)
+                del self._subs[name]
+                self._subscribe(name, type_name)
+
+    def _offers(self, name: str) -> list[bag.QosProfile]:
+        infos = self.get_publishers_info_by_topic(name)
+        for e in infos:
+            if e.topic_type_hash.version > 0:
+                self._type_hash[name] = str(e.topic_type_hash)
+        return [qos_from_rclpy(e.qos_profile) for e in infos]
+
+    def _subscribe(self, name: str, type_name: str) -> None:
+        try:
+            cls = message_class(type_name)
+            bag.message_definition(type_name)
+        except (ImportError, bag.BagError) as exc:
+            self._skipped[name] = str(exc)
+            self.get_logger().error(f"not recording {name}: {exc}")
+            return
+        qos = bag.recording_qos(self._offers(name), name in self.latched, self.params["depth"])
+        sub = self.create_subscription(cls, name, functools.partial(self._on_message, name),
+                                       qos_to_rclpy(qos), raw=True)
+        self._subs[name] = (type_name, sub, qos)
+        self.get_logger().info(f"subscribed {name} [{type_name}] {qos.reliability}, "
+                               f"{qos.durability}")
+
+    # --- messages ------------------------------------------------------------------------
+
+    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns <= 0:
+            # use_sim_time before the first /clock: a t = 0 log time would corrupt the span.
+            self.counts["dropped_before_clock"] += 1
+            self.get_logger().warn("sim time not started: dropping messages",
+                                   throttle_duration_sec=5.0)
+            return
+        try:
+            if not self.writer.has_topic(topic):
+                self.writer.add_topic(topic, self._subs[topic][0], self._offers(topic),
+                                      self._type_hash.get(topic, ""))
+            # As rosbag2: publish time = the publisher's source timestamp when rmw gives one.
+            self.writer.write(topic, data, now_ns, info.get("source_timestamp") or now_ns,
+                              info.get("publication_sequence_number") or 0)
+            self.counts["recorded"] += 1
+        except (bag.BagError, OSError, ValueError) as exc:
+            self.counts["write_failed"] += 1
+            self.get_logger().error(f"{topic}: not recorded: {exc}", throttle_duration_sec=1.0)
+
+    # --- shutdown ------------------------------------------------------------------------
+
+    @property
+    def subscribed(self) -> dict[str, str]:
+        """``{topic: type}`` of every topic being recorded."""
+        return {n: t for n, (t, _, _) in self._subs.items()}
+
+    def close(self) -> bag.BagMetadata | None:
+        """Finish the bag (MCAP summary, metadata.yaml); idempotent. Topics subscribed but
+        silent are listed with count 0, as rosbag2 does."""
+        if self._closed_metadata is not None:
+            return self._closed_metadata
+        alive = self.context.ok()
+        # After Ctrl-C the context is gone and the node logger's /rosout publisher with it.
+        logger = self.get_logger() if alive else rclpy.logging.get_logger(
+            f"mpc_landing.{self.NODE_NAME}")
+        for name, (type_name, _, _) in self._subs.items():
+            try:
+                offers = self._offers(name) if alive else []
+                if not self.writer.has_topic(name):
+                    self.writer.add_topic(name, type_name, offers, self._type_hash.get(name, ""))
+                elif offers:
+                    self.writer.update_qos(name, offers)
+            except bag.BagError as exc:
+                logger.error(f"{name}: {exc}")
+        t0 = time.monotonic()
+        md = self.writer.close()
+        self._closed_metadata = md
+        logger.info(
+            f"wrote {self.writer.folder}: {md.message_count} messages on {len(md.topics)} "
+            f"topics over {md.duration_ns * 1e-9:.3f} s (closed in "
+            f"{(time.monotonic() - t0) * 1e3:.0f} ms)")
+        return md
+
+    def destroy_node(self):
+        try:
+            self.close()
+        finally:
+            super().destroy_node()
+
+
+def run_cli(args) -> int:
+    """``mpc-landing record``: record until Ctrl-C or ``--duration`` [s; wall time]."""
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    overrides = [Parameter("out", value=args.out)]
+    if args.topic:
+        overrides.append(Parameter("topics", value=list(args.topic)))
+    if args.use_sim_time:
+        overrides.append(Parameter("use_sim_time", value=True))
+    rclpy.init(args=None)
+    node = None
+    try:
+        node = Recorder(parameter_overrides=overrides)
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
+            ex.spin_once(timeout_sec=0.1)
+    except StartupError as exc:
+        print(f"mpc-landing record: error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            md = node.close()
+            node.destroy_node()
+            print(f"{node.writer.folder}: {md.message_count} messages, "
+                  + ", ".join(f"{t.name} {t.message_count}" for t in md.topics))
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(args=None) -> int:
+    return run_node(Recorder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,380 @@
+"""sim_plant: the simulated quadrotor, pad and mocap as an rclpy node, and the graph's clock.
+
+A thin wrapper over :class:`mpc_landing.core.world.Simulator` (all physics, link delay,
+mocap noise and contact live there); this node only moves messages and decides *when* the
+plant takes its next step (:mod:`mpc_landing.core.lockstep`).
+
+Topics (names relative, so a namespace holds a whole vehicle; ``/clock`` is global):
+
+- pub ``/clock`` (rosgraph_msgs/Clock): sim time, after every step (``publish_clock``).
+- pub ``<mocap_prefix>/uav/pose``, ``<mocap_prefix>/platform/pose`` (PoseStamped): every
+  mocap sample the simulator took during the step (scenario ``mocap.rate_hz`` of sim time,
+  noise, dropouts), stamped with the sample's sim time; frame ``mocap_frame_id``, the mocap
+  system's own frame (= ``map`` unless the scenario's mocap is Y-up).
+- pub ``sim/uav/pose``, ``sim/uav/twist`` (PoseStamped, TwistStamped): ground truth at
+  ``truth_rate_hz`` of sim time; CoG [m; map], attitude FLU -> map, linear velocity
+  [m/s; map], angular velocity [rad/s; FLU].
+- pub ``sim/platform/pose``, ``sim/platform/twist``: the pad centre on its top surface
+  [m; map] with the robot heading as yaw; linear velocity [m/s; map], angular left zero.
+- pub ``sim/touchdown`` (std_msgs/String, latched): one JSON object per touchdown
+  (:func:`conversions.touchdown_to_msg`: index, t, surface, position, relative velocity
+  and speed, offset from the pad centre in ``map`` and in the pad frame, tilt).
+- pub ``sim_plant/diagnostics`` (DiagnosticArray): steps by reason, setpoints received /
+  applied / rejected by reason, halves discarded, link drops, real-time factor.
+- sub ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> ``frame_id``) and
+  ``mpc/thrust_setpoint`` (Vector3Stamped, ``z`` = collective thrust 0..1).
+- sub ``guidance/arm`` (std_msgs/Bool, latched): motors on / off, through the link delay.
+
+The ``sim/`` topics are for evaluation only; no control node may read them. All stamps are
+sim time (plus the wall-clock start time when ``publish_clock`` is false, see below).
+
+Setpoints: the two halves are paired by equal stamp (:class:`SetpointPairer`); only a
+complete pair reaches ``Simulator.send_setpoint`` (at the plant's current sim time; the
+simulated link adds its delay). Rejected and counted: a pair in another frame than
+``frame_id``, stamped ahead of sim time, older than ``max_setpoint_age_s``, or with a
+non-finite or zero quaternion / non-finite thrust (the core's check); a half that never
+finds its partner is discarded and counted. Thrust outside 0..1 is clamped by the plant, as
+PX4 does.
+
+Timing modes (``mode``)
+
+- ``lockstep``: the plant sits at sim time t_k and steps to t_k + ``step_s`` as soon as a
+  complete setpoint stamped t_k or later has been applied — right in the subscription
+  callback that completes the pair, which is bounded work (one 20 ms plant step, ~0.3 ms)
+  and never waits — or, from a short steady-clock timer, when ``watchdog_s`` of wall time
+  passed without one (before arming nobody sends setpoints). After each step it publishes
+  the step's mocap samples, the truth, then ``/clock`` t_{k+1}; the nodes on sim time react
+  to the new time and the controller answers with the setpoint stamped t_{k+1}. Nothing
+  blocks, so it runs with every node in one executor and across processes; with a
+  responsive graph it is deterministic and faster than real time.
+- ``realtime``: a steady-clock timer every ``step_s`` steps the plant, as hardware would;
+  setpoints are applied whenever they arrive. A step that runs late makes sim time fall
+  behind (the real-time factor is in the diagnostics).
+
+This node is the clock source: it refuses ``use_sim_time: true``; its timers run on the
+steady clock. With ``publish_clock: false`` (real time only) stamps are the wall time at
+start plus sim time, so nodes not on sim time can use them.
+
+Parameters (:data:`PARAMS`, shipped values in ``config/sim_plant.yaml``; all read-only):
+``scenario`` (name or YAML path), ``seed`` (-1 = the scenario's), ``mode`` (lockstep |
+realtime), ``step_s`` [s], ``watchdog_s`` [s, wall], ``publish_clock``, ``frame_id``,
+``mocap_prefix``, ``mocap_frame_id``, ``truth_rate_hz`` [Hz of sim time],
+``max_setpoint_age_s`` [s], ``diagnostics_period_s`` [s, wall]. A bad value refuses to start
+the node with a message naming it (exit code 2).
+"""
+
+from __future__ import annotations
+
+import collections
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidTopicNameException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Bool, String
+
+from mpc_landing.core import frames
+from mpc_landing.core.config import ConfigError
+from mpc_landing.core.lockstep import LockstepPacer, SetpointPairer
+from mpc_landing.core.scenarios import load_scenario
+from mpc_landing.core.types import AttitudeThrustSetpoint, PoseSample, TwistSample
+from mpc_landing.core.world import Simulator
+from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+from mpc_landing.nodes.runtime import run_node
+
+MODES = ("lockstep", "realtime")
+
+#: A setpoint stamp may lead the plant's sim time by this much [ns]: none in lockstep (the
+#: senders follow /clock), a little clock skew when the senders are on the wall clock.
+FUTURE_TOLERANCE_NS = 50_000_000
+
+#: Node parameters (names relative to the node). Units in each description.
+PARAMS = (
+    ParamSpec("scenario", "default", "shipped scenario name (config/scenarios) or path to a "
+              "scenario YAML", read_only=True),
+    ParamSpec("seed", -1, "random seed of the run [-]; -1 = the scenario's own", -1,
+              2**63 - 1, read_only=True),
+    ParamSpec("mode", "lockstep", "timing: lockstep | realtime", read_only=True),
+    ParamSpec("step_s", 0.02, "sim time the plant advances per step [s] (the control period)",
+              0.001, 1.0, read_only=True),
+    ParamSpec("watchdog_s", 0.2, "lockstep: wall time without a setpoint after which the "
+              "plant steps anyway [s]", 0.001, 10.0, read_only=True),
+    ParamSpec("publish_clock", True, "publish /clock (required in lockstep)", read_only=True),
+    ParamSpec("frame_id", "map", "world frame of the truth and of the attitude setpoints",
+              read_only=True),
+    ParamSpec("mocap_prefix", "mocap", "namespace of the mocap topics "
+              "(<prefix>/<body>/pose)", read_only=True),
+    ParamSpec("mocap_frame_id", "mocap", "frame_id of the mocap poses (the mocap system's "
+              "own frame)", read_only=True),
+    ParamSpec("truth_rate_hz", 50.0, "rate of the sim/ ground-truth topics [Hz of sim time]; "
+              "at most once per step",
+              0.1, 1000.0, read_only=True),
+    ParamSpec("max_setpoint_age_s", 0.1, "a setpoint stamped this much before the plant's "
+              "sim time is stale and rejected [s]", 0.001, 10.0, read_only=True),
+    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s, wall]", 0.1,
+              60.0, read_only=True),
+)
+
+
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
+class SimPlant(Node):
+    """Steps :class:`Simulator` in lockstep or real time; publishes mocap, truth, /clock."""
+
+    NODE_NAME = "sim_plant"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        if self.get_parameter("use_sim_time").value:
+            raise StartupError("parameter 'use_sim_time': sim_plant is the clock source (it "
+                               "publishes /clock from the wall clock); it must be false")
+        self.params = p = declare(self, PARAMS)
+        self.mode = p["mode"]
+        if self.mode not in MODES:
+            raise StartupError(f"parameter 'mode': {self.mode!r} is not one of "
+                               f"{', '.join(MODES)}")
+        if self.mode == "lockstep" and not p["publish_clock"]:
+            raise StartupError("parameter 'publish_clock': lockstep needs /clock (the other "
+                               "nodes stamp their setpoints with it); false is allowed with "
+                               "mode realtime only")
+        self.scenario = self._load_scenario(p["scenario"], p["seed"])
+        self.sim = Simulator(self.scenario)
+        self.frame_id = p["frame_id"]
+        self.mocap_frame_id = p["mocap_frame_id"]
+        self.step_ns = _ns(p["step_s"])
+        self.pacer = LockstepPacer(self.step_ns, p["watchdog_s"])
+        self.pairer = SetpointPairer()
+        self.counts: collections.Counter = collections.Counter()
+        self.rejected: collections.Counter = collections.Counter()
+        # Wall time for the watchdog and the real-time factor: steady, never sim time.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Stamps = offset + sim time: 0 with /clock; the wall clock at start without it.
+        self._t0_ns = 0 if p["publish_clock"] else self.get_clock().now().nanoseconds
+        self._truth_period_ns = _ns(1.0 / p["truth_rate_hz"])
+        self._next_truth_ns = 0
+        self._touchdowns_sent = 0
+        self._max_age_ns = _ns(p["max_setpoint_age_s"])
+        self._arm_request: bool | None = None
+
+        qos = pipeline_qos()
+        prefix = p["mocap_prefix"].strip("/")
+        try:
+            if not prefix:
+                raise ValueError("empty")
+            self.pub_mocap = {body: self.create_publisher(PoseStamped, f"{prefix}/{body}/pose",
+                                                          qos)
+                              for body in ("uav", "platform")}
+        except (InvalidTopicNameException, ValueError):
+            raise StartupError(f"parameter 'mocap_prefix': {p['mocap_prefix']!r} does not make "
+                               f"valid topic names (<prefix>/uav/pose)") from None
+        self.pub_clock = (self.create_publisher(ClockMsg, "/clock", qos)
+                          if p["publish_clock"] else None)
+        self.pub_uav_pose = self.create_publisher(PoseStamped, "sim/uav/pose", qos)
+        self.pub_uav_twist = self.create_publisher(TwistStamped, "sim/uav/twist", qos)
+        self.pub_pad_pose = self.create_publisher(PoseStamped, "sim/platform/pose", qos)
+        self.pub_pad_twist = self.create_publisher(TwistStamped, "sim/platform/twist", qos)
+        self.pub_touchdown = self.create_publisher(String, "sim/touchdown", latched_qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "sim_plant/diagnostics", qos)
+        self.create_subscription(QuaternionStamped, "mpc/attitude_setpoint", self._on_attitude, qos)
+        self.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self._on_thrust, qos)
+        self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
+
+        if self.mode == "lockstep":
+            # Only the watchdog needs polling (a complete setpoint steps at once); a tenth
+            # of the watchdog keeps its error under 10 % without a busy 1 kHz timer.
+            tick = min(max(p["watchdog_s"] / 10.0, 0.001), 0.01)
+            self.create_timer(tick, self._on_tick, clock=self._steady)
+        else:
+            self.create_timer(p["step_s"], self._on_realtime_timer, clock=self._steady)
+        self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics,
+                          clock=self._steady)
+
+        self._wall0 = self._wall()
+        self.pacer.start(self._wall0)
+        # The state at t = 0 (the simulator samples the mocap once at start).
+        self._publish_step()
+        self.get_logger().info(
+            f"scenario '{self.scenario.name}' (seed {self.scenario.seed}), {self.mode}, "
+            f"step {p['step_s']} s" + (f", watchdog {p['watchdog_s']} s"
+                                       if self.mode == "lockstep" else ""))
+
+    @staticmethod
+    def _load_scenario(name: str, seed: int):
+        try:
+            scenario = load_scenario(name)
+        except (ConfigError, OSError) as exc:
+            raise StartupError(f"parameter 'scenario': {exc}") from None
+        if seed >= 0:
+            try:
+                scenario = scenario.with_overrides(seed=seed)
+            except ConfigError as exc:
+                raise StartupError(f"parameter 'seed': {exc}") from None
+        return scenario
+
+    # --- time ------------------------------------------------------------------------------
+
+    def _wall(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    @property
+    def sim_time_ns(self) -> int:
+        """Sim time of the plant now [ns] (without the stamp offset)."""
+        return self.pacer.t_ns
+
+    def _stamp(self, sim_ns: int):
+        return conv.ns_to_stamp(self._t0_ns + sim_ns)
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def _on_arm(self, msg: Bool) -> None:
+        armed = bool(msg.data)
+        if armed != self._arm_request:
+            self.get_logger().info(f"arm request: {armed}")
+        self._arm_request = armed
+        self.counts["arm_requests"] += 1
+        self.sim.set_armed(armed, self.sim.t)
+
+    def _on_attitude(self, msg: QuaternionStamped) -> None:
+        self._on_half("attitude", msg)
+
+    def _on_thrust(self, msg: Vector3Stamped) -> None:
+        self._on_half("thrust", msg)
+
+    def _on_half(self, kind: str, msg) -> None:
+        pair = self.pairer.offer(kind, conv.stamp_to_ns(msg.header.stamp), msg)
+        if pair is None:
+            return
+        stamp_ns, att, thr = pair
+        self.counts["setpoints_received"] += 1
+        problem = self._apply(stamp_ns - self._t0_ns, att, thr)
+        if problem:
+            self.rejected[problem] += 1
+            self.get_logger().warn(f"setpoint rejected: {problem}", throttle_duration_sec=1.0)
+            return
+        self.counts["setpoints_applied"] += 1
+        if self.mode == "lockstep":
+            self.pacer.setpoint(stamp_ns - self._t0_ns)
+            self._on_tick()
+
+    def _apply(self, sim_ns: int, att: QuaternionStamped, thr: Vector3Stamped) -> str:
+        """Hand a complete pair to the simulator's link; '' or the reason it was refused."""
+        if att.header.frame_id != self.frame_id:
+            return "wrong_frame"
+        now = self.pacer.t_ns
+        if sim_ns > now + FUTURE_TOLERANCE_NS:
+            return "stamp_future"
+        if sim_ns < now - self._max_age_ns:
+            return "stale"
+        sp = conv.setpoint_from_msgs(att, thr)
+        try:
+            # Sent now: the setpoint reaches the plant at its current sim time, and the
+            # simulated link adds its own delay from there.
+            self.sim.send_setpoint(self.sim.t, AttitudeThrustSetpoint(sim_ns * 1e-9, sp.orientation,
+                                                                      sp.thrust))
+        except ValueError as exc:
+            return "invalid_" + str(exc).split(":")[0].removeprefix("sp.")
+        return ""
+
+    # --- stepping --------------------------------------------------------------------------
+
+    def _on_tick(self) -> None:
+        reason = self.pacer.due(self._wall())
+        if reason is not None:
+            self._step(reason)
+
+    def _on_realtime_timer(self) -> None:
+        self._step("timer")
+
+    def _step(self, reason: str) -> None:
+        self.sim.advance(self.step_ns * 1e-9)
+        t_ns = self.pacer.stepped(reason, self._wall())
+        # A half that waited a whole step for its partner will not get one.
+        self.pairer.expire(t_ns - self.step_ns)
+        self._publish_step()
+
+    def _publish_step(self) -> None:
+        """Mocap samples of the step, truth, then /clock: data first, so that the nodes on
+        sim time find the interval's samples waiting when their timers fire on the new time."""
+        # Stamps are set in integer ns: exact on the step grid, and float seconds would lose
+        # ~0.2 us to a wall-clock offset (publish_clock false).
+        for body, sample in self.sim.mocap_samples():
+            msg = conv.pose_to_msg(sample, self.mocap_frame_id)
+            msg.header.stamp = self._stamp(_ns(sample.t))
+            self.pub_mocap[body].publish(msg)
+        t_ns = self.pacer.t_ns
+        truth = self.sim.truth()
+        if t_ns >= self._next_truth_ns:
+            self._publish_truth(t_ns, truth)
+            while self._next_truth_ns <= t_ns:
+                self._next_truth_ns += self._truth_period_ns
+        offset_s = self._t0_ns * 1e-9
+        while self._touchdowns_sent < len(truth.touchdowns):
+            event = truth.touchdowns[self._touchdowns_sent]
+            self._touchdowns_sent += 1
+            self.pub_touchdown.publish(conv.touchdown_to_msg(event, self._touchdowns_sent,
+                                                             offset_s))
+            self.get_logger().info(f"touchdown {self._touchdowns_sent} on {event.surface} at "
+                                   f"t = {event.t:.2f} s, relative speed "
+                                   f"{event.relative_speed:.2f} m/s")
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=self._stamp(t_ns)))
+
+    def _publish_truth(self, t_ns: int, truth) -> None:
+        stamp = self._stamp(t_ns)
+        uav, pad = truth.uav, truth.platform
+        for pub, msg in (
+            (self.pub_uav_pose, conv.pose_to_msg(PoseSample(0.0, uav.position, uav.orientation),
+                                                 self.frame_id)),
+            (self.pub_uav_twist, conv.twist_to_msg(TwistSample(0.0, uav.velocity, uav.body_rates),
+                                                   self.frame_id)),
+            (self.pub_pad_pose, conv.pose_to_msg(
+                PoseSample(0.0, pad.position, frames.quat_from_euler(0.0, 0.0, pad.yaw)),
+                self.frame_id)),
+            (self.pub_pad_twist, conv.twist_to_msg(TwistSample(0.0, pad.velocity), self.frame_id)),
+        ):
+            msg.header.stamp = stamp
+            pub.publish(msg)
+
+    # --- diagnostics -----------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        truth = self.sim.truth()
+        wall = self._wall() - self._wall0
+        sim_s = self.pacer.t_ns * 1e-9
+        st = DiagnosticStatus(name="sim_plant: plant", hardware_id="mpc_landing")
+        bad = sum(self.rejected.values()) + sum(self.pairer.discarded.values())
+        st.level = DiagnosticStatus.OK if not bad else DiagnosticStatus.WARN
+        st.message = f"{self.mode}, sim time {sim_s:.2f} s"
+        values = {
+            "scenario": self.scenario.name,
+            "seed": self.scenario.seed,
+            "sim_time_s": f"{sim_s:.3f}",
+            "real_time_factor": f"{sim_s / wall:.2f}" if wall > 0 else "nan",
+            "armed": truth.armed,
+            "touchdowns": len(truth.touchdowns),
+            **{f"steps.{k}": v for k, v in sorted(self.pacer.steps.items())},
+            **{f"count.{k}": v for k, v in sorted(self.counts.items())},
+            **{f"rejected.{k}": v for k, v in sorted(self.rejected.items())},
+            **{f"half_discarded.{k}": v for k, v in sorted(self.pairer.discarded.items())},
+            # What the simulated link did with the applied setpoints.
+            "link.dropped": truth.dropped,
+            "link.delivered": truth.applied,
+        }
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self._stamp(self.pacer.t_ns)
+        self.pub_diag.publish(msg)
+
+
+def main(args=None) -> int:
+    return run_node(SimPlant, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
