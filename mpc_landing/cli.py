@@ -67,6 +67,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--json", help="write the metrics to this JSON file")
     c.add_argument("--plot", help="write the figure to this PNG")
 
+    r = sub.add_parser("run", help="start the node graph as separate processes (the launch "
+                       "file stand-in), watch it, stop it at mission end",
+                       description="Start every node of a profile as its own process with its "
+                       "shipped params file, prefix their logs, and shut the graph down on "
+                       "Ctrl-C, mission end (LANDED/ABORT, motors off), a time limit, or when "
+                       "any node dies. Exit code 0 if the mission landed.")
+    r.add_argument("--profile", default="sim", help="sim (lockstep simulation, all nodes on sim "
+                   "time); sim_mavlink and hardware need the PX4 bridge (not built yet)")
+    r.add_argument("--scenario", default="default", help="scenario for the sim profile")
+    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
+    r.add_argument("--record", help="also record the run to this bag folder (rosbag2 + MCAP)")
+    r.add_argument("--time-limit", type=float, default=300.0, help="wall-time limit [s]")
+
     b = sub.add_parser("bench", help="benchmarks that print figures",
                        description="Benchmarks that print figures (not timed tests).")
     b.add_argument("what", choices=("mpc", "mission"), help="mpc: controller step and QP "
@@ -129,6 +143,10 @@ def _dispatch(args) -> int:
     if args.command == "compare":
         from . import missions_cli
         return missions_cli.compare_main(args)
+    if args.command == "run":
+        from . import orchestrate
+        overrides = orchestrate.sim_overrides(args.scenario, args.seed) if args.profile == "sim" else {}
+        return orchestrate.run(args.profile, args.namespace, args.time_limit, args.record, overrides)
     if args.command == "bench":
         from . import bench
         return bench.main(args) if args.what == "mpc" else bench.mission_main(args)

@@ -44,9 +44,11 @@ class NodeProcess:
 
 
 def node_command(node: str, sim_time: bool, namespace: str = "", extra_params=()) -> list:
-    """The command line that runs ``node`` with its shipped params file."""
-    cmd = [sys.executable, "-m", f"mpc_landing.nodes.{node}", "--ros-args",
-           "--params-file", str(config_dir() / f"{node}.yaml")]
+    """The command line that runs ``node`` with its shipped params file (if it has one)."""
+    cmd = [sys.executable, "-m", f"mpc_landing.nodes.{node}", "--ros-args"]
+    params = config_dir() / f"{node}.yaml"
+    if params.exists():
+        cmd += ["--params-file", str(params)]
     if sim_time:
         cmd += ["-p", "use_sim_time:=true"]
     for p in extra_params:
@@ -144,6 +146,19 @@ class _ModeMonitor:
         self.ex.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.ctx)
+
+
+def sim_overrides(scenario: str, seed: int | None = None) -> dict:
+    """Per-node parameter overrides that make a simulated graph fly ``scenario``: the plant
+    loads it, and the mocap_bridge's camera takes its detection model (as the ROS-free
+    runner does, :func:`mission.camera_params`)."""
+    from .core.mission import camera_params
+    from .core.scenarios import load_scenario
+
+    sc = load_scenario(scenario)          # fails here, naming the key, if the file is bad
+    plant = [f"scenario:={scenario}"] + ([f"seed:={seed}"] if seed is not None else [])
+    return {"sim_plant": plant,
+            "mocap_bridge": [f"{k}:={v}" for k, v in camera_params(sc).items()]}
 
 
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,

@@ -1,0 +1,96 @@
+"""The whole graph headless: sim_plant (lockstep), mocap_bridge, target_estimator, guidance
+and mpc_controller spun in ONE executor with their shipped params files, on sim time. The
+default mission must land on the moving pad, as the ROS-free runner does."""
+
+import json
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from mpc_landing.core.config import config_dir
+from mpc_landing.core.mission import camera_params, run_mission
+from mpc_landing.core.scenarios import load_scenario
+from mpc_landing.nodes.guidance import GuidanceNode
+from mpc_landing.nodes.mocap_bridge import MocapBridge
+from mpc_landing.nodes.mpc_controller import MpcController
+from mpc_landing.nodes.qos import latched_qos
+from mpc_landing.nodes.sim_plant import SimPlant
+from mpc_landing.nodes.target_estimator import TargetEstimatorNode
+
+from ros_helpers import private_context
+
+NODES = ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller")
+
+
+def _graph_args():
+    args = ["--ros-args"]
+    for n in NODES:
+        args += ["--params-file", str(config_dir() / f"{n}.yaml")]
+    return args
+
+
+@pytest.fixture(scope="module")
+def graph_run():
+    return fly_graph("default")
+
+
+def fly_graph(scenario_name: str, wall_limit_s: float = 120.0) -> dict:
+    """Spin the five nodes in one executor until the mission ends; what happened."""
+    scenario = load_scenario(scenario_name)
+    sim_time = [Parameter("use_sim_time", value=True)]
+    camera = [Parameter(k, value=v) for k, v in camera_params(scenario).items()]
+    with private_context(_graph_args()) as ctx:
+        nodes = [SimPlant(context=ctx),
+                 MocapBridge(context=ctx, parameter_overrides=sim_time + camera),
+                 TargetEstimatorNode(context=ctx, parameter_overrides=sim_time),
+                 GuidanceNode(context=ctx, parameter_overrides=sim_time),
+                 MpcController(context=ctx, parameter_overrides=sim_time)]
+        probe = rclpy.create_node("probe", context=ctx)
+        modes, touchdowns = [], []
+        probe.create_subscription(String, "guidance/mode", lambda m: modes.append(m.data), latched_qos())
+        probe.create_subscription(String, "sim/touchdown", lambda m: touchdowns.append(json.loads(m.data)),
+                                  latched_qos())
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in nodes + [probe]:
+            ex.add_node(n)
+        t0 = time.monotonic()
+        try:
+            while time.monotonic() - t0 < wall_limit_s and not (modes and modes[-1] in ("LANDED", "ABORT")):
+                ex.spin_once(timeout_sec=0.05)
+            wall = time.monotonic() - t0
+            counts = dict(nodes[4].counts)
+        finally:
+            ex.shutdown()
+            for n in nodes + [probe]:
+                n.destroy_node()
+    return {"modes": modes, "touchdowns": touchdowns, "wall": wall, "counts": counts}
+
+
+def test_graph_lands_on_the_moving_pad(graph_run):
+    r = graph_run
+    assert r["modes"][-1] == "LANDED", r["modes"]
+    for m in ("TAKEOFF", "PATROL", "TRACKING", "LANDING"):
+        assert m in r["modes"]
+    td = r["touchdowns"][0]
+    assert td["surface"] == "pad"
+    offset = (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5
+    assert offset < 0.05
+    assert td["relative_speed"] < 0.5
+    assert td["t"] / r["wall"] > 1.0             # lockstep: faster than real time (measured 2.3x)
+    assert r["counts"]["published"] > 200 and r["counts"].get("invalid_input", 0) == 0
+
+
+def test_graph_matches_the_ros_free_runner(graph_run):
+    """What is measured ROS-free is what flies: same scenario, same params files, same
+    outcome. Measured: graph touchdown at 12.91 s, 3.6 cm, 0.17 m/s; ROS-free 12.60 s
+    (motors off), 3.5 cm, 0.16 m/s (message order and arming latency differ slightly)."""
+    res, _ = run_mission("default", "mpc")
+    assert res.landed
+    td = graph_run["touchdowns"][0]
+    offset = (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5
+    assert abs(td["t"] - res.modes[-1][0]) < 1.0
+    assert abs(offset - res.touchdown_error_m) < 0.02
