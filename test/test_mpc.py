@@ -161,8 +161,12 @@ def _oscillation(x, target):
     return tail.max() - tail.min()
 
 
-def test_flight_default_settles_against_lag_and_delay():
-    log, c = _step_run(DEFAULT, LAG_PLANT, target=(0.5, 0.0, 1.0), duration=6.0)
+ISSUE_PLANT = LinearPlantParams(tau_s=0.13, delay_s=0.03)   # the issue's "~0.5 s, 30 ms" loop
+
+
+@pytest.mark.parametrize("plant", [LAG_PLANT, ISSUE_PLANT], ids=["fitted", "issue_30ms"])
+def test_flight_default_settles_against_lag_and_delay(plant):
+    log, c = _step_run(DEFAULT, plant, target=(0.5, 0.0, 1.0), duration=6.0)
     x = log.position[:, 0]
     assert x.max() - 0.5 < 0.05 * 0.5           # < 5 % overshoot
     assert _oscillation(x, 0.5) < 0.002         # no sustained oscillation
@@ -172,9 +176,11 @@ def test_flight_default_settles_against_lag_and_delay():
     assert t_settle < 2.0                       # 5 % band
 
 
-def test_paper_tuning_oscillates_against_lag_and_delay():
-    """The documented difference: the printed tuning limit-cycles at +-45 deg."""
-    log, _ = _step_run(PAPER, LAG_PLANT, target=(0.5, 0.0, 1.0), duration=6.0)
+@pytest.mark.parametrize("plant", [LAG_PLANT, ISSUE_PLANT], ids=["fitted", "issue_30ms"])
+def test_paper_tuning_oscillates_against_lag_and_delay(plant):
+    """The documented difference: the printed tuning limit-cycles at +-45 deg (measured
+    +-3.7 cm on the issue's 30 ms plant, +-0.8 m on the fitted one)."""
+    log, _ = _step_run(PAPER, plant, target=(0.5, 0.0, 1.0), duration=6.0)
     x = log.position[:, 0]
     assert _oscillation(x, 0.5) > 0.02
     assert np.degrees(np.abs(log.u[-150:, 2]).max()) > 40.0
