@@ -22,6 +22,7 @@ NODES = {
     "sim_plant": "mpc_landing.nodes.sim_plant:main",
     "recorder": "mpc_landing.nodes.recorder:main",
     "replayer": "mpc_landing.nodes.replayer:main",
+    "px4_bridge": "mpc_landing.nodes.px4_bridge:main",
 }
 
 

@@ -222,9 +222,10 @@ def test_disarm_stops_the_motors_in_real_time_mode_and_touchdown_is_reported(tmp
             assert td["index"] == 1 and td["surface"] == "ground"
             assert td["relative_velocity"][2] < -0.5 and td["t"] <= rig.sim_s()
             assert td["position"][2] == pytest.approx(truth.uav.position[2], abs=0.01)
-            # Real time: sim time follows the wall clock (a loaded machine may lag).
+            # Real time: sim time follows the wall clock (a loaded machine may lag; the timer
+            # may already have stepped while the rig was being built, before wall0).
             wall = time.monotonic() - wall0
-            assert 0.5 * wall <= rig.sim_s() <= wall + 0.02
+            assert 0.5 * wall <= rig.sim_s() <= wall + 0.1
             assert set(rig.node.pacer.steps) == {"timer"}
         finally:
             rig.close()

@@ -1,0 +1,229 @@
+"""px4_bridge: the MAVLink offboard link to PX4 as an rclpy node (thin wrapper over
+:mod:`mpc_landing.core.px4_link`).
+
+Subscribes ``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint`` (paired by equal stamp;
+attitude FLU -> ``map``), ``guidance/arm`` (latched), ``px4_bridge/kill`` (std_msgs/Bool,
+true = forced disarm, a motor kill) and, for diagnostics only, ``uav/pose``. Sends
+SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.frames`), the mode and
+arm commands the session decides, and a 1 Hz HEARTBEAT as MAV_TYPE_ONBOARD_CONTROLLER.
+Publishes ``px4/state`` (std_msgs/String, JSON ``{"mode", "armed", "phase"}``, latched, on
+change) and ``px4_bridge/diagnostics``.
+
+It never arms or switches mode on its own initiative, only on an arm request, and stops
+streaming when the setpoints go stale so that PX4's offboard-loss failsafe takes over.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import re
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_msgs.msg import Bool, String
+
+from mpc_landing.core.px4_link import MavlinkSender, OffboardSession, SessionSettings
+from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+from mpc_landing.nodes.runtime import run_node
+
+_S = SessionSettings()
+
+#: Node parameters (names relative to the node). Units in each description.
+PARAMS = (
+    ParamSpec("url", "udpin:127.0.0.1:14540", "pymavlink connection: udpin:|udpout:|udp:|tcp:"
+              "host:port or a serial device[,baud]; PX4 SITL offboard link is "
+              "udpin:127.0.0.1:14540", read_only=True),
+    ParamSpec("target_system", 1, "PX4's system id [-]", 1, 255, read_only=True),
+    ParamSpec("target_component", 1, "PX4's component id [-]", 1, 255, read_only=True),
+    ParamSpec("source_system", 1, "own system id (the autopilot's, as an onboard computer) [-]",
+              1, 255, read_only=True),
+    ParamSpec("source_component", 191, "own component id [-]", 1, 255, read_only=True),
+    ParamSpec("rate_hz", 50.0, "setpoint streaming / session tick rate [Hz]", 5.0, 500.0,
+              read_only=True),
+    ParamSpec("heartbeat_period_s", 1.0, "own HEARTBEAT period [s]", 0.1, 5.0, read_only=True),
+    ParamSpec("stale_timeout_s", _S.stale_timeout_s, "max setpoint age still streamed [s]",
+              0.005, 1.0, read_only=True),
+    ParamSpec("stream_before_mode_s", _S.stream_before_mode_s, "streaming time before the "
+              "OFFBOARD request [s]", 0.5, 10.0, read_only=True),
+    ParamSpec("retry_period_s", _S.retry_period_s, "command retry period [s]", 0.05, 10.0,
+              read_only=True),
+    ParamSpec("low_thrust", _S.low_thrust, "thrust before a normal disarm [0..1], <= 0.09 for "
+              "PX4's land detector", 0.0, 0.09, read_only=True),
+    ParamSpec("low_thrust_before_disarm_s", _S.low_thrust_before_disarm_s, "low thrust time "
+              "before the first disarm command [s]", 0.1, 10.0, read_only=True),
+    ParamSpec("disarm_timeout_s", _S.disarm_timeout_s, "give up the low-thrust disarm [s]",
+              0.5, 60.0, read_only=True),
+    ParamSpec("state_timeout_s", _S.state_timeout_s, "PX4 HEARTBEAT age after which its state "
+              "is unknown [s]", 1.0, 30.0, read_only=True),
+    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
+              read_only=True),
+)
+
+_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):[A-Za-z0-9_.\-]+:\d{1,5}$|^/dev/\S+(,\d+)?$")
+_PAIR_DEPTH = 10
+
+
+def check_url(url: str) -> str:
+    """The ``url`` parameter, or StartupError naming it."""
+    if not _URL.match(url):
+        raise StartupError(f"parameter 'url': '{url}' is not udpin:|udpout:|udp:|tcp:host:port "
+                           "or /dev/<serial>[,baud]")
+    return url
+
+
+class Px4Bridge(Node):
+    """Wires the setpoint topics, arm request and a MAVLink connection to OffboardSession."""
+
+    NODE_NAME = "px4_bridge"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        p = self.params = declare(self, PARAMS)
+        url = check_url(p["url"])
+        try:
+            self.session = OffboardSession(SessionSettings(
+                stale_timeout_s=p["stale_timeout_s"], stream_before_mode_s=p["stream_before_mode_s"],
+                retry_period_s=p["retry_period_s"], low_thrust=p["low_thrust"],
+                low_thrust_before_disarm_s=p["low_thrust_before_disarm_s"],
+                disarm_timeout_s=p["disarm_timeout_s"], state_timeout_s=p["state_timeout_s"]))
+        except ValueError as exc:
+            raise StartupError(f"parameter {exc}") from None
+        from pymavlink import mavutil
+
+        try:
+            self.conn = mavutil.mavlink_connection(url, source_system=p["source_system"],
+                                                   source_component=p["source_component"])
+        except (OSError, ValueError) as exc:
+            raise StartupError(f"parameter 'url': cannot open '{url}': {exc}") from None
+        self.link = MavlinkSender(self.conn, p["target_system"], p["target_component"])
+        self.counts: collections.Counter = collections.Counter()
+        self._att: collections.OrderedDict = collections.OrderedDict()
+        self._thr: collections.OrderedDict = collections.OrderedDict()
+        self._pose_t: float | None = None
+        self._state_text = ""
+        self._phase = "idle"
+        qos = pipeline_qos()
+        self.create_subscription(QuaternionStamped, "mpc/attitude_setpoint", self._on_att, qos)
+        self.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self._on_thr, qos)
+        self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
+        self.create_subscription(Bool, "px4_bridge/kill", self._on_kill, latched_qos())
+        self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
+        self.pub_state = self.create_publisher(String, "px4/state", latched_qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "px4_bridge/diagnostics", qos)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
+        self.create_timer(p["heartbeat_period_s"], self._on_heartbeat, clock=steady)
+        self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
+        self.get_logger().info(f"MAVLink {url}: target {p['target_system']}/"
+                               f"{p['target_component']}, own {p['source_system']}/"
+                               f"{p['source_component']}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- inputs --------------------------------------------------------------------------
+
+    def _pair(self, mine: collections.OrderedDict, other: collections.OrderedDict, key: int,
+              msg) -> None:
+        if key in other:
+            halves = (msg, other.pop(key)) if isinstance(msg, QuaternionStamped) else (other.pop(key), msg)
+            try:
+                sp = conv.setpoint_from_msgs(*halves)
+                self.session.setpoint(sp.t, sp.orientation, sp.thrust)
+                self.counts["setpoints_paired"] += 1
+            except ValueError as exc:
+                self.counts["setpoints_rejected"] += 1
+                self.get_logger().warn(f"setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        mine[key] = msg
+        while len(mine) > _PAIR_DEPTH:
+            mine.popitem(last=False)
+            self.counts["setpoint_halves_dropped"] += 1
+
+    def _on_att(self, msg: QuaternionStamped) -> None:
+        self._pair(self._att, self._thr, conv.stamp_to_ns(msg.header.stamp), msg)
+
+    def _on_thr(self, msg: Vector3Stamped) -> None:
+        self._pair(self._thr, self._att, conv.stamp_to_ns(msg.header.stamp), msg)
+
+    def _on_arm(self, msg: Bool) -> None:
+        self.get_logger().info(f"arm request: {msg.data}")
+        self.session.arm_request(self._now(), bool(msg.data))
+
+    def _on_kill(self, msg: Bool) -> None:
+        if msg.data:
+            self.get_logger().error("kill requested: forced disarm")
+            self.session.kill(self._now())
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        self._pose_t = conv.stamp_to_sec(msg.header.stamp)
+
+    # --- the loop ------------------------------------------------------------------------
+
+    def _on_tick(self) -> None:
+        now = self._now()
+        try:
+            self.link.receive(self.session, now)
+        except OSError as exc:
+            self.counts["receive_errors"] += 1
+            self.get_logger().warn(f"MAVLink receive: {exc}", throttle_duration_sec=1.0)
+        tick = self.session.tick(now)
+        self._phase = tick.phase
+        try:
+            self.link.send(tick, now)
+        except OSError as exc:
+            self.counts["send_errors"] += 1
+            self.get_logger().warn(f"MAVLink send: {exc}", throttle_duration_sec=1.0)
+        if tick.command is not None:
+            self.get_logger().info(f"command {tick.command.value} ({tick.phase})",
+                                   throttle_duration_sec=1.0)
+        text = json.dumps({"mode": self.session.px4_mode(now),
+                           "armed": self.session.px4_armed(now), "phase": tick.phase})
+        if text != self._state_text:
+            self._state_text = text
+            self.pub_state.publish(String(data=text))
+
+    def _on_heartbeat(self) -> None:
+        try:
+            self.link.heartbeat()
+        except OSError:
+            self.counts["send_errors"] += 1
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now()
+        st = DiagnosticStatus(name="px4_bridge: link", hardware_id=self.params["url"])
+        known = self.session.px4_known(now)
+        st.level = DiagnosticStatus.OK if known else DiagnosticStatus.WARN
+        st.message = f"{self.session.px4_mode(now)}, phase {self._phase}"
+        values = {
+            "px4_heartbeat": known,
+            "armed": self.session.px4_armed(now),
+            "setpoint_fresh": self.session.fresh(now),
+            "uav_pose_age_s": "none" if self._pose_t is None else f"{now - self._pose_t:.3f}",
+            **{f"count.{k}": v for k, v in sorted(self.counts.items())},
+            **{f"session.{k}": v for k, v in sorted(self.session.counts.items())},
+        }
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+    def destroy_node(self):
+        try:
+            self.conn.close()
+        except (AttributeError, OSError):
+            pass
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(Px4Bridge, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
