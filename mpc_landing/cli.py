@@ -74,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "Ctrl-C, mission end (LANDED/ABORT, motors off), a time limit, or when "
                        "any node dies. Exit code 0 if the mission landed.")
     r.add_argument("--profile", default="sim", help="sim (lockstep simulation, all nodes on sim "
-                   "time); sim_mavlink and hardware need the PX4 bridge (not built yet)")
+                   "time); sim_mavlink and hardware are not available yet")
     r.add_argument("--scenario", default="default", help="scenario for the sim profile")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")

@@ -8,9 +8,10 @@ node, SIGTERM after a grace period, SIGKILL last — on Ctrl-C, on mission end (
 reaches LANDED or ABORT with motors off, read by a small monitor node in this process), on a
 time limit, or as soon as any node dies.
 
-Profiles (DESIGN §6): ``sim`` — sim_plant in lockstep with all nodes on sim time. ``hardware``
-and ``sim_mavlink`` need the PX4 bridge, which is not built yet: asking for them fails with a
-message saying so rather than starting half a graph.
+Profiles (DESIGN §6): ``sim`` — sim_plant in lockstep with all nodes on sim time.
+``sim_mavlink`` needs the simulator's MAVLink mode and ``hardware`` needs a shutdown that
+lands and disarms before stopping the nodes; neither is built yet, so asking for them fails
+with a message saying so rather than starting half a graph.
 """
 
 from __future__ import annotations
@@ -70,7 +71,9 @@ def start(profile: str, namespace: str = "", record: str | None = None,
           overrides: dict | None = None) -> list[NodeProcess]:
     """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...]."""
     if profile in PLANNED_PROFILES:
-        raise ValueError(f"profile '{profile}' needs px4_bridge, which is not built yet; "
+        why = ("needs the simulator's MAVLink mode" if profile == "sim_mavlink"
+               else "needs a shutdown that lands and disarms first")
+        raise ValueError(f"profile '{profile}' is not available yet: it {why}; "
                          f"available: {', '.join(PROFILES)}")
     if profile not in PROFILES:
         raise ValueError(f"profile '{profile}' is not one of {', '.join(PROFILES)}")

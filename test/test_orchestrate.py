@@ -28,9 +28,11 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
     assert counts["/mpc/attitude_setpoint"] == counts["/mpc/thrust_setpoint"]
 
 
-def test_profiles_without_px4_bridge_refuse_to_start():
-    with pytest.raises(ValueError, match="px4_bridge"):
+def test_unfinished_profiles_refuse_to_start():
+    with pytest.raises(ValueError, match="lands and disarms"):
         orchestrate.start("hardware")
+    with pytest.raises(ValueError, match="MAVLink mode"):
+        orchestrate.start("sim_mavlink")
     with pytest.raises(ValueError, match="not one of"):
         orchestrate.start("moon")
 
