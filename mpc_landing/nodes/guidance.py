@@ -65,6 +65,7 @@ from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, build_config, declare, specs_from_dataclass
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 
 #: Node parameters (names relative to the node). Units in each description.
 PARAMS = (
@@ -82,7 +83,7 @@ PARAMS = (
 ) + specs_from_dataclass(GuidanceConfig, "guidance")
 
 
-class GuidanceNode(Node):
+class GuidanceNode(VehicleStateInputs, Node):
     """Wires the state and target topics and a ``rate_hz`` timer to :class:`Guidance`."""
 
     NODE_NAME = "guidance"
@@ -94,7 +95,6 @@ class GuidanceNode(Node):
         self.guidance = Guidance(self.cfg)
         self.guard = InputGuard()
         self.frame_id = self.params["frame_id"]
-        self._pose = self._twist = None
         # Target: pose, twist and accel of the last few stamps (they may be taken from
         # their queues interleaved), and the newest set complete under one stamp.
         self._parts: dict[tuple[int, int], list] = {}
@@ -108,8 +108,7 @@ class GuidanceNode(Node):
         self.counts: collections.Counter = collections.Counter()
 
         qos, latched = pipeline_qos(), latched_qos()
-        self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
-        self.create_subscription(TwistStamped, "uav/twist", self._on_twist, qos)
+        self._subscribe_vehicle_state(qos)
         self.create_subscription(PoseStamped, "target/pose", self._on_target_pose, qos)
         self.create_subscription(TwistStamped, "target/twist", self._on_target_twist, qos)
         self.create_subscription(AccelStamped, "target/accel", self._on_target_accel, qos)
@@ -139,20 +138,10 @@ class GuidanceNode(Node):
             if param.name in self.params:
                 self.params[param.name] = param.value
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
 
     # --- inputs: rejected samples never replace the last good one --------------------
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        sample = conv.pose_from_msg(msg)
-        if self.guard.accept("uav_pose", sample, self._now()):
-            self._pose = sample
 
-    def _on_twist(self, msg: TwistStamped) -> None:
-        sample = conv.twist_from_msg(msg)
-        if self.guard.accept("uav_twist", sample, self._now()):
-            self._twist = sample
 
     def _on_target_pose(self, msg: PoseStamped) -> None:
         if self.guard.accept("target_pose", conv.pose_from_msg(msg), self._now()):

@@ -30,6 +30,7 @@ from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare, nested
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 
 _D = MPCSettings()
 _O = _D.observer
@@ -92,7 +93,7 @@ def settings_from_params(values: dict) -> MPCSettings:
     return settings
 
 
-class MpcController(Node):
+class MpcController(VehicleStateInputs, Node):
     """Wires topics and a 50 Hz timer to :class:`PositionMPC`."""
 
     NODE_NAME = "mpc_controller"
@@ -104,7 +105,6 @@ class MpcController(Node):
         self.mpc = PositionMPC(self.settings)
         self.guard = InputGuard()
         self.frame_id = self.params["frame_id"]
-        self._pose = self._twist = None
         self._ref_pose = self._ref_twist = None
         self._ref_accel: tuple[float, np.ndarray] | None = None
         self._armed = False
@@ -112,8 +112,7 @@ class MpcController(Node):
         self._solve_us: collections.deque = collections.deque(maxlen=500)
         self._last_status = "none"
         qos = pipeline_qos()
-        self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
-        self.create_subscription(TwistStamped, "uav/twist", self._on_twist, qos)
+        self._subscribe_vehicle_state(qos)
         self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
         self.create_subscription(TwistStamped, "guidance/reference/twist", self._on_ref_twist, qos)
         self.create_subscription(AccelStamped, "guidance/reference/accel", self._on_ref_accel, qos)
@@ -127,20 +126,10 @@ class MpcController(Node):
             f"MPC '{self.settings.name}': model {self.settings.model}, n_p={self.settings.n_p}, "
             f"n_c={self.settings.n_c}, solver {self.settings.solver}")
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
 
     # --- inputs: rejected samples never replace the last good one --------------------
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        sample = conv.pose_from_msg(msg)
-        if self.guard.accept("uav_pose", sample, self._now()):
-            self._pose = sample
 
-    def _on_twist(self, msg: TwistStamped) -> None:
-        sample = conv.twist_from_msg(msg)
-        if self.guard.accept("uav_twist", sample, self._now()):
-            self._twist = sample
 
     def _on_ref_pose(self, msg: PoseStamped) -> None:
         if self.guard.accept("reference_pose", conv.pose_from_msg(msg), self._now()):
