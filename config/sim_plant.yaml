@@ -16,3 +16,6 @@ sim_plant:
     truth_rate_hz: 50.0          # [Hz of sim time] rate of the sim/ ground-truth topics (evaluation only)
     max_setpoint_age_s: 0.1      # [s] a setpoint stamped this long before the plant's sim time is stale (5 control periods)
     diagnostics_period_s: 1.0    # [s, wall] period of sim_plant/diagnostics
+    link: topics                 # [-] topics (mpc/* setpoints + guidance/arm) | mavlink (a PX4-like MAVLink peer on UDP; px4_bridge connects to it)
+    mavlink_listen_port: 14580   # [-] mavlink: UDP port the peer listens on (PX4 SITL instance 0)
+    mavlink_send_port: 14540     # [-] mavlink: UDP port the peer sends to (px4_bridge url udpin:127.0.0.1:14540)

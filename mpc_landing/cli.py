@@ -74,8 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "Ctrl-C, mission end (LANDED/ABORT, motors off), a time limit, or when "
                        "any node dies. Exit code 0 if the mission landed.")
     r.add_argument("--profile", default="sim", help="sim (lockstep simulation, all nodes on sim "
-                   "time); sim_mavlink and hardware are not available yet")
-    r.add_argument("--scenario", default="default", help="scenario for the sim profile")
+                   "time); sim_mavlink (the same, but the plant speaks MAVLink as PX4 does and "
+                   "px4_bridge links the controller to it; about real time); hardware is not "
+                   "available yet")
+    r.add_argument("--scenario", default="default", help="scenario for the sim profiles")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
     r.add_argument("--record", help="also record the run to this bag folder (rosbag2 + MCAP)")
@@ -145,7 +147,7 @@ def _dispatch(args) -> int:
         return missions_cli.compare_main(args)
     if args.command == "run":
         from . import orchestrate
-        overrides = orchestrate.sim_overrides(args.scenario, args.seed) if args.profile == "sim" else {}
+        overrides = orchestrate.sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
         return orchestrate.run(args.profile, args.namespace, args.time_limit, args.record, overrides)
     if args.command == "bench":
         from . import bench

@@ -9,9 +9,12 @@ reaches LANDED or ABORT with motors off, read by a small monitor node in this pr
 time limit, or as soon as any node dies.
 
 Profiles (DESIGN §6): ``sim`` — sim_plant in lockstep with all nodes on sim time.
-``sim_mavlink`` needs the simulator's MAVLink mode and ``hardware`` needs a shutdown that
-lands and disarms before stopping the nodes; neither is built yet, so asking for them fails
-with a message saying so rather than starting half a graph.
+``sim_mavlink`` — sim_plant in lockstep with ``link:=mavlink`` (its PX4-like MAVLink peer on
+UDP 14580 -> 14540; the plant is the clock source, not on sim time) and px4_bridge
+(``udpin:127.0.0.1:14540``, target = the peer) between the controller and the plant, every
+other node on sim time; it runs at about real time (the bridge streams on the steady clock).
+``hardware`` needs a shutdown that lands and disarms before stopping the nodes; it is not
+built yet, so asking for it fails with a message saying so rather than starting half a graph.
 """
 
 from __future__ import annotations
@@ -30,8 +33,22 @@ from .core.config import config_dir
 PROFILES = {
     "sim": (("sim_plant", False), ("mocap_bridge", True), ("target_estimator", True),
             ("guidance", True), ("mpc_controller", True)),
+    "sim_mavlink": (("sim_plant", False), ("mocap_bridge", True), ("target_estimator", True),
+                    ("guidance", True), ("mpc_controller", True), ("px4_bridge", True)),
 }
-PLANNED_PROFILES = ("sim_mavlink", "hardware")
+PLANNED_PROFILES = ("hardware",)
+#: sim_mavlink: the MAVLink ports of the plant's PX4-like peer (PX4 SITL instance 0).
+MAVLINK_LISTEN_PORT = 14580
+MAVLINK_SEND_PORT = 14540
+#: Parameters a profile sets on its nodes (before the caller's overrides).
+PROFILE_PARAMS = {
+    "sim_mavlink": {
+        "sim_plant": ("link:=mavlink", f"mavlink_listen_port:={MAVLINK_LISTEN_PORT}",
+                      f"mavlink_send_port:={MAVLINK_SEND_PORT}"),
+        "px4_bridge": (f"url:=udpin:127.0.0.1:{MAVLINK_SEND_PORT}", "target_system:=1",
+                       "target_component:=1"),
+    },
+}
 END_MODES = ("LANDED", "ABORT")
 
 
@@ -71,8 +88,7 @@ def start(profile: str, namespace: str = "", record: str | None = None,
           overrides: dict | None = None) -> list[NodeProcess]:
     """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...]."""
     if profile in PLANNED_PROFILES:
-        why = ("needs the simulator's MAVLink mode" if profile == "sim_mavlink"
-               else "needs a shutdown that lands and disarms first")
+        why = "needs a shutdown that lands and disarms first"
         raise ValueError(f"profile '{profile}' is not available yet: it {why}; "
                          f"available: {', '.join(PROFILES)}")
     if profile not in PROFILES:
@@ -85,7 +101,8 @@ def start(profile: str, namespace: str = "", record: str | None = None,
     if record:
         nodes.append(("recorder", True))
     for node, sim_time in nodes:
-        extra = list((overrides or {}).get(node, ()))
+        extra = list(PROFILE_PARAMS.get(profile, {}).get(node, ()))
+        extra += list((overrides or {}).get(node, ()))
         if node == "recorder":
             extra.append(f"out:={record}")
         cmd = node_command(node, sim_time, namespace, extra)

@@ -1,12 +1,15 @@
 """sim_plant in a private context: the watchdog paces an idle lockstep plant and the mocap
 comes at the scenario's rate of sim time; a responding controller drives it one step per
 setpoint, faster than real time, with no watchdog step; half and non-finite setpoints never
-reach the plant; disarm stops the motors (real-time mode); bad parameters refuse to start.
+reach the plant; disarm stops the motors (real-time mode); in MAVLink mode px4_bridge flies it through the
+plant's PX4-like peer and offboard loss ends in AUTO.LAND on the ground; bad parameters
+refuse to start.
 Plus the pure pairing/pacing helpers of core/lockstep.py."""
 
 import json
 import math
 import pathlib
+import socket
 import subprocess
 import sys
 import time
@@ -18,6 +21,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
@@ -27,6 +31,7 @@ from mpc_landing.core.types import AttitudeThrustSetpoint
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+from mpc_landing.nodes.px4_bridge import Px4Bridge
 from mpc_landing.nodes.sim_plant import SimPlant
 
 from ros_helpers import private_context, spin_until
@@ -241,6 +246,95 @@ def test_real_time_without_clock_stamps_on_the_wall_clock(tmp_path):
             assert abs(stamp - time.time()) < 0.5
         finally:
             rig.close()
+
+
+def _free_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
+def test_mavlink_mode_flies_through_px4_bridge_and_auto_lands_on_offboard_loss(tmp_path):
+    """sim_plant (link mavlink, lockstep) + px4_bridge in one executor. The helper and the
+    bridge are on the wall clock (no use_sim_time): the helper stamps its paired hover
+    setpoints with its own wall clock, which is what the bridge's freshness check compares
+    against; the plant ignores the stamps in this mode (the peer is the input)."""
+    listen, send = _free_port(), _free_port()
+    args = _params(tmp_path, scenario=_hover_scenario(tmp_path), link="mavlink",
+                   mavlink_listen_port=listen, mavlink_send_port=send)
+    with private_context(args) as ctx:
+        rig = Rig(ctx)
+        bridge = Px4Bridge(context=ctx, parameter_overrides=[
+            Parameter("url", value=f"udpin:127.0.0.1:{send}")])
+        rig.ex.add_node(bridge)
+        peer, node = rig.node.peer, rig.node
+        streaming, last = [True], [0.0]
+
+        def between():
+            if streaming[0] and time.monotonic() - last[0] >= 0.02:
+                last[0] = time.monotonic()
+                t = rig.helper.get_clock().now().nanoseconds * 1e-9
+                att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, LEVEL, 0.5), "map")
+                rig.pub_att.publish(att)
+                rig.pub_thr.publish(thr)
+
+        try:
+            assert all(name not in ("mpc/attitude_setpoint", "guidance/arm")
+                       for name, _ in node.get_subscriber_names_and_types_by_node(
+                           "sim_plant", node.get_namespace()))
+            rig.pub_arm.publish(Bool(data=True))
+            wall0 = time.monotonic()
+            assert spin_until(rig.ex, lambda: peer.armed and node.sim.truth().armed
+                              and node.counts["setpoints_applied"] > 0, 15.0, step_s=0.002,
+                              between=between), (peer.events, bridge.session.counts)
+            print(f"mavlink: OFFBOARD + armed after {time.monotonic() - wall0:.2f} s wall")
+            assert peer.mode == "OFFBOARD"
+            rig.truth.clear()
+            sim0, wall1 = rig.sim_s(), time.monotonic()
+            assert spin_until(rig.ex, lambda: rig.sim_s() >= sim0 + 2.0, 10.0, step_s=0.002,
+                              between=between)
+            speed = (rig.sim_s() - sim0) / (time.monotonic() - wall1)
+            print(f"mavlink lockstep: {speed:.2f} sim s per wall s")
+            z = np.array([m.pose.position.z for m in rig.truth])
+            assert len(z) >= 50 and np.max(np.abs(z - HOVER_Z)) < 0.05, (z.min(), z.max())
+            assert node.pacer.steps["setpoint"] > 50
+            # Setpoints stop: > 1 s later the peer switches to AUTO.LAND and lands it.
+            streaming[0] = False
+            t_stop = time.monotonic()
+            assert spin_until(rig.ex, lambda: peer.mode == "AUTO.LAND", 5.0, step_s=0.002)
+            assert time.monotonic() - t_stop > 1.0
+            assert peer.armed and node.sim.truth().armed
+            assert spin_until(rig.ex, lambda: not peer.armed and not node.sim.truth().armed,
+                              20.0, step_s=0.002), (peer.events, node.sim.truth().uav.position)
+            print(f"mavlink: landed and disarmed {time.monotonic() - t_stop:.2f} s after the "
+                  f"setpoints stopped")
+            # Motors spin down with their lag (watchdog steps now: nobody streams).
+            assert spin_until(rig.ex, lambda: np.all(node.sim.truth().uav.motor_speeds < 1.0),
+                              10.0, step_s=0.002)
+            truth = node.sim.truth()
+            assert truth.contact == "ground"
+            assert truth.uav.position[2] == pytest.approx(node.scenario.plant.gear_height,
+                                                          abs=0.02)
+            assert rig.touchdowns and rig.touchdowns[0]["surface"] == "ground"
+            assert abs(rig.touchdowns[0]["relative_velocity"][2]) < 1.0   # a gentle descent
+            assert node.counts["autoland_setpoints"] > 0 and node.pacer.steps["autopilot"] > 0
+        finally:
+            rig.ex.remove_node(bridge)
+            bridge.destroy_node()
+            rig.close()
+
+
+@pytest.mark.parametrize("changes,message", [
+    ({"link": "mavlink", "mavlink_listen_port": 0}, r"parameter 'mavlink_listen_port'"),
+    ({"link": "mavlink", "mavlink_send_port": 70000}, r"parameter 'mavlink_send_port'"),
+    ({"link": "mavlink", "mavlink_listen_port": 14999, "mavlink_send_port": 14999},
+     r"parameter 'mavlink_send_port'.*differ"),
+    ({"link": "serial"}, r"parameter 'link': 'serial' is not one of topics, mavlink"),
+])
+def test_bad_mavlink_parameter_refuses_to_start_naming_it(tmp_path, changes, message):
+    with private_context(_params(tmp_path, **changes)) as ctx:
+        with pytest.raises(StartupError, match=message):
+            SimPlant(context=ctx)
 
 
 @pytest.mark.parametrize("changes,message", [

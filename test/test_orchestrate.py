@@ -28,11 +28,24 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
     assert counts["/mpc/attitude_setpoint"] == counts["/mpc/thrust_setpoint"]
 
 
+def test_sim_mavlink_profile_lands_through_px4_bridge():
+    """The plant's PX4-like MAVLink peer and px4_bridge in the loop; about real time (the
+    bridge streams on the steady clock), ~20 s wall for the default mission."""
+    exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
+    out = subprocess.run([str(exe), "run", "--profile", "sim_mavlink", "--time-limit", "200"],
+                         capture_output=True, text=True, timeout=260)
+    log = out.stdout + out.stderr
+    assert out.returncode == 0, log[-3000:]
+    assert "MAVLink peer: mode OFFBOARD" in log and "MAVLink peer: armed" in log
+    assert "LANDING -> LANDED" in log and "mission ended: LANDED, motors off" in log
+    for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
+                 "px4_bridge"):
+        assert f"{node}=0" in log                # every node exited cleanly
+
+
 def test_unfinished_profiles_refuse_to_start():
     with pytest.raises(ValueError, match="lands and disarms"):
         orchestrate.start("hardware")
-    with pytest.raises(ValueError, match="MAVLink mode"):
-        orchestrate.start("sim_mavlink")
     with pytest.raises(ValueError, match="not one of"):
         orchestrate.start("moon")
 

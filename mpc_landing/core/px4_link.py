@@ -455,6 +455,13 @@ class Px4Peer:
             self._low_thrust_since = None
             self._event(now, "offboard lost: AUTO.LAND")
 
+    def land_complete(self, now: float) -> None:
+        """The land detector's verdict (the sim's MAVLink mode decides it): disarm."""
+        if self.armed:
+            self.armed = False
+            self.setpoint = None
+            self._event(now, "landed: disarmed")
+
     def _signal(self, now: float) -> bool:
         return self._last_signal_t is not None and now - self._last_signal_t <= self.of_loss_t
 
@@ -510,3 +517,22 @@ class Px4Peer:
             self._ack(msg.command, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
         else:
             self._ack(msg.command, 3)  # MAV_RESULT_UNSUPPORTED
+
+
+# --- what PX4 flies on its own (the sim's MAVLink mode) --------------------------------------
+
+#: AUTO.LAND descent speed [m/s] (PX4's MPC_LAND_SPEED is 0.7; a little gentler here).
+AUTO_LAND_SPEED = 0.5
+#: Thrust per (m/s) of vertical speed error, relative to hover [1/(m/s)].
+AUTO_LAND_GAIN = 0.3
+
+
+def auto_land_command(yaw: float, vz: float, hover_thrust: float,
+                      speed: float = AUTO_LAND_SPEED) -> tuple[np.ndarray, float]:
+    """What a PX4-like AUTO.LAND commands its own attitude loop: level at ``yaw`` [rad] and a
+    collective thrust that holds a descent of ``speed`` [m/s, > 0] from the vertical velocity
+    ``vz`` [m/s, map, up positive]: hover * (1 + gain * (-speed - vz)), kept within
+    0.5..1.2 x hover [0..1]. Returns (q_map_flu (4,) (w, x, y, z), thrust)."""
+    thrust = hover_thrust * (1.0 + AUTO_LAND_GAIN * (-abs(speed) - float(vz)))
+    thrust = min(max(thrust, 0.5 * hover_thrust), 1.2 * hover_thrust)
+    return frames.quat_from_euler(0.0, 0.0, float(yaw)), min(max(thrust, 0.0), 1.0)

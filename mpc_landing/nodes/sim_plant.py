@@ -51,6 +51,28 @@ Timing modes (``mode``)
   setpoints are applied whenever they arrive. A step that runs late makes sim time fall
   behind (the real-time factor is in the diagnostics).
 
+Inputs (``link``)
+
+- ``topics`` (default): the setpoint topics and ``guidance/arm`` above.
+- ``mavlink``: none of those topics is subscribed. The node owns a PX4-like MAVLink endpoint
+  (:class:`mpc_landing.core.px4_link.Px4Peer`) listening on UDP ``mavlink_listen_port``
+  (14580, as PX4 SITL) and sending to ``mavlink_send_port`` (14540, where px4_bridge's
+  ``udpin`` waits); it speaks heartbeat, modes, arming, acks, SET_ATTITUDE_TARGET and the
+  offboard-loss failsafe. The peer runs on the steady (wall) clock, like PX4, and is polled
+  before every plant step and from the lockstep tick. While it is armed in OFFBOARD, each
+  new accepted setpoint (q FRD -> NED) is converted to FLU -> ``map``
+  (:func:`frames.quat_ned_frd_to_map_flu`) and sent to the simulator at its current sim
+  time. The plant's armed state follows the peer's on every change (so a scenario started in
+  the air keeps its initial hover until the peer first arms or disarms). After offboard loss
+  the peer is in AUTO.LAND and the node flies PX4's descent itself
+  (:func:`px4_link.auto_land_command`: level at the current yaw, 0.5 m/s down); after
+  ``LAND_DETECT_S`` of contact at low thrust the peer disarms, and the plant with it.
+  Lockstep pacing: a step is due when the peer received a new SET_ATTITUDE_TARGET since the
+  last step, when the peer flies AUTO.LAND on its own (one step per ``step_s`` of wall time,
+  nobody streams then), or on the watchdog. px4_bridge streams at its rate on the steady
+  clock, so in this mode lockstep runs at about the bridge's rate, i.e. about real time, not
+  faster; it stays free of blocking and the controller still answers each /clock.
+
 This node is the clock source: it refuses ``use_sim_time: true``; its timers run on the
 steady clock. With ``publish_clock: false`` (real time only) stamps are the wall time at
 start plus sim time, so nodes not on sim time can use them.
@@ -59,7 +81,8 @@ Parameters (:data:`PARAMS`, shipped values in ``config/sim_plant.yaml``; all rea
 ``scenario`` (name or YAML path), ``seed`` (-1 = the scenario's), ``mode`` (lockstep |
 realtime), ``step_s`` [s], ``watchdog_s`` [s, wall], ``publish_clock``, ``frame_id``,
 ``mocap_prefix``, ``mocap_frame_id``, ``truth_rate_hz`` [Hz of sim time],
-``max_setpoint_age_s`` [s], ``diagnostics_period_s`` [s, wall]. A bad value refuses to start
+``max_setpoint_age_s`` [s], ``diagnostics_period_s`` [s, wall], ``link`` (topics |
+mavlink), ``mavlink_listen_port``, ``mavlink_send_port`` (1..65535, distinct). A bad value refuses to start
 the node with a message naming it (exit code 2).
 """
 
@@ -78,6 +101,8 @@ from std_msgs.msg import Bool, String
 from mpc_landing.core import frames
 from mpc_landing.core.config import ConfigError
 from mpc_landing.core.lockstep import LockstepPacer, SetpointPairer
+from mpc_landing.core.px4_link import (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, Px4Peer,
+                                       auto_land_command, decode_custom_mode)
 from mpc_landing.core.scenarios import load_scenario
 from mpc_landing.core.types import AttitudeThrustSetpoint, PoseSample, TwistSample
 from mpc_landing.core.world import Simulator
@@ -87,6 +112,11 @@ from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 
 MODES = ("lockstep", "realtime")
+LINKS = ("topics", "mavlink")
+#: AUTO.LAND: contact held this long [s, wall] before the peer disarms (PX4's land detector
+#: takes about 1 s in three stages); thrust commanded meanwhile [0..1].
+LAND_DETECT_S = 0.5
+LAND_GROUND_THRUST = 0.05
 
 #: A setpoint stamp may lead the plant's sim time by this much [ns]: none in lockstep (the
 #: senders follow /clock), a little clock skew when the senders are on the wall clock.
@@ -117,6 +147,13 @@ PARAMS = (
               "sim time is stale and rejected [s]", 0.001, 10.0, read_only=True),
     ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s, wall]", 0.1,
               60.0, read_only=True),
+    ParamSpec("link", "topics", "where the setpoints come from: topics (mpc/* and "
+              "guidance/arm) | mavlink (a PX4-like MAVLink peer on UDP loopback)",
+              read_only=True),
+    ParamSpec("mavlink_listen_port", 14580, "mavlink: UDP port the peer listens on (PX4 "
+              "SITL: 14580) [-]", 1, 65535, read_only=True),
+    ParamSpec("mavlink_send_port", 14540, "mavlink: UDP port the peer sends to (the "
+              "companion's udpin, PX4 SITL: 14540) [-]", 1, 65535, read_only=True),
 )
 
 
@@ -143,6 +180,13 @@ class SimPlant(Node):
             raise StartupError("parameter 'publish_clock': lockstep needs /clock (the other "
                                "nodes stamp their setpoints with it); false is allowed with "
                                "mode realtime only")
+        self.link = p["link"]
+        if self.link not in LINKS:
+            raise StartupError(f"parameter 'link': {self.link!r} is not one of "
+                               f"{', '.join(LINKS)}")
+        if self.link == "mavlink" and p["mavlink_listen_port"] == p["mavlink_send_port"]:
+            raise StartupError("parameter 'mavlink_send_port': must differ from "
+                               "'mavlink_listen_port'")
         self.scenario = self._load_scenario(p["scenario"], p["seed"])
         self.sim = Simulator(self.scenario)
         self.frame_id = p["frame_id"]
@@ -181,9 +225,23 @@ class SimPlant(Node):
         self.pub_pad_twist = self.create_publisher(TwistStamped, "sim/platform/twist", qos)
         self.pub_touchdown = self.create_publisher(String, "sim/touchdown", latched_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, "sim_plant/diagnostics", qos)
-        self.create_subscription(QuaternionStamped, "mpc/attitude_setpoint", self._on_attitude, qos)
-        self.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self._on_thrust, qos)
-        self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
+        self.peer: Px4Peer | None = None
+        if self.link == "topics":
+            self.create_subscription(QuaternionStamped, "mpc/attitude_setpoint",
+                                     self._on_attitude, qos)
+            self.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self._on_thrust, qos)
+            self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
+        else:
+            try:
+                self.peer = Px4Peer(p["mavlink_listen_port"], p["mavlink_send_port"])
+            except OSError as exc:
+                raise StartupError(f"parameter 'mavlink_listen_port': cannot bind UDP "
+                                   f"{p['mavlink_listen_port']}: {exc}") from None
+            self._peer_armed = self.peer.armed
+            self._peer_sp_seen = 0          # SET_ATTITUDE_TARGETs counted at the last step
+            self._peer_sp_fwd: float | None = None  # stamp of the last setpoint forwarded
+            self._contact_since: float | None = None
+            self._events_logged = 0
 
         if self.mode == "lockstep":
             # Only the watchdog needs polling (a complete setpoint steps at once); a tenth
@@ -196,13 +254,16 @@ class SimPlant(Node):
                           clock=self._steady)
 
         self._wall0 = self._wall()
+        self._last_step_wall = self._wall0
         self.pacer.start(self._wall0)
         # The state at t = 0 (the simulator samples the mocap once at start).
         self._publish_step()
         self.get_logger().info(
             f"scenario '{self.scenario.name}' (seed {self.scenario.seed}), {self.mode}, "
             f"step {p['step_s']} s" + (f", watchdog {p['watchdog_s']} s"
-                                       if self.mode == "lockstep" else ""))
+                                       if self.mode == "lockstep" else "")
+            + (f", MAVLink peer on UDP {p['mavlink_listen_port']} -> {p['mavlink_send_port']}"
+               if self.peer is not None else ""))
 
     @staticmethod
     def _load_scenario(name: str, seed: int):
@@ -284,16 +345,74 @@ class SimPlant(Node):
     # --- stepping --------------------------------------------------------------------------
 
     def _on_tick(self) -> None:
+        if self.peer is not None:
+            wall = self._wall()
+            self.peer.poll(wall)
+            if self.peer.counts["SET_ATTITUDE_TARGET"] > self._peer_sp_seen:
+                self.pacer.setpoint(self.pacer.t_ns)     # a new one since the last step
+            elif self._autopilot_flying() and wall - self._last_step_wall >= self.step_ns * 1e-9:
+                # The peer flies on its own (AUTO.LAND): nobody streams, so step in real time.
+                self._step("autopilot")
+                return
         reason = self.pacer.due(self._wall())
         if reason is not None:
             self._step(reason)
+
+    # --- MAVLink mode ----------------------------------------------------------------------
+
+    def _autopilot_flying(self) -> bool:
+        return (self.peer.armed
+                and decode_custom_mode(self.peer.custom_mode) == (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND))
+
+    def _mavlink_feed(self) -> None:
+        """Before each step: poll the peer, follow its armed state, feed its setpoint (or,
+        in AUTO.LAND, the descent it flies on its own) to the plant."""
+        peer, wall = self.peer, self._wall()
+        peer.poll(wall)
+        self._peer_sp_seen = peer.counts["SET_ATTITUDE_TARGET"]
+        t = self.sim.t
+        if self._autopilot_flying():
+            truth = self.sim.truth()
+            q, thrust = auto_land_command(frames.yaw_from_quat(truth.uav.orientation),
+                                          float(truth.uav.velocity[2]),
+                                          self.sim.params.hover_thrust)
+            if truth.contact is not None:
+                thrust = LAND_GROUND_THRUST
+                if self._contact_since is None:
+                    self._contact_since = wall
+                if wall - self._contact_since >= LAND_DETECT_S:
+                    peer.land_complete(wall)
+            else:
+                self._contact_since = None
+            self.sim.send_setpoint(t, AttitudeThrustSetpoint(t, q, thrust))
+            self.counts["autoland_setpoints"] += 1
+        elif peer.armed and peer.offboard and peer.setpoint is not None \
+                and peer.setpoint[0] != self._peer_sp_fwd:
+            self._peer_sp_fwd = peer.setpoint[0]
+            self.counts["setpoints_received"] += 1
+            try:
+                q = frames.quat_ned_frd_to_map_flu(frames.quat_normalize(peer.setpoint[1]))
+                self.sim.send_setpoint(t, AttitudeThrustSetpoint(t, q, float(peer.setpoint[2])))
+                self.counts["setpoints_applied"] += 1
+            except ValueError as exc:
+                self.rejected["invalid_" + str(exc).split(":")[0].removeprefix("sp.")] += 1
+        if peer.armed != self._peer_armed:
+            self._peer_armed = peer.armed
+            self.get_logger().info(f"MAVLink peer {'armed' if peer.armed else 'disarmed'}")
+            self.sim.set_armed(peer.armed, t)
+        while self._events_logged < len(peer.events):
+            self.get_logger().info(f"MAVLink peer: {peer.events[self._events_logged][1]}")
+            self._events_logged += 1
 
     def _on_realtime_timer(self) -> None:
         self._step("timer")
 
     def _step(self, reason: str) -> None:
+        if self.peer is not None:
+            self._mavlink_feed()
         self.sim.advance(self.step_ns * 1e-9)
-        t_ns = self.pacer.stepped(reason, self._wall())
+        self._last_step_wall = self._wall()
+        t_ns = self.pacer.stepped(reason, self._last_step_wall)
         # A half that waited a whole step for its partner will not get one.
         self.pairer.expire(t_ns - self.step_ns)
         self._publish_step()
@@ -365,11 +484,21 @@ class SimPlant(Node):
             # What the simulated link did with the applied setpoints.
             "link.dropped": truth.dropped,
             "link.delivered": truth.applied,
+            "input": self.link,
         }
+        if self.peer is not None:
+            values.update({"mavlink.mode": self.peer.mode, "mavlink.armed": self.peer.armed,
+                           **{f"mavlink.rx.{k}": v for k, v in sorted(self.peer.counts.items())}})
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self._stamp(self.pacer.t_ns)
         self.pub_diag.publish(msg)
+
+
+    def destroy_node(self):
+        if self.peer is not None:
+            self.peer.close()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:
