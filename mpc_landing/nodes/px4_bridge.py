@@ -25,6 +25,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool, String
 
+from mpc_landing.core.lockstep import SetpointPairer
 from mpc_landing.core.px4_link import MavlinkSender, OffboardSession, SessionSettings
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare
@@ -102,8 +103,7 @@ class Px4Bridge(Node):
             raise StartupError(f"parameter 'url': cannot open '{url}': {exc}") from None
         self.link = MavlinkSender(self.conn, p["target_system"], p["target_component"])
         self.counts: collections.Counter = collections.Counter()
-        self._att: collections.OrderedDict = collections.OrderedDict()
-        self._thr: collections.OrderedDict = collections.OrderedDict()
+        self.pairer = SetpointPairer(max_pending=_PAIR_DEPTH)
         self._pose_t: float | None = None
         self._state_text = ""
         self._phase = "idle"
@@ -128,28 +128,23 @@ class Px4Bridge(Node):
 
     # --- inputs --------------------------------------------------------------------------
 
-    def _pair(self, mine: collections.OrderedDict, other: collections.OrderedDict, key: int,
-              msg) -> None:
-        if key in other:
-            halves = (msg, other.pop(key)) if isinstance(msg, QuaternionStamped) else (other.pop(key), msg)
-            try:
-                sp = conv.setpoint_from_msgs(*halves)
-                self.session.setpoint(sp.t, sp.orientation, sp.thrust)
-                self.counts["setpoints_paired"] += 1
-            except ValueError as exc:
-                self.counts["setpoints_rejected"] += 1
-                self.get_logger().warn(f"setpoint rejected: {exc}", throttle_duration_sec=1.0)
+    def _offer(self, kind: str, msg) -> None:
+        pair = self.pairer.offer(kind, conv.stamp_to_ns(msg.header.stamp), msg)
+        if pair is None:
             return
-        mine[key] = msg
-        while len(mine) > _PAIR_DEPTH:
-            mine.popitem(last=False)
-            self.counts["setpoint_halves_dropped"] += 1
+        try:
+            sp = conv.setpoint_from_msgs(pair[1], pair[2])
+            self.session.setpoint(sp.t, sp.orientation, sp.thrust)
+            self.counts["setpoints_paired"] += 1
+        except ValueError as exc:
+            self.counts["setpoints_rejected"] += 1
+            self.get_logger().warn(f"setpoint rejected: {exc}", throttle_duration_sec=1.0)
 
     def _on_att(self, msg: QuaternionStamped) -> None:
-        self._pair(self._att, self._thr, conv.stamp_to_ns(msg.header.stamp), msg)
+        self._offer("attitude", msg)
 
     def _on_thr(self, msg: Vector3Stamped) -> None:
-        self._pair(self._thr, self._att, conv.stamp_to_ns(msg.header.stamp), msg)
+        self._offer("thrust", msg)
 
     def _on_arm(self, msg: Bool) -> None:
         self.get_logger().info(f"arm request: {msg.data}")
@@ -207,6 +202,7 @@ class Px4Bridge(Node):
             "uav_pose_age_s": "none" if self._pose_t is None else f"{now - self._pose_t:.3f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"session.{k}": v for k, v in sorted(self.session.counts.items())},
+            **{f"discarded_halves.{k}": v for k, v in sorted(self.pairer.discarded.items())},
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[st])
