@@ -205,3 +205,15 @@ def test_loopback_landed_disarm_and_peer_denies_disarm_in_flight():
     finally:
         conn.close()
         peer.close()
+
+
+def test_auto_land_descends_then_declares_the_landing_after_contact():
+    al = pl.AutoLand()
+    q, thrust, landed = al.command(0.0, 0.3, -0.5, False, 0.5)   # at the descent speed
+    assert not landed and thrust == pytest.approx(0.5) and abs(frames.yaw_from_quat(q) - 0.3) < 1e-12
+    _, thrust, landed = al.command(1.0, 0.3, 0.0, True, 0.5)
+    assert thrust == pl.LAND_GROUND_THRUST and not landed
+    assert not al.command(1.0 + pl.LAND_DETECT_S - 0.01, 0.3, 0.0, True, 0.5)[2]
+    assert al.command(1.0 + pl.LAND_DETECT_S, 0.3, 0.0, True, 0.5)[2]
+    al.command(2.0, 0.3, 0.0, False, 0.5)                          # a bounce restarts it
+    assert not al.command(2.1 + pl.LAND_DETECT_S - 0.01, 0.3, 0.0, True, 0.5)[2]

@@ -536,3 +536,33 @@ def auto_land_command(yaw: float, vz: float, hover_thrust: float,
     thrust = hover_thrust * (1.0 + AUTO_LAND_GAIN * (-abs(speed) - float(vz)))
     thrust = min(max(thrust, 0.5 * hover_thrust), 1.2 * hover_thrust)
     return frames.quat_from_euler(0.0, 0.0, float(yaw)), min(max(thrust, 0.0), 1.0)
+
+
+#: AUTO.LAND: contact held this long [s, wall] before the autopilot disarms (PX4's land
+#: detector takes about 1 s in three stages), and the thrust commanded meanwhile [0..1].
+LAND_DETECT_S = 0.5
+LAND_GROUND_THRUST = 0.05
+
+
+class AutoLand:
+    """PX4's AUTO.LAND as the sim's MAVLink mode flies it: the descent of
+    :func:`auto_land_command` in the air; on contact, low thrust, and after ``LAND_DETECT_S``
+    of uninterrupted contact the landing is complete (the caller disarms the peer).
+
+    Explicit time: ``now`` [s] on the autopilot's (wall) clock.
+    """
+
+    def __init__(self) -> None:
+        self._contact_since: float | None = None
+
+    def command(self, now: float, yaw: float, vz: float, in_contact: bool,
+                hover_thrust: float) -> tuple[np.ndarray, float, bool]:
+        """(q_map_flu (w, x, y, z), thrust 0..1, landed) for this instant."""
+        q, thrust = auto_land_command(yaw, vz, hover_thrust)
+        if not in_contact:
+            self._contact_since = None
+            return q, thrust, False
+        if self._contact_since is None:
+            self._contact_since = now
+        return q, LAND_GROUND_THRUST, now - self._contact_since >= LAND_DETECT_S
+

@@ -66,7 +66,8 @@ Inputs (``link``)
   the air keeps its initial hover until the peer first arms or disarms). After offboard loss
   the peer is in AUTO.LAND and the node flies PX4's descent itself
   (:func:`px4_link.auto_land_command`: level at the current yaw, 0.5 m/s down); after
-  ``LAND_DETECT_S`` of contact at low thrust the peer disarms, and the plant with it.
+  ``px4_link.LAND_DETECT_S`` of contact at low thrust (:class:`px4_link.AutoLand`) the peer
+  disarms, and the plant with it.
   Lockstep pacing: a step is due when the peer received a new SET_ATTITUDE_TARGET since the
   last step, when the peer flies AUTO.LAND on its own (one step per ``step_s`` of wall time,
   nobody streams then), or on the watchdog. px4_bridge streams at its rate on the steady
@@ -102,7 +103,7 @@ from mpc_landing.core import frames
 from mpc_landing.core.config import ConfigError
 from mpc_landing.core.lockstep import LockstepPacer, SetpointPairer
 from mpc_landing.core.px4_link import (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, Px4Peer,
-                                       auto_land_command, decode_custom_mode)
+                                       AutoLand, decode_custom_mode)
 from mpc_landing.core.scenarios import load_scenario
 from mpc_landing.core.types import AttitudeThrustSetpoint, PoseSample, TwistSample
 from mpc_landing.core.world import Simulator
@@ -113,10 +114,6 @@ from mpc_landing.nodes.runtime import run_node
 
 MODES = ("lockstep", "realtime")
 LINKS = ("topics", "mavlink")
-#: AUTO.LAND: contact held this long [s, wall] before the peer disarms (PX4's land detector
-#: takes about 1 s in three stages); thrust commanded meanwhile [0..1].
-LAND_DETECT_S = 0.5
-LAND_GROUND_THRUST = 0.05
 
 #: A setpoint stamp may lead the plant's sim time by this much [ns]: none in lockstep (the
 #: senders follow /clock), a little clock skew when the senders are on the wall clock.
@@ -240,7 +237,7 @@ class SimPlant(Node):
             self._peer_armed = self.peer.armed
             self._peer_sp_seen = 0          # SET_ATTITUDE_TARGETs counted at the last step
             self._peer_sp_fwd: float | None = None  # stamp of the last setpoint forwarded
-            self._contact_since: float | None = None
+            self._autoland = AutoLand()
             self._events_logged = 0
 
         if self.mode == "lockstep":
@@ -373,17 +370,11 @@ class SimPlant(Node):
         t = self.sim.t
         if self._autopilot_flying():
             truth = self.sim.truth()
-            q, thrust = auto_land_command(frames.yaw_from_quat(truth.uav.orientation),
-                                          float(truth.uav.velocity[2]),
-                                          self.sim.params.hover_thrust)
-            if truth.contact is not None:
-                thrust = LAND_GROUND_THRUST
-                if self._contact_since is None:
-                    self._contact_since = wall
-                if wall - self._contact_since >= LAND_DETECT_S:
-                    peer.land_complete(wall)
-            else:
-                self._contact_since = None
+            q, thrust, landed = self._autoland.command(
+                wall, frames.yaw_from_quat(truth.uav.orientation), float(truth.uav.velocity[2]),
+                truth.contact is not None, self.sim.params.hover_thrust)
+            if landed:
+                peer.land_complete(wall)
             self.sim.send_setpoint(t, AttitudeThrustSetpoint(t, q, thrust))
             self.counts["autoland_setpoints"] += 1
         elif peer.armed and peer.offboard and peer.setpoint is not None \
