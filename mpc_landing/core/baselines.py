@@ -70,11 +70,21 @@ class _Base:
             self._yaw_hold = frames.yaw_from_quat(q)
         return self._yaw_hold
 
-    def _heading_frame(self, state: VehicleState, ref: Reference):
-        """(yaw setpoint, rows p, v, p_ref, v_ref, a_ref in the heading frame)."""
+    def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
+        """Validate, go to the heading frame, run the law (:meth:`_control`), output."""
+        t0 = time.perf_counter()
+        problem = invalid_input(t, state, ref)
+        if problem:
+            return self._fallback(t, problem, t0)
         yaw = self._yaw(state, ref)
-        return yaw, _heading_vectors(yaw, state.position, state.velocity, ref.position,
-                                     ref.velocity, ref.acceleration)
+        rows = _heading_vectors(yaw, state.position, state.velocity, ref.position,
+                                ref.velocity, ref.acceleration)
+        thrust_n, phi, theta = self._control(state, *rows)
+        return self._command(t, thrust_n, phi, theta, yaw, t0)
+
+    def _control(self, state: VehicleState, p, v, rp, rv, ra) -> tuple[float, float, float]:
+        """The law: heading-frame rows [m, m/s, m/s^2] -> (thrust deviation N, phi, theta rad)."""
+        raise NotImplementedError
 
     def _command(self, t, thrust_n, phi, theta, yaw, t0) -> MPCCommand:
         s = self.settings
@@ -135,13 +145,8 @@ class PIDController(_Base):
         self._v_prev: np.ndarray | None = None
         self._dv = np.zeros(3)
 
-    def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
-        t0 = time.perf_counter()
-        problem = invalid_input(t, state, ref)
-        if problem:
-            return self._fallback(t, problem, t0)
+    def _control(self, state, p, v, rp, rv, ra) -> tuple[float, float, float]:
         s = self.settings
-        yaw, (p, v, rp, rv, ra) = self._heading_frame(state, ref)
         kp = np.array([s.kp_xy, s.kp_xy, s.kp_z])
         v_sp = rv + kp * (rp - p)
         v_sp[:2] = np.clip(v_sp[:2], -s.vel_max_xy, s.vel_max_xy)
@@ -158,8 +163,7 @@ class PIDController(_Base):
         kv = np.array([s.kv_xy, s.kv_xy, s.kv_z])
         kd = np.array([s.kd_xy, s.kd_xy, 0.0])
         acc = ra + kv * err + self._integral - kd * dv
-        thrust_n, phi, theta = _accel_to_input(acc, s.gravity, s.mass_kg)
-        return self._command(t, thrust_n, phi, theta, yaw, t0)
+        return _accel_to_input(acc, s.gravity, s.mass_kg)
 
 
 @dataclass(frozen=True)
@@ -226,13 +230,8 @@ class LQRController(_Base):
         super().reset()
         self._integral = np.zeros(3)
 
-    def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
-        t0 = time.perf_counter()
-        problem = invalid_input(t, state, ref)
-        if problem:
-            return self._fallback(t, problem, t0)
+    def _control(self, state, p, v, rp, rv, ra) -> tuple[float, float, float]:
         s = self.settings
-        yaw, (p, v, rp, rv, ra) = self._heading_frame(state, ref)
         u_ff, phi_ff, theta_ff = _accel_to_input(ra, s.gravity, s.mass_kg)
         x = np.concatenate([p - rp, v - rv])
         if self.nx == 8:
@@ -241,4 +240,4 @@ class LQRController(_Base):
         lim = s.integral_max
         self._integral = np.clip(self._integral + (p - rp) * s.ts_s, -lim, lim)
         du = -self.K @ np.concatenate([x, self._integral])
-        return self._command(t, u_ff + du[0], phi_ff + du[1], theta_ff + du[2], yaw, t0)
+        return u_ff + du[0], phi_ff + du[1], theta_ff + du[2]
