@@ -116,95 +116,90 @@ def _free_port():
         return so.getsockname()[1]
 
 
-def test_loopback_offboard_arm_and_offboard_loss():
+@pytest.fixture
+def loopback():
+    """A Px4Peer and a companion-side pymavlink connection on free UDP ports, plus an
+    OffboardSession with an arm request and its sender: (peer, conn, session, sender)."""
     from pymavlink import mavutil
 
     px4_port, comp_port = _free_port(), _free_port()
     peer = pl.Px4Peer(px4_port, comp_port)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{comp_port}", source_system=1,
                                       source_component=191)
+    s = OffboardSession()
+    s.arm_request(0.0, True)
     try:
-        s = OffboardSession()
-        tx = pl.MavlinkSender(conn, 1, 1)
-        s.arm_request(0.0, True)
-        q = frames.quat_from_euler(0.05, -0.02, 0.3)
-        t = 0.0
-        for _ in range(250):  # 5 s at 50 Hz
-            peer.poll(t)
-            tx.receive(s, t)
-            s.setpoint(t, q, 0.55)
-            tx.send(s.tick(t), t)
-            if peer.armed:
-                break
-            t += 0.02
-        peer.poll(t + 0.01)
-        assert peer.armed and peer.mode == "OFFBOARD", peer.events
-        assert any("armed" in e for _, e in peer.events)
-        assert peer.setpoint is not None
-        assert np.allclose(peer.setpoint[1], frames.quat_map_flu_to_ned_frd(q), atol=1e-6)
-        assert abs(peer.setpoint[2] - 0.55) < 1e-6
-        t_stop = t
-        while t < t_stop + 1.5:  # stop streaming
-            t += 0.02
-            peer.poll(t)
-            tx.receive(s, t)
-            tx.send(s.tick(t), t)
-        assert peer.mode == "AUTO.LAND" and peer.armed
-        t_loss = [te for te, e in peer.events if "offboard lost" in e][0]
-        assert 1.0 <= t_loss - t_stop <= 1.15  # COM_OF_LOSS_T + one poll
+        yield peer, conn, s, pl.MavlinkSender(conn, 1, 1)
     finally:
         conn.close()
         peer.close()
 
 
-def test_loopback_landed_disarm_and_peer_denies_disarm_in_flight():
-    from pymavlink import mavutil
+def test_loopback_offboard_arm_and_offboard_loss(loopback):
+    peer, conn, s, tx = loopback
+    q = frames.quat_from_euler(0.05, -0.02, 0.3)
+    t = 0.0
+    for _ in range(250):  # 5 s at 50 Hz
+        peer.poll(t)
+        tx.receive(s, t)
+        s.setpoint(t, q, 0.55)
+        tx.send(s.tick(t), t)
+        if peer.armed:
+            break
+        t += 0.02
+    peer.poll(t + 0.01)
+    assert peer.armed and peer.mode == "OFFBOARD", peer.events
+    assert any("armed" in e for _, e in peer.events)
+    assert peer.setpoint is not None
+    assert np.allclose(peer.setpoint[1], frames.quat_map_flu_to_ned_frd(q), atol=1e-6)
+    assert abs(peer.setpoint[2] - 0.55) < 1e-6
+    t_stop = t
+    while t < t_stop + 1.5:  # stop streaming
+        t += 0.02
+        peer.poll(t)
+        tx.receive(s, t)
+        tx.send(s.tick(t), t)
+    assert peer.mode == "AUTO.LAND" and peer.armed
+    t_loss = [te for te, e in peer.events if "offboard lost" in e][0]
+    assert 1.0 <= t_loss - t_stop <= 1.15  # COM_OF_LOSS_T + one poll
 
-    px4_port, comp_port = _free_port(), _free_port()
-    peer = pl.Px4Peer(px4_port, comp_port)
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{comp_port}", source_system=1,
-                                      source_component=191)
-    try:
-        s = OffboardSession()
-        tx = pl.MavlinkSender(conn, 1, 1)
-        s.arm_request(0.0, True)
-        t = 0.0
 
-        def step(stream):
-            peer.poll(t)
-            tx.receive(s, t)
-            if stream:
-                s.setpoint(t, LEVEL, 0.6)
-            tx.send(s.tick(t), t)
+def test_loopback_landed_disarm_and_peer_denies_disarm_in_flight(loopback):
+    peer, conn, s, tx = loopback
+    t = 0.0
 
-        while not peer.armed and t < 5.0:
-            step(True)
-            t += 0.02
-        assert peer.armed
-        # A normal disarm in flight (thrust 0.6) is denied by the peer, as PX4 does.
-        conn.mav.command_long_send(1, 1, pl.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
-        for _ in range(5):
-            t += 0.02
-            step(True)
-        assert peer.armed
-        assert s.counts[f"ack.{pl.MAV_CMD_COMPONENT_ARM_DISARM}.{pl.MAV_RESULT_DENIED}"] >= 1
-        # Touchdown (before PX4's next 1 Hz HEARTBEAT: the session knows "armed" from the ack):
-        # arm request false -> low thrust, then a normal disarm that PX4 accepts.
-        s.arm_request(t, False)
-        t_off = t
-        while peer.armed and t < t_off + 4.0:
-            t += 0.02
-            step(False)
-        assert not peer.armed and "disarmed" in [e for _, e in peer.events], peer.events
-        assert peer.mode == "OFFBOARD"  # no offboard loss: the low thrust kept the signal
-        assert 1.0 <= t - t_off <= 2.6
-        for _ in range(10):
-            t += 0.02
-            step(False)
-        assert s.tick(t).phase == "idle" and not s.tick(t).send_setpoint
-    finally:
-        conn.close()
-        peer.close()
+    def step(stream):
+        peer.poll(t)
+        tx.receive(s, t)
+        if stream:
+            s.setpoint(t, LEVEL, 0.6)
+        tx.send(s.tick(t), t)
+
+    while not peer.armed and t < 5.0:
+        step(True)
+        t += 0.02
+    assert peer.armed
+    # A normal disarm in flight (thrust 0.6) is denied by the peer, as PX4 does.
+    conn.mav.command_long_send(1, 1, pl.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+    for _ in range(5):
+        t += 0.02
+        step(True)
+    assert peer.armed
+    assert s.counts[f"ack.{pl.MAV_CMD_COMPONENT_ARM_DISARM}.{pl.MAV_RESULT_DENIED}"] >= 1
+    # Touchdown (before PX4's next 1 Hz HEARTBEAT: the session knows "armed" from the ack):
+    # arm request false -> low thrust, then a normal disarm that PX4 accepts.
+    s.arm_request(t, False)
+    t_off = t
+    while peer.armed and t < t_off + 4.0:
+        t += 0.02
+        step(False)
+    assert not peer.armed and "disarmed" in [e for _, e in peer.events], peer.events
+    assert peer.mode == "OFFBOARD"  # no offboard loss: the low thrust kept the signal
+    assert 1.0 <= t - t_off <= 2.6
+    for _ in range(10):
+        t += 0.02
+        step(False)
+    assert s.tick(t).phase == "idle" and not s.tick(t).send_setpoint
 
 
 def test_auto_land_descends_then_declares_the_landing_after_contact():
