@@ -126,3 +126,9 @@ def mission_main(args) -> int:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
     return 0
+
+
+def cli_main(args) -> int:
+    """``mpc-landing bench mpc|mission``."""
+    return main(args) if args.what == "mpc" else mission_main(args)
+

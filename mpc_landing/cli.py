@@ -132,36 +132,26 @@ def main(argv=None) -> int:
         return 2
 
 
+#: Subcommand -> (module under mpc_landing, function(args) -> exit code); imported lazily so
+#: `--help` and the light commands never load rclpy or the solvers.
+_HANDLERS = {
+    "mpc-demo": ("demo", "main"),
+    "mission": ("missions_cli", "mission_main"),
+    "eval": ("missions_cli", "eval_main"),
+    "compare": ("missions_cli", "compare_main"),
+    "run": ("orchestrate", "cli_main"),
+    "bench": ("bench", "cli_main"),
+    "record": ("nodes.recorder", "run_cli"),
+    "replay": ("nodes.replayer", "run_cli"),
+    "bag-info": ("bag", "info_main"),
+}
+
+
 def _dispatch(args) -> int:
-    if args.command == "mpc-demo":
-        from . import demo
-        return demo.main(args)
-    if args.command == "mission":
-        from . import missions_cli
-        return missions_cli.mission_main(args)
-    if args.command == "eval":
-        from . import missions_cli
-        return missions_cli.eval_main(args)
-    if args.command == "compare":
-        from . import missions_cli
-        return missions_cli.compare_main(args)
-    if args.command == "run":
-        from . import orchestrate
-        overrides = orchestrate.sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
-        return orchestrate.run(args.profile, args.namespace, args.time_limit, args.record, overrides)
-    if args.command == "bench":
-        from . import bench
-        return bench.main(args) if args.what == "mpc" else bench.mission_main(args)
-    if args.command == "record":
-        from .nodes import recorder
-        return recorder.run_cli(args)
-    if args.command == "replay":
-        from .nodes import replayer
-        return replayer.run_cli(args)
-    if args.command == "bag-info":
-        from . import bag
-        return bag.info_main(args)
-    raise AssertionError(args.command)
+    import importlib
+
+    module, func = _HANDLERS[args.command]
+    return getattr(importlib.import_module(f"mpc_landing.{module}"), func)(args)
 
 
 if __name__ == "__main__":

@@ -209,3 +209,10 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     print(f"[orchestrator] {why}; exit codes: "
           + ", ".join(f"{k}={v}" for k, v in codes.items()), flush=True)
     return outcome
+
+
+def cli_main(args) -> int:
+    """``mpc-landing run``: the simulated profiles get the scenario's overrides."""
+    overrides = sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
+    return run(args.profile, args.namespace, args.time_limit, args.record, overrides)
+
