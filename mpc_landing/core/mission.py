@@ -93,23 +93,21 @@ class MissionConfig:
                    camera=load_node_block("mocap_bridge.yaml", "camera", CameraConfig))
 
 
-def camera_config(scenario: Scenario, base: CameraConfig | None = None) -> CameraConfig:
-    """The camera model of a scenario over ``base`` (the mocap_bridge's camera block): the
-    scenario's ``detection`` block sets the cone, range and dropout; the rest (axis,
-    offset, marker size) stays the vehicle's."""
-    det = scenario.detection
-    base = base or CameraConfig()
-    return dataclasses.replace(base, half_angle_deg=det.fov_half_angle_deg, max_range=det.range_m,
-                               dropout_probability=det.dropout_prob)
-
-
 def camera_params(scenario: Scenario) -> dict:
     """The mocap_bridge parameters that make its camera the scenario's (``detection``
-    block), for a simulated graph: what :func:`camera_config` applies in the ROS-free run."""
+    block: cone, range, dropout); the rest (axis, offset, marker size) stays the vehicle's.
+    A simulated graph passes these to the node; :func:`camera_config` applies the same."""
     det = scenario.detection
     return {"camera.half_angle_deg": float(det.fov_half_angle_deg),
             "camera.max_range": float(det.range_m),
             "camera.dropout_probability": float(det.dropout_prob)}
+
+
+def camera_config(scenario: Scenario, base: CameraConfig | None = None) -> CameraConfig:
+    """The ROS-free runner's camera: ``base`` (the mocap_bridge's camera block) with
+    :func:`camera_params` applied."""
+    changes = {k.split(".", 1)[1]: v for k, v in camera_params(scenario).items()}
+    return dataclasses.replace(base or CameraConfig(), **changes)
 
 
 @dataclass
