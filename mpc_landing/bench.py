@@ -14,9 +14,9 @@ import platform
 
 import numpy as np
 
-from .core.linear_plant import LinearPlant, LinearPlantParams
+from .core.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
 from .core.mpc import PositionMPC, load_settings
-from .core.types import AttitudeThrustSetpoint, Reference
+from .core.types import Reference
 
 STEPS = 3000
 
@@ -28,20 +28,17 @@ def stats_us(seconds) -> dict:
 
 
 def closed_loop_timings(settings, plant_params, steps: int = STEPS):
-    """(step times, solve times, fraction of steps with an active bound) [s]."""
-    mpc = PositionMPC(settings)
+    """(step times, solve times, fraction of steps with an active bound) [s]: 2 m steps in
+    x every 3 s, so the tilt bounds are active in part of the steps."""
+    period = 150 * settings.ts_s
+
+    def reference(t):
+        return Reference(t, np.array([2.0 if int(t / period + 1e-9) % 2 else 0.0, 0.0, 1.0]),
+                         yaw=0.0)
+
     plant = LinearPlant(plant_params, position=(0.0, 0.0, 1.0))
-    step_t, solve_t, active = [], [], 0
-    for k in range(steps):
-        target = np.array([2.0 if (k // 150) % 2 else 0.0, 0.0, 1.0])
-        t = plant.t
-        cmd = mpc.step(t, plant.state(), Reference(t, target, yaw=0.0))
-        plant.send(AttitudeThrustSetpoint(t, cmd.orientation, cmd.thrust))
-        plant.step(settings.ts_s)
-        step_t.append(cmd.step_time_s)
-        solve_t.append(cmd.solve_time_s)
-        active += cmd.active_constraints > 0
-    return np.array(step_t), np.array(solve_t), active / steps
+    log = run_closed_loop(PositionMPC(settings), plant, reference, steps * settings.ts_s)
+    return log.step_time_s, log.solve_time_s, float(np.mean(log.active > 0))
 
 
 def run_bench(steps: int = STEPS, progress=None) -> dict:

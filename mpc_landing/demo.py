@@ -10,49 +10,18 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from .core.linear_plant import LinearPlant, LinearPlantParams
+from .core.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
 from .core.mpc import PositionMPC, load_settings
-from .core.types import AttitudeThrustSetpoint, Reference
+from .core.types import Reference
 from .core.waypoints import WaypointSequencer
 
 PLANTS = {
     "ideal": LinearPlantParams(),                               # eq. (17)
     "px4": LinearPlantParams(tau_s=0.165, delay_s=0.08),         # the simulator's attitude loop, fitted: lag + dead time + link
 }
-
-
-@dataclass
-class Trace:
-    """One run's rows (50 Hz): t [s], position/reference [m; map], u [N, rad, rad, rad]."""
-
-    t: list
-    position: list
-    reference: list
-    u: list
-    thrust: list
-
-
-def _fly(mpc: PositionMPC, plant: LinearPlant, reference_fn, duration_s: float, stop=None) -> Trace:
-    tr = Trace([], [], [], [], [])
-    ts = mpc.settings.ts_s
-    for _ in range(int(round(duration_s / ts))):
-        s = plant.state()
-        r = reference_fn(plant.t, s)
-        cmd = mpc.step(plant.t, s, r)
-        plant.send(AttitudeThrustSetpoint(plant.t, cmd.orientation, cmd.thrust))
-        tr.t.append(plant.t)
-        tr.position.append(s.position.tolist())
-        tr.reference.append(r.position.tolist())
-        tr.u.append(cmd.u.tolist())
-        tr.thrust.append(cmd.thrust)
-        plant.step(ts)
-        if stop is not None and stop():
-            break
-    return tr
 
 
 def circle_reference(t: float, radius: float = 1.0, speed: float = 1.0, z: float = 1.0) -> Reference:
@@ -72,7 +41,7 @@ def run_demo(config: str, plant_name: str | None = None) -> tuple[dict, dict]:
     seq = WaypointSequencer()
     mpc = PositionMPC(settings)
     plant = LinearPlant(params, position=seq.waypoints[0])
-    wp = _fly(mpc, plant, lambda t, s: seq.reference(t, s.position, s.velocity), 60.0,
+    wp = run_closed_loop(mpc, plant, lambda t, s: seq.reference(t, s.position, s.velocity), 60.0,
               stop=lambda: seq.done)
     pos, refs = np.array(wp.position), np.array(wp.reference)
     u = np.array(wp.u)
@@ -80,7 +49,7 @@ def run_demo(config: str, plant_name: str | None = None) -> tuple[dict, dict]:
 
     mpc = PositionMPC(settings)
     plant = LinearPlant(params, position=(1.0, 0.0, 1.0))
-    circ = _fly(mpc, plant, lambda t, s: circle_reference(t), 20.0)
+    circ = run_closed_loop(mpc, plant, lambda t, s: circle_reference(t), 20.0)
     cpos, cref = np.array(circ.position), np.array(circ.reference)
     cerr = np.linalg.norm(cpos[-250:, :2] - cref[-250:, :2], axis=1)
     cu = np.array(circ.u)
@@ -101,7 +70,7 @@ def run_demo(config: str, plant_name: str | None = None) -> tuple[dict, dict]:
             "max_tilt_deg": round(float(np.degrees(np.abs(cu[-250:, 1:3]).max())), 2),
         },
     }
-    return metrics, {"waypoints": wp, "circle": circ}
+    return metrics, {"waypoints": wp, "circle": circ}   # ClosedLoopLog each
 
 
 def plot_demo(metrics: dict, traces: dict, path: str) -> None:

@@ -105,19 +105,24 @@ class ClosedLoopLog:
     active: np.ndarray
 
 
-def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: float) -> ClosedLoopLog:
+def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: float,
+                    stop=None) -> ClosedLoopLog:
     """Fly ``controller`` (anything with ``step(t, state, ref) -> command``) on ``plant``.
 
-    reference_fn(t) -> Reference. The command is sent with the step's stamp and the plant
-    integrates one controller period between steps.
+    reference_fn(t) -> Reference, or reference_fn(t, state) when it needs the vehicle state
+    (a waypoint sequencer). The command is sent with the step's stamp and the plant
+    integrates one controller period between steps; ``stop()`` true ends the run early.
     """
+    import inspect
+
+    wants_state = len(inspect.signature(reference_fn).parameters) == 2
     ts = controller.settings.ts_s
     n = int(round(duration_s / ts))
     rows = {k: [] for k in ("t", "p", "v", "r", "u", "thr", "tilt", "st", "dt", "sdt", "act")}
     for k in range(n):
         t = plant.t
         state = plant.state()
-        ref = reference_fn(t)
+        ref = reference_fn(t, state) if wants_state else reference_fn(t)
         cmd = controller.step(t, state, ref)
         plant.send(AttitudeThrustSetpoint(t, cmd.orientation, cmd.thrust))
         rows["t"].append(t)
@@ -133,6 +138,8 @@ def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: fl
         rows["sdt"].append(cmd.solve_time_s)
         rows["act"].append(cmd.active_constraints)
         plant.step(ts)
+        if stop is not None and stop():
+            break
     a = {k: np.array(v) for k, v in rows.items() if k != "st"}
     return ClosedLoopLog(a["t"], a["p"], a["v"], a["r"], a["u"], a["thr"], a["tilt"],
                          tuple(rows["st"]), a["dt"], a["sdt"], a["act"])
