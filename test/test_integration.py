@@ -80,7 +80,7 @@ def test_graph_lands_on_the_moving_pad(graph_run):
     offset = (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5
     assert offset < 0.05
     assert td["relative_speed"] < 0.5
-    assert td["t"] / r["wall"] > 1.0             # lockstep: faster than real time (measured 2.3x)
+    assert td["t"] / r["wall"] > 1.0             # lockstep: faster than real time (measured 12.9 s in 5.6 s)
     assert r["counts"]["published"] > 200 and r["counts"].get("invalid_input", 0) == 0
 
 
