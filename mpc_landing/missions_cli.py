@@ -54,9 +54,19 @@ def eval_main(args) -> int:
 
     scenarios = args.scenario or list_scenarios()
     jobs = args.jobs or os.cpu_count() or 1
+    config = None
+    if args.estimator:
+        import dataclasses
+
+        from .core.mission import MissionConfig
+        method, _, model = args.estimator.partition("-")
+        shipped = MissionConfig.shipped()
+        est = dataclasses.replace(shipped.estimator, method=method,
+                                  **({"model": model} if model else {}))
+        config = dataclasses.replace(shipped, estimator=est)
     cells = len(scenarios) * (len(args.speed) if args.speed else 1)
     with tqdm(total=cells * args.seeds, desc="eval", unit="mission") as bar:
-        results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs,
+        results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs, config=config,
                             progress=lambda r: bar.update(1), speeds=args.speed)
     summary = summarize(results)
     print(format_table(summary))
