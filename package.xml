@@ -36,6 +36,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
+  <test_depend>python3-import-linter-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

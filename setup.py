@@ -61,15 +61,14 @@ setup(
         "matplotlib>=3.7",
         "tqdm>=4.60",
     ],
-    extras_require={"test": ["pytest>=7", "hypothesis>=6.80"]},
+    extras_require={"test": ["pytest>=7", "hypothesis>=6.80", "ruff>=0.6", "import-linter>=2.0"]},
     zip_safe=True,
     maintainer="mpc_landing developers",
     maintainer_email="mpc-landing@example.org",
     description="Landing a PX4 quadrotor on a moving platform with linear MPC (ROS 2 Jazzy).",
     license="BSD-3-Clause",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [f"{name} = {target}" for name, target in NODES.items()]
-        + ["mpc-landing = mpc_landing.cli:main"],
+        + ["mpc-landing = mpc_landing.cli.main:main"],
     },
 )

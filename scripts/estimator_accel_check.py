@@ -14,12 +14,12 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from mpc_landing.core.estimator import TargetEstimator  # noqa: E402
-from mpc_landing.core.evaluation import with_speed  # noqa: E402
-from mpc_landing.core.mission import MissionConfig  # noqa: E402
-from mpc_landing.core.mocap import MocapProcessor  # noqa: E402
-from mpc_landing.core.scenarios import load_scenario  # noqa: E402
-from mpc_landing.core.world import Simulator  # noqa: E402
+from mpc_landing.core.evaluation.batch import with_speed  # noqa: E402
+from mpc_landing.core.evaluation.mission import MissionConfig  # noqa: E402
+from mpc_landing.core.flight.estimator import TargetEstimator  # noqa: E402
+from mpc_landing.core.flight.mocap import MocapProcessor  # noqa: E402
+from mpc_landing.core.sim.scenarios import load_scenario  # noqa: E402
+from mpc_landing.core.sim.simulator import Simulator  # noqa: E402
 
 
 def errors(process_noise: float, seconds: float = 30.0):

@@ -17,9 +17,9 @@ import proxsuite
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from mpc_landing.core.linear_plant import LinearPlant, LinearPlantParams  # noqa: E402
-from mpc_landing.core.mpc import PositionMPC, load_settings  # noqa: E402
-from mpc_landing.core.types import AttitudeThrustSetpoint, Reference  # noqa: E402
+from mpc_landing.core.flight.mpc import PositionMPC, load_settings  # noqa: E402
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, Reference  # noqa: E402
+from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams  # noqa: E402
 
 PX = proxsuite.proxqp
 

@@ -19,17 +19,17 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from ros_helpers import private_context, spin_until
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
-from mpc_landing import bag
-from mpc_landing.cli import build_parser, main as cli_main
+from mpc_landing.cli.main import build_parser
+from mpc_landing.cli.main import main as cli_main
+from mpc_landing.io import bag
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos, sensor_qos
 from mpc_landing.nodes.recorder import Recorder
 from mpc_landing.nodes.replayer import Replayer
-
-from ros_helpers import private_context, spin_until
 
 N_POSE, POSE_DT_S = 20, 0.02          # 20 poses 20 ms apart: a 0.38 s recording
 ARM_EVERY = 5                          # guidance/arm (latched) with every 5th pose

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from mpc_landing.cli import build_parser, main
+from mpc_landing.cli.main import build_parser, main
 
 SUBCOMMANDS = ("mpc-demo", "mission", "eval", "compare", "bench")
 

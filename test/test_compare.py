@@ -3,7 +3,7 @@ the printed tuning does (asserted, so the difference stays documented)."""
 
 import pytest
 
-from mpc_landing.core.compare import run_compare
+from mpc_landing.core.evaluation.compare import run_compare
 
 
 @pytest.fixture(scope="module")

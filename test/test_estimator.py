@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core.config import ConfigError, from_mapping
-from mpc_landing.core.estimator import EstimatorConfig, TargetEstimator, extrapolate
-from mpc_landing.core.types import PoseSample, TargetEstimate
+from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator, extrapolate
+from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 
 DT = 0.02
 P0 = np.array([1.0, 2.0, 0.2])

@@ -8,8 +8,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
-from mpc_landing.core.filters import (BUTTERWORTH_DAMPING, FilteredDifferentiator,
-                                      SecondOrderLowPass, lowpass_gain, lowpass_step_response)
+from mpc_landing.core.flight.filters import (
+    BUTTERWORTH_DAMPING,
+    FilteredDifferentiator,
+    SecondOrderLowPass,
+    lowpass_gain,
+    lowpass_step_response,
+)
 
 
 def run(filt, ts, us):

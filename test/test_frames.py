@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from mpc_landing.core import frames
+from mpc_landing.core.flight import frames
 
 angles = st.floats(-math.pi, math.pi, allow_nan=False)
 

@@ -10,9 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core.config import ConfigError, from_mapping
-from mpc_landing.core.guidance import (Guidance, GuidanceConfig, Spiral, clip_to_geofence)
-from mpc_landing.core.types import Mode, PoseSample, Reference, TargetEstimate, TwistSample
+from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.guidance import Guidance, clip_to_geofence
+from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.patrol import Spiral
+from mpc_landing.core.flight.types import Mode, PoseSample, Reference, TargetEstimate, TwistSample
 
 DT = 0.02
 TAN30 = math.tan(math.radians(30.0))

@@ -9,19 +9,18 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from ros_helpers import private_context
 from std_msgs.msg import String
 
-from mpc_landing.core.config import config_dir
-from mpc_landing.core.mission import camera_params, run_mission
-from mpc_landing.core.scenarios import load_scenario
+from mpc_landing.core.evaluation.mission import camera_params, run_mission
+from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.nodes.guidance import GuidanceNode
 from mpc_landing.nodes.mocap_bridge import MocapBridge
 from mpc_landing.nodes.mpc_controller import MpcController
 from mpc_landing.nodes.qos import latched_qos
 from mpc_landing.nodes.sim_plant import SimPlant
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
-
-from ros_helpers import private_context
 
 NODES = ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller")
 

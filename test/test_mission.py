@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core.evaluation import summarize, wilson_interval
-from mpc_landing.core.mission import MissionConfig, MissionRunner, run_mission
-from mpc_landing.core.scenarios import load_scenario
-from mpc_landing.core.types import Mode
+from mpc_landing.core.evaluation.batch import summarize, wilson_interval
+from mpc_landing.core.evaluation.mission import MissionConfig, MissionRunner, run_mission
+from mpc_landing.core.flight.types import Mode
+from mpc_landing.core.sim.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +92,7 @@ def test_shipped_params_are_what_the_runner_uses():
 def test_flight_default_step_in_the_full_simulator():
     """A 1 m step from hover on the nonlinear plant (PX4-like attitude loop, motor lag, drag,
     link delay, mocap noise). Measured: 0.8 % overshoot, 1.7 s to the 5 % band, 27 deg."""
-    from mpc_landing.core.compare import fly_waypoints
+    from mpc_landing.core.evaluation.compare import fly_waypoints
 
     tr = fly_waypoints("mpc", time_limit_s=6.0, waypoints=((0.0, 0.0, 1.0), (1.0, 0.0, 1.0)),
                        stop_when_done=False)

@@ -5,13 +5,22 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import ConfigError, from_mapping
-from mpc_landing.core.mocap import (REJECT_BAD_QUATERNION, REJECT_FROZEN, REJECT_FUTURE,
-                                    REJECT_JUMP, REJECT_NON_FINITE, REJECT_STALE,
-                                    REJECT_TIME_BACKWARDS, CameraConfig, CameraModel,
-                                    MocapConfig, MocapProcessor)
-from mpc_landing.core.types import PoseSample
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.mocap import (
+    REJECT_BAD_QUATERNION,
+    REJECT_FROZEN,
+    REJECT_FUTURE,
+    REJECT_JUMP,
+    REJECT_NON_FINITE,
+    REJECT_STALE,
+    REJECT_TIME_BACKWARDS,
+    CameraConfig,
+    CameraModel,
+    MocapConfig,
+    MocapProcessor,
+)
+from mpc_landing.core.flight.types import PoseSample
 
 Q_ID = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -270,7 +279,7 @@ def test_camera_config_validation_names_the_key():
 def test_marker_radius_keeps_a_pad_in_view_at_close_range():
     """5 cm above a pad whose centre is 8 cm off the axis: 58 deg off-axis, outside a 35 deg
     cone; a 0.1 m marker still reaches into the cone (atan(0.1/0.094) = 47 deg)."""
-    from mpc_landing.core.mocap import CameraConfig, CameraModel
+    from mpc_landing.core.flight.mocap import CameraConfig, CameraModel
     uav = PoseSample(0.0, np.array([0.0, 0.0, 0.35]), np.array([1.0, 0.0, 0.0, 0.0]))
     pad = np.array([0.08, 0.0, 0.30])
     assert not CameraModel(CameraConfig(half_angle_deg=35.0)).detect(uav, pad).detected

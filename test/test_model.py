@@ -5,8 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core.model import (attitude_lag_model, augment_delta_u, paper_model,
-                                    prediction_matrices)
+from mpc_landing.core.flight.model import (
+    attitude_lag_model,
+    augment_delta_u,
+    paper_model,
+    prediction_matrices,
+)
 
 
 def sig4(x):

@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import ConfigError, from_mapping
-from mpc_landing.core.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
-from mpc_landing.core.mpc import MPCSettings, PositionMPC, Status, load_settings
-from mpc_landing.core.types import Reference, VehicleState
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.mpc import MPCSettings, PositionMPC, Status, load_settings
+from mpc_landing.core.flight.types import Reference, VehicleState
+from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
 
 PAPER = load_settings("paper")
 DEFAULT = load_settings("default")

@@ -12,19 +12,18 @@ import rclpy
 import yaml
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import private_context, spin_until
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import config_dir
-from mpc_landing.core.types import PoseSample, TargetEstimate, TwistSample
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.flight.types import PoseSample, TargetEstimate, TwistSample
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.guidance import GuidanceNode
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
-
-from ros_helpers import private_context, spin_until
 
 PARAMS = str(config_dir() / "guidance.yaml")
 YAW = 0.4

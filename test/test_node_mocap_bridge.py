@@ -14,17 +14,16 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import private_context, spin_until
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import config_dir
-from mpc_landing.core.mission import load_node_block
-from mpc_landing.core.mocap import MocapConfig, MocapProcessor
+from mpc_landing.core.evaluation.mission import load_node_block
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.flight.mocap import MocapConfig, MocapProcessor
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.mocap_bridge import MocapBridge
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import pipeline_qos
-
-from ros_helpers import private_context, spin_until
 
 PARAMS = str(config_dir() / "mocap_bridge.yaml")
 RATE_NS = 10_000_000            # 100 Hz mocap

@@ -11,18 +11,17 @@ import rclpy
 import yaml
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import private_context, spin_until
 from std_msgs.msg import Bool
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import config_dir
-from mpc_landing.core.mpc import PositionMPC, load_settings
-from mpc_landing.core.types import PoseSample, Reference, TwistSample, VehicleState
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.flight.mpc import PositionMPC, load_settings
+from mpc_landing.core.flight.types import PoseSample, Reference, TwistSample, VehicleState
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.mpc_controller import MpcController
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
-
-from ros_helpers import private_context, spin_until
 
 PARAMS = str(config_dir() / "mpc_controller.yaml")
 POS, REF = np.array([0.2, -0.1, 0.8]), np.array([0.5, 0.3, 1.0])

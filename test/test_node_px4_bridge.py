@@ -8,19 +8,18 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import private_context, spin_until
 from std_msgs.msg import Bool
 
-from mpc_landing.core import frames
-from mpc_landing.core.px4_link import Px4Peer
-from mpc_landing.core.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.sim.px4_peer import Px4Peer
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.px4_bridge import Px4Bridge
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
-from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-
-from ros_helpers import private_context, spin_until
 
 
 def _free_port():

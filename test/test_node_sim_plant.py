@@ -4,7 +4,7 @@ setpoint, faster than real time, with no watchdog step; half and non-finite setp
 reach the plant; disarm stops the motors (real-time mode); in MAVLink mode px4_bridge flies it through the
 plant's PX4-like peer and offboard loss ends in AUTO.LAND on the ground; bad parameters
 refuse to start.
-Plus the pure pairing/pacing helpers of core/lockstep.py."""
+Plus the pure pairing/pacing helpers of core/sim/lockstep.py."""
 
 import json
 import math
@@ -22,19 +22,19 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from ros_helpers import private_context, spin_until
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
-from mpc_landing.core.config import config_dir
-from mpc_landing.core.lockstep import LockstepPacer, SetpointPairer
-from mpc_landing.core.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.flight.pairing import SetpointPairer
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.sim.lockstep import LockstepPacer
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import StartupError
-from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.px4_bridge import Px4Bridge
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.sim_plant import SimPlant
-
-from ros_helpers import private_context, spin_until
 
 PARAMS = config_dir() / "sim_plant.yaml"
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
@@ -361,7 +361,7 @@ def test_ros2_run_executable_is_installed_and_refuses_bad_params(tmp_path):
     assert "parameter 'mode'" in proc.stderr + proc.stdout
 
 
-# --- the pure helpers (core/lockstep.py) ---------------------------------------------------
+# --- the pure helpers (core/sim/lockstep.py) ---------------------------------------------------
 
 def test_pairer_pairs_by_equal_stamp_and_counts_what_never_pairs():
     p = SetpointPairer(max_pending=3)

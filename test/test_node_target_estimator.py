@@ -14,16 +14,15 @@ import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import private_context, spin_until
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
-from mpc_landing.core.config import config_dir
+from mpc_landing.core.flight.config import config_dir
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
-
-from ros_helpers import private_context, spin_until
 
 PARAMS = str(config_dir() / "target_estimator.yaml")
 CAMERA_NS = 20_000_000            # 50 Hz platform/pose

@@ -7,7 +7,7 @@ import sys
 import pytest
 import yaml
 
-from mpc_landing import orchestrate
+from mpc_landing.cli import orchestrate
 
 
 def test_run_lands_records_and_stops_cleanly(tmp_path):

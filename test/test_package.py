@@ -11,7 +11,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def test_core_imports_with_ros_unimportable():
-    core = sorted(p.stem for p in (ROOT / "mpc_landing" / "core").glob("*.py") if p.stem != "__init__")
+    base = ROOT / "mpc_landing"
+    core = sorted(".".join(p.relative_to(base).with_suffix("").parts)
+                  for p in (base / "core").rglob("*.py") if p.stem != "__init__")
     code = f"""
 import sys
 class Block:
@@ -22,13 +24,13 @@ class Block:
 sys.meta_path.insert(0, Block())
 import importlib
 for m in {core!r}:
-    importlib.import_module('mpc_landing.core.' + m)
+    importlib.import_module('mpc_landing.' + m)
 print(len({core!r}))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          timeout=120)
     assert out.returncode == 0, out.stderr
-    assert int(out.stdout.strip()) == len(core) >= 8
+    assert int(out.stdout.strip()) == len(core) >= 25
 
 
 def _setup_nodes():

@@ -5,12 +5,12 @@ import dataclasses
 
 import pytest
 
-from mpc_landing.core.config import config_dir, load_yaml
-from mpc_landing.core.estimator import EstimatorConfig
-from mpc_landing.core.guidance import GuidanceConfig
-from mpc_landing.core.mission import MissionConfig
-from mpc_landing.core.mocap import CameraConfig, MocapConfig
-from mpc_landing.core.mpc import MPCSettings, ObserverSettings, load_settings
+from mpc_landing.core.evaluation.mission import MissionConfig
+from mpc_landing.core.flight.config import config_dir, load_yaml
+from mpc_landing.core.flight.estimator import EstimatorConfig
+from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
+from mpc_landing.core.flight.mpc import MPCSettings, ObserverSettings, load_settings
 
 
 def _block(filename, key):

@@ -8,11 +8,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import ConfigError
-from mpc_landing.core.plant import (MOTOR_LAYOUT, AttitudeController, QuadrotorParams,
-                                    QuadrotorPlant, QuadState, hover_state, mixer_matrix)
-from mpc_landing.core.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.sim.attitude_loop import AttitudeController
+from mpc_landing.core.sim.quadrotor import (
+    MOTOR_LAYOUT,
+    QuadrotorPlant,
+    QuadState,
+    hover_state,
+    mixer_matrix,
+)
+from mpc_landing.core.sim.quadrotor_params import QuadrotorParams
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 

@@ -6,11 +6,17 @@ import numpy as np
 import pytest
 import yaml
 
-from mpc_landing.core.config import ConfigError
-from mpc_landing.core.scenarios import (LAB_PLANT, Scenario, list_scenarios, load_scenario,
-                                        scenario_from_mapping)
-from mpc_landing.core.types import AttitudeThrustSetpoint
-from mpc_landing.core.world import Simulator, build_trajectory
+from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.sim.platform_paths import build_trajectory
+from mpc_landing.core.sim.scenarios import (
+    LAB_PLANT,
+    Scenario,
+    list_scenarios,
+    load_scenario,
+    scenario_from_mapping,
+)
+from mpc_landing.core.sim.simulator import Simulator
 
 SHIPPED = ["circle_0p5", "default", "figure8_0p8", "line_1p0", "random_walk", "stop_and_go"]
 
@@ -163,7 +169,7 @@ def test_same_seed_same_run_different_seed_different_noise():
 
 
 def test_detection_section_maps_to_the_camera_model():
-    from mpc_landing.core.mocap import CameraModel
+    from mpc_landing.core.flight.mocap import CameraModel
 
     sc = load_scenario("default").with_overrides(detection__axis="world",
                                                  detection__dropout_prob=0.1)

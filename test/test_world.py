@@ -5,13 +5,22 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core import frames
-from mpc_landing.core.plant import QuadrotorParams, QuadrotorPlant, QuadState
-from mpc_landing.core.scenarios import list_scenarios, load_scenario, scenario_from_mapping
-from mpc_landing.core.types import AttitudeThrustSetpoint
-from mpc_landing.core.world import (CircleTrajectory, ContactModel, Figure8Trajectory,
-                                    LineTrajectory, PolylineTrajectory, RandomWalkTrajectory,
-                                    Simulator, StaticTrajectory, build_trajectory)
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.sim.contact import ContactModel
+from mpc_landing.core.sim.platform_paths import (
+    CircleTrajectory,
+    Figure8Trajectory,
+    LineTrajectory,
+    PolylineTrajectory,
+    RandomWalkTrajectory,
+    StaticTrajectory,
+    build_trajectory,
+)
+from mpc_landing.core.sim.quadrotor import QuadrotorPlant, QuadState
+from mpc_landing.core.sim.quadrotor_params import QuadrotorParams
+from mpc_landing.core.sim.scenarios import list_scenarios, load_scenario, scenario_from_mapping
+from mpc_landing.core.sim.simulator import Simulator
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 

@@ -8,11 +8,21 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import (AccelStamped, PoseStamped, QuaternionStamped, TwistStamped,
-                               Vector3Stamped)
+from geometry_msgs.msg import (
+    AccelStamped,
+    PoseStamped,
+    QuaternionStamped,
+    TwistStamped,
+    Vector3Stamped,
+)
 
-from mpc_landing.core.types import (AttitudeThrustSetpoint, PoseSample, Reference, TwistSample,
-                                    VehicleState)
+from mpc_landing.core.flight.types import (
+    AttitudeThrustSetpoint,
+    PoseSample,
+    Reference,
+    TwistSample,
+    VehicleState,
+)
 
 
 def stamp_to_sec(stamp: Time) -> float:
@@ -79,7 +89,7 @@ def vehicle_state(pose: PoseSample, twist: TwistSample) -> VehicleState:
 def reference_from_msgs(pose: PoseStamped, twist: TwistStamped,
                         accel: np.ndarray | None = None) -> Reference:
     """``guidance/reference/{pose,twist}`` (+ optional accel) -> Reference; yaw from the pose."""
-    from mpc_landing.core.frames import yaw_from_quat
+    from mpc_landing.core.flight.frames import yaw_from_quat
 
     ps = pose_from_msg(pose)
     tw = twist_from_msg(twist)
@@ -135,7 +145,7 @@ def reference_to_msgs(ref: Reference, frame_id: str, hold_yaw: float
     ``hold_yaw`` [rad] when the core says "hold the heading" (``ref.yaw is None``), since a
     quaternion cannot say "hold" (``reference_from_msgs`` reads the yaw back).
     """
-    from mpc_landing.core.frames import quat_from_euler
+    from mpc_landing.core.flight.frames import quat_from_euler
 
     yaw = hold_yaw if ref.yaw is None else ref.yaw
     pose = pose_to_msg(PoseSample(ref.t, ref.position, quat_from_euler(0.0, 0.0, yaw)), frame_id)
@@ -185,7 +195,7 @@ def target_from_msgs(pose: PoseStamped, twist: TwistStamped, accel: AccelStamped
     """
     import math
 
-    from mpc_landing.core.types import TargetEstimate
+    from mpc_landing.core.flight.types import TargetEstimate
 
     ps = pose_from_msg(pose)
     age = math.inf if last_measurement_t is None else max(0.0, now - last_measurement_t)
@@ -205,7 +215,7 @@ def ns_to_stamp(ns: int) -> Time:
 
 
 def touchdown_to_msg(event, index: int, stamp_offset_s: float = 0.0):
-    """A :class:`mpc_landing.core.world.TouchdownEvent` -> std_msgs/String with a JSON object.
+    """A :class:`mpc_landing.core.sim.simulator.TouchdownEvent` -> std_msgs/String with a JSON object.
 
     Keys: ``index`` (1 = first touchdown of the run), ``t`` [s; sim time plus
     ``stamp_offset_s``], ``surface`` ("pad" | "ground"), ``position`` [m; map],

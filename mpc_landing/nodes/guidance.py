@@ -36,7 +36,7 @@ Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``autostart`` (tr
 ``Guidance.start`` at the first tick with a fresh UAV pose; false: wait for
 ``guidance/start``), ``stale_timeout_s`` (0.1 s), ``target_timeout_s`` (0.1 s),
 ``diagnostics_period_s`` (1.0 s), and ``guidance.*``, the core's ``GuidanceConfig``
-(read-only; documented in ``core/guidance.py`` and ``config/guidance.yaml``).
+(read-only; documented in ``core/flight/guidance.py`` and ``config/guidance.yaml``).
 
 Safety: a rejected input (non-finite, zero quaternion, time going back, future stamp) is
 counted and never replaces the last good sample. With the UAV pose or twist older than
@@ -57,10 +57,11 @@ from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
-from mpc_landing.core import frames
-from mpc_landing.core.guidance import Guidance, GuidanceConfig
-from mpc_landing.core.inputs import InputGuard
-from mpc_landing.core.types import Mode, TargetEstimate
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.guidance import Guidance
+from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.types import Mode, TargetEstimate
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, build_config, declare, specs_from_dataclass
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos

@@ -15,7 +15,7 @@ Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
 | pub | ``mocap_bridge/diagnostics`` | diagnostic_msgs/DiagnosticArray | per body: accepted, outputs, rejections by reason; camera: detections and why not |
 
 Parameters (node level; ``mocap.*`` and ``camera.*`` are the core's ``MocapConfig`` and
-``CameraConfig``, read-only, documented in ``core/mocap.py`` and ``config/mocap_bridge.yaml``):
+``CameraConfig``, read-only, documented in ``core/flight/mocap.py`` and ``config/mocap_bridge.yaml``):
 
 - ``uav_body`` ("uav"), ``platform_body`` ("platform"): mocap rigid-body names;
 - ``frame_id`` ("map"): frame of every output;
@@ -42,11 +42,16 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 
-from mpc_landing.core.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
-from mpc_landing.core.types import PoseSample
+from mpc_landing.core.flight.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
+from mpc_landing.core.flight.types import PoseSample
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import (ParamSpec, StartupError, build_config, declare,
-                                      specs_from_dataclass)
+from mpc_landing.nodes.params import (
+    ParamSpec,
+    StartupError,
+    build_config,
+    declare,
+    specs_from_dataclass,
+)
 from mpc_landing.nodes.qos import pipeline_qos, sensor_qos
 from mpc_landing.nodes.runtime import run_node
 

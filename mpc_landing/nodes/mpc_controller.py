@@ -18,14 +18,20 @@ import collections
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (
+    AccelStamped,
+    PoseStamped,
+    QuaternionStamped,
+    TwistStamped,
+    Vector3Stamped,
+)
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
-from mpc_landing.core.config import ConfigError, from_mapping
-from mpc_landing.core.inputs import InputGuard
-from mpc_landing.core.mpc import MPCSettings, PositionMPC, Status
-from mpc_landing.core.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.mpc import MPCSettings, PositionMPC, Status
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare, nested
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos

@@ -14,10 +14,13 @@ import re
 from dataclasses import dataclass
 from typing import Any, Iterable
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException, ParameterUninitializedException)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+    ParameterUninitializedException,
+)
 from rclpy.parameter import Parameter
 
 
@@ -148,7 +151,7 @@ def specs_from_dataclass(cls, prefix: str, read_only: bool = True) -> tuple[Para
 def build_config(cls, values: dict[str, Any], prefix: str):
     """The core's config dataclass from the declared parameters under ``prefix``;
     StartupError naming the parameter when the dataclass rejects a value."""
-    from mpc_landing.core.config import ConfigError, from_mapping
+    from mpc_landing.core.flight.config import ConfigError, from_mapping
 
     try:
         return from_mapping(cls, nested(values, f"{prefix}."), f"{prefix}.")

@@ -1,10 +1,10 @@
 """px4_bridge: the MAVLink offboard link to PX4 as an rclpy node (thin wrapper over
-:mod:`mpc_landing.core.px4_link`).
+:mod:`mpc_landing.core.flight.offboard`).
 
 Subscribes ``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint`` (paired by equal stamp;
 attitude FLU -> ``map``), ``guidance/arm`` (latched), ``px4_bridge/kill`` (std_msgs/Bool,
 true = forced disarm, a motor kill) and, for diagnostics only, ``uav/pose``. Sends
-SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.frames`), the mode and
+SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.flight.frames`), the mode and
 arm commands the session decides, and a 1 Hz HEARTBEAT as MAV_TYPE_ONBOARD_CONTROLLER.
 Publishes ``px4/state`` (std_msgs/String, JSON ``{"mode", "armed", "phase"}``, latched, on
 change) and ``px4_bridge/diagnostics``.
@@ -25,8 +25,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool, String
 
-from mpc_landing.core.lockstep import SetpointPairer
-from mpc_landing.core.px4_link import MavlinkSender, OffboardSession, SessionSettings
+from mpc_landing.core.flight.offboard import OffboardSession, SessionSettings
+from mpc_landing.core.flight.pairing import SetpointPairer
+from mpc_landing.io.mavlink import MavlinkSender
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos

@@ -8,7 +8,7 @@ sim time has not started, messages are counted and dropped rather than logged at
 ``topic:pkg/msg/Type`` pairs subscribed at once. The subscription QoS follows the
 publishers' offers as rosbag2 does; a topic in ``latched_topics`` with no publisher yet is
 subscribed transient local. The bag folder, its ``<name>_0.mcap`` and ``metadata.yaml`` are
-laid out by :mod:`mpc_landing.bag`; ``metadata.yaml`` is written when the node is destroyed
+laid out by :mod:`mpc_landing.io.bag`; ``metadata.yaml`` is written when the node is destroyed
 (Ctrl-C or ``destroy_node``). No frames are touched.
 """
 
@@ -27,10 +27,15 @@ from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
-from mpc_landing import bag
+from mpc_landing.io import bag
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare
 from mpc_landing.nodes.runtime import run_node
 
@@ -128,7 +133,7 @@ def qos_to_rclpy(p: bag.QosProfile) -> QoSProfile:
 
 
 class Recorder(Node):
-    """Raw subscriptions -> :class:`mpc_landing.bag.BagWriter`."""
+    """Raw subscriptions -> :class:`mpc_landing.io.bag.BagWriter`."""
 
     NODE_NAME = "recorder"
 

@@ -2,11 +2,11 @@
 
 Each stored message is published raw — the CDR bytes as recorded — when it falls due: the
 message logged at L [ns] goes out at ``t0 + (L - bag start) / rate`` on the steady clock
-(:class:`mpc_landing.bag.PlaybackClock`), t0 being the start (after ``delay_s``, or at
+(:class:`mpc_landing.io.bag.PlaybackClock`), t0 being the start (after ``delay_s``, or at
 :meth:`Replayer.resume` with ``start_paused``). With ``clock``, ``/clock`` carries the bag's
 log time: with each message, and every 1/``clock_rate_hz`` in between (never backwards within
 a pass); the bag's own ``/clock`` is then not replayed. Publishers offer the recorded QoS
-(:func:`mpc_landing.bag.playback_qos`), so latched topics are replayed transient local.
+(:func:`mpc_landing.io.bag.playback_qos`), so latched topics are replayed transient local.
 Scheduling uses steady time, not the node clock: this node is the source of sim time.
 No frames are touched.
 """
@@ -20,7 +20,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mpc_landing import bag
+from mpc_landing.io import bag
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare
 from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.recorder import declare_string_arrays, message_class, qos_to_rclpy

@@ -1,8 +1,8 @@
 """sim_plant: the simulated quadrotor, pad and mocap as an rclpy node, and the graph's clock.
 
-A thin wrapper over :class:`mpc_landing.core.world.Simulator` (all physics, link delay,
+A thin wrapper over :class:`mpc_landing.core.sim.simulator.Simulator` (all physics, link delay,
 mocap noise and contact live there); this node only moves messages and decides *when* the
-plant takes its next step (:mod:`mpc_landing.core.lockstep`).
+plant takes its next step (:mod:`mpc_landing.core.sim.lockstep`).
 
 Topics (names relative, so a namespace holds a whole vehicle; ``/clock`` is global):
 
@@ -55,7 +55,7 @@ Inputs (``link``)
 
 - ``topics`` (default): the setpoint topics and ``guidance/arm`` above.
 - ``mavlink``: none of those topics is subscribed. The node owns a PX4-like MAVLink endpoint
-  (:class:`mpc_landing.core.px4_link.Px4Peer`) listening on UDP ``mavlink_listen_port``
+  (:class:`mpc_landing.core.flight.offboard.Px4Peer`) listening on UDP ``mavlink_listen_port``
   (14580, as PX4 SITL) and sending to ``mavlink_send_port`` (14540, where px4_bridge's
   ``udpin`` waits); it speaks heartbeat, modes, arming, acks, SET_ATTITUDE_TARGET and the
   offboard-loss failsafe. The peer runs on the steady (wall) clock, like PX4, and is polled
@@ -65,8 +65,8 @@ Inputs (``link``)
   time. The plant's armed state follows the peer's on every change (so a scenario started in
   the air keeps its initial hover until the peer first arms or disarms). After offboard loss
   the peer is in AUTO.LAND and the node flies PX4's descent itself
-  (:func:`px4_link.auto_land_command`: level at the current yaw, 0.5 m/s down); after
-  ``px4_link.LAND_DETECT_S`` of contact at low thrust (:class:`px4_link.AutoLand`) the peer
+  (:func:`px4_peer.auto_land_command`: level at the current yaw, 0.5 m/s down); after
+  ``px4_peer.LAND_DETECT_S`` of contact at low thrust (:class:`px4_peer.AutoLand`) the peer
   disarms, and the plant with it.
   Lockstep pacing: a step is due when the peer received a new SET_ATTITUDE_TARGET since the
   last step, when the peer flies AUTO.LAND on its own (one step per ``step_s`` of wall time,
@@ -99,14 +99,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool, String
 
-from mpc_landing.core import frames
-from mpc_landing.core.config import ConfigError
-from mpc_landing.core.lockstep import LockstepPacer, SetpointPairer
-from mpc_landing.core.px4_link import (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, Px4Peer,
-                                       AutoLand, decode_custom_mode)
-from mpc_landing.core.scenarios import load_scenario
-from mpc_landing.core.types import AttitudeThrustSetpoint, PoseSample, TwistSample
-from mpc_landing.core.world import Simulator
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.offboard import PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, decode_custom_mode
+from mpc_landing.core.flight.pairing import SetpointPairer
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample, TwistSample
+from mpc_landing.core.sim.lockstep import LockstepPacer
+from mpc_landing.core.sim.px4_peer import AutoLand, Px4Peer
+from mpc_landing.core.sim.scenarios import load_scenario
+from mpc_landing.core.sim.simulator import Simulator
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos

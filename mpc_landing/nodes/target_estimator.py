@@ -31,7 +31,7 @@ infinite).
 
 Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``diagnostics_period_s``
 (1.0 s), and ``estimator.*``, the core's ``EstimatorConfig`` (read-only; documented in
-``core/estimator.py`` and ``config/target_estimator.yaml``).
+``core/flight/estimator.py`` and ``config/target_estimator.yaml``).
 
 Input: a measurement that is non-finite, has a zero quaternion, goes back in time or is
 stamped in the future is rejected and counted (``core.inputs.InputGuard``); the core
@@ -49,9 +49,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
-from mpc_landing.core.estimator import EstimatorConfig, TargetEstimator
-from mpc_landing.core.inputs import InputGuard
-from mpc_landing.core.types import PoseSample, TargetEstimate
+from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator
+from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, build_config, declare, specs_from_dataclass
 from mpc_landing.nodes.qos import pipeline_qos

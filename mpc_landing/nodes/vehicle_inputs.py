@@ -1,7 +1,7 @@
 """``uav/pose`` + ``uav/twist`` intake shared by the nodes that consume the vehicle state.
 
 A mixin for a ``Node`` with an :class:`InputGuard` at ``self.guard``: rejected samples (see
-:mod:`mpc_landing.core.inputs`) are counted there and never replace the last good one.
+:mod:`mpc_landing.core.flight.input_guards`) are counted there and never replace the last good one.
 Frames: ``map``, body FLU, as published by mocap_bridge.
 """
 

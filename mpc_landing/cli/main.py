@@ -1,0 +1,161 @@
+"""``mpc-landing``: the project's command line (ROS-free evaluations and tools)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+# Every matrix here is small (at most 200 x 200): a multi-threaded BLAS only adds thread
+# wake-ups, and on a loaded 2-core machine it halved the mission runner's speed. Set before
+# numpy is imported; an explicit setting in the environment wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+#: Position controllers the mission can fly (kept here so --help needs no heavy import).
+CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mpc-landing",
+        description="Landing a quadrotor on a moving platform with linear MPC (ROS 2 Jazzy).")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    d = sub.add_parser("mpc-demo", help="the MPC alone on the light plant: the paper-style "
+                       "waypoint sequence and a 1 m/s circular target, with a plot",
+                       description="Fly the MPC on the light plant (ROS-free). The paper "
+                       "configuration flies the ideal eq. (17) plant, the flight default a plant "
+                       "with a PX4-like attitude lag and 30 ms delay (override with --plant).")
+    d.add_argument("--config", default="default", help="MPC configuration: default | paper | "
+                   "path to a params file (default: default)")
+    d.add_argument("--plant", choices=("ideal", "px4"), default=None,
+                   help="light plant: ideal = eq. (17), px4 = 0.13 s attitude lag + 30 ms delay")
+    d.add_argument("--plot", help="write the figure to this PNG")
+    d.add_argument("--json", help="write the metrics to this JSON file")
+
+    m = sub.add_parser("mission", help="one simulated landing mission (ROS-free), printing each "
+                       "mode change, with the paper's Fig. 8 as a plot",
+                       description="Fly one mission in the simulator with the guidance, estimator "
+                       "and a position controller. Exit code 0 if it landed.")
+    m.add_argument("--scenario", default="default", help="shipped scenario name or YAML file "
+                   "(default: default)")
+    m.add_argument("--controller", default="mpc", choices=CONTROLLERS,
+                   help="mpc (flight default), mpc_paper (printed tuning), pid, lqr")
+    m.add_argument("--mpc-config", help="MPC params file to fly instead of the shipped one")
+    m.add_argument("--seed", type=int, help="override the scenario's seed")
+    m.add_argument("--plot", help="write the figure to this PNG")
+    m.add_argument("--json", help="write the result to this JSON file")
+
+    e = sub.add_parser("eval", help="Monte Carlo over seeds and scenarios, with a table",
+                       description="Run N seeded missions per scenario in parallel processes and "
+                       "report success rate (Wilson 95 % interval), touchdown error, relative "
+                       "touchdown speed, time to land and failure reasons.")
+    e.add_argument("--scenario", action="append", help="scenario name or file (repeatable; "
+                   "default: every shipped scenario)")
+    e.add_argument("--seeds", type=int, default=50, help="missions per scenario (default 50)")
+    e.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
+    e.add_argument("--controller", default="mpc", choices=CONTROLLERS)
+    e.add_argument("--estimator", choices=("paper", "kalman-cv", "kalman-ca"),
+                   help="target filter instead of the shipped one (config/target_estimator.yaml: "
+                   "kalman-ca); the other estimator settings stay as shipped")
+    e.add_argument("--speed", type=float, action="append", help="sweep: fly every scenario "
+                   "with its platform's top speed set to this [m/s] (repeatable; cells are "
+                   "named <scenario>@<speed>)")
+    e.add_argument("--json", help="write the summary and every mission to this JSON file")
+
+    c = sub.add_parser("compare", help="the paper's section VI-A: MPC vs PID vs LQR on a "
+                       "waypoint sequence in the simulator, with a table and a plot",
+                       description="Fly the waypoint sequence in the full simulator with the MPC "
+                       "flight default (mpc), the paper's tuning (mpc_paper), PID and LQR.")
+    c.add_argument("--json", help="write the metrics to this JSON file")
+    c.add_argument("--plot", help="write the figure to this PNG")
+
+    r = sub.add_parser("run", help="start the node graph as separate processes (the launch "
+                       "file stand-in), watch it, stop it at mission end",
+                       description="Start every node of a profile as its own process with its "
+                       "shipped params file, prefix their logs, and shut the graph down on "
+                       "Ctrl-C, mission end (LANDED/ABORT, motors off), a time limit, or when "
+                       "any node dies. Exit code 0 if the mission landed.")
+    r.add_argument("--profile", default="sim", help="sim (lockstep simulation, all nodes on sim "
+                   "time); sim_mavlink (the same, but the plant speaks MAVLink as PX4 does and "
+                   "px4_bridge links the controller to it; about real time); hardware is not "
+                   "available yet")
+    r.add_argument("--scenario", default="default", help="scenario for the sim profiles")
+    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
+    r.add_argument("--record", help="also record the run to this bag folder (rosbag2 + MCAP)")
+    r.add_argument("--time-limit", type=float, default=300.0, help="wall-time limit [s]")
+
+    b = sub.add_parser("bench", help="benchmarks that print figures",
+                       description="Benchmarks that print figures (not timed tests).")
+    b.add_argument("what", choices=("mpc", "mission"), help="mpc: controller step and QP "
+                   "timings; mission: sim-seconds per wall-second of the ROS-free runner")
+    b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
+    b.add_argument("--json", help="write the figures to this JSON file")
+
+    r = sub.add_parser("record", help="record topics into a rosbag2-compatible MCAP bag "
+                       "(ros2 bag record stand-in)",
+                       description="Run the recorder node until Ctrl-C or --duration: raw "
+                       "subscriptions, log time = receive time on the node clock, a bag folder "
+                       "with <name>_0.mcap and metadata.yaml that ros2 bag and Foxglove open.")
+    r.add_argument("--out", required=True, help="bag folder to create (must not exist)")
+    r.add_argument("--topic", action="append", help="topic, glob pattern ('mpc/*') or "
+                   "topic:pkg/msg/Type (repeatable; default: the pipeline's topics)")
+    r.add_argument("--duration", type=float, help="stop after this many seconds [s; wall]")
+    r.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
+
+    pl = sub.add_parser("replay", help="republish a bag with its original timing "
+                        "(ros2 bag play stand-in)",
+                        description="Run the replayer node: every message of the bag published "
+                        "raw at its original time scaled by --rate, optionally with /clock.")
+    pl.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    pl.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1.0)")
+    pl.add_argument("--topic", action="append", help="replay only this topic (repeatable)")
+    pl.add_argument("--clock", action="store_true", help="publish /clock from the log times")
+    pl.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
+    pl.add_argument("--delay", type=float, default=0.0, help="wait before playing [s]")
+
+    i = sub.add_parser("bag-info", help="what ros2 bag info prints, for a bag folder or .mcap",
+                       description="Duration, start and end, messages and type per topic, from "
+                       "metadata.yaml, checked against the MCAP summary.")
+    i.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from mpc_landing.core.flight.config import ConfigError
+
+    try:
+        return _dispatch(args)
+    except (ConfigError, FileNotFoundError) as exc:
+        # Bad input (a scenario key, a params file, a number out of range): one clear line
+        # naming what was wrong, no traceback.
+        print(f"mpc-landing {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+#: Subcommand -> (module under mpc_landing, function(args) -> exit code); imported lazily so
+#: `--help` and the light commands never load rclpy or the solvers.
+_HANDLERS = {
+    "mpc-demo": ("cli.demo", "main"),
+    "mission": ("cli.missions", "mission_main"),
+    "eval": ("cli.missions", "eval_main"),
+    "compare": ("cli.missions", "compare_main"),
+    "run": ("cli.orchestrate", "cli_main"),
+    "bench": ("cli.bench", "cli_main"),
+    "record": ("nodes.recorder", "run_cli"),
+    "replay": ("nodes.replayer", "run_cli"),
+    "bag-info": ("io.bag", "info_main"),
+}
+
+
+def _dispatch(args) -> int:
+    import importlib
+
+    module, func = _HANDLERS[args.command]
+    return getattr(importlib.import_module(f"mpc_landing.{module}"), func)(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

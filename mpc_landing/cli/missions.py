@@ -1,0 +1,99 @@
+"""``mpc-landing mission|eval|compare``: the ROS-free evaluations behind the CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+
+def mission_main(args) -> int:
+    from tqdm import tqdm
+
+    from mpc_landing.cli.plots import plot_mission
+    from mpc_landing.core.sim.scenarios import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if args.seed is not None:
+        sc = sc.with_overrides(seed=args.seed)
+    settings = None
+    if args.mpc_config:
+        from mpc_landing.core.flight.mpc import load_settings
+        settings = load_settings(args.mpc_config)
+    with tqdm(total=int(sc.time_limit_s), desc=f"mission {sc.name}", unit="sim s",
+              disable=not sys.stderr.isatty(), leave=False) as bar:
+        from mpc_landing.core.evaluation.mission import MissionRunner
+        runner = MissionRunner(sc, args.controller, log=bool(args.plot), controller_settings=settings)
+        res = runner.run(progress=lambda t: bar.update(1))
+    for t, a, b, why in res.transitions:
+        print(f"  t = {t:6.2f} s  {a:>8} -> {b:<8} {why}")
+    status = "LANDED" if res.landed else f"FAILED ({res.failure})"
+    print(f"{status}: scenario '{res.scenario}', controller '{res.controller}', seed {res.seed}")
+    if res.touchdown_error_m is not None:
+        print(f"  touchdown error {100 * res.touchdown_error_m:.1f} cm, relative touchdown speed "
+              f"{res.relative_touchdown_speed_mps:.2f} m/s")
+    if res.mission_time_s is not None:
+        print(f"  mission time {res.mission_time_s:.1f} s (take-off to motors off)"
+              + (f", {res.time_to_land_after_detection_s:.1f} s after first detection"
+                 if res.time_to_land_after_detection_s is not None else ""))
+    print(f"  max tilt {res.max_tilt_deg:.1f} deg")
+    if args.json:
+        _write_json(args.json, res.to_json())
+    if args.plot:
+        plot_mission(runner.log, res, args.plot)
+        print(f"  plot: {args.plot}")
+    return 0 if res.landed else 1
+
+
+def eval_main(args) -> int:
+    from tqdm import tqdm
+
+    from mpc_landing.core.evaluation.batch import format_table, run_batch, summarize
+    from mpc_landing.core.sim.scenarios import list_scenarios
+
+    scenarios = args.scenario or list_scenarios()
+    jobs = args.jobs or os.cpu_count() or 1
+    config = None
+    if args.estimator:
+        import dataclasses
+
+        from mpc_landing.core.evaluation.mission import MissionConfig
+        method, _, model = args.estimator.partition("-")
+        shipped = MissionConfig.shipped()
+        est = dataclasses.replace(shipped.estimator, method=method,
+                                  **({"model": model} if model else {}))
+        config = dataclasses.replace(shipped, estimator=est)
+    cells = len(scenarios) * (len(args.speed) if args.speed else 1)
+    with tqdm(total=cells * args.seeds, desc="eval", unit="mission") as bar:
+        results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs, config=config,
+                            progress=lambda r: bar.update(1), speeds=args.speed)
+    summary = summarize(results)
+    print(format_table(summary))
+    if args.json:
+        _write_json(args.json, {"controller": args.controller, "seeds": args.seeds,
+                                "speeds": args.speed,
+                                "scenarios": summary,
+                                "missions": [r.to_json() | {"modes": None} for r in results]})
+    return 0
+
+
+def _write_json(path: str, data) -> None:
+    with open(path, "w") as f:
+        json.dump(data, f, indent=1)
+
+
+def compare_main(args) -> int:
+    from tqdm import tqdm
+
+    from mpc_landing.cli.plots import plot_compare
+    from mpc_landing.core.evaluation.compare import COMPARED, format_table, run_compare
+
+    with tqdm(total=len(COMPARED), desc="compare", unit="controller") as bar:
+        res, traces = run_compare(progress=lambda _n: bar.update(1))
+    print(format_table(res))
+    if args.json:
+        _write_json(args.json, res)
+    if args.plot:
+        plot_compare(traces, res, args.plot)
+        print(f"plot: {args.plot}")
+    return 0

@@ -1,0 +1,321 @@
+"""Target (landing platform) estimator: position, velocity and acceleration from the camera.
+
+Frames touched: ``map`` only. Measurements are the pad centre's top surface [m; map] as
+published on ``platform/pose`` (only while the camera sees the pad); estimates are
+positions [m; map], velocities [m/s; map] and accelerations [m/s^2; map].
+
+Two methods (DESIGN §4, "Target velocity"):
+
+- ``paper``: the paper's §IV, tracking mode: the measured position is passed through and
+  its velocity is the finite difference of the measurements through a second-order
+  low-pass filter (:class:`filters.FilteredDifferentiator`);
+- ``kalman``: a filterpy ``KalmanFilter`` with a constant-velocity (``cv``) or
+  constant-acceleration (``ca``) model on each axis, continuous white-noise process
+  noise, Mahalanobis gating of outliers and prediction through gaps.
+
+Both report ``detected = False`` once no measurement was accepted for ``lost_timeout``.
+The filter state lives at the stamp of the last measurement; every output is extrapolated
+from it to the requested time, so a late measurement or an early tick never corrupts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from mpc_landing.core.flight.config import ConfigError, check_int, check_positive, check_range
+from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
+from mpc_landing.core.flight.types import PoseSample, TargetEstimate
+
+METHOD_PAPER = "paper"
+METHOD_KALMAN = "kalman"
+MODEL_CV = "cv"
+MODEL_CA = "ca"
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings of the target estimator (``target_estimator`` parameters).
+
+    method: 'paper' (finite difference + 2nd-order low-pass, the paper's §IV) or 'kalman'.
+    lost_timeout: no accepted measurement for this long [s] -> ``detected = False``;
+        0.5 s outlasts a few dropped camera frames at 50 Hz without hiding a real loss.
+    cutoff_hz: [paper] low-pass cutoff [Hz] on the differentiated position; the paper
+        does not print it; 2 Hz passes a ground robot's manoeuvres and cuts the
+        differentiated camera noise.
+    damping: [paper] damping ratio [-] of that low-pass (Butterworth).
+    max_gap: [paper] a measurement gap longer than this [s] restarts the differentiator.
+    model: [kalman] 'cv' constant velocity or 'ca' constant acceleration, per axis.
+    process_noise: [kalman] spectral density of the white acceleration (cv) [m^2/s^3] or
+        jerk (ca) [m^2/s^5] driving each axis. 0.02 (cv): with 5 mm camera noise at 50 Hz
+        the velocity error is 0.04 m/s rms on a straight line, on a 1 m circle at
+        0.5 m/s and through a 1 m/s^2 reversal, on par with the paper's 2 Hz filter;
+        larger values follow manoeuvres faster and pass more noise.
+    measurement_noise: [kalman] standard deviation of one position measurement per axis
+        [m]; 5 mm for camera positions derived from mocap plus detection jitter.
+    gate: [kalman] reject a measurement whose Mahalanobis distance [-] to the prediction
+        exceeds this; 4.0 ~ the 99.9 % quantile for 3 degrees of freedom (sqrt 16.27).
+    gate_reset_count: [kalman] after this many consecutive gated measurements the filter
+        re-initialises on the measurement (the platform really is there; the prediction
+        drifted, e.g. it stopped during a gap).
+    initial_velocity_std: [kalman] prior standard deviation of the velocity [m/s] on the
+        first measurement of a track.
+    initial_acceleration_std: [kalman, ca] prior standard deviation [m/s^2].
+    """
+
+    method: str = METHOD_KALMAN
+    lost_timeout: float = 0.5
+    cutoff_hz: float = 2.0
+    damping: float = BUTTERWORTH_DAMPING
+    max_gap: float = 0.5
+    model: str = MODEL_CV
+    process_noise: float = 0.02
+    measurement_noise: float = 0.005
+    gate: float = 4.0
+    gate_reset_count: int = 10
+    initial_velocity_std: float = 1.0
+    initial_acceleration_std: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.method not in (METHOD_PAPER, METHOD_KALMAN):
+            raise ConfigError(f"method: expected '{METHOD_PAPER}' or '{METHOD_KALMAN}', "
+                              f"got {self.method!r}")
+        if self.model not in (MODEL_CV, MODEL_CA):
+            raise ConfigError(f"model: expected '{MODEL_CV}' or '{MODEL_CA}', got {self.model!r}")
+        check_range("lost_timeout", self.lost_timeout, 0.0, 10.0, lo_open=True)
+        check_range("cutoff_hz", self.cutoff_hz, 0.0, 25.0, lo_open=True)
+        check_range("damping", self.damping, 0.0, 5.0, lo_open=True)
+        check_positive("max_gap", self.max_gap)
+        check_positive("process_noise", self.process_noise)
+        check_positive("measurement_noise", self.measurement_noise)
+        check_range("gate", self.gate, 1.0, None)
+        check_int("gate_reset_count", self.gate_reset_count, 1)
+        check_positive("initial_velocity_std", self.initial_velocity_std)
+        check_positive("initial_acceleration_std", self.initial_acceleration_std)
+
+
+def extrapolate(est: TargetEstimate, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position [m; map] and velocity [m/s; map] of ``est`` carried to time ``t`` [s].
+
+    Constant-acceleration kinematics from the estimate's own (p, v, a); this is exactly the
+    estimator's mean prediction for the cv/ca models, and it is what a consumer that only
+    sees the published estimate (the guidance node) can do.
+    """
+    dt = float(t) - est.t
+    p = np.asarray(est.position, dtype=float)
+    v = np.asarray(est.velocity, dtype=float)
+    a = np.asarray(est.acceleration, dtype=float)
+    return p + v * dt + 0.5 * a * dt * dt, v + a * dt
+
+
+class TargetEstimator:
+    """Platform estimator with the API ``update(t, measurement) -> TargetEstimate``.
+
+    Counters: ``accepted``, ``rejected_gate`` (Mahalanobis outliers), ``rejected_stale``
+    (measurement not after the last accepted one), ``resets`` (tracks started: the first
+    measurement, the first after a loss, and re-initialisations after repeated gating).
+    """
+
+    def __init__(self, cfg: EstimatorConfig | None = None) -> None:
+        self.cfg = cfg if cfg is not None else EstimatorConfig()
+        self._order = 3 if self.cfg.model == MODEL_CA else 2  # states per axis
+        self.accepted = 0
+        self.rejected_gate = 0
+        self.rejected_stale = 0
+        self.resets = 0
+        self._gated_in_row = 0
+        self._t_update: float | None = None
+        self._t_meas: float | None = None  # stamp of the state (last accepted measurement)
+        self.last_mahalanobis = math.nan
+        # paper
+        self._diff = FilteredDifferentiator(self.cfg.cutoff_hz, self.cfg.damping,
+                                            max_dt=self.cfg.max_gap)
+        self._p = np.zeros(3)
+        self._v = np.zeros(3)
+        # kalman
+        n = 3 * self._order
+        self._kf = KalmanFilter(dim_x=n, dim_z=3)
+        self._kf.H = np.hstack([np.eye(3), np.zeros((3, n - 3))])
+        self._kf.R = np.eye(3) * self.cfg.measurement_noise ** 2
+
+    # --- public ---------------------------------------------------------------------------
+
+    @property
+    def initialized(self) -> bool:
+        """True once a measurement has been accepted."""
+        return self._t_meas is not None
+
+    def reset(self) -> None:
+        """Forget the track; the next measurement starts a new one (no gating)."""
+        self._t_meas = None
+        self._gated_in_row = 0
+        self._diff.reset()
+
+    def update(self, t: float, measurement: PoseSample | None) -> TargetEstimate:
+        """Advance to time ``t`` [s] with an optional camera measurement.
+
+        Parameters
+        ----------
+        t
+            Current time [s]; must not decrease between calls.
+        measurement
+            Pad pose (position [m; map], stamped ``measurement.t`` [s]), or None when the
+            camera saw nothing this tick (the estimate is predicted).
+
+        Raises ValueError when ``t`` goes backwards or the measurement is not finite.
+        """
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"TargetEstimator.update: non-finite time {t!r}")
+        if self._t_update is not None and t < self._t_update:
+            raise ValueError(f"TargetEstimator.update: time went backwards "
+                             f"({t!r} < {self._t_update!r})")
+        self._t_update = t
+        if measurement is not None:
+            self._ingest(measurement)
+        return self.estimate(t)
+
+    def estimate(self, t: float) -> TargetEstimate:
+        """The estimate at time ``t`` [s] without feeding anything (no state change)."""
+        if self._t_meas is None:
+            return TargetEstimate(t, np.zeros(3), np.zeros(3), np.zeros(3), False, math.inf)
+        # Never extrapolate backwards: a tick stamped before the measurement gets the
+        # measurement-time estimate.
+        age = max(0.0, t - self._t_meas)
+        p, v, a = self._state_at(self._t_meas + age)
+        return TargetEstimate(t, p, v, a, age <= self.cfg.lost_timeout, age)
+
+    def predict(self, t_future: float) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted position [m; map] and velocity [m/s; map] at ``t_future`` [s].
+
+        For the guidance's re-acquisition search and the horizon preview. Raises
+        ValueError before the first measurement.
+        """
+        if self._t_meas is None:
+            raise ValueError("TargetEstimator.predict: no measurement yet")
+        p, v, _ = self._state_at(float(t_future))
+        return p, v
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """[kalman] State covariance at the last measurement (state order p, v[, a] x 3)."""
+        return self._kf.P.copy()
+
+    # --- internals ------------------------------------------------------------------------
+
+    def _state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        dt = t - self._t_meas
+        if self.cfg.method == METHOD_PAPER:
+            return self._p + self._v * dt, self._v.copy(), np.zeros(3)
+        x = (self._transition(dt) @ self._kf.x).reshape(-1)
+        p, v = x[0:3], x[3:6]
+        a = x[6:9] if self._order == 3 else np.zeros(3)
+        return p.copy(), v.copy(), a.copy()
+
+    def _transition(self, dt: float) -> np.ndarray:
+        """F = F1 (x) I3 for the state ordered by derivative (p xyz, v xyz, a xyz).
+
+        F1 = [[1, dt], [0, 1]] (cv) or [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]] (ca); the
+        Kronecker product is written out (identity plus dt on the super-diagonal blocks),
+        which is exact: every other product in it is with 1 or 0.
+        """
+        n = 3 * self._order
+        f = np.eye(n)
+        for k in range(n - 3):
+            f[k, k + 3] = dt
+        if self._order == 3:
+            dt2 = 0.5 * dt * dt
+            for k in range(3):
+                f[k, k + 6] = dt2
+        return f
+
+    def _process_noise(self, dt: float) -> np.ndarray:
+        """Q = Q1 (x) I3 with Q1 filterpy's ``Q_continuous_white_noise(order, dt, q)``.
+
+        Written out with the same formulas and operation order as filterpy (Q1 entries are
+        Python float powers of dt times the spectral density), then placed on the 3x3
+        diagonal blocks: the Kronecker product with the identity only copies them.
+        """
+        q = self.cfg.process_noise
+        if self._order == 2:
+            q1 = [[(dt**3)/3., (dt**2)/2.],
+                  [(dt**2)/2., dt]]
+        else:
+            q1 = [[(dt**5)/20., (dt**4)/8., (dt**3)/6.],
+                  [(dt**4)/8., (dt**3)/3., (dt**2)/2.],
+                  [(dt**3)/6., (dt**2)/2., dt]]
+        m = self._order
+        out = np.zeros((3 * m, 3 * m))
+        for i in range(m):
+            for j in range(m):
+                v = q1[i][j] * q
+                for k in range(3):
+                    out[3 * i + k, 3 * j + k] = v
+        return out
+
+    def _ingest(self, m: PoseSample) -> None:
+        tm = float(m.t)
+        z = np.asarray(m.position, dtype=float).reshape(-1)
+        if (not math.isfinite(tm) or z.shape != (3,)
+                or not all(math.isfinite(v) for v in z.tolist())):
+            raise ValueError(f"TargetEstimator: non-finite or malformed measurement "
+                             f"t={m.t!r} position={np.asarray(m.position).tolist()}")
+        if self._t_meas is not None and tm <= self._t_meas:
+            self.rejected_stale += 1
+            return
+        # A measurement after a loss starts a new track: the old state says nothing
+        # trustworthy about where the platform went while unseen.
+        if self._t_meas is not None and tm - self._t_meas > self.cfg.lost_timeout:
+            self.reset()
+        if self.cfg.method == METHOD_PAPER:
+            if self._t_meas is None:
+                self.resets += 1
+            self._v = self._diff.update(tm, z)
+            self._p = z.copy()
+            self._accept(tm)
+            return
+        if self._t_meas is None:
+            self._init_kalman(z)
+            self._accept(tm)
+            return
+        dt = tm - self._t_meas
+        kf = self._kf
+        kf.F = self._transition(dt)
+        kf.Q = self._process_noise(dt)
+        x_prior, p_prior = kf.x.copy(), kf.P.copy()
+        kf.predict()
+        innov = z.reshape(3, 1) - kf.H @ kf.x
+        s = kf.H @ kf.P @ kf.H.T + kf.R
+        d = math.sqrt(float((innov.T @ np.linalg.solve(s, innov)).item()))
+        self.last_mahalanobis = d
+        if d > self.cfg.gate:
+            self._gated_in_row += 1
+            if self._gated_in_row < self.cfg.gate_reset_count:
+                # Keep the state at the old stamp so the outlier leaves no trace.
+                kf.x, kf.P = x_prior, p_prior
+                self.rejected_gate += 1
+                return
+            self._init_kalman(z)
+            self._accept(tm)
+            return
+        kf.update(z.reshape(3, 1))
+        self._accept(tm)
+
+    def _init_kalman(self, z: np.ndarray) -> None:
+        n = 3 * self._order
+        x = np.zeros((n, 1))
+        x[0:3, 0] = z
+        self._kf.x = x
+        var = [self.cfg.measurement_noise ** 2, self.cfg.initial_velocity_std ** 2,
+               self.cfg.initial_acceleration_std ** 2][: self._order]
+        self._kf.P = np.diag(np.repeat(var, 3))
+        self._gated_in_row = 0
+        self.resets += 1
+
+    def _accept(self, tm: float) -> None:
+        self._t_meas = tm
+        self._gated_in_row = 0
+        self.accepted += 1

@@ -1,0 +1,410 @@
+"""Motion-capture processing and the virtual downward camera (what ``mocap_bridge`` does).
+
+Frames touched:
+
+- the mocap system's own frame, which may be Y-up (Motive/OptiTrack default); with
+  ``MocapConfig.y_up`` the samples are converted to ``map`` by :func:`frames.yup_to_zup`
+  before anything else is checked or filtered;
+- ``map`` (Z-up) for every output: positions [m; map], velocities [m/s; map],
+  orientations (w, x, y, z) rotating body FLU into ``map``;
+- body FLU of the UAV for the camera: the camera looks along body -z (down when level).
+
+:class:`MocapProcessor` (one per rigid body) rejects bad samples with a counted reason,
+estimates the linear velocity by finite difference + second-order low-pass, and
+decimates the input stream (100-240 Hz) to the 50 Hz pipeline rate on a grid of stamps.
+:class:`CameraModel` decides whether the platform is visible from the UAV, so that
+``platform/pose`` is only published while a real downward camera could see the pad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import (
+    ConfigError,
+    check_int,
+    check_positive,
+    check_range,
+    check_vector,
+)
+from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
+from mpc_landing.core.flight.types import PoseSample, TwistSample
+
+#: Rejection reasons, the keys of :attr:`MocapProcessor.rejected`.
+REJECT_NON_FINITE = "non_finite"          # NaN/inf in stamp, position or quaternion
+REJECT_BAD_QUATERNION = "bad_quaternion"  # zero or non-unit quaternion beyond tolerance
+REJECT_TIME_BACKWARDS = "time_backwards"  # stamp not after the last accepted one
+REJECT_STALE = "stale"                    # older than max_age when it arrives
+REJECT_FUTURE = "future_stamp"            # stamped later than the receiver's clock allows
+REJECT_FROZEN = "frozen"                  # identical pose repeated: tracking lost
+REJECT_JUMP = "jump"                      # implied speed above max_speed
+REJECT_REASONS = (REJECT_NON_FINITE, REJECT_BAD_QUATERNION, REJECT_TIME_BACKWARDS,
+                  REJECT_STALE, REJECT_FUTURE, REJECT_FROZEN, REJECT_JUMP)
+
+
+@dataclass(frozen=True)
+class MocapConfig:
+    """Settings of one rigid body's processing (``mocap_bridge`` parameters).
+
+    output_rate_hz: pipeline rate [Hz] (DESIGN §2: 50 Hz).
+    velocity_cutoff_hz: low-pass cutoff [Hz] of the velocity differentiator; 10 Hz keeps
+        the lag ~20 ms while cutting sub-mm mocap noise amplified by the difference.
+    velocity_damping: damping ratio [-] of that low-pass (Butterworth).
+    max_speed: samples implying a speed above this [m/s] are jumps (marker swap, ghost);
+        well above the AR.Drone 2.0's ~5 m/s.
+    max_age: a sample older than this [s] when it arrives is stale (needs ``t_now``).
+    future_tolerance: a stamp may lead the receiver's clock by this much [s] (clock skew).
+    quat_norm_tolerance: | |q| - 1 | above this [-] is rejected; within it q is normalised.
+    frozen_count: this many consecutive bit-identical poses mean tracking is lost (Motive
+        repeats the last pose); from then on the repeats are rejected; 0 disables the
+        check (e.g. a noise-free simulation).
+    jump_reacquire_count: after this many consecutive jump rejections the body is taken
+        to have really moved (re-labelled, or a long occlusion) and the track restarts.
+    velocity_max_dt: a gap longer than this [s] restarts the velocity filter.
+    y_up: the mocap frame is Y-up and is converted to ``map`` Z-up.
+    """
+
+    output_rate_hz: float = 50.0
+    velocity_cutoff_hz: float = 10.0
+    velocity_damping: float = BUTTERWORTH_DAMPING
+    max_speed: float = 10.0
+    max_age: float = 0.1
+    future_tolerance: float = 0.05
+    quat_norm_tolerance: float = 0.05
+    frozen_count: int = 20
+    jump_reacquire_count: int = 25
+    velocity_max_dt: float = 0.2
+    y_up: bool = False
+
+    def __post_init__(self) -> None:
+        check_positive("output_rate_hz", self.output_rate_hz)
+        check_positive("velocity_damping", self.velocity_damping)
+        check_positive("max_speed", self.max_speed)
+        check_positive("max_age", self.max_age)
+        check_range("future_tolerance", self.future_tolerance, 0.0)
+        check_range("quat_norm_tolerance", self.quat_norm_tolerance, 0.0, 0.5, lo_open=True)
+        check_int("frozen_count", self.frozen_count, 0)
+        check_int("jump_reacquire_count", self.jump_reacquire_count, 1)
+        check_positive("velocity_max_dt", self.velocity_max_dt)
+        if not isinstance(self.y_up, bool):
+            raise ConfigError(f"y_up: expected true or false, got {self.y_up!r}")
+        # The differentiator runs at the input rate (>= 2x the output rate); a cutoff above
+        # the output rate would only pass noise that the decimated output then aliases.
+        check_range("velocity_cutoff_hz", self.velocity_cutoff_hz, 0.0, self.output_rate_hz,
+                    lo_open=True)
+
+
+@dataclass(frozen=True)
+class PushResult:
+    """What :meth:`MocapProcessor.push` did with one input sample.
+
+    accepted: the sample passed every check; reason: rejection key ('' if accepted);
+    detail: human-readable explanation naming the bad value; output: the 50 Hz output
+    due at this sample (None when this sample is not on the output grid or rejected).
+    """
+
+    accepted: bool
+    reason: str = ""
+    detail: str = ""
+    output: "MocapOutput | None" = None
+
+
+@dataclass(frozen=True)
+class MocapOutput:
+    """One 50 Hz output: ``uav/pose`` + ``uav/twist`` (or ``platform/pose``).
+
+    pose: position [m; map], orientation FLU -> map, stamp = the mocap sample's stamp [s];
+    twist: linear velocity [m/s; map] from the filtered difference; angular is not
+    estimated here and is zero [rad/s; FLU].
+    """
+
+    pose: PoseSample
+    twist: TwistSample
+
+
+class MocapProcessor:
+    """Validate, filter and decimate one rigid body's mocap stream.
+
+    Rate regulation runs on stamps, not on a timer, so it is deterministic in lockstep
+    simulation: output ticks sit on the grid k / output_rate_hz, and the first accepted
+    sample at or after a tick is output (the newest sample available at that tick, with
+    the least added latency). With 100 Hz input every second sample is output; with 240 Hz
+    input the outputs average exactly 50 Hz.
+    """
+
+    def __init__(self, cfg: MocapConfig | None = None, name: str = "body") -> None:
+        self.cfg = cfg if cfg is not None else MocapConfig()
+        self.name = name
+        self._period = 1.0 / self.cfg.output_rate_hz
+        self._diff = FilteredDifferentiator(self.cfg.velocity_cutoff_hz, self.cfg.velocity_damping,
+                                            max_dt=self.cfg.velocity_max_dt)
+        self.rejected: dict[str, int] = {r: 0 for r in REJECT_REASONS}
+        self.accepted = 0
+        self.outputs = 0
+        self.last_reason = ""
+        self._last: PoseSample | None = None
+        self._last_pos = self._last_quat = None  # floats of self._last (position, orientation)
+        self._vel = [0.0, 0.0, 0.0]              # filtered velocity [m/s; map]
+        self._repeat = 0
+        self._jumps_in_row = 0
+        self._next_tick: float | None = None
+
+    @property
+    def rejected_total(self) -> int:
+        """All rejections, every reason."""
+        return sum(self.rejected.values())
+
+    @property
+    def last_accepted(self) -> PoseSample | None:
+        """Newest accepted sample [m; map] or None."""
+        return self._last
+
+    def is_stale(self, t_now: float) -> bool:
+        """True when nothing was accepted within ``max_age`` [s] before ``t_now``."""
+        return self._last is None or t_now - self._last.t > self.cfg.max_age
+
+    def reset(self) -> None:
+        """Drop the track (velocity filter, repeat/jump counters); counters of rejections stay."""
+        self._diff.reset()
+        self._last = None
+        self._last_pos = self._last_quat = None
+        self._vel = [0.0, 0.0, 0.0]
+        self._repeat = 0
+        self._jumps_in_row = 0
+        self._next_tick = None
+
+    def _reject(self, reason: str, detail: str) -> PushResult:
+        self.rejected[reason] += 1
+        self.last_reason = reason
+        return PushResult(False, reason, f"{self.name}: {detail}")
+
+    def push(self, t: float, position, orientation, t_now: float | None = None) -> PushResult:
+        """Offer one mocap sample; returns whether it was accepted and any output due.
+
+        Parameters
+        ----------
+        t
+            Sample stamp [s] (the mocap system's capture time on the node clock).
+        position
+            (3,) [m; mocap frame] (map, or Y-up if ``cfg.y_up``).
+        orientation
+            (4,) (w, x, y, z) body -> mocap frame.
+        t_now
+            Receiver clock [s] for the stale/future checks; None skips them (replay of a
+            bag whose stamps are not on the current clock).
+        """
+        # The checks run on Python floats: one call per mocap sample (100-240 Hz per body)
+        # and numpy's per-call overhead on 3- and 4-vectors would dominate.
+        try:
+            t = float(t)
+            px, py, pz = np.asarray(position, dtype=float).reshape(3).tolist()
+            q = np.asarray(orientation, dtype=float).reshape(4)
+        except (TypeError, ValueError) as exc:
+            return self._reject(REJECT_NON_FINITE, f"malformed sample ({exc})")
+        qw, qx, qy, qz = q.tolist()
+        isfinite = math.isfinite
+        if not (isfinite(t) and isfinite(px) and isfinite(py) and isfinite(pz) and isfinite(qw)
+                and isfinite(qx) and isfinite(qy) and isfinite(qz)):
+            return self._reject(REJECT_NON_FINITE,
+                                f"non-finite sample t={t!r} p={[px, py, pz]} q={[qw, qx, qy, qz]}")
+        # |q| exactly as np.linalg.norm computes it (the dot product), since it rescales q.
+        q = q.ravel(order="K")
+        n = math.sqrt(q.dot(q))
+        if abs(n - 1.0) > self.cfg.quat_norm_tolerance:
+            return self._reject(REJECT_BAD_QUATERNION,
+                                f"quaternion norm {n:.4g} differs from 1 by more than "
+                                f"{self.cfg.quat_norm_tolerance:g}")
+        # Unit, w >= 0 (as frames.quat_normalize).
+        if qw < 0.0:
+            n = -n
+        qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
+        if self.cfg.y_up:
+            p, q = frames.yup_to_zup(np.array([px, py, pz]), np.array([qw, qx, qy, qz]))
+            px, py, pz = p.tolist()
+            qw, qx, qy, qz = q.tolist()
+        if t_now is not None:
+            if t_now - t > self.cfg.max_age:
+                return self._reject(REJECT_STALE, f"sample {t_now - t:.3f} s old > max_age "
+                                                  f"{self.cfg.max_age:g} s")
+            if t - t_now > self.cfg.future_tolerance:
+                return self._reject(REJECT_FUTURE, f"stamp {t - t_now:.3f} s ahead of the clock")
+        last = self._last
+        pos = (px, py, pz)
+        quat = (qw, qx, qy, qz)
+        if last is not None and t <= last.t:
+            return self._reject(REJECT_TIME_BACKWARDS,
+                                f"stamp {t!r} is not after the last accepted {last.t!r}")
+        if last is not None and self.cfg.frozen_count > 0:
+            if pos == self._last_pos and quat == self._last_quat:
+                self._repeat += 1
+                if self._repeat >= self.cfg.frozen_count:
+                    return self._reject(REJECT_FROZEN, f"pose repeated {self._repeat} times: "
+                                                       f"tracking lost")
+            else:
+                self._repeat = 0
+        if last is not None:
+            lx, ly, lz = self._last_pos
+            dx, dy, dz = px - lx, py - ly, pz - lz
+            speed = math.sqrt(dx * dx + dy * dy + dz * dz) / (t - last.t)
+            if speed > self.cfg.max_speed:
+                self._jumps_in_row += 1
+                if self._jumps_in_row < self.cfg.jump_reacquire_count:
+                    return self._reject(REJECT_JUMP, f"implied speed {speed:.3g} m/s > max_speed "
+                                                     f"{self.cfg.max_speed:g} m/s")
+                # Consistently elsewhere for a while: the body really is there now.
+                self.reset()
+                last = None
+            else:
+                self._jumps_in_row = 0
+        self._vel = self._diff._update(t, pos)
+        sample = PoseSample(t, np.array(pos), np.array(quat))
+        self._last = sample
+        self._last_pos, self._last_quat = pos, quat
+        self.accepted += 1
+        self.last_reason = ""
+        return PushResult(True, output=self._due(sample))
+
+    def _due(self, sample: PoseSample) -> MocapOutput | None:
+        # Grid of output ticks k*period; a tiny tolerance so 100 Hz stamps that land on a
+        # 50 Hz tick up to float rounding are not pushed to the next sample.
+        eps = 1e-6 * self._period
+        if self._next_tick is None:
+            self._next_tick = math.ceil(sample.t / self._period - 1e-6) * self._period
+        if sample.t + eps < self._next_tick:
+            return None
+        # After a gap, skip the missed ticks instead of bursting to catch up.
+        k = math.floor((sample.t + eps) / self._period)
+        self._next_tick = (k + 1) * self._period
+        self.outputs += 1
+        return MocapOutput(sample, TwistSample(sample.t, np.array(self._vel)))
+
+
+# --- virtual downward camera -----------------------------------------------------------------
+
+#: Cone axis conventions of :class:`CameraConfig.axis`.
+AXIS_BODY = "body"    # along body -z: the cone tilts with the UAV, like a strapped camera
+AXIS_WORLD = "world"  # along map -z: a gimballed camera that always looks straight down
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The detection model of the downward camera (DESIGN §5).
+
+    half_angle_deg: half-angle of the field-of-view cone [deg], measured from the cone axis.
+    axis: 'body' = cone axis along the UAV's body -z (tilts with roll/pitch, a fixed
+        camera); 'world' = along map -z (a gimballed camera).
+    max_range: farthest camera-to-pad distance [m] at which the pad is still recognised.
+    min_range: closest distance [m] (the pad overfills the image below it); 0 disables.
+    camera_offset: camera position in the body frame [m; FLU].
+    dropout_probability: probability [-] that a frame that should see the pad does not
+        (blur, occlusion); drawn from the Generator given to :class:`CameraModel`.
+    marker_radius_m: radius [m] of the marker around the pad centre that must be partly in
+        view: the pad counts as seen while the nearest marker point is inside the cone, so
+        a camera a few centimetres above a pad it overlaps still sees it; 0 = the centre
+        itself must be inside the cone.
+    """
+
+    half_angle_deg: float = 30.0
+    axis: str = AXIS_BODY
+    max_range: float = 3.0
+    min_range: float = 0.0
+    camera_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
+    dropout_probability: float = 0.0
+    marker_radius_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range("marker_radius_m", self.marker_radius_m, 0.0, 5.0)
+        check_range("half_angle_deg", self.half_angle_deg, 0.0, 90.0, lo_open=True, hi_open=True)
+        if self.axis not in (AXIS_BODY, AXIS_WORLD):
+            raise ConfigError(f"axis: expected '{AXIS_BODY}' or '{AXIS_WORLD}', got {self.axis!r}")
+        check_positive("max_range", self.max_range)
+        check_range("min_range", self.min_range, 0.0, self.max_range, hi_open=True)
+        check_vector("camera_offset", self.camera_offset, 3)
+        check_range("dropout_probability", self.dropout_probability, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Result of one camera frame.
+
+    detected: the pad is visible; reason: '' if detected, else why not ('behind',
+    'outside_cone', 'out_of_range', 'too_close', 'dropout'); angle: angle between the cone
+    axis and the line of sight [rad]; distance: camera-to-pad distance [m].
+    """
+
+    detected: bool
+    reason: str
+    angle: float
+    distance: float
+
+
+class CameraModel:
+    """Decide whether the platform is visible from the UAV's downward camera."""
+
+    def __init__(self, cfg: CameraConfig | None = None,
+                 rng: np.random.Generator | None = None) -> None:
+        self.cfg = cfg if cfg is not None else CameraConfig()
+        if self.cfg.dropout_probability > 0.0 and rng is None:
+            raise ValueError("CameraModel: dropout_probability > 0 needs a seeded "
+                             "numpy Generator (rng)")
+        self._rng = rng
+        self._half = math.radians(self.cfg.half_angle_deg)
+        self._cos_half = math.cos(self._half)
+        self._offset = tuple(float(v) for v in self.cfg.camera_offset)  # [m; FLU]
+
+    def detect(self, uav: PoseSample, pad_position) -> Detection:
+        """Is the pad centre ``pad_position`` (3,) [m; map] inside the camera cone of ``uav``?
+
+        The boundary is inclusive: a pad exactly at the half-angle or at max_range is seen.
+        """
+        # On Python floats (runs every 50 Hz tick): R = rotmat_from_quat(unit q), body -> map.
+        w, x, y, z = np.asarray(uav.orientation, dtype=float).reshape(4).tolist()
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if not math.isfinite(n) or n < 1e-9:
+            raise ValueError(f"quaternion {[w, x, y, z]} is not finite or has zero norm")
+        if w < 0.0:
+            n = -n
+        w, x, y, z = w / n, x / n, y / n, z / n
+        r02 = 2 * (x * z + w * y)
+        r12 = 2 * (y * z - w * x)
+        r22 = 1 - 2 * (x * x + y * y)
+        ux, uy, uz = np.asarray(uav.position, dtype=float).reshape(3).tolist()
+        ox, oy, oz = self._offset
+        if ox != 0.0 or oy != 0.0 or oz != 0.0:
+            # Camera position: UAV position + R @ camera_offset [m; map].
+            ux += (1 - 2 * (y * y + z * z)) * ox + 2 * (x * y - w * z) * oy + r02 * oz
+            uy += 2 * (x * y + w * z) * ox + (1 - 2 * (x * x + z * z)) * oy + r12 * oz
+            uz += 2 * (x * z - w * y) * ox + 2 * (y * z + w * x) * oy + r22 * oz
+        gx, gy, gz = np.asarray(pad_position, dtype=float).reshape(3).tolist()
+        lx, ly, lz = gx - ux, gy - uy, gz - uz   # line of sight [m; map]
+        dist = math.sqrt(lx * lx + ly * ly + lz * lz)
+        if dist < 1e-9:
+            return Detection(False, "too_close", 0.0, dist)
+        if self.cfg.axis == AXIS_BODY:
+            c = -(r02 * lx + r12 * ly + r22 * lz) / dist   # axis = body -z in map
+        else:
+            c = -lz / dist                                 # axis = map -z
+        angle = math.acos(max(-1.0, min(1.0, c)))
+        if c <= 0.0:
+            return Detection(False, "behind", angle, dist)
+        # Compare cosines (with a 1e-12 slack) so that the boundary angle itself counts
+        # as inside despite float rounding of acos.
+        r_m = self.cfg.marker_radius_m
+        if r_m > 0.0:
+            # The marker subtends atan(r/d) around its centre: the cone may be that much
+            # narrower and still hold part of it.
+            if angle > self._half + math.atan2(r_m, dist) + 1e-12:
+                return Detection(False, "outside_cone", angle, dist)
+        elif c < self._cos_half - 1e-12:
+            return Detection(False, "outside_cone", angle, dist)
+        if dist > self.cfg.max_range:
+            return Detection(False, "out_of_range", angle, dist)
+        if dist < self.cfg.min_range:
+            return Detection(False, "too_close", angle, dist)
+        if self.cfg.dropout_probability > 0.0 and self._rng.random() < self.cfg.dropout_probability:
+            return Detection(False, "dropout", angle, dist)
+        return Detection(True, "", angle, dist)

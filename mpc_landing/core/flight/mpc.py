@@ -1,0 +1,586 @@
+"""The paper's linear MPC position controller (Δu formulation), ROS-free.
+
+Frames: inputs and outputs in ``map`` (Z-up) with attitudes FLU -> map; internally the
+*heading frame* (``map`` rotated by the yaw setpoint), where the model of
+:mod:`mpc_landing.core.flight.model` is valid at any heading.
+
+One step (``PositionMPC.step``):
+
+1. reject non-finite input (fallback command, status ``INVALID_INPUT``);
+2. rotate state, reference and the previous input into the heading frame;
+3. update the disturbance observer with the input that acted since the last step;
+4. predict the state forward over the measurement age plus the command-path delay;
+5. build the horizon reference r(k+1..k+np) (constant, constant velocity or constant
+   acceleration preview of the target);
+6. solve the QP of eq. (28) in the absolute inputs U over the control horizon: the paper's
+   ``ΔU = D U - E u(k-1)`` makes the input limits (u_min, u_max) constant box bounds, so
+   only the linear term changes per step; or apply eq. (31) in closed form;
+7. convert u(k) = [u, phi, theta, psi] to a normalised, tilt-compensated collective thrust
+   and an attitude quaternion in ``map``.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import (
+    ConfigError,
+    check_int,
+    check_positive,
+    check_range,
+    check_vector,
+    config_dir,
+    from_mapping,
+    load_yaml,
+)
+from mpc_landing.core.flight.model import (
+    LinearModel,
+    attitude_lag_model,
+    augment_delta_u,
+    paper_model,
+    prediction_matrices,
+)
+from mpc_landing.core.flight.observer import DisturbanceObserver
+from mpc_landing.core.flight.qp import BACKENDS
+from mpc_landing.core.flight.types import Reference, VehicleState
+
+MODELS = ("paper", "attitude_lag")
+SOLVERS = ("proxsuite", "daqp", "unconstrained")
+PREVIEWS = ("constant", "velocity", "acceleration")
+#: [s] the oldest measurement the delay compensation extrapolates from.
+MAX_PREDICTION_AGE_S = 0.25
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """Disturbance observer (offset-free tracking); variances per 20 ms step."""
+
+    enabled: bool = True
+    q_state: float = 1e-6        #: process noise of the physical states
+    q_disturbance: float = 1e-4  #: random walk of the disturbances (bigger = faster)
+    r_measurement: float = 1e-4  #: measurement noise of position/velocity/attitude
+
+    def __post_init__(self):
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"enabled: expected true/false, got {self.enabled!r}")
+        check_positive("q_state", self.q_state)
+        check_positive("q_disturbance", self.q_disturbance)
+        check_positive("r_measurement", self.r_measurement)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Everything that defines the controller. Units in the field comments.
+
+    ``u_max``/``u_min`` are [thrust deviation in m*g, roll deg, pitch deg, yaw deg], the
+    paper's ``[0.5 mg, 45°, 45°, 180°]``; ``du_max`` optional per-step move limits in the same
+    units (``None``: none). ``w_y`` weighs [x, y, z, vx, vy, vz] errors, ``w_du`` the moves of
+    [u, phi, theta, psi] (the paper's W_y and W_Δu, squared in the cost as eq. 28).
+    """
+
+    name: str = "default"
+    model: str = "attitude_lag"            #: "paper" (eq. 17) or "attitude_lag"
+    mass_kg: float = 0.538                 #: [kg] (paper)
+    gravity: float = 9.81                  #: [m/s^2] (paper)
+    ts_s: float = 0.02                     #: [s] sampling time (paper: 50 Hz)
+    tau_attitude_s: float = 0.165          #: [s] roll/pitch lag of the inner loop
+    drag_per_s: tuple = (0.0, 0.0, 0.0)    #: [1/s] linear drag per axis in the model
+    n_p: int = 25                          #: prediction horizon [steps]
+    n_c: int = 25                          #: control horizon [steps]
+    w_y: tuple = (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
+    w_du: tuple = (0.8, 30.0, 30.0, 0.1)
+    u_max: tuple = (0.5, 45.0, 45.0, 180.0)
+    u_min: tuple = (-0.5, -45.0, -45.0, -180.0)
+    du_max: tuple | None = None
+    solver: str = "daqp"                   #: "proxsuite", "daqp" or "unconstrained" (eq. 31)
+    preview: str = "acceleration"          #: reference over the horizon
+    hover_thrust: float = 0.5              #: normalised thrust that hovers (0..1)
+    tilt_max_deg: float = 35.0             #: [deg] bound on the combined tilt
+    compensate_delay: bool = True          #: predict over measurement age + input delay
+    input_delay_s: float = 0.08            #: [s] command path delay to compensate
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise ConfigError(f"model: {self.model!r} is not one of {', '.join(MODELS)}")
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"solver: {self.solver!r} is not one of {', '.join(SOLVERS)}")
+        if self.preview not in PREVIEWS:
+            raise ConfigError(f"preview: {self.preview!r} is not one of {', '.join(PREVIEWS)}")
+        check_range("mass_kg", self.mass_kg, 0.01, 100.0)
+        check_range("gravity", self.gravity, 0.1, 100.0)
+        check_range("ts_s", self.ts_s, 0.001, 1.0)
+        check_range("tau_attitude_s", self.tau_attitude_s, 0.005, 5.0)
+        for i, k in enumerate(check_vector("drag_per_s", self.drag_per_s, 3)):
+            check_range(f"drag_per_s[{i}]", k, 0.0, 10.0)
+        n_c = check_int("n_c", self.n_c, 1, 200)
+        check_int("n_p", self.n_p, n_c, 400)
+        for i, w in enumerate(check_vector("w_y", self.w_y, 6)):
+            check_range(f"w_y[{i}]", w, 0.0, None)
+        if not any(check_vector("w_y", self.w_y, 6)):
+            raise ConfigError("w_y: at least one output weight must be > 0")
+        for i, w in enumerate(check_vector("w_du", self.w_du, 4)):
+            check_range(f"w_du[{i}]", w, 0.0, None, lo_open=True)
+        hi = check_vector("u_max", self.u_max, 4)
+        lo = check_vector("u_min", self.u_min, 4)
+        limits = (1.0, 89.0, 89.0, 180.0)
+        for i, (low, h) in enumerate(zip(lo, hi)):
+            if not low < h:
+                raise ConfigError(f"u_min[{i}]: {low:g} must be below u_max[{i}] = {h:g}")
+            check_range(f"u_max[{i}]", h, 0.0, limits[i], lo_open=True)
+            check_range(f"u_min[{i}]", low, -limits[i], 0.0, hi_open=True)
+        if self.du_max is not None:
+            for i, d in enumerate(check_vector("du_max", self.du_max, 4)):
+                check_range(f"du_max[{i}]", d, 0.0, None, lo_open=True)
+        check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
+        check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
+        check_range("input_delay_s", self.input_delay_s, 0.0, 1.0)
+        if not isinstance(self.compensate_delay, bool):
+            raise ConfigError(f"compensate_delay: expected true/false, got {self.compensate_delay!r}")
+
+    @property
+    def u_scale(self) -> np.ndarray:
+        """Factors from the YAML units [mg, deg, deg, deg] to [N, rad, rad, rad]."""
+        d = math.pi / 180.0
+        return np.array([self.mass_kg * self.gravity, d, d, d])
+
+
+#: Shipped configurations: name -> params file under config/.
+SHIPPED = {"default": "mpc_controller.yaml", "paper": "mpc_controller_paper.yaml"}
+
+
+def load_settings(name_or_path: str) -> MPCSettings:
+    """MPC settings by shipped name (``default``, ``paper``) or from a params file.
+
+    The file is in the ROS 2 params-file layout (``<node>: ros__parameters: mpc: {...}``),
+    so the node and the ROS-free core read the very same values.
+    """
+    path = config_dir() / SHIPPED[name_or_path] if name_or_path in SHIPPED else name_or_path
+    data = load_yaml(path)
+    if len(data) != 1:
+        raise ConfigError(f"{path}: expected one node block, got {sorted(data)}")
+    (node, block), = data.items()
+    params = (block or {}).get("ros__parameters") if isinstance(block, dict) else None
+    if not isinstance(params, dict) or "mpc" not in params:
+        raise ConfigError(f"{path}: expected {node}.ros__parameters.mpc")
+    return from_mapping(MPCSettings, params["mpc"], "mpc.")
+
+
+class Status(str, enum.Enum):
+    """How the command of one step was obtained."""
+
+    OK = "OK"                              #: QP solved (or closed form requested)
+    FALLBACK_QP_FAILED = "FALLBACK_QP_FAILED"  #: QP failed; clipped closed-form step used
+    INVALID_INPUT = "INVALID_INPUT"        #: non-finite input; level hover at last yaw
+
+
+@dataclass(frozen=True)
+class MPCCommand:
+    """One controller output.
+
+    u: [u N, phi rad, theta rad, psi rad] the paper's input, phi/theta in the heading frame,
+    psi the yaw setpoint [rad; map]; orientation: (w, x, y, z) desired FLU -> map; thrust:
+    normalised collective thrust 0..1; disturbance: estimated [m/s^2; map] acceleration;
+    step_time_s / solve_time_s: wall time of the whole step / the QP call [s].
+    """
+
+    t: float
+    status: Status
+    u: np.ndarray
+    orientation: np.ndarray
+    thrust: float
+    active_constraints: int = 0
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    step_time_s: float = 0.0
+    disturbance: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    detail: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+
+def _rotate_tilt(phi: float, theta: float, angle: float) -> tuple[float, float]:
+    """Roll/pitch pair re-expressed in a frame turned by ``-angle`` about z.
+
+    Small-angle tilt acts as the horizontal vector ``(theta, -phi)`` (ax = g theta,
+    ay = -g phi), which rotates like any other horizontal vector.
+    """
+    c, s = math.cos(angle), math.sin(angle)
+    tx, ty = theta, -phi
+    return -(s * tx + c * ty), c * tx - s * ty
+
+
+class PositionMPC:
+    """The outer position loop: state + reference in, attitude + thrust setpoint out."""
+
+    def __init__(self, settings: MPCSettings):
+        self.settings = s = settings
+        if s.model == "paper":
+            self.model: LinearModel = paper_model(s.mass_kg, s.gravity, s.ts_s, s.drag_per_s)
+        else:
+            self.model = attitude_lag_model(s.mass_kg, s.gravity, s.ts_s, s.tau_attitude_s,
+                                            s.drag_per_s)
+        m = self.model
+        nx, nu, nd = m.nx, m.nu, m.nd
+        self.nx, self.nu, self.nd = nx, nu, nd
+        # The MPC predicts with the disturbance as constant states (zero when the observer
+        # is off), so its prediction and the observer's agree exactly.
+        a_full = np.block([[m.a, m.bd], [np.zeros((nd, nx)), np.eye(nd)]])
+        b_full = np.vstack([m.b, np.zeros((nd, nu))])
+        c_full = np.hstack([m.c, np.zeros((m.ny, nd))])
+        self.a_aug, self.b_aug, self.c_aug = augment_delta_u(a_full, b_full, c_full)
+        self.F, self.Phi = prediction_matrices(self.a_aug, self.b_aug, self.c_aug, s.n_p, s.n_c)
+        n_p, n_c = s.n_p, s.n_c
+        self.qy = np.kron(np.eye(n_p), np.diag(np.square(s.w_y)))
+        self.sdu = np.kron(np.eye(n_c), np.diag(np.square(s.w_du)))
+        # ΔU = D U - E u(k-1)
+        self.D = np.eye(n_c * nu) - np.eye(n_c * nu, k=-nu)
+        self.E = np.zeros((n_c * nu, nu))
+        self.E[:nu, :] = np.eye(nu)
+        phi_t_q = self.Phi.T @ self.qy
+        hess_du = phi_t_q @ self.Phi + self.sdu
+        self.H = 2.0 * self.D.T @ hess_du @ self.D
+        self.H = 0.5 * (self.H + self.H.T)
+        # Reference over the horizon: r = P [p_ref; v_ref; a_ref] (heading frame).
+        self.P = _preview_matrix(s.preview, s.n_p, s.ts_s)
+        # Linear term of the QP in U (see module docstring), folded into one matrix acting on
+        # [x; d; u(k-1); p_ref; v_ref; a_ref]:
+        #   g = 2 D' (Phi' Q (F X - Phi E u_prev - r) - S E u_prev).
+        m1 = 2.0 * self.D.T @ phi_t_q
+        m2 = 2.0 * self.D.T @ self.sdu @ self.E
+        g_x = m1 @ self.F
+        g_x[:, nx + nd:] -= m1 @ self.Phi @ self.E + m2
+        self._g = np.hstack([g_x, -m1 @ self.P])
+        # Eq. (31): dU* = -K (F X - r), K = (Phi' Q Phi + S)^-1 Phi' Q, in the same layout.
+        self.K = np.linalg.solve(hess_du, phi_t_q)
+        self._k = np.hstack([-self.K @ self.F, self.K @ self.P])
+        self._h_inv = np.linalg.inv(self.H)
+        self.u_hi = np.array(s.u_max) * s.u_scale
+        self.u_lo = np.array(s.u_min) * s.u_scale
+        self.lb = np.tile(self.u_lo, n_c)
+        self.ub = np.tile(self.u_hi, n_c)
+        self._lb_tol, self._ub_tol = self.lb + 1e-7, self.ub - 1e-7   # "at the bound"
+        self.du_hi = None if s.du_max is None else np.array(s.du_max) * s.u_scale
+        self.backend = None
+        if s.solver != "unconstrained":
+            if self.du_hi is None:
+                self.backend = BACKENDS[s.solver](self.H, self.lb, self.ub)
+            else:
+                cl, cu = self._move_bounds(np.zeros(nu))
+                self.backend = BACKENDS[s.solver](self.H, self.lb, self.ub, self.D, cl, cu)
+        self._rot_t = np.eye(3)
+        self._mg = s.mass_kg * s.gravity
+        # Mean over one step of exp(-t/tau): the share of the attitude error still left.
+        r = s.ts_s / s.tau_attitude_s
+        self._lag_mean = (1.0 - math.exp(-r)) / r
+        self._tilt_max = math.radians(s.tilt_max_deg)
+        self._zero_d = np.zeros(nd)
+        self.observer = None
+        if s.observer.enabled:
+            o = s.observer
+            self.observer = DisturbanceObserver(m, o.q_state, o.q_disturbance, o.r_measurement)
+        self.reset()
+
+    # --- state ------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the previous input, warm start, held heading and disturbance estimate."""
+        self._u_prev = np.zeros(self.nu)          # heading frame of self._yaw_frame
+        self._yaw_frame: float | None = None      # [rad; map] frame of _u_prev
+        self._yaw_hold: float | None = None
+        self._z_prev = np.tile(self._u_prev, self.settings.n_c)
+        # (t_issue [s], applied input), inputs in the current heading frame
+        self._history: collections.deque = collections.deque(maxlen=64)
+        self._last_cmd: MPCCommand | None = None
+        if self.observer is not None:
+            self.observer.reset()
+
+    def _move_bounds(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        du = np.tile(self.du_hi, self.settings.n_c)
+        shift = self.E @ u_prev
+        return -du + shift, du + shift
+
+    def _rotate_state(self, x: np.ndarray, angle: float) -> np.ndarray:
+        """Model state (or observer state) turned by ``angle`` about z (see _rotate_tilt)."""
+        x = x.copy()
+        x[0:3] = frames.rotate_z(x[0:3], angle)
+        x[3:6] = frames.rotate_z(x[3:6], angle)
+        if self.nx == 8:
+            x[6], x[7] = _rotate_tilt(x[6], x[7], angle)
+        if len(x) > self.nx:  # disturbance part of an observer state
+            d = x[self.nx:]
+            d[0:3] = frames.rotate_z(d[0:3], angle)
+            if self.nd == 5:
+                d[3], d[4] = _rotate_tilt(d[3], d[4], angle)
+        return x
+
+    @staticmethod
+    def _rotate_input(u: np.ndarray, angle: float) -> np.ndarray:
+        u = u.copy()
+        u[1], u[2] = _rotate_tilt(u[1], u[2], angle)
+        return u
+
+    # --- the step ---------------------------------------------------------------------
+
+    def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
+        """One control step at time ``t`` [s] (the time the command is issued)."""
+        t0 = time.perf_counter()
+        problem = invalid_input(t, state, ref)
+        if problem:
+            return self._fallback_hover(t, problem, t0)
+        s = self.settings
+        roll_m, pitch_m, yaw_meas = frames.euler_from_quat(state.orientation / math.sqrt(
+            float(state.orientation @ state.orientation)))
+        if ref.yaw is not None:
+            yaw = frames.wrap_angle(ref.yaw)
+        else:
+            if self._yaw_hold is None:
+                self._yaw_hold = yaw_meas
+            yaw = self._yaw_hold
+        if self._yaw_frame is not None and self._yaw_frame != yaw:
+            turn = self._yaw_frame - yaw
+            self._u_prev = self._rotate_input(self._u_prev, turn)
+            self._history = collections.deque(
+                ((ti, self._rotate_input(u, turn)) for ti, u in self._history), maxlen=64)
+            if self.observer is not None:
+                self.observer.rotate(lambda xo: self._rotate_state(xo, turn))
+        self._yaw_frame = yaw
+
+        # map -> heading frame for the five vectors at once (rows).
+        c, sn = math.cos(yaw), math.sin(yaw)
+        rot_t = self._rot_t
+        rot_t[0, 0] = c
+        rot_t[1, 0] = sn
+        rot_t[0, 1] = -sn
+        rot_t[1, 1] = c
+        vecs = np.array((state.position, state.velocity, ref.position, ref.velocity,
+                         ref.acceleration), dtype=float) @ rot_t
+        if self.nx == 8:
+            # ZYX roll/pitch are unchanged by a turn about z; a heading that differs from the
+            # frame's turns the tilt vector with it.
+            yaw_rel = yaw_meas - yaw
+            if abs(yaw_rel) > 1e-9:
+                roll_m, pitch_m = _rotate_tilt(roll_m, pitch_m, yaw_rel)
+            x = np.concatenate((vecs[0], vecs[1], (roll_m, pitch_m)))
+        else:
+            x = np.concatenate((vecs[0], vecs[1]))
+
+        d = self._zero_d
+        if self.observer is not None:
+            d = self.observer.update(x, self._acting_input(state.t))
+
+        x = self._predict_delay(t, state.t, x, d)
+        # The state now stands at the time the command will act; the reference must be taken
+        # at the same time, or a moving target is tracked that much late.
+        lead = t - ref.t + (s.input_delay_s if s.compensate_delay else 0.0)
+        if lead != 0.0 and s.preview != "constant":
+            vecs[2] += vecs[3] * lead
+            if s.preview == "acceleration":
+                vecs[2] += 0.5 * vecs[4] * lead * lead
+                vecs[3] += vecs[4] * lead
+        w = np.concatenate((x, d, self._u_prev, vecs[2:].ravel()))
+        status, detail, active, iters, solve_dt = Status.OK, "", 0, 0, 0.0
+        if self.backend is None:
+            du = self._k @ w
+            u0 = np.clip(self._u_prev + du[:self.nu], self.u_lo, self.u_hi)
+            z = (np.cumsum(du.reshape(s.n_c, self.nu), axis=0) + self._u_prev).reshape(-1)
+        else:
+            g = self._g @ w
+            z_warm = np.concatenate([self._z_prev[self.nu:], self._z_prev[-self.nu:]])
+            if self.du_hi is not None:
+                cl, cu = self._move_bounds(self._u_prev)
+                res = self.backend.solve(g, z_warm, self.nu, cl, cu)
+            else:
+                res = self.backend.solve(g, z_warm, self.nu)
+            iters, solve_dt = res.iterations, res.solve_time_s
+            if res.success and np.isfinite(res.z).all():
+                z = np.minimum(np.maximum(res.z, self.lb), self.ub)
+                active = int(np.count_nonzero((z <= self._lb_tol) | (z >= self._ub_tol)))
+            else:
+                z = np.minimum(np.maximum(-self._h_inv @ g, self.lb), self.ub)
+                status = Status.FALLBACK_QP_FAILED
+                detail = f"{self.backend.name}: {res.status}"
+            u0 = z[:self.nu]
+        self._z_prev = z
+        tilt_now = (x[6], x[7]) if self.nx == 8 else None
+        cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0, tilt_now)
+        return cmd
+
+    def _predict_delay(self, t: float, t_meas: float, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """State propagated from the measurement time to when the new command acts.
+
+        The command issued now reaches the vehicle ``input_delay_s`` later; the commands
+        acting until then are those issued in the last ``age + input_delay_s`` seconds.
+        """
+        if not self.settings.compensate_delay or not self._history:
+            return x
+        delay = self.settings.input_delay_s
+        # An old measurement is not extrapolated far: staleness is the caller's guard (the
+        # node refuses inputs older than its stale_timeout_s), this bound only keeps the
+        # loop below short.
+        t_start = max(t_meas, t - MAX_PREDICTION_AGE_S)
+        if t + delay - t_start < 1e-6:
+            return x
+        t_end = t + delay
+        # The commands acting over (t_start, t_end): the newest one issued before the
+        # window opened, then each later one from its arrival time on.
+        acts = []
+        for ti, u in reversed(self._history):
+            acts.append((ti + delay, u))
+            if ti + delay <= t_start:
+                break
+        acts.reverse()
+        tcur = t_start
+        u_act = None
+        for k, (t_on, u) in enumerate(acts):
+            if t_on <= tcur:
+                u_act = u
+                continue
+            if u_act is not None:
+                x = self._propagate(x, u_act, d, min(t_on, t_end) - tcur)
+            tcur = min(t_on, t_end)
+            if tcur >= t_end:
+                return x
+            u_act = u
+        if u_act is not None and t_end - tcur > 1e-6:
+            x = self._propagate(x, u_act, d, t_end - tcur)
+        return x
+
+    def _acting_input(self, t_meas: float) -> np.ndarray | None:
+        """The command that acted on the vehicle just before ``t_meas`` (issued at least
+        ``input_delay_s`` earlier); None before any command. The observer must be driven by
+        what the vehicle felt, not by the newest command, or the delay reads as a disturbance.
+        """
+        if not self._history:
+            return None
+        delay = self.settings.input_delay_s if self.settings.compensate_delay else 0.0
+        for ti, u in reversed(self._history):
+            if ti + delay <= t_meas + 1e-9:
+                return u
+        return self._history[0][1]
+
+    def _propagate(self, x, u, d, dt):
+        if dt <= 1e-6:
+            return x
+        a_dt, b_dt, bd_dt = self.model.discretize(dt)
+        return a_dt @ x + b_dt @ u + bd_dt @ d
+
+    def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0,
+                tilt_now=None) -> MPCCommand:
+        thrust_n = float(u0[0])
+        tilt_act = None
+        if tilt_now is not None:
+            # The thrust acts at once, the attitude only through the lag: compensate the tilt
+            # the vehicle will have on average over the coming step, not the commanded one.
+            k = self._lag_mean
+            goal = (float(u0[1]) + d[3], float(u0[2]) + d[4])   # where the lag converges
+            tilt_act = (goal[0] + k * (tilt_now[0] - goal[0]), goal[1] + k * (tilt_now[1] - goal[1]))
+        phi, theta, q, thrust = attitude_thrust(thrust_n, float(u0[1]), float(u0[2]), yaw,
+                                                self._mg, self.settings.hover_thrust,
+                                                self._tilt_max, tilt_act)
+        applied = np.array([thrust_n, phi, theta, float(u0[3])])
+        self._u_prev = applied
+        self._history.append((t, applied))
+        d_map = frames.rotate_z(d[:3], yaw) if self.nd else np.zeros(3)
+        cmd = MPCCommand(t=t, status=status, u=np.array([thrust_n, phi, theta, yaw]),
+                         orientation=q, thrust=thrust, active_constraints=active,
+                         iterations=iters, solve_time_s=solve_dt,
+                         step_time_s=time.perf_counter() - t0, disturbance=d_map, detail=detail)
+        self._last_cmd = cmd
+        return cmd
+
+    def _fallback_hover(self, t: float, problem: str, t0: float) -> MPCCommand:
+        """Level attitude at the last yaw, hover thrust: bounded, never NaN."""
+        yaw = self._yaw_frame if self._yaw_frame is not None else 0.0
+        return MPCCommand(t=t, status=Status.INVALID_INPUT,
+                          u=np.array([0.0, 0.0, 0.0, yaw]),
+                          orientation=frames.quat_from_euler(0.0, 0.0, yaw),
+                          thrust=self.settings.hover_thrust,
+                          step_time_s=time.perf_counter() - t0, detail=problem)
+
+
+def attitude_thrust(thrust_n: float, phi: float, theta: float, yaw: float, mg: float,
+                    hover_thrust: float, tilt_max: float, tilt_actual=None
+                    ) -> tuple[float, float, np.ndarray, float]:
+    """The paper's [u, phi, theta] + yaw setpoint -> (phi, theta, quaternion, thrust 0..1).
+
+    thrust_n: deviation from hover [N]; phi, theta: heading-frame roll/pitch [rad]; yaw
+    [rad; map]; mg: weight [N]; tilt_max [rad]: roll and pitch are scaled together until the
+    combined tilt meets it. The collective thrust is normalised with ``hover_thrust`` and
+    divided by cos(phi) cos(theta) — of ``tilt_actual`` (phi, theta) when given, the attitude
+    the vehicle will really have while this thrust acts — so the vertical acceleration is
+    the model's u/m.
+    """
+    cos_tilt = math.cos(phi) * math.cos(theta)
+    if cos_tilt < math.cos(tilt_max):
+        # Fixed-point iteration on the common scale; converges in a few steps below 90 deg.
+        k = 1.0
+        for _ in range(6):
+            tilt = math.acos(max(-1.0, min(1.0, math.cos(k * phi) * math.cos(k * theta))))
+            k *= tilt_max / tilt
+        phi, theta = phi * k, theta * k
+        cos_tilt = math.cos(phi) * math.cos(theta)
+    if tilt_actual is not None:
+        cos_tilt = math.cos(tilt_actual[0]) * math.cos(tilt_actual[1])
+    thrust = hover_thrust * (mg + thrust_n) / mg / max(cos_tilt, 0.1)
+    thrust = min(1.0, max(0.0, thrust))
+    return phi, theta, frames.quat_from_euler(phi, theta, yaw), thrust
+
+
+def _preview_matrix(mode: str, n_p: int, ts: float) -> np.ndarray:
+    """(6 n_p, 9) map from [p; v; a] of the target to r(k+1..k+n_p) = [pos; vel] per step.
+
+    constant: r = [p; v]; velocity: p + v t; acceleration: p + v t + a t^2/2, v + a t.
+    """
+    out = np.zeros((6 * n_p, 9))
+    eye = np.eye(3)
+    for i in range(n_p):
+        tau = (i + 1) * ts
+        pos = out[6 * i:6 * i + 3]
+        vel = out[6 * i + 3:6 * i + 6]
+        pos[:, 0:3] = eye
+        vel[:, 3:6] = eye
+        if mode in ("velocity", "acceleration"):
+            pos[:, 3:6] = tau * eye
+        if mode == "acceleration":
+            pos[:, 6:9] = 0.5 * tau * tau * eye
+            vel[:, 6:9] = tau * eye
+    return out
+
+
+def invalid_input(t: float, state: VehicleState, ref: Reference) -> str:
+    """Name of the first non-finite or malformed input, '' when all are usable."""
+    try:
+        flat = np.concatenate([[t, state.t], state.position, state.velocity,
+                               state.orientation, ref.position, ref.velocity,
+                               ref.acceleration]).astype(float)
+        if flat.size == 21 and np.isfinite(flat).all() and (ref.yaw is None or math.isfinite(ref.yaw)) \
+                and flat[8:12] @ flat[8:12] > 1e-12:
+            return ""
+    except (TypeError, ValueError):
+        pass
+    checks = (("t", [t], 1), ("state.t", [state.t], 1), ("state.position", state.position, 3),
+              ("state.velocity", state.velocity, 3), ("state.orientation", state.orientation, 4),
+              ("reference.position", ref.position, 3), ("reference.velocity", ref.velocity, 3),
+              ("reference.acceleration", ref.acceleration, 3))
+    for name, value, size in checks:
+        try:
+            arr = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return f"{name}: not numeric ({value!r})"
+        if arr.size != size:
+            return f"{name}: expected {size} values, got {arr.size}"
+        if not np.all(np.isfinite(arr)):
+            return f"{name}: non-finite value {arr.tolist()}"
+    if ref.yaw is not None and not math.isfinite(ref.yaw):
+        return f"reference.yaw: non-finite value {ref.yaw!r}"
+    return "state.orientation: zero quaternion"
