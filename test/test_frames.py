@@ -5,6 +5,7 @@ import math
 import numpy as np
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from mpc_landing.core.flight import frames
 
@@ -86,3 +87,41 @@ def test_normalize_rejects_bad_quaternions():
         frames.quat_normalize(np.zeros(4))
     with pytest.raises(ValueError, match="not finite"):
         frames.quat_normalize(np.array([np.nan, 0, 0, 1.0]))
+
+
+# --- cross-checks against scipy.spatial.transform.Rotation (scalar-last quaternions) --------
+
+
+def _scipy_q(r: Rotation) -> np.ndarray:
+    x, y, z, w = r.as_quat()
+    return np.array([w, x, y, z])
+
+
+@settings(max_examples=200)
+@given(angles, st.floats(-1.5, 1.5), angles)
+def test_euler_conversions_match_scipy_zyx(roll, pitch, yaw):
+    r = Rotation.from_euler("ZYX", [yaw, pitch, roll])
+    q = frames.quat_from_euler(roll, pitch, yaw)
+    assert_same_rotation(q, _scipy_q(r))
+    np.testing.assert_allclose(frames.rotmat_from_quat(q), r.as_matrix(), atol=1e-12)
+    y2, p2, r2 = r.as_euler("ZYX")
+    got = frames.euler_from_quat(q)
+    np.testing.assert_allclose([frames.wrap_angle(got[0] - r2), got[1] - p2,
+                                frames.wrap_angle(got[2] - y2)], 0.0, atol=1e-9)
+    assert abs(frames.wrap_angle(frames.yaw_from_quat(q) - y2)) < 1e-9
+
+
+quats = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
+    lambda v: float(np.linalg.norm(v)) > 1e-3)
+
+
+@settings(max_examples=200)
+@given(quats, quats)
+def test_products_and_matrices_match_scipy(a, b):
+    qa, qb = frames.quat_normalize(np.array(a)), frames.quat_normalize(np.array(b))
+    ra = Rotation.from_quat([qa[1], qa[2], qa[3], qa[0]])
+    rb = Rotation.from_quat([qb[1], qb[2], qb[3], qb[0]])
+    assert_same_rotation(frames.quat_multiply(qa, qb), _scipy_q(ra * rb))
+    assert_same_rotation(frames.quat_conjugate(qa), _scipy_q(ra.inv()))
+    assert_same_rotation(frames.quat_from_rotmat(ra.as_matrix()), qa)
+    np.testing.assert_allclose(frames.rotmat_from_quat(qa), ra.as_matrix(), atol=1e-12)

@@ -22,16 +22,44 @@ T = TypeVar("T")
 
 
 
+PACKAGE = "mpc_landing"
+
+
 def config_dir() -> pathlib.Path:
     """Folder of the YAML files shipped with the package.
 
-    The source tree's ``config/`` when running from a checkout or an editable install,
-    otherwise ``<prefix>/share/mpc_landing/config`` where setup.py installs it.
+    In this order: the source tree's ``config/`` (a checkout, or an editable install); the
+    ``share/mpc_landing/config`` of the prefix this module is installed in (pip into a venv
+    or ``--prefix``, and colcon's ``install/mpc_landing``: both put the package under
+    ``<prefix>/lib/pythonX.Y/site-packages``); the package's share directory in the ament
+    index (``AMENT_PREFIX_PATH``); ``sys.prefix``. The first that holds the shipped files wins.
     """
-    src = pathlib.Path(__file__).resolve().parents[2] / "config"
-    if (src / "mpc_controller.yaml").is_file():
-        return src
-    return pathlib.Path(sys.prefix) / "share" / "mpc_landing" / "config"
+    for candidate in _config_candidates():
+        if (candidate / "mpc_controller.yaml").is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"{PACKAGE}: no shipped config folder found (looked in: "
+        + ", ".join(str(c) for c in _config_candidates()) + ")")
+
+
+def _config_candidates() -> list[pathlib.Path]:
+    here = pathlib.Path(__file__).resolve()
+    package_root = here.parents[2]          # .../mpc_landing (the package folder)
+    out = [package_root.parent / "config"]  # a checkout: <repo>/config
+    for parent in package_root.parents:     # <prefix>/lib/pythonX.Y/site-packages/mpc_landing
+        if parent.name == "lib":
+            out.append(parent.parent / "share" / PACKAGE / "config")
+            break
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            out.append(pathlib.Path(get_package_share_directory(PACKAGE)) / "config")
+        except (PackageNotFoundError, OSError):   # not indexed / AMENT_PREFIX_PATH unset
+            pass
+    except ImportError:
+        pass
+    out.append(pathlib.Path(sys.prefix) / "share" / PACKAGE / "config")
+    return out
 
 
 class ConfigError(ValueError):

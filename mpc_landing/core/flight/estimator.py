@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 
 from mpc_landing.core.flight.config import ConfigError, check_int, check_positive, check_range
@@ -122,6 +123,7 @@ class TargetEstimator:
     def __init__(self, cfg: EstimatorConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else EstimatorConfig()
         self._order = 3 if self.cfg.model == MODEL_CA else 2  # states per axis
+        self._q_cache: tuple[float, np.ndarray] | None = None
         self.accepted = 0
         self.rejected_gate = 0
         self.rejected_stale = 0
@@ -233,28 +235,17 @@ class TargetEstimator:
         return f
 
     def _process_noise(self, dt: float) -> np.ndarray:
-        """Q = Q1 (x) I3 with Q1 filterpy's ``Q_continuous_white_noise(order, dt, q)``.
+        """Q of the white-noise acceleration (cv) or jerk (ca) model on each axis: filterpy's
+        ``Q_continuous_white_noise`` with the state ordered by derivative ([p(3), v(3), a(3)]).
 
-        Written out with the same formulas and operation order as filterpy (Q1 entries are
-        Python float powers of dt times the spectral density), then placed on the 3x3
-        diagonal blocks: the Kronecker product with the identity only copies them.
+        The last (dt, Q) is kept: ticks are periodic, so dt nearly always repeats.
         """
-        q = self.cfg.process_noise
-        if self._order == 2:
-            q1 = [[(dt**3)/3., (dt**2)/2.],
-                  [(dt**2)/2., dt]]
-        else:
-            q1 = [[(dt**5)/20., (dt**4)/8., (dt**3)/6.],
-                  [(dt**4)/8., (dt**3)/3., (dt**2)/2.],
-                  [(dt**3)/6., (dt**2)/2., dt]]
-        m = self._order
-        out = np.zeros((3 * m, 3 * m))
-        for i in range(m):
-            for j in range(m):
-                v = q1[i][j] * q
-                for k in range(3):
-                    out[3 * i + k, 3 * j + k] = v
-        return out
+        if self._q_cache is not None and self._q_cache[0] == dt:
+            return self._q_cache[1]
+        q = Q_continuous_white_noise(self._order, dt, self.cfg.process_noise, block_size=3,
+                                     order_by_dim=False)
+        self._q_cache = (dt, q)
+        return q
 
     def _ingest(self, m: PoseSample) -> None:
         tm = float(m.t)
