@@ -19,6 +19,17 @@ def test_mpc_finishes_first_with_least_overshoot(compared):
     assert mpc["overshoot_m"] < 0.03
 
 
+def test_paper_ranking_with_backstepping(compared):
+    """Section VI-A: backstepping has the shortest delay (finishes first), the MPC a
+    slightly slower response but the smallest overshoot and the least aggressive input."""
+    bs, mpc = compared["backstepping"], compared["mpc"]
+    assert bs["completion_time_s"] is not None
+    assert bs["completion_time_s"] < mpc["completion_time_s"]
+    assert mpc["overshoot_m"] < bs["overshoot_m"]
+    assert mpc["effort"]["sum_abs_du_tilt_rad"] < bs["effort"]["sum_abs_du_tilt_rad"]
+    assert mpc["effort"]["thrust_variance"] < bs["effort"]["thrust_variance"]
+
+
 def test_mpc_moves_its_inputs_least(compared):
     e = {k: v["effort"] for k, v in compared.items()}
     assert e["mpc"]["sum_abs_du_tilt_rad"] < e["pid"]["sum_abs_du_tilt_rad"]

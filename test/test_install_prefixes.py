@@ -48,8 +48,9 @@ def _probe(site: pathlib.Path, cwd: pathlib.Path, extra_env: dict | None = None)
 def test_pip_install_into_a_second_prefix_finds_its_own_share(tmp_path):
     src = _source_copy(tmp_path / "src")
     prefix = tmp_path / "prefix"
+    # --ignore-installed: without it pip uninstalls this environment's copy first.
     out = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
-                          "--disable-pip-version-check", "--prefix",
+                          "--ignore-installed", "--disable-pip-version-check", "--prefix",
                           str(prefix), str(src)], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     site = prefix / "lib" / PYVER / "site-packages"

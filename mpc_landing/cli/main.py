@@ -12,7 +12,7 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 #: Position controllers the mission can fly (kept here so --help needs no heavy import).
-CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
+CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr", "backstepping")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -77,6 +77,7 @@ class _Base:
         if problem:
             return self._fallback(t, problem, t0)
         yaw = self._yaw(state, ref)
+        self._frame_yaw = yaw
         rows = _heading_vectors(yaw, state.position, state.velocity, ref.position,
                                 ref.velocity, ref.acceleration)
         thrust_n, phi, theta = self._control(state, *rows)

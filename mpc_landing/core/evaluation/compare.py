@@ -20,7 +20,7 @@ from mpc_landing.core.flight.types import AttitudeThrustSetpoint, VehicleState
 from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.core.sim.simulator import Simulator
 
-COMPARED = ("mpc", "mpc_paper", "pid", "lqr")
+COMPARED = ("mpc", "mpc_paper", "pid", "lqr", "backstepping")
 
 
 def fly_waypoints(controller: str, time_limit_s: float = 60.0, scenario: str = "default",
@@ -110,13 +110,13 @@ def run_compare(controllers=COMPARED, progress=None) -> tuple[dict, dict]:
 
 
 def format_table(res: dict) -> str:
-    head = (f"{'controller':<10} {'done [s]':>9} {'overshoot':>10} {'rms err':>8} "
+    head = (f"{'controller':<12} {'done [s]':>9} {'overshoot':>10} {'rms err':>8} "
             f"{'sum|du| T':>10} {'sum|du| tilt':>12} {'var thrust':>11} {'max tilt':>9}")
     lines = [head, "-" * len(head)]
     for name, m in res.items():
         done = "not done" if m["completion_time_s"] is None else f"{m['completion_time_s']:.2f}"
         e = m["effort"]
-        lines.append(f"{name:<10} {done:>9} {100 * m['overshoot_m']:>8.1f}cm {m['rms_error_m']:>7.3f}m "
+        lines.append(f"{name:<12} {done:>9} {100 * m['overshoot_m']:>8.1f}cm {m['rms_error_m']:>7.3f}m "
                      f"{e['sum_abs_du_thrust_n']:>9.1f}N {e['sum_abs_du_tilt_rad']:>10.2f}rad "
                      f"{e['thrust_variance']:>11.5f} {m['max_tilt_deg']:>8.1f}°")
     return "\n".join(lines)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mpc_landing.core.evaluation.backstepping import BacksteppingController, BacksteppingSettings
 from mpc_landing.core.evaluation.baselines import (
     LQRController,
     LQRSettings,
@@ -41,7 +42,7 @@ from mpc_landing.core.sim.scenarios import Scenario, load_scenario
 from mpc_landing.core.sim.simulator import Simulator
 
 #: Position controllers that can fly the mission (``--controller``).
-CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
+CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr", "backstepping")
 
 #: Tilt beyond which a run counts as lost control [deg].
 TILT_LIMIT_DEG = 60.0
@@ -51,15 +52,17 @@ SETTLE_S = 1.0
 
 
 def make_controller(name: str, settings=None):
-    """A fresh position controller by name: the MPC flight default, the paper's MPC, PID, LQR.
+    """A fresh position controller by name: the MPC flight default, the paper's MPC, PID, LQR,
+    backstepping.
 
     ``settings`` overrides the shipped settings of that controller (an MPCSettings for the
-    MPCs, PIDSettings, LQRSettings), e.g. a tuning under test.
+    MPCs, PIDSettings, LQRSettings, BacksteppingSettings), e.g. a tuning under test.
     """
     if settings is not None:
         if name in ("mpc", "mpc_paper"):
             return PositionMPC(settings)
-        return {"pid": PIDController, "lqr": LQRController}[name](settings)
+        return {"pid": PIDController, "lqr": LQRController,
+                "backstepping": BacksteppingController}[name](settings)
     if name == "mpc":
         return PositionMPC(load_settings("default"))
     if name == "mpc_paper":
@@ -68,6 +71,8 @@ def make_controller(name: str, settings=None):
         return PIDController(PIDSettings())
     if name == "lqr":
         return LQRController(LQRSettings())
+    if name == "backstepping":
+        return BacksteppingController(BacksteppingSettings())
     raise ConfigError(f"controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
 
 
