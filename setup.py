@@ -23,6 +23,7 @@ NODES = {
     "recorder": "mpc_landing.nodes.recorder:main",
     "replayer": "mpc_landing.nodes.replayer:main",
     "px4_bridge": "mpc_landing.nodes.px4_bridge:main",
+    "onboard": "mpc_landing.nodes.onboard:main",
 }
 
 

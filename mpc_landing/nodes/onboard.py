@@ -1,0 +1,115 @@
+"""onboard: the flight nodes composed in one process on one executor (recommended onboard).
+
+``ros2 run mpc_landing onboard [--px4-bridge] [--executor events|single] --ros-args ...``
+
+The same node classes as the separate executables (mocap_bridge, target_estimator,
+guidance, mpc_controller and, with ``--px4-bridge``, px4_bridge), each its own rclpy node
+with its own name, parameters, topics and diagnostics; only the process and the executor are
+shared, so messages between them skip a process boundary and one executor serves every
+timer and subscription. ROS arguments after ``--ros-args`` are global to the process, as
+for a component container: ``--params-file`` per node block (``mocap_bridge:``,
+``guidance:``, ...; ``/**/node:`` blocks too), ``-r __ns:=/veh1`` for the whole vehicle,
+``-r old:=new`` remappings, ``-p`` overrides (given to every node: use the node blocks of a
+params file to aim at one node).
+
+Executor: ``events`` (default) is rclpy's ``EventsExecutor`` (``rclpy.experimental``): the
+middleware's events wake the callbacks directly, without rebuilding a wait set of every
+entity each spin — measured here, the same lockstep mission in one executor took about half
+the CPU of the ``SingleThreadedExecutor`` (``mpc-landing bench graph`` prints the
+comparison). ``single`` is the ``SingleThreadedExecutor``, for comparison or if the
+experimental executor misbehaves.
+
+Separate processes stay the default of ``mpc-landing run`` for debugging (one log, one
+crash, one restart per node); ``mpc-landing run --composed`` starts this instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.utilities import remove_ros_args
+
+from mpc_landing.nodes.guidance import GuidanceNode
+from mpc_landing.nodes.mocap_bridge import MocapBridge
+from mpc_landing.nodes.mpc_controller import MpcController
+from mpc_landing.nodes.params import StartupError
+from mpc_landing.nodes.target_estimator import TargetEstimatorNode
+
+#: The flight nodes, in start order (producers first).
+FLIGHT_NODES = (MocapBridge, TargetEstimatorNode, GuidanceNode, MpcController)
+EXECUTORS = ("events", "single")
+
+
+def make_executor(kind: str, context=None):
+    """The executor by name (see the module docstring)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor: {kind!r} is not one of {', '.join(EXECUTORS)}")
+
+
+def node_classes(px4_bridge: bool) -> tuple:
+    """The node classes of the composed process."""
+    if not px4_bridge:
+        return FLIGHT_NODES
+    from mpc_landing.nodes.px4_bridge import Px4Bridge
+
+    return FLIGHT_NODES + (Px4Bridge,)
+
+
+def compose(classes, context=None, **node_kwargs) -> list:
+    """Construct every node; on a start-up error, destroy the ones already built and re-raise
+    (never a half-started flight graph)."""
+    nodes = []
+    try:
+        for cls in classes:
+            nodes.append(cls(context=context, **node_kwargs))
+    except BaseException:
+        for n in nodes:
+            n.destroy_node()
+        raise
+    return nodes
+
+
+def parse_args(argv) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="onboard", description=__doc__.split("\n")[0])
+    p.add_argument("--px4-bridge", action="store_true",
+                   help="compose px4_bridge too (hardware and PX4 SITL; not the sim profile)")
+    p.add_argument("--executor", choices=EXECUTORS, default="events")
+    return p.parse_args(argv)
+
+
+def main(args=None) -> int:
+    argv = sys.argv if args is None else list(args)
+    own = remove_ros_args(args=argv)
+    opts = parse_args(own[1:] if args is None else own)   # sys.argv[0] is the program
+    rclpy.init(args=argv)
+    nodes, executor = [], None
+    try:
+        nodes = compose(node_classes(opts.px4_bridge))
+        executor = make_executor(opts.executor)
+        for n in nodes:
+            executor.add_node(n)
+        executor.spin()
+    except StartupError as exc:
+        rclpy.logging.get_logger("onboard").fatal(str(exc))
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

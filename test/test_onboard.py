@@ -1,0 +1,77 @@
+"""The composed onboard process: the four flight nodes on one executor, as `ros2 run
+mpc_landing onboard` builds them, fly the default mission against sim_plant in lockstep."""
+
+import json
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from ros_helpers import private_context
+from std_msgs.msg import String
+
+from mpc_landing.core.evaluation.mission import camera_params
+from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.sim.scenarios import load_scenario
+from mpc_landing.nodes import onboard
+from mpc_landing.nodes.qos import latched_qos
+from mpc_landing.nodes.sim_plant import SimPlant
+
+FILES = ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller")
+
+
+def _fly_composed(executor_kind: str, sim_limit_s: float = 40.0) -> dict:
+    args = ["--ros-args"]
+    for n in FILES:
+        args += ["--params-file", str(config_dir() / f"{n}.yaml")]
+    scenario = load_scenario("default")
+    overrides = [Parameter("use_sim_time", value=True)] + [
+        Parameter(k, value=v) for k, v in camera_params(scenario).items()]
+    with private_context(args) as ctx:
+        plant = SimPlant(context=ctx)
+        nodes = onboard.compose(onboard.FLIGHT_NODES, context=ctx,
+                                parameter_overrides=overrides)
+        assert [n.get_name() for n in nodes] == ["mocap_bridge", "target_estimator",
+                                                 "guidance", "mpc_controller"]
+        probe = rclpy.create_node("probe", context=ctx)
+        modes, touchdowns = [], []
+        probe.create_subscription(String, "guidance/mode", lambda m: modes.append(m.data),
+                                  latched_qos())
+        probe.create_subscription(String, "sim/touchdown",
+                                  lambda m: touchdowns.append(json.loads(m.data)), latched_qos())
+        ex = onboard.make_executor(executor_kind, context=ctx)
+        for n in [plant, *nodes, probe]:
+            ex.add_node(n)
+        try:
+            # Bounded by sim time (lockstep), never by the wall clock.
+            while plant.sim_time_ns * 1e-9 < sim_limit_s and not (
+                    modes and modes[-1] in ("LANDED", "ABORT")):
+                ex.spin_once(timeout_sec=0.05)
+        finally:
+            ex.shutdown()
+            for n in [plant, *nodes, probe]:
+                n.destroy_node()
+    return {"modes": modes, "touchdowns": touchdowns}
+
+
+@pytest.mark.parametrize("kind", onboard.EXECUTORS)
+def test_composed_flight_nodes_land_the_default_mission(kind):
+    r = _fly_composed(kind)
+    assert r["modes"][-1] == "LANDED", r["modes"]
+    td = r["touchdowns"][0]
+    assert td["surface"] == "pad"
+    assert (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5 < 0.05
+    assert td["relative_speed"] < 0.5
+
+
+def test_unknown_executor_is_refused():
+    with pytest.raises(ValueError, match="executor"):
+        onboard.make_executor("multi")
+
+
+def test_arguments_split_from_ros_arguments():
+    from rclpy.utilities import remove_ros_args
+
+    argv = ["--px4-bridge", "--executor", "single", "--ros-args", "-r", "__ns:=/veh1"]
+    opts = onboard.parse_args(remove_ros_args(args=argv))
+    assert opts.px4_bridge and opts.executor == "single"
+    assert [c.__name__ for c in onboard.node_classes(True)][-1] == "Px4Bridge"
