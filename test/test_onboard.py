@@ -75,3 +75,27 @@ def test_arguments_split_from_ros_arguments():
     opts = onboard.parse_args(remove_ros_args(args=argv))
     assert opts.px4_bridge and opts.executor == "single"
     assert [c.__name__ for c in onboard.node_classes(True)][-1] == "Px4Bridge"
+
+
+def test_composed_process_exits_0_on_sigint():
+    """SIGINT ends the composed process cleanly (the EventsExecutor's own spin() would not)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cmd = [sys.executable, "-m", "mpc_landing.nodes.onboard", "--ros-args", "--params-file",
+           str(config_dir() / "mpc_controller.yaml")]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=env)
+    try:
+        # Wait for the last node to be up (a line, not a time), then interrupt.
+        for line in p.stdout:
+            if "waiting for uav/pose" in line or "MPC 'default'" in line:
+                break
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=60) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()

@@ -126,6 +126,10 @@ def mission_main(args) -> int:
 
 
 def cli_main(args) -> int:
-    """``mpc-landing bench mpc|mission``."""
+    """``mpc-landing bench mpc|mission|graph``."""
+    if args.what == "graph":
+        from mpc_landing.cli import bench_graph
+
+        return bench_graph.main(args)
     return main(args) if args.what == "mpc" else mission_main(args)
 

@@ -88,8 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks that print figures",
                        description="Benchmarks that print figures (not timed tests).")
-    b.add_argument("what", choices=("mpc", "mission"), help="mpc: controller step and QP "
-                   "timings; mission: sim-seconds per wall-second of the ROS-free runner")
+    b.add_argument("what", choices=("mpc", "mission", "graph"), help="mpc: controller step "
+                   "and QP timings; mission: sim-seconds per wall-second of the ROS-free "
+                   "runner; graph: the onboard nodes in real time against sim_plant, CPU and "
+                   "memory per node, setpoint rate and jitter, as processes and composed")
+    b.add_argument("--config", action="append", choices=("processes", "composed/single",
+                   "composed/events"), help="graph: which deployments to fly (repeatable; "
+                   "default all three)")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
     b.add_argument("--json", help="write the figures to this JSON file")
 

@@ -96,7 +96,10 @@ def main(args=None) -> int:
         executor = make_executor(opts.executor)
         for n in nodes:
             executor.add_node(n)
-        executor.spin()
+        # spin_once in a loop, not spin(): the EventsExecutor's spin() of rclpy 7.1 does not
+        # return when SIGINT shuts the context down; this loop ends within 0.1 s.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except StartupError as exc:
         rclpy.logging.get_logger("onboard").fatal(str(exc))
         return 2
