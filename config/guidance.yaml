@@ -1,57 +1,76 @@
 # guidance: the state machine of section IV.
-# The shipped (flight) values; every field of the core's config dataclass appears, with its
-# unit and origin in the comment (test_params_files.py checks completeness). The ROS-free
-# core and the node read the same file; the dataclass defaults are the published values
-# (paper, PX4) the tuning started from.
+# The shipped (flight) values. The ROS-free core and the node read the same file; the
+# defaults are the published values (paper, PX4) the tuning started from.
+# Comments after the values come from the parameter declarations (`mpc-landing params
+# --write` rewrites them); notes above a key are kept.
 guidance:
   ros__parameters:
+    rate_hz: 50.0                   # [Hz] guidance update and reference rate; in [1, 1000]
+    frame_id: map                   # frame of the published reference (REP-103 map, Z up)
+    autostart: true                 # take off at the first tick with a fresh UAV pose; false: wait for the guidance/start service
+    stale_timeout_s: 0.1            # [s] max age of uav/pose and uav/twist; older: no reference is published; in [0.005, 5]; live (ros2 param set)
+    target_timeout_s: 0.1           # [s] max age of the target estimate; older: not detected; in [0.005, 5]; live (ros2 param set)
+    diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     guidance:
-      z_track: 2.0   # tracking/patrol altitude [m; map]; paper's z_track is not printed. 2 m: the camera footprint (35 deg cone) on the pad is 1.2 m in radius, wide enough for the spiral pitch.
-      vz_track: 0.5   # climb/return-to-altitude speed [m/s] [paper's v_z_track, not printed; below PX4 MPC_TKO_SPEED 1.5 m/...
-      takeoff_tolerance: 0.1   # |z - z_track| [m] counted as "reached" [choice].
-      takeoff_hold: 1.0   # time within tolerance [s] before PATROL [choice; hysteresis].
-      takeoff_timeout: 15.0   # take-off not finished after this [s] -> ABORT [choice; paper reaches z_track 5 s after take-off].
-      patrol_center: [0.0, 0.0]   # spiral centre (x, y) [m; map]; the arena centre (empty = the take-off point).
-      patrol_angular_speed: 0.6   # nominal spiral angular speed [rad/s] [choice].
-      patrol_radial_speed: 0.12   # radius growth/shrink rate [m/s]; with patrol_speed_max the pitch stays under the footprint diameter.
-      patrol_radius_min: 0.0   # spiral radius bounds [m] [choice].
-      patrol_radius_max: 3.5   # spiral radius bounds [m]: most of a 10 m x 10 m arena inside the geofence.
-      patrol_speed_max: 1.5   # bound on the patrol reference speed [m/s]: faster than the fastest platform swept (1.5 m/s).
-      patrol_alternate: true   # reverse the sense of rotation at every bounce of the radius [-] [choice: beyond the paper].
-      patrol_timeout: 120.0   # time in one PATROL visit [s] before ABORT [choice: battery].
-      acquire_ticks: 3   # consecutive detected updates to accept a detection [-] [choice].
-      lost_ticks: 3   # consecutive undetected updates to declare a loss [-] [choice].
-      min_dwell: 0.5   # minimum time in a mode before a non-safety switch [s] [choice].
-      track_settle_time: 1.0   # centred within hacc_rad this long [s] before LANDING [choice].
-      hacc_rad: 0.2   # horizontal acceptance radius [m] [PX4 PLD_HACC_RAD = 0.2].
-      vx_max: 2.0   # platform speed limit per axis [m/s; map] for descending (paper's x_rdb_max, not printed). 2 m/s: the gate on the predicted relative error decides; 1 m/s per axis never opened on a 1.5 m/s circle.
-      vy_max: 2.0   # as vx_max (paper's y_rdb_max).
-      rel_speed_max: 0.3   # relative horizontal speed UAV - platform allowed [m/s] [DESIGN §9].
-      gate_horizon: 0.5   # horizon of the predicted relative error [s] [DESIGN §9; ~the MPC horizon np Ts = 0.2 s plus the ~0.3...
-      gate_open_ticks: 3   # consecutive passing updates to open the gate [-] [hysteresis].
-      gate_hysteresis: 1.25   # factor (>= 1) on the gate thresholds while it is open [-].
-      descent_speed: 0.7   # descent speed [m/s] [PX4 MPC_LAND_SPEED = 0.7].
-      flare_height: 0.4   # height above the pad below which the descent slows [m] [choice].
-      flare_speed: 0.15   # final descent speed [m/s]. PX4 MPC_LAND_CRWL is 0.3; 0.15 measured softer and more accurate (touchdown error p95 9.6 -> 5.8 cm in stop_and_go).
-      descent_lead: 0.3   # how far the height command may run ahead of the UAV [m] [anti-windup choice].
-      final_approach_height: 0.3   # height above the pad [m] below which a brief loss does not abort [PX4 PLD_FAPPR_ALT = 0.1, raised: t...
-      final_approach_timeout: 1.0   # how long (target age) the descent may continue on the prediction below final_approach_height [s] [PX...
-      gear_height: 0.05   # body origin to the bottom of the landing gear [m] [AR.Drone 2.0, ~5 cm; measure on the vehicle].
-      touchdown_height: 0.02   # gear height above the pad top counted as contact [m]: motors off no more than 2 cm above it.
-      touchdown_vz: 0.15   # relative vertical speed counted as "stopped" [m/s] [choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame...
-      touchdown_radius: 0.25   # horizontal error allowed at touchdown [m] [choice: pad radius].
-      touchdown_ticks: 5   # consecutive contact updates before motors off [-] [choice].
-      touchdown_push: 0.1   # how far below contact the height command goes, so the controller presses the gear onto the pad [m] [...
-      search_timeout: 5.0   # time searching around the predicted platform before the spiral restarts [s] [PX4 PLD_BTOUT = 5].
-      search_radius: 0.5   # radius of the search spiral around the prediction [m] [choice].
-      search_radial_speed: 0.1   # its growth rate [m/s] [choice].
-      search_prediction_max: 1.0   # the platform is extrapolated at most this long past its last estimate [s]: a 3 s extrapolation of a 1.5 m/s platform led the search into the geofence.
-      max_searches: 3   # searches allowed before ABORT [-] [PX4 PLD_MAX_SRCH = 3].
-      abort_hold_time: 2.0   # hover time at the start of ABORT [s] [choice].
-      abort_descent_speed: 0.3   # descent speed to the ground in ABORT [m/s] [PX4 MPC_LAND_CRWL].
-      ground_z: 0.0   # floor height [m; map] [arena].
-      geofence_min: [-4.0, -4.0, -0.2]   # (x, y, z) corners of the arena box [m; map] [arena].
-      geofence_max: [4.0, 4.0, 3.0]   # (x, y, z) corners of the arena box [m; map] [arena].
-      geofence_breach_margin: 0.5   # UAV outside the box by more than this [m] -> ABORT [choice].
-      reference_speed_max: 2.0   # bound on the horizontal reference speed [m/s] [choice].
-      pose_timeout: 0.2   # UAV pose older than this [s] -> the last reference is held and no switch happens [DESIGN §8].
+      # The paper's z_track is not printed. 2 m: the camera footprint (35 deg cone) on the pad is
+      # 1.2 m in radius, wide enough for the spiral pitch.
+      z_track: 2.0                  # [m; map] tracking/patrol altitude [paper's z_track, not printed; with the printed 63 s -> 65 s descent it is ~1 m]; inside the geofence; in (0, 20]
+      vz_track: 0.5                 # [m/s] climb/return-to-altitude speed [paper's v_z_track, not printed; below PX4 MPC_TKO_SPEED 1.5 m/s for an indoor arena]; in (0, 3]
+      takeoff_tolerance: 0.1        # [m] |z - z_track| counted as reached [choice]; in (0, 1]
+      takeoff_hold: 1.0             # [s] time within tolerance before PATROL [choice; hysteresis]; in [0, 10]
+      takeoff_timeout: 15.0         # [s] take-off not finished after this -> ABORT [choice; the paper reaches z_track 5 s after take-off]; in (0, 300]
+      # The arena centre.
+      patrol_center: [0.0, 0.0]     # [m; map] spiral centre (x, y); empty = the take-off point [choice]; 0 or 2 values; each in [-100, 100]
+      patrol_angular_speed: 0.6     # [rad/s] nominal spiral angular speed [choice]; in (0, 5]
+      # With patrol_speed_max the spiral pitch stays under the camera footprint diameter.
+      patrol_radial_speed: 0.12     # [m/s] spiral radius growth/shrink rate, below patrol_speed_max [choice: spiral pitch 2 pi 0.05/0.6 = 0.52 m, less than the camera footprint diameter at 1 m]; in (0, 2]
+      patrol_radius_min: 0.0        # [m] smallest spiral radius, at most patrol_radius_max [choice]; in [0, 50]
+      # Most of a 10 m x 10 m arena inside the geofence.
+      patrol_radius_max: 3.5        # [m] largest spiral radius [choice]; in (0, 50]
+      # Faster than the fastest platform swept (1.5 m/s).
+      patrol_speed_max: 1.5         # [m/s] bound on the patrol reference speed [choice]; in (0, 5]
+      patrol_alternate: true        # reverse the sense of rotation at every bounce of the radius [choice: beyond the paper; see Spiral]
+      patrol_timeout: 120.0         # [s] time in one PATROL visit before ABORT [choice: battery]; in (0, 3600]
+      acquire_ticks: 3              # [-] consecutive detected updates to accept a detection [choice]; in [1, 1000]
+      lost_ticks: 3                 # [-] consecutive undetected updates to declare a loss [choice]; in [1, 1000]
+      min_dwell: 0.5                # [s] minimum time in a mode before a non-safety switch [choice]; in [0, 10]
+      track_settle_time: 1.0        # [s] centred within hacc_rad this long before LANDING [choice]; in [0, 60]
+      hacc_rad: 0.2                 # [m] horizontal acceptance radius [PX4 PLD_HACC_RAD = 0.2]; in (0, 2]
+      # 2 m/s: the gate on the predicted relative error decides; 1 m/s per axis never opened on
+      # a 1.5 m/s circle.
+      vx_max: 2.0                   # [m/s; map] platform speed limit along x for descending [paper's x_rdb_max, not printed]; in (0, 5]
+      # As vx_max.
+      vy_max: 2.0                   # [m/s; map] platform speed limit along y for descending [paper's y_rdb_max, not printed]; in (0, 5]
+      rel_speed_max: 0.3            # [m/s] relative horizontal speed UAV - platform allowed for descending [beyond the paper: PX4 precland has no such gate]; in (0, 2]
+      gate_horizon: 0.5             # [s] horizon of the predicted relative error of the landing gate [~the MPC horizon np Ts = 0.2 s plus the ~0.3 s attitude-loop lag]; in [0, 5]
+      gate_open_ticks: 3            # [-] consecutive passing updates to open the gate [hysteresis]; in [1, 1000]
+      gate_hysteresis: 1.25         # [-] factor on the gate thresholds while it is open [hysteresis]; in [1, 3]
+      descent_speed: 0.7            # [m/s] descent speed [PX4 MPC_LAND_SPEED = 0.7]; in (0, 3]
+      flare_height: 0.4             # [m] height above the pad below which the descent slows [choice]; in [0, 3]
+      # PX4 MPC_LAND_CRWL is 0.3; 0.15 measured softer and more accurate (touchdown error p95
+      # 9.6 -> 5.8 cm in stop_and_go).
+      flare_speed: 0.15             # [m/s] final descent speed, at most descent_speed [PX4 MPC_LAND_CRWL = 0.3]; in (0, 1.5]
+      descent_lead: 0.3             # [m] how far the height command may run ahead of the UAV [anti-windup choice]; in (0, 2]
+      final_approach_height: 0.3    # [m] height above the pad below which a brief loss does not abort [PX4 PLD_FAPPR_ALT = 0.1, raised: the camera cone's footprint under 0.3 m is smaller than the pad's motion between frames]; in [0, 2]
+      final_approach_timeout: 1.0   # [s] how long (target age) the descent may continue on the prediction below final_approach_height [PX4 precland uses 0.5 s beacon age there; 1.0 s gives the estimator's 0.5 s plus margin]; in [0, 5]
+      gear_height: 0.05             # [m] body origin to the bottom of the landing gear [AR.Drone 2.0, ~5 cm; measure on the vehicle]; in [0, 0.5]
+      # Motors off no more than 2 cm above the pad.
+      touchdown_height: 0.02        # [m] gear height above the pad top counted as contact [choice]; in (0, 0.3]
+      touchdown_vz: 0.15            # [m/s] relative vertical speed counted as stopped [choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame]; in (0, 1]
+      touchdown_radius: 0.25        # [m] horizontal error allowed at touchdown [choice: pad radius]; in (0, 2]
+      touchdown_ticks: 5            # [-] consecutive contact updates before motors off [choice]; in [1, 500]
+      touchdown_push: 0.1           # [m] how far below contact the height command goes, so the controller presses the gear onto the pad [choice]; in [0, 0.5]
+      search_timeout: 5.0           # [s] time searching around the predicted platform before the spiral restarts [PX4 PLD_BTOUT = 5]; in (0, 600]
+      search_radius: 0.5            # [m] radius of the search spiral around the prediction [choice]; in (0, 10]
+      search_radial_speed: 0.1      # [m/s] growth rate of the search spiral, below reference_speed_max [choice]; in (0, 2]
+      # A 3 s extrapolation of a 1.5 m/s platform led the search into the geofence.
+      search_prediction_max: 1.0    # [s] the platform is extrapolated at most this long past its last estimate [choice: a turning robot invalidates longer predictions]; in [0, 10]
+      max_searches: 3               # [-] searches allowed before ABORT [PX4 PLD_MAX_SRCH = 3]; in [0, 100]
+      abort_hold_time: 2.0          # [s] hover time at the start of ABORT [choice]; in [0, 60]
+      abort_descent_speed: 0.3      # [m/s] descent speed to the ground in ABORT [PX4 MPC_LAND_CRWL]; in (0, 2]
+      ground_z: 0.0                 # [m; map] floor height [arena]; in [-100, 100]
+      geofence_min: [-4.0, -4.0, -0.2]  # [m; map] (x, y, z) low corner of the arena box, below geofence_max on every axis [arena]; 3 values; each in [-1000, 1000]
+      geofence_max: [4.0, 4.0, 3.0]  # [m; map] (x, y, z) high corner of the arena box [arena]; 3 values; each in [-1000, 1000]
+      geofence_breach_margin: 0.5   # [m] UAV outside the box by more than this -> ABORT [choice]; in [0, 10]
+      reference_speed_max: 2.0      # [m/s] bound on the horizontal reference speed [choice]; in (0, 5]
+      pose_timeout: 0.2             # [s] UAV pose older than this -> the last reference is held and no switch happens [safety: stale input]; in (0, 5]

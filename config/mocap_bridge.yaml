@@ -1,27 +1,34 @@
 # mocap_bridge: mocap processing and the virtual downward camera.
-# The shipped (flight) values; every field of the core's config dataclass appears, with its
-# unit and origin in the comment (test_params_files.py checks completeness). The ROS-free
-# core and the node read the same file; the dataclass defaults are the published values
-# (paper, PX4) the tuning started from.
+# The shipped (flight) values. The ROS-free core and the node read the same file; the
+# defaults are the published values (paper, PX4) the tuning started from.
+# Comments after the values come from the parameter declarations (`mpc-landing params
+# --write` rewrites them); notes above a key are kept.
 mocap_bridge:
   ros__parameters:
+    uav_body: uav                   # mocap rigid-body name of the UAV: mocap/<uav_body>/pose
+    platform_body: platform         # mocap rigid-body name of the landing platform, not uav_body: mocap/<platform_body>/pose
+    frame_id: map                   # frame of uav/pose, uav/twist and platform/pose (REP-103 map, Z up)
+    mocap_best_effort: false        # subscribe the mocap topics best effort (for drivers that publish best effort; a reliable subscription would not match them)
+    detection_seed: 0               # [-] seed of the camera's dropout generator (camera.dropout_probability), so a run is reproducible; in [0, 2147483647]
+    diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     mocap:
-      output_rate_hz: 50.0   # pipeline rate [Hz] (DESIGN §2: 50 Hz).
-      velocity_cutoff_hz: 10.0   # low-pass cutoff [Hz] of the velocity differentiator; 10 Hz keeps the lag ~20 ms while cutting sub-mm...
-      velocity_damping: 0.7071067811865475   # damping ratio [-] of that low-pass (Butterworth).
-      max_speed: 10.0   # samples implying a speed above this [m/s] are jumps (marker swap, ghost); well above the AR.Drone 2....
-      max_age: 0.1   # a sample older than this [s] when it arrives is stale (needs ``t_now``).
-      future_tolerance: 0.05   # a stamp may lead the receiver's clock by this much [s] (clock skew).
-      quat_norm_tolerance: 0.05   # | |q| - 1 | above this [-] is rejected; within it q is normalised.
-      frozen_count: 20   # this many consecutive bit-identical poses mean tracking is lost (Motive repeats the last pose); from...
-      jump_reacquire_count: 25   # after this many consecutive jump rejections the body is taken to have really moved (re-labelled, or ...
-      velocity_max_dt: 0.2   # a gap longer than this [s] restarts the velocity filter.
-      y_up: false   # the mocap frame is Y-up and is converted to ``map`` Z-up.
+      output_rate_hz: 50.0          # [Hz] pipeline rate (the 50 Hz of the paper's control loop); in [1, 1000]
+      velocity_cutoff_hz: 10.0      # [Hz] low-pass cutoff of the velocity differentiator, below output_rate_hz; 10 Hz keeps the lag ~20 ms while cutting sub-mm mocap noise amplified by the difference; in (0, 500]
+      velocity_damping: 0.7071067811865475  # [-] damping ratio of that low-pass (Butterworth: 1/sqrt(2)); in (0, 5]
+      max_speed: 10.0               # [m/s] samples implying a speed above this are jumps (marker swap, ghost); well above the AR.Drone 2.0's ~5 m/s; in (0, 50]
+      max_age: 0.1                  # [s] a sample older than this when it arrives is stale; in (0, 5]
+      future_tolerance: 0.05        # [s] a stamp may lead the receiver's clock by this much (clock skew); in [0, 1]
+      quat_norm_tolerance: 0.05     # [-] | |q| - 1 | above this is rejected; within it q is normalised; in (0, 0.5]
+      frozen_count: 20              # [-] this many consecutive bit-identical poses mean tracking is lost (Motive repeats the last pose); from then on the repeats are rejected; 0 disables the check (e.g. a noise-free simulation); in [0, 10000]
+      jump_reacquire_count: 25      # [-] after this many consecutive jump rejections the body is taken to have really moved (re-labelled, or a long occlusion) and the track restarts; in [1, 10000]
+      velocity_max_dt: 0.2          # [s] a gap longer than this restarts the velocity filter; in (0, 5]
+      y_up: false                   # the mocap frame is Y-up (Motive) and is converted to map Z-up
     camera:
-      half_angle_deg: 30.0   # half-angle of the field-of-view cone [deg], measured from the cone axis.
-      axis: body   # 'body' = cone axis along the UAV's body -z (tilts with roll/pitch, a fixed camera); 'world' = along ...
-      max_range: 3.0   # farthest camera-to-pad distance [m] at which the pad is still recognised.
-      min_range: 0.0   # closest distance [m] (the pad overfills the image below it); 0 disables.
-      camera_offset: [0.0, 0.0, 0.0]   # camera position in the body frame [m; FLU].
-      dropout_probability: 0.0   # probability [-] that a frame that should see the pad does not (blur, occlusion); drawn from the Gene...
-      marker_radius_m: 0.1   # radius [m] of the marker around the pad centre that must be partly in view [choice].
+      half_angle_deg: 30.0          # [deg] half-angle of the field-of-view cone, measured from the cone axis; in (0, 90)
+      axis: body                    # 'body' = cone axis along the UAV's body -z (tilts with roll/pitch, a fixed camera); 'world' = along map -z (a gimballed camera); one of body, world
+      max_range: 3.0                # [m] farthest camera-to-pad distance at which the pad is still recognised; in (0, 100]
+      min_range: 0.0                # [m] closest distance, below max_range (the pad overfills the image below it); 0 disables; in [0, 100]
+      camera_offset: [0.0, 0.0, 0.0]  # [m; FLU] camera position in the body frame; 3 values; each in [-2, 2]
+      dropout_probability: 0.0      # [-] probability that a frame that should see the pad does not (blur, occlusion), drawn from the generator given to CameraModel; in [0, 1]
+      # A 10 cm marker around the pad centre [choice].
+      marker_radius_m: 0.1          # [m] radius of the marker around the pad centre that must be partly in view, so a camera a few centimetres above a pad it overlaps still sees it; 0 = the centre itself must be inside the cone; in [0, 5]

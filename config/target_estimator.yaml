@@ -1,20 +1,26 @@
 # target_estimator: platform position/velocity.
-# The shipped (flight) values; every field of the core's config dataclass appears, with its
-# unit and origin in the comment (test_params_files.py checks completeness). The ROS-free
-# core and the node read the same file; the dataclass defaults are the published values
-# (paper, PX4) the tuning started from.
+# The shipped (flight) values. The ROS-free core and the node read the same file; the
+# defaults are the published values (paper, PX4) the tuning started from.
+# Comments after the values come from the parameter declarations (`mpc-landing params
+# --write` rewrites them); notes above a key are kept.
 target_estimator:
   ros__parameters:
+    rate_hz: 50.0                   # [Hz] estimate update and publishing rate; in [1, 1000]
+    frame_id: map                   # frame of the target topics (REP-103 map, Z up)
+    diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     estimator:
-      method: kalman   # 'paper' (finite difference + 2nd-order low-pass, the paper's §IV) or 'kalman'.
-      lost_timeout: 0.5   # no accepted measurement for this long [s] -> ``detected = False``; 0.5 s outlasts a few dropped came...
-      cutoff_hz: 2.0   # [paper] low-pass cutoff [Hz] on the differentiated position; the paper does not print it; 2 Hz passe...
-      damping: 0.7071067811865475   # [paper] damping ratio [-] of that low-pass (Butterworth).
-      max_gap: 0.5   # [paper] a measurement gap longer than this [s] restarts the differentiator.
-      model: ca   # [kalman] 'ca' constant acceleration (the MPC previews the acceleration) or 'cv'.
-      process_noise: 1.0   # [kalman] jerk spectral density (ca) [m^2/s^5]: 1.0 halves the acceleration error on a 1.5 m/s circle against 0.02 (0.15 vs 0.28 m/s^2).
-      measurement_noise: 0.005   # [kalman] standard deviation of one position measurement per axis [m]; 5 mm for camera positions deri...
-      gate: 4.0   # [kalman] reject a measurement whose Mahalanobis distance [-] to the prediction exceeds this; 4.0 ~ t...
-      gate_reset_count: 10   # [kalman] after this many consecutive gated measurements the filter re-initialises on the measurement...
-      initial_velocity_std: 1.0   # [kalman] prior standard deviation of the velocity [m/s] on the first measurement of a track.
-      initial_acceleration_std: 1.0   # [kalman, ca] prior standard deviation [m/s^2].
+      method: kalman                # 'paper' (finite difference + 2nd-order low-pass, the paper's §IV) or 'kalman'; one of paper, kalman
+      lost_timeout: 0.5             # [s] no accepted measurement for this long -> detected = false; 0.5 s outlasts a few dropped camera frames at 50 Hz without hiding a real loss; in (0, 10]
+      cutoff_hz: 2.0                # [Hz] [paper] low-pass cutoff on the differentiated position; the paper does not print it; 2 Hz passes a ground robot's manoeuvres and cuts the differentiated camera noise; in (0, 25]
+      damping: 0.7071067811865475   # [-] [paper] damping ratio of that low-pass (Butterworth: 1/sqrt(2)); in (0, 5]
+      max_gap: 0.5                  # [s] [paper] a measurement gap longer than this restarts the differentiator; in (0, 10]
+      # 'ca': the MPC previews the acceleration.
+      model: ca                     # [kalman] 'cv' constant velocity or 'ca' constant acceleration, per axis; one of cv, ca
+      # Jerk spectral density (ca): 1.0 halves the acceleration error on a 1.5 m/s circle
+      # against 0.02 (0.15 vs 0.28 m/s^2).
+      process_noise: 1.0            # [m^2/s^3 (cv), m^2/s^5 (ca)] [kalman] spectral density of the white acceleration (cv) or jerk (ca) driving each axis; 0.02 (cv): with 5 mm camera noise at 50 Hz the velocity error is 0.04 m/s rms on a line, a 1 m circle at 0.5 m/s and a 1 m/s^2 reversal, on par with the paper's 2 Hz filter; larger values follow manoeuvres faster and pass more noise; in (0, 100]
+      measurement_noise: 0.005      # [m] [kalman] standard deviation of one position measurement per axis; 5 mm for camera positions derived from mocap plus detection jitter; in (0, 1]
+      gate: 4.0                     # [-] [kalman] reject a measurement whose Mahalanobis distance to the prediction exceeds this; 4.0 ~ the 99.9 % quantile for 3 degrees of freedom (sqrt 16.27); in [1, 100]
+      gate_reset_count: 10          # [-] [kalman] after this many consecutive gated measurements the filter re-initialises on the measurement (the platform really is there; the prediction drifted, e.g. it stopped during a gap); in [1, 1000]
+      initial_velocity_std: 1.0     # [m/s] [kalman] prior standard deviation of the velocity on the first measurement of a track; in (0, 10]
+      initial_acceleration_std: 1.0  # [m/s^2] [kalman, ca] prior standard deviation of the acceleration; in (0, 20]

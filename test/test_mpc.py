@@ -225,12 +225,15 @@ def test_delay_compensation_predicts_the_plant():
     ("n_c", 0, "n_c"), ("n_p", 5, "n_p"), ("n_c", 2.5, "n_c"),
     ("w_y", (8.0, 8.0, -6.0, 2.0, 2.0, 2.0), r"w_y\[2\]"),
     ("w_y", (8.0, 8.0), "w_y"), ("w_du", (0.8, 0.0, 0.1, 0.1), r"w_du\[1\]"),
-    ("u_max", (0.5, 45.0, 45.0, -180.0), r"u_min\[3\]"),
-    ("u_min", (-0.5, 50.0, -45.0, -180.0), r"u_min\[1\]"),
+    ("angle_max_deg", (45.0, 45.0, -180.0), r"angle_max_deg\[2\]"),
+    ("angle_min_deg", (50.0, -45.0, -180.0), r"angle_min_deg\[0\]"),
+    ("angle_max_deg", (45.0, 95.0, 180.0), r"angle_max_deg\[1\].*\(0, 89\]"),
+    ("thrust_max_g", 1.5, "thrust_max_g"), ("thrust_min_g", 0.1, "thrust_min_g"),
     ("ts_s", 0.0, "ts_s"), ("mass_kg", float("nan"), "mass_kg"),
     ("model", "nonlinear", "model"), ("solver", "osqp", "solver"), ("preview", "jerk", "preview"),
     ("hover_thrust", 1.2, "hover_thrust"), ("tilt_max_deg", 95.0, "tilt_max_deg"),
-    ("input_delay_s", -0.1, "input_delay_s"), ("du_max", (1.0, 0.0, 1.0, 1.0), r"du_max\[1\]"),
+    ("input_delay_s", -0.1, "input_delay_s"), ("angle_step_max_deg", (0.0, 1.0, 1.0), r"angle_step_max_deg\[0\]"),
+    ("angle_step_max_deg", (2.0, 2.0, 10.0), "set both move limits"),
 ])
 def test_every_bad_setting_is_rejected_by_name(field, value, message):
     with pytest.raises(ConfigError, match=message):
@@ -280,7 +283,7 @@ def test_qp_failure_falls_back_to_bounded_closed_form():
 
 
 def test_move_limits_are_respected():
-    cfg = dataclasses.replace(PAPER, du_max=(0.05, 2.0, 2.0, 10.0))
+    cfg = dataclasses.replace(PAPER, thrust_step_max_g=0.05, angle_step_max_deg=(2.0, 2.0, 10.0))
     for solver in ("proxsuite", "daqp"):
         c = PositionMPC(dataclasses.replace(cfg, solver=solver))
         log = run_closed_loop(c, LinearPlant(LinearPlantParams(), position=(0, 0, 1)),

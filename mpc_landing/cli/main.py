@@ -119,6 +119,16 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Duration, start and end, messages and type per topic, from "
                        "metadata.yaml, checked against the MCAP summary.")
     i.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    pa = sub.add_parser("params", help="every node parameter with unit and range: print a "
+                        "node's complete params file, or regenerate/check the shipped ones",
+                        description="Params files and docs/parameters.md from the parameter "
+                        "declarations. With NODE: print that node's complete params file with "
+                        "the defaults. --write regenerates config/*.yaml (keeping their values "
+                        "and notes) and docs/parameters.md; --check exits 1 if any is stale.")
+    pa.add_argument("node", nargs="?", help="node name (mocap_bridge, target_estimator, "
+                    "guidance, mpc_controller, px4_bridge, sim_plant, recorder, replayer)")
+    pa.add_argument("--write", action="store_true", help="regenerate the shipped files")
+    pa.add_argument("--check", action="store_true", help="exit 1 if a shipped file is stale")
     return p
 
 
@@ -147,6 +157,7 @@ _HANDLERS = {
     "record": ("nodes.recorder", "run_cli"),
     "replay": ("nodes.replayer", "run_cli"),
     "bag-info": ("io.bag", "info_main"),
+    "params": ("cli.params", "cli_main"),
 }
 
 

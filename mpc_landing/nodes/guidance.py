@@ -32,11 +32,10 @@ its age is ``now - time_ref`` of ``target/last_measurement`` (see
 ``nodes/target_estimator.py``). A set older than ``target_timeout_s`` counts as not
 detected, so the core falls back to its own prediction and loss handling.
 
-Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``autostart`` (true:
-``Guidance.start`` at the first tick with a fresh UAV pose; false: wait for
-``guidance/start``), ``stale_timeout_s`` (0.1 s), ``target_timeout_s`` (0.1 s),
-``diagnostics_period_s`` (1.0 s), and ``guidance.*``, the core's ``GuidanceConfig``
-(read-only; documented in ``core/flight/guidance.py`` and ``config/guidance.yaml``).
+Parameters: :class:`core.flight.node_params.GuidanceParams` (node level: ``rate_hz``,
+``frame_id``, ``autostart``, the live ``stale_timeout_s`` and ``target_timeout_s``,
+``diagnostics_period_s``) and ``guidance.*``, the core's ``GuidanceConfig`` (read-only);
+units and ranges in ``docs/parameters.md`` and ``config/guidance.yaml``.
 
 Safety: a rejected input (non-finite, zero quaternion, time going back, future stamp) is
 counted and never replaces the last good sample. With the UAV pose or twist older than
@@ -59,29 +58,14 @@ from std_srvs.srv import Trigger
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.guidance import Guidance
-from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.node_params import GuidanceParams
 from mpc_landing.core.flight.types import Mode, TargetEstimate
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import ParamSpec, build_config, declare, specs_from_dataclass
+from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
-
-#: Node parameters (names relative to the node). Units in each description.
-PARAMS = (
-    ParamSpec("rate_hz", 50.0, "guidance update and reference rate [Hz]", 1.0, 1000.0,
-              read_only=True),
-    ParamSpec("frame_id", "map", "frame of the published reference", read_only=True),
-    ParamSpec("autostart", True, "take off at the first tick with a fresh UAV pose; false: "
-              "wait for the guidance/start service", read_only=True),
-    ParamSpec("stale_timeout_s", 0.1, "max age of uav/pose and uav/twist [s]; older: no "
-              "reference", 0.005, 5.0),
-    ParamSpec("target_timeout_s", 0.1, "max age of the target estimate [s]; older: not "
-              "detected", 0.005, 5.0),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
-              read_only=True),
-) + specs_from_dataclass(GuidanceConfig, "guidance")
 
 
 class GuidanceNode(VehicleStateInputs, Node):
@@ -91,8 +75,8 @@ class GuidanceNode(VehicleStateInputs, Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.params = declare(self, PARAMS)
-        self.cfg = build_config(GuidanceConfig, self.params, "guidance")
+        self.params, root = declare(self, GuidanceParams)
+        self.cfg = root.guidance
         self.guidance = Guidance(self.cfg)
         self.guard = InputGuard()
         self.frame_id = self.params["frame_id"]

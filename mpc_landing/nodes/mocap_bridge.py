@@ -14,8 +14,9 @@ Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
 | pub | ``platform/pose`` | geometry_msgs/PoseStamped | pad centre [m; map], 50 Hz *only while the camera cone sees it* |
 | pub | ``mocap_bridge/diagnostics`` | diagnostic_msgs/DiagnosticArray | per body: accepted, outputs, rejections by reason; camera: detections and why not |
 
-Parameters (node level; ``mocap.*`` and ``camera.*`` are the core's ``MocapConfig`` and
-``CameraConfig``, read-only, documented in ``core/flight/mocap.py`` and ``config/mocap_bridge.yaml``):
+Parameters (:class:`core.flight.node_params.MocapBridgeParams`; ``mocap.*`` and
+``camera.*`` are the core's ``MocapConfig`` and ``CameraConfig``, read-only; units and ranges
+in ``docs/parameters.md`` and ``config/mocap_bridge.yaml``). Node level:
 
 - ``uav_body`` ("uav"), ``platform_body`` ("platform"): mocap rigid-body names;
 - ``frame_id`` ("map"): frame of every output;
@@ -42,33 +43,13 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 
-from mpc_landing.core.flight.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
+from mpc_landing.core.flight.mocap import CameraModel, MocapProcessor
+from mpc_landing.core.flight.node_params import MocapBridgeParams
 from mpc_landing.core.flight.types import PoseSample
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import (
-    ParamSpec,
-    StartupError,
-    build_config,
-    declare,
-    specs_from_dataclass,
-)
+from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import pipeline_qos, sensor_qos
 from mpc_landing.nodes.runtime import run_node
-
-#: Node parameters (names relative to the node). Units in each description.
-PARAMS = (
-    ParamSpec("uav_body", "uav", "mocap rigid-body name of the UAV: mocap/<uav_body>/pose",
-              read_only=True),
-    ParamSpec("platform_body", "platform", "mocap rigid-body name of the landing platform",
-              read_only=True),
-    ParamSpec("frame_id", "map", "frame of uav/pose, uav/twist, platform/pose", read_only=True),
-    ParamSpec("mocap_best_effort", False, "subscribe the mocap topics best effort (for drivers "
-              "that publish best effort)", read_only=True),
-    ParamSpec("detection_seed", 0, "seed of the camera dropout generator [-]", 0, 2**31 - 1,
-              read_only=True),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
-              read_only=True),
-) + specs_from_dataclass(MocapConfig, "mocap") + specs_from_dataclass(CameraConfig, "camera")
 
 
 class MocapBridge(Node):
@@ -78,13 +59,10 @@ class MocapBridge(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.params = declare(self, PARAMS)
-        self.mocap_cfg = build_config(MocapConfig, self.params, "mocap")
-        self.camera_cfg = build_config(CameraConfig, self.params, "camera")
+        self.params, root = declare(self, MocapBridgeParams)
+        self.mocap_cfg = root.mocap
+        self.camera_cfg = root.camera
         p = self.params
-        if p["uav_body"] == p["platform_body"]:
-            raise StartupError(f"parameter 'platform_body': '{p['platform_body']}' is the same "
-                               f"rigid body as uav_body")
         self.frame_id = p["frame_id"]
         self.uav_proc = MocapProcessor(self.mocap_cfg, "uav")
         self.pad_proc = MocapProcessor(self.mocap_cfg, "platform")

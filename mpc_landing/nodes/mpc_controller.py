@@ -5,7 +5,9 @@ Subscribes ``uav/pose``, ``uav/twist`` (the vehicle, ``map``), ``guidance/refere
 ``guidance/reference/accel`` (feed-forward for the horizon preview) and ``guidance/arm``.
 Publishes ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> map) and
 ``mpc/thrust_setpoint`` (Vector3Stamped, z = normalised collective thrust 0..1) with the
-same stamp, and ``mpc/diagnostics``.
+same stamp, and ``mpc/diagnostics``. Parameters:
+:class:`core.flight.node_params.MpcControllerParams` (node level) and ``mpc.*``, the core's
+``MPCSettings`` (read-only); units and ranges in ``docs/parameters.md``.
 
 Setpoints are published only while armed and while pose, twist and reference are fresh
 (``stale_timeout_s`` by the node clock): a stale input stops the stream so that the PX4
@@ -28,75 +30,15 @@ from geometry_msgs.msg import (
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
-from mpc_landing.core.flight.config import ConfigError, from_mapping
 from mpc_landing.core.flight.input_guards import InputGuard
-from mpc_landing.core.flight.mpc import MPCSettings, PositionMPC, Status
+from mpc_landing.core.flight.mpc import PositionMPC, Status
+from mpc_landing.core.flight.node_params import MpcControllerParams
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import ParamSpec, StartupError, declare, nested
+from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
-
-_D = MPCSettings()
-_O = _D.observer
-
-#: Node parameters (names relative to the node). Units in each description.
-PARAMS = (
-    ParamSpec("rate_hz", 50.0, "control rate [Hz]; must equal 1/mpc.ts_s", 1.0, 1000.0, read_only=True),
-    ParamSpec("stale_timeout_s", 0.1, "max age of pose/twist/reference [s]", 0.005, 5.0,
-              read_only=True),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
-              read_only=True),
-    ParamSpec("frame_id", "map", "frame of the attitude setpoint", read_only=True),
-    ParamSpec("mpc.name", _D.name, "configuration label"),
-    ParamSpec("mpc.model", _D.model, "prediction model: paper | attitude_lag", read_only=True),
-    ParamSpec("mpc.mass_kg", _D.mass_kg, "vehicle mass [kg]", 0.01, 100.0, read_only=True),
-    ParamSpec("mpc.gravity", _D.gravity, "gravity [m/s^2]", 0.1, 100.0, read_only=True),
-    ParamSpec("mpc.ts_s", _D.ts_s, "sampling time [s]", 0.001, 1.0, read_only=True),
-    ParamSpec("mpc.tau_attitude_s", _D.tau_attitude_s, "roll/pitch lag of the inner loop [s]",
-              0.005, 5.0, read_only=True),
-    ParamSpec("mpc.drag_per_s", _D.drag_per_s, "linear drag per axis in the model [1/s], each "
-              ">= 0", read_only=True),
-    ParamSpec("mpc.n_p", _D.n_p, "prediction horizon [steps]", 1, 400, read_only=True),
-    ParamSpec("mpc.n_c", _D.n_c, "control horizon [steps]", 1, 200, read_only=True),
-    ParamSpec("mpc.w_y", _D.w_y, "weights of [x, y, z, vx, vy, vz] errors [-], each >= 0",
-              read_only=True),
-    ParamSpec("mpc.w_du", _D.w_du, "weights of [u, phi, theta, psi] moves [-], each > 0",
-              read_only=True),
-    ParamSpec("mpc.u_max", _D.u_max, "upper input bounds [m*g, deg, deg, deg]", read_only=True),
-    ParamSpec("mpc.u_min", _D.u_min, "lower input bounds [m*g, deg, deg, deg]", read_only=True),
-    ParamSpec("mpc.solver", _D.solver, "proxsuite | daqp | unconstrained", read_only=True),
-    ParamSpec("mpc.preview", _D.preview, "reference over the horizon: constant | velocity | "
-              "acceleration", read_only=True),
-    ParamSpec("mpc.hover_thrust", _D.hover_thrust, "normalised hover thrust [0..1]", 0.05, 0.95,
-              read_only=True),
-    ParamSpec("mpc.tilt_max_deg", _D.tilt_max_deg, "combined tilt bound [deg]", 1.0, 89.0,
-              read_only=True),
-    ParamSpec("mpc.compensate_delay", _D.compensate_delay, "predict the state over the "
-              "measurement age and the input delay", read_only=True),
-    ParamSpec("mpc.input_delay_s", _D.input_delay_s, "command path delay to compensate [s]",
-              0.0, 1.0, read_only=True),
-    ParamSpec("mpc.observer.enabled", _O.enabled, "disturbance observer on/off", read_only=True),
-    ParamSpec("mpc.observer.q_state", _O.q_state, "observer state noise [-]", 1e-15, 1e3,
-              read_only=True),
-    ParamSpec("mpc.observer.q_disturbance", _O.q_disturbance, "observer disturbance noise [-]",
-              1e-15, 1e3, read_only=True),
-    ParamSpec("mpc.observer.r_measurement", _O.r_measurement, "observer measurement noise [-]",
-              1e-15, 1e3, read_only=True),
-)
-
-
-def settings_from_params(values: dict) -> MPCSettings:
-    """The core settings from the declared parameters; StartupError naming the parameter."""
-    try:
-        settings = from_mapping(MPCSettings, nested(values, "mpc."), "mpc.")
-    except ConfigError as exc:
-        raise StartupError(f"parameter {exc}") from None
-    if abs(values["rate_hz"] * settings.ts_s - 1.0) > 1e-6:
-        raise StartupError(f"parameter 'rate_hz': {values['rate_hz']} Hz does not match "
-                           f"mpc.ts_s = {settings.ts_s} s")
-    return settings
 
 
 class MpcController(VehicleStateInputs, Node):
@@ -106,8 +48,8 @@ class MpcController(VehicleStateInputs, Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.params = declare(self, PARAMS)
-        self.settings = settings_from_params(self.params)
+        self.params, root = declare(self, MpcControllerParams)
+        self.settings = root.mpc
         self.mpc = PositionMPC(self.settings)
         self.guard = InputGuard()
         self.frame_id = self.params["frame_id"]

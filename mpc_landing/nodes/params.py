@@ -1,20 +1,29 @@
-"""Declarative parameter tables: one ``ParamSpec`` per parameter, declared in one call.
+"""A node's parameters declared from its root config class, in one call.
 
-Each spec carries its unit in the description and its range in the descriptor
-(``FloatingPointRange`` / ``IntegerRange``), so rclpy itself rejects an out-of-range
-override at ``declare_parameter`` — before the node has built anything. Vectors and
-cross-field rules are checked by the core's settings dataclasses, whose ``ConfigError``
-names the parameter too. ``StartupError`` carries either message out of ``main``.
+The declarations live in the ROS-free core (``core/flight/schema.py``: one ``param(...)``
+per field; the node's root class in ``core/flight/node_params.py`` and its peers). Here
+every parameter becomes a typed ``declare_parameter`` with a ``ParameterDescriptor``
+carrying the unit and description, ``read_only`` for structural ones, the range as
+``FloatingPointRange`` / ``IntegerRange`` (so rclpy itself rejects an out-of-range
+override at declaration, before the node has built anything) and choices, list lengths
+and open ends in ``additional_constraints``. The declared values are then built into the
+root config object, which checks what a descriptor cannot say (open ends, list elements,
+rules between parameters). An override naming no declared parameter is refused too.
+``StartupError`` carries every such message, naming the parameter, out of ``main``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import re
-from dataclasses import dataclass
-from typing import Any, Iterable
+import difflib
+import sys
+from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -23,137 +32,139 @@ from rclpy.exceptions import (
 )
 from rclpy.parameter import Parameter
 
+from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.params_file import nested
+from mpc_landing.core.flight.schema import Entry, walk
+
 
 class StartupError(RuntimeError):
     """A node cannot start: bad parameter (named in the message) or unusable config."""
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """name: ROS parameter name (dots nest); default: value and type; description: meaning
-    and unit; lo/hi: allowed range of a scalar; read_only: structural, fixed at start."""
+#: Parameters rclpy declares itself on every node.
+BUILTIN = ("use_sim_time", "start_type_description_service")
 
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    read_only: bool = False
+_INT64 = (-2**63, 2**63 - 1)
+_ARRAY = {"floats": Parameter.Type.DOUBLE_ARRAY, "strs": Parameter.Type.STRING_ARRAY}
 
 
-_ARRAY_TYPES = {float: ParameterType.PARAMETER_DOUBLE_ARRAY, int: ParameterType.PARAMETER_INTEGER_ARRAY,
-                str: ParameterType.PARAMETER_STRING_ARRAY}
+def startup_error(exc: ConfigError) -> StartupError:
+    """``key: text`` of a core ConfigError as ``parameter 'key': text``."""
+    key, sep, rest = str(exc).partition(": ")
+    return StartupError(f"parameter '{key}': {rest}" if sep else f"parameter {exc}")
 
 
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if isinstance(spec.default, (list, tuple)):
-        d.type = _ARRAY_TYPES[float]
-    if spec.lo is not None or spec.hi is not None:
-        lo = -1e300 if spec.lo is None else spec.lo
-        hi = 1e300 if spec.hi is None else spec.hi
-        if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
-                                                         step=0.0)]
+def description(entry: Entry) -> str:
+    """The descriptor's description: ``[unit] meaning``."""
+    unit = entry.spec.unit
+    return f"[{unit}] {entry.spec.description}" if unit else entry.spec.description
+
+
+def descriptor(entry: Entry) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of one declared parameter."""
+    spec = entry.spec
+    d = ParameterDescriptor(description=description(entry), read_only=spec.read_only,
+                            additional_constraints=spec.constraint_text())
+    if spec.kind in _ARRAY:
+        d.type = _ARRAY[spec.kind].value
+    if spec.kind == "float" and spec.bounded:
+        lo = -sys.float_info.max if spec.lo is None else float(spec.lo)
+        hi = sys.float_info.max if spec.hi is None else float(spec.hi)
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif spec.kind == "int" and spec.bounded:
+        lo = _INT64[0] if spec.lo is None else int(spec.lo)
+        hi = _INT64[1] if spec.hi is None else int(spec.hi)
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
     return d
 
 
-def declare(node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
-    """Declare every spec on ``node``; return ``{name: value}``.
+def _ros_default(entry: Entry) -> Any:
+    kind, value = entry.spec.kind, entry.default
+    if kind == "float":
+        return float(value)
+    if kind == "floats":
+        return [float(v) for v in value]
+    if kind == "strs":
+        return [str(v) for v in value]
+    return value
 
-    Raises StartupError naming the parameter if an override is of the wrong type or out of
-    range.
+
+def _range_note(entry: Entry) -> str:
+    """`` (allowed range [0.001, 1.0])`` in the parameter's own type."""
+    spec = entry.spec
+    if not spec.bounded:
+        return ""
+
+    def fmt(bound, inf: str) -> str:
+        if bound is None:
+            return inf
+        return repr(float(bound)) if spec.kind in ("float", "floats") else str(int(bound))
+
+    left, right = "(" if spec.lo_open else "[", ")" if spec.hi_open else "]"
+    return f" (allowed range {left}{fmt(spec.lo, '-inf')}, {fmt(spec.hi, 'inf')}{right})"
+
+
+def refuse_undeclared(node, names) -> None:
+    """StartupError for an override (params file, ``-p``, constructor) that names no
+    parameter of ``node``: rclpy would ignore it silently."""
+    # rclpy has no public accessor for the overrides it holds for this node; this is the
+    # dict its declare_parameter consults, so a name in it that nobody declares is lost.
+    overrides = getattr(node, "_parameter_overrides", {})
+    known = set(names) | set(BUILTIN)
+    for name in overrides:
+        if name in known or name.startswith("qos_overrides.") or node.has_parameter(name):
+            continue
+        close = difflib.get_close_matches(name, sorted(known), n=1)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        raise StartupError(f"parameter '{name}': not a parameter of {node.get_name()}{hint}")
+
+
+def declare(node, root_cls: type) -> tuple[dict[str, Any], Any]:
+    """Declare every parameter of root config class ``root_cls`` on ``node``.
+
+    Returns ``({name: value}, root config object)``; raises StartupError naming the
+    parameter for an unknown override, a wrong type, a value out of range or a rule
+    between parameters broken. Live (not read-only) parameters are checked against their
+    declaration on every ``set_parameters`` too.
     """
-    values = {}
-    for spec in specs:
-        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-        if isinstance(default, list):
-            default = [float(v) for v in default]
-        # An empty list carries no type: declare the type only; unset means "the core's
-        # default" and the name is left out of the returned values.
-        empty = isinstance(default, list) and not default
+    entries = list(walk(root_cls))
+    refuse_undeclared(node, [e.name for e in entries])
+    values: dict[str, Any] = {}
+    for e in entries:
+        default = _ros_default(e)
         try:
-            if empty:
-                node.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
-                                       ParameterDescriptor(description=spec.description,
-                                                           read_only=spec.read_only))
+            if isinstance(default, list) and not default:
+                # An empty list carries no type: declare the type; unset = the empty default.
+                node.declare_parameter(e.name, _ARRAY[e.spec.kind], descriptor(e))
             else:
-                node.declare_parameter(spec.name, default, _descriptor(spec))
+                node.declare_parameter(e.name, default, descriptor(e))
         except (InvalidParameterValueException, InvalidParameterTypeException,
                 ParameterException) as exc:
-            rng = "" if spec.lo is None and spec.hi is None else f" (allowed range [{spec.lo}, {spec.hi}])"
-            raise StartupError(f"parameter '{spec.name}': {exc}{rng}") from None
+            raise StartupError(f"parameter '{e.name}': {exc}{_range_note(e)}") from None
         try:
-            value = node.get_parameter(spec.name).value
+            value = node.get_parameter(e.name).value
         except ParameterUninitializedException:
-            continue
-        values[spec.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
-    return values
-
-
-def nested(values: dict[str, Any], prefix: str) -> dict[str, Any]:
-    """``{"mpc.observer.enabled": x}`` with prefix ``"mpc."`` -> ``{"observer": {"enabled": x}}``."""
-    out: dict[str, Any] = {}
-    for name, value in values.items():
-        if not name.startswith(prefix):
-            continue
-        parts = name[len(prefix):].split(".")
-        cur = out
-        for p in parts[:-1]:
-            cur = cur.setdefault(p, {})
-        cur[parts[-1]] = value
-    return out
-
-
-def field_docs(cls) -> dict[str, str]:
-    """``{field: description}`` from a config dataclass docstring of lines ``name: text``
-    (continuation lines indented deeper); the core documents every field this way."""
-    docs: dict[str, str] = {}
-    names, indent = None, 0
-    for line in (cls.__doc__ or "").splitlines():
-        m = re.match(r"(\s*)([a-z_][a-z0-9_]*(?:, [a-z_][a-z0-9_]*)*): (.*)", line)
-        lead = len(line) - len(line.lstrip())
-        if m:
-            names, indent = [n.strip() for n in m.group(2).split(",")], len(m.group(1))
-            for n in names:
-                docs[n] = m.group(3).strip()
-        elif names and line.strip() and lead > indent:
-            for n in names:
-                docs[n] += " " + line.strip()
-        else:
-            names = None
-    return docs
-
-
-def specs_from_dataclass(cls, prefix: str, read_only: bool = True) -> tuple[ParamSpec, ...]:
-    """One ParamSpec per field of config dataclass ``cls``, named ``<prefix>.<field>``.
-
-    Defaults are the dataclass defaults (the shipped params file overrides them);
-    descriptions come from the dataclass docstring (units included). Ranges are enforced by
-    the dataclass itself when the node builds it (:func:`build_config`), so a bad value still
-    fails at start-up naming the parameter. An empty-tuple default is declared by type only
-    (see :func:`declare`).
-    """
-    docs = field_docs(cls)
-    out = []
-    for f in dataclasses.fields(cls):
-        default = getattr(cls(), f.name)
-        if dataclasses.is_dataclass(default):
-            out.extend(specs_from_dataclass(type(default), f"{prefix}.{f.name}", read_only))
-            continue
-        out.append(ParamSpec(f"{prefix}.{f.name}", default, docs.get(f.name, f.name),
-                             read_only=read_only))
-    return tuple(out)
-
-
-def build_config(cls, values: dict[str, Any], prefix: str):
-    """The core's config dataclass from the declared parameters under ``prefix``;
-    StartupError naming the parameter when the dataclass rejects a value."""
-    from mpc_landing.core.flight.config import ConfigError, from_mapping
-
+            value = default
+        if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+            value = list(value)
+        values[e.name] = value
     try:
-        return from_mapping(cls, nested(values, f"{prefix}."), f"{prefix}.")
+        root = from_mapping(root_cls, nested(values))
     except ConfigError as exc:
-        raise StartupError(f"parameter {exc}") from None
+        raise startup_error(exc) from None
+    live = {e.name: e for e in entries if not e.spec.read_only}
+    if live:
+        node.add_on_set_parameters_callback(lambda params: _check_live(live, params))
+    return values, root
+
+
+def _check_live(live: dict[str, Entry], parameters) -> SetParametersResult:
+    for p in parameters:
+        entry = live.get(p.name)
+        if entry is None:
+            continue
+        try:
+            entry.spec.check(p.name, p.value)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+    return SetParametersResult(successful=True)

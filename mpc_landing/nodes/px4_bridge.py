@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import collections
 import json
-import re
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped
@@ -25,57 +24,16 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool, String
 
-from mpc_landing.core.flight.offboard import OffboardSession, SessionSettings
+from mpc_landing.core.flight.node_params import Px4BridgeParams
+from mpc_landing.core.flight.offboard import OffboardSession
 from mpc_landing.core.flight.pairing import SetpointPairer
 from mpc_landing.io.mavlink import MavlinkSender
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 
-_S = SessionSettings()
-
-#: Node parameters (names relative to the node). Units in each description.
-PARAMS = (
-    ParamSpec("url", "udpin:127.0.0.1:14540", "pymavlink connection: udpin:|udpout:|udp:|tcp:"
-              "host:port or a serial device[,baud]; PX4 SITL offboard link is "
-              "udpin:127.0.0.1:14540", read_only=True),
-    ParamSpec("target_system", 1, "PX4's system id [-]", 1, 255, read_only=True),
-    ParamSpec("target_component", 1, "PX4's component id [-]", 1, 255, read_only=True),
-    ParamSpec("source_system", 1, "own system id (the autopilot's, as an onboard computer) [-]",
-              1, 255, read_only=True),
-    ParamSpec("source_component", 191, "own component id [-]", 1, 255, read_only=True),
-    ParamSpec("rate_hz", 50.0, "setpoint streaming / session tick rate [Hz]", 5.0, 500.0,
-              read_only=True),
-    ParamSpec("heartbeat_period_s", 1.0, "own HEARTBEAT period [s]", 0.1, 5.0, read_only=True),
-    ParamSpec("stale_timeout_s", _S.stale_timeout_s, "max setpoint age still streamed [s]",
-              0.005, 1.0, read_only=True),
-    ParamSpec("stream_before_mode_s", _S.stream_before_mode_s, "streaming time before the "
-              "OFFBOARD request [s]", 0.5, 10.0, read_only=True),
-    ParamSpec("retry_period_s", _S.retry_period_s, "command retry period [s]", 0.05, 10.0,
-              read_only=True),
-    ParamSpec("low_thrust", _S.low_thrust, "thrust before a normal disarm [0..1], <= 0.09 for "
-              "PX4's land detector", 0.0, 0.09, read_only=True),
-    ParamSpec("low_thrust_before_disarm_s", _S.low_thrust_before_disarm_s, "low thrust time "
-              "before the first disarm command [s]", 0.1, 10.0, read_only=True),
-    ParamSpec("disarm_timeout_s", _S.disarm_timeout_s, "give up the low-thrust disarm [s]",
-              0.5, 60.0, read_only=True),
-    ParamSpec("state_timeout_s", _S.state_timeout_s, "PX4 HEARTBEAT age after which its state "
-              "is unknown [s]", 1.0, 30.0, read_only=True),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
-              read_only=True),
-)
-
-_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):[A-Za-z0-9_.\-]+:\d{1,5}$|^/dev/\S+(,\d+)?$")
 _PAIR_DEPTH = 10
-
-
-def check_url(url: str) -> str:
-    """The ``url`` parameter, or StartupError naming it."""
-    if not _URL.match(url):
-        raise StartupError(f"parameter 'url': '{url}' is not udpin:|udpout:|udp:|tcp:host:port "
-                           "or /dev/<serial>[,baud]")
-    return url
 
 
 class Px4Bridge(Node):
@@ -85,16 +43,10 @@ class Px4Bridge(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        p = self.params = declare(self, PARAMS)
-        url = check_url(p["url"])
-        try:
-            self.session = OffboardSession(SessionSettings(
-                stale_timeout_s=p["stale_timeout_s"], stream_before_mode_s=p["stream_before_mode_s"],
-                retry_period_s=p["retry_period_s"], low_thrust=p["low_thrust"],
-                low_thrust_before_disarm_s=p["low_thrust_before_disarm_s"],
-                disarm_timeout_s=p["disarm_timeout_s"], state_timeout_s=p["state_timeout_s"]))
-        except ValueError as exc:
-            raise StartupError(f"parameter {exc}") from None
+        self.params, root = declare(self, Px4BridgeParams)
+        p = self.params
+        url = root.url
+        self.session = OffboardSession(root.session())
         from pymavlink import mavutil
 
         try:

@@ -21,10 +21,8 @@ import sys
 import time
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -36,54 +34,9 @@ from rclpy.qos import (
 )
 
 from mpc_landing.io import bag
-from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.io.bag.node_params import RecorderParams
+from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.runtime import run_node
-
-#: The pipeline's topics (DESIGN §2); patterns match every topic under the prefix.
-DEFAULT_TOPICS = ("uav/pose", "uav/twist", "platform/pose", "target/*", "guidance/*", "mpc/*",
-                  "/clock", "mocap/*", "sim/*")
-#: Latched in the graph (qos.latched_qos): subscribed transient local even before discovery.
-DEFAULT_LATCHED = ("guidance/mode", "guidance/arm")
-
-PARAMS = (
-    ParamSpec("out", "", "bag folder to create (must not exist); empty: "
-              "rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory", read_only=True),
-    ParamSpec("discovery_period_s", 0.5, "how often the graph is searched for topics matching "
-              "'topics' [s; steady time]", 0.01, 60.0, read_only=True),
-    ParamSpec("depth", 100, "history depth of each recording subscription [messages]",
-              1, 100000, read_only=True),
-    ParamSpec("compression", "none", "MCAP chunk compression: none | zstd | lz4",
-              read_only=True),
-)
-#: String-array parameters: (name, default, description).
-ARRAY_PARAMS = (
-    ("topics", DEFAULT_TOPICS, "topics to record: names (relative to the node namespace or "
-     "absolute), glob patterns ('mpc/*'), or 'topic:pkg/msg/Type' pairs"),
-    ("latched_topics", DEFAULT_LATCHED, "topics subscribed transient local when no publisher "
-     "is known yet"),
-)
-
-
-def declare_string_arrays(node: Node, specs) -> dict[str, list[str]]:
-    """Declare read-only string-array parameters ``(name, default, description)``."""
-    out = {}
-    for name, default, description in specs:
-        d = ParameterDescriptor(description=description, read_only=True,
-                                type=Parameter.Type.STRING_ARRAY.value)
-        try:
-            # An empty list would be typed as a byte array: declare by type, unset = [].
-            node.declare_parameter(name, list(default) if default else
-                                   Parameter.Type.STRING_ARRAY, d)
-            value = node.get_parameter(name).value
-        except ParameterUninitializedException:
-            value = []
-        except Exception as exc:   # rclpy raises several unrelated types here
-            raise StartupError(f"parameter '{name}': {exc}") from None
-        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-            raise StartupError(f"parameter '{name}': {value!r} is not a list of strings")
-        out[name] = list(value)
-    return out
-
 
 # --- ROS <-> bag conversions (shared with the replayer) -----------------------------------
 
@@ -139,8 +92,7 @@ class Recorder(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.params = declare(self, PARAMS)
-        self.params.update(declare_string_arrays(self, ARRAY_PARAMS))
+        self.params, _ = declare(self, RecorderParams)
         ns = self.get_namespace()
         try:
             self.specs = bag.parse_topic_specs(self.params["topics"], ns)

@@ -21,31 +21,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mpc_landing.io import bag
-from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.io.bag.node_params import ReplayerParams
+from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import pipeline_qos
-from mpc_landing.nodes.recorder import declare_string_arrays, message_class, qos_to_rclpy
+from mpc_landing.nodes.recorder import message_class, qos_to_rclpy
+from mpc_landing.nodes.runtime import init
 
 CLOCK_TOPIC = "/clock"
 #: Shortest timer wait [ns]: below it the next message is published in the same turn.
 _MIN_WAIT_NS = 200_000
-
-PARAMS = (
-    ParamSpec("bag", "", "bag folder (metadata.yaml + .mcap) or .mcap file", read_only=True),
-    ParamSpec("rate", 1.0, "playback speed factor [-] (2.0 = twice as fast)", 0.01, 100.0,
-              read_only=True),
-    ParamSpec("clock", False, "publish /clock from the bag's log times", read_only=True),
-    ParamSpec("clock_rate_hz", 40.0, "/clock rate between messages [Hz; steady time]",
-              1.0, 1000.0, read_only=True),
-    ParamSpec("loop", False, "start over at the end", read_only=True),
-    ParamSpec("delay_s", 0.0, "wait before the first message [s; steady time]", 0.0, 3600.0,
-              read_only=True),
-    ParamSpec("start_paused", False, "wait for resume() before playing", read_only=True),
-)
-ARRAY_PARAMS = (
-    ("topics", (), "replay only these topics (names relative to the node namespace or "
-     "absolute); empty: every topic of the bag"),
-)
-
 
 class Replayer(Node):
     """Bag messages -> raw publishers, on the bag's schedule scaled by ``rate``."""
@@ -54,8 +38,7 @@ class Replayer(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.params = declare(self, PARAMS)
-        self.params.update(declare_string_arrays(self, ARRAY_PARAMS))
+        self.params, _ = declare(self, ReplayerParams)
         if not self.params["bag"]:
             raise StartupError("parameter 'bag': no bag given")
         try:
@@ -212,7 +195,8 @@ def _run(overrides=None, args=None) -> tuple[int, Replayer | None]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    rclpy.init(args=args)
+    if not init(Replayer.NODE_NAME, args):
+        return 2, None
     node = None
     try:
         node = Replayer(parameter_overrides=overrides or [])

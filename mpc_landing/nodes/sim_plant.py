@@ -78,13 +78,13 @@ This node is the clock source: it refuses ``use_sim_time: true``; its timers run
 steady clock. With ``publish_clock: false`` (real time only) stamps are the wall time at
 start plus sim time, so nodes not on sim time can use them.
 
-Parameters (:data:`PARAMS`, shipped values in ``config/sim_plant.yaml``; all read-only):
+Parameters (:class:`core.sim.sim_plant_params.SimPlantParams`, shipped values in
+``config/sim_plant.yaml``, units and ranges in ``docs/parameters.md``; all read-only):
 ``scenario`` (name or YAML path), ``seed`` (-1 = the scenario's), ``mode`` (lockstep |
-realtime), ``step_s`` [s], ``watchdog_s`` [s, wall], ``publish_clock``, ``frame_id``,
-``mocap_prefix``, ``mocap_frame_id``, ``truth_rate_hz`` [Hz of sim time],
-``max_setpoint_age_s`` [s], ``diagnostics_period_s`` [s, wall], ``link`` (topics |
-mavlink), ``mavlink_listen_port``, ``mavlink_send_port`` (1..65535, distinct). A bad value refuses to start
-the node with a message naming it (exit code 2).
+realtime), ``step_s``, ``watchdog_s``, ``publish_clock``, ``frame_id``, ``mocap_prefix``,
+``mocap_frame_id``, ``truth_rate_hz``, ``max_setpoint_age_s``, ``diagnostics_period_s``,
+``link`` (topics | mavlink), ``mavlink_listen_port``, ``mavlink_send_port``. A bad value
+refuses to start the node with a message naming it (exit code 2).
 """
 
 from __future__ import annotations
@@ -107,53 +107,16 @@ from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample, Tw
 from mpc_landing.core.sim.lockstep import LockstepPacer
 from mpc_landing.core.sim.px4_peer import AutoLand, Px4Peer
 from mpc_landing.core.sim.scenarios import load_scenario
+from mpc_landing.core.sim.sim_plant_params import SimPlantParams
 from mpc_landing.core.sim.simulator import Simulator
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import ParamSpec, StartupError, declare
+from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
-
-MODES = ("lockstep", "realtime")
-LINKS = ("topics", "mavlink")
 
 #: A setpoint stamp may lead the plant's sim time by this much [ns]: none in lockstep (the
 #: senders follow /clock), a little clock skew when the senders are on the wall clock.
 FUTURE_TOLERANCE_NS = 50_000_000
-
-#: Node parameters (names relative to the node). Units in each description.
-PARAMS = (
-    ParamSpec("scenario", "default", "shipped scenario name (config/scenarios) or path to a "
-              "scenario YAML", read_only=True),
-    ParamSpec("seed", -1, "random seed of the run [-]; -1 = the scenario's own", -1,
-              2**63 - 1, read_only=True),
-    ParamSpec("mode", "lockstep", "timing: lockstep | realtime", read_only=True),
-    ParamSpec("step_s", 0.02, "sim time the plant advances per step [s] (the control period)",
-              0.001, 1.0, read_only=True),
-    ParamSpec("watchdog_s", 0.2, "lockstep: wall time without a setpoint after which the "
-              "plant steps anyway [s]", 0.001, 10.0, read_only=True),
-    ParamSpec("publish_clock", True, "publish /clock (required in lockstep)", read_only=True),
-    ParamSpec("frame_id", "map", "world frame of the truth and of the attitude setpoints",
-              read_only=True),
-    ParamSpec("mocap_prefix", "mocap", "namespace of the mocap topics "
-              "(<prefix>/<body>/pose)", read_only=True),
-    ParamSpec("mocap_frame_id", "mocap", "frame_id of the mocap poses (the mocap system's "
-              "own frame)", read_only=True),
-    ParamSpec("truth_rate_hz", 50.0, "rate of the sim/ ground-truth topics [Hz of sim time]; "
-              "at most once per step",
-              0.1, 1000.0, read_only=True),
-    ParamSpec("max_setpoint_age_s", 0.1, "a setpoint stamped this much before the plant's "
-              "sim time is stale and rejected [s]", 0.001, 10.0, read_only=True),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s, wall]", 0.1,
-              60.0, read_only=True),
-    ParamSpec("link", "topics", "where the setpoints come from: topics (mpc/* and "
-              "guidance/arm) | mavlink (a PX4-like MAVLink peer on UDP loopback)",
-              read_only=True),
-    ParamSpec("mavlink_listen_port", 14580, "mavlink: UDP port the peer listens on (PX4 "
-              "SITL: 14580) [-]", 1, 65535, read_only=True),
-    ParamSpec("mavlink_send_port", 14540, "mavlink: UDP port the peer sends to (the "
-              "companion's udpin, PX4 SITL: 14540) [-]", 1, 65535, read_only=True),
-)
-
 
 def _ns(seconds: float) -> int:
     return int(round(seconds * 1e9))
@@ -169,22 +132,10 @@ class SimPlant(Node):
         if self.get_parameter("use_sim_time").value:
             raise StartupError("parameter 'use_sim_time': sim_plant is the clock source (it "
                                "publishes /clock from the wall clock); it must be false")
-        self.params = p = declare(self, PARAMS)
+        self.params, _ = declare(self, SimPlantParams)
+        p = self.params
         self.mode = p["mode"]
-        if self.mode not in MODES:
-            raise StartupError(f"parameter 'mode': {self.mode!r} is not one of "
-                               f"{', '.join(MODES)}")
-        if self.mode == "lockstep" and not p["publish_clock"]:
-            raise StartupError("parameter 'publish_clock': lockstep needs /clock (the other "
-                               "nodes stamp their setpoints with it); false is allowed with "
-                               "mode realtime only")
         self.link = p["link"]
-        if self.link not in LINKS:
-            raise StartupError(f"parameter 'link': {self.link!r} is not one of "
-                               f"{', '.join(LINKS)}")
-        if self.link == "mavlink" and p["mavlink_listen_port"] == p["mavlink_send_port"]:
-            raise StartupError("parameter 'mavlink_send_port': must differ from "
-                               "'mavlink_listen_port'")
         self.scenario = self._load_scenario(p["scenario"], p["seed"])
         self.sim = Simulator(self.scenario)
         self.frame_id = p["frame_id"]

@@ -29,9 +29,10 @@ age then keeps growing correctly even if this node falls silent. Before the firs
 measurement there is no track and ``target/last_measurement`` is not published (age
 infinite).
 
-Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``diagnostics_period_s``
-(1.0 s), and ``estimator.*``, the core's ``EstimatorConfig`` (read-only; documented in
-``core/flight/estimator.py`` and ``config/target_estimator.yaml``).
+Parameters: :class:`core.flight.node_params.TargetEstimatorParams` (``rate_hz``,
+``frame_id``, ``diagnostics_period_s``) and ``estimator.*``, the core's
+``EstimatorConfig`` (read-only); units and ranges in ``docs/parameters.md`` and
+``config/target_estimator.yaml``.
 
 Input: a measurement that is non-finite, has a zero quaternion, goes back in time or is
 stamped in the future is rejected and counted (``core.inputs.InputGuard``); the core
@@ -49,26 +50,17 @@ from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
-from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator
+from mpc_landing.core.flight.estimator import TargetEstimator
 from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.node_params import TargetEstimatorParams
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 from mpc_landing.nodes import conversions as conv
-from mpc_landing.nodes.params import ParamSpec, build_config, declare, specs_from_dataclass
+from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 
 #: Measurements kept between two ticks at most (a stalled timer must not grow a backlog).
 MAX_PENDING = 10
-
-#: Node parameters (names relative to the node). Units in each description.
-PARAMS = (
-    ParamSpec("rate_hz", 50.0, "estimate update and publishing rate [Hz]", 1.0, 1000.0,
-              read_only=True),
-    ParamSpec("frame_id", "map", "frame of the target topics", read_only=True),
-    ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
-              read_only=True),
-) + specs_from_dataclass(EstimatorConfig, "estimator")
-
 
 class TargetEstimatorNode(Node):
     """Wires ``platform/pose`` and a ``rate_hz`` timer to :class:`TargetEstimator`."""
@@ -77,8 +69,8 @@ class TargetEstimatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.params = declare(self, PARAMS)
-        self.cfg = build_config(EstimatorConfig, self.params, "estimator")
+        self.params, root = declare(self, TargetEstimatorParams)
+        self.cfg = root.estimator
         self.estimator = TargetEstimator(self.cfg)
         self.guard = InputGuard()
         self.frame_id = self.params["frame_id"]

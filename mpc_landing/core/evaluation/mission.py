@@ -30,12 +30,13 @@ from mpc_landing.core.evaluation.baselines import (
     PIDController,
     PIDSettings,
 )
-from mpc_landing.core.flight.config import ConfigError, config_dir, from_mapping, load_yaml
+from mpc_landing.core.flight.config import ConfigError, config_dir
 from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator
 from mpc_landing.core.flight.guidance import Guidance
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
 from mpc_landing.core.flight.mpc import PositionMPC, load_settings
+from mpc_landing.core.flight.params_file import load_node_params
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint, Mode, VehicleState
 from mpc_landing.core.sim.scenarios import Scenario, load_scenario
 from mpc_landing.core.sim.simulator import Simulator
@@ -72,12 +73,18 @@ def make_controller(name: str, settings=None):
 
 
 def load_node_block(filename: str, block: str, cls):
-    """Dataclass ``cls`` from ``config/<filename>``'s ``<node>.ros__parameters.<block>``."""
-    path = config_dir() / filename
-    data = load_yaml(path)
-    (node, body), = data.items()
-    params = (body or {}).get("ros__parameters", {})
-    return from_mapping(cls, params.get(block, {}), f"{block}.")
+    """Section ``block`` (a ``cls``) of the shipped ``config/<filename>``, whose node has the
+    file's name; the whole file is checked against that node's parameters."""
+    from mpc_landing.core.flight import node_params
+
+    node = filename.split(".")[0]
+    roots = {"guidance": node_params.GuidanceParams,
+             "target_estimator": node_params.TargetEstimatorParams,
+             "mocap_bridge": node_params.MocapBridgeParams}
+    section = getattr(load_node_params(config_dir() / filename, roots[node], node), block)
+    if not isinstance(section, cls):
+        raise ConfigError(f"{filename}: {block} is not a {cls.__name__}")
+    return section
 
 
 @dataclass(frozen=True)

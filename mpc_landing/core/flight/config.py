@@ -10,6 +10,7 @@ the consumer.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import pathlib
 import sys
@@ -40,7 +41,12 @@ class ConfigError(ValueError):
 
 def check_range(name: str, value: float, lo: float | None = None, hi: float | None = None,
                 *, lo_open: bool = False, hi_open: bool = False) -> float:
-    """Return ``value`` as float if finite and within [lo, hi] (open ends optional)."""
+    """Return ``value`` as float if finite and within [lo, hi] (open ends optional).
+
+    A string (a quoted ``"0.03"`` in a YAML file) or a bool is not a number.
+    """
+    if isinstance(value, (str, bytes, bool)):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -96,9 +102,9 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, where: str = "") 
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where.rstrip('.') or cls.__name__}: expected a mapping, got {data!r}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    unknown = sorted(set(data) - set(fields))
+    unknown = [k for k in data if k not in fields]
     if unknown:
-        raise ConfigError(f"{where}{unknown[0]}: unknown key (allowed: {', '.join(sorted(fields))})")
+        raise ConfigError(f"{where}{unknown[0]}: {unknown_key_hint(unknown[0], fields, cls)}")
     hints = typing.get_type_hints(cls)
     kwargs = {}
     for key, value in data.items():
@@ -115,6 +121,17 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, where: str = "") 
         if where and not str(exc).startswith(where):
             raise ConfigError(f"{where}{exc}") from None
         raise
+
+
+def unknown_key_hint(key: Any, allowed, cls: type | None = None) -> str:
+    """"unknown key" and the likeliest meant one (or the new name of a renamed key)."""
+    renamed = getattr(cls, "RENAMED", {}) if cls is not None else {}
+    if key in renamed:
+        return f"unknown key (renamed: {renamed[key]})"
+    names = sorted(str(a) for a in allowed)
+    close = difflib.get_close_matches(str(key), names, n=1)
+    guess = f"; did you mean {close[0]}?" if close else ""
+    return f"unknown key (allowed: {', '.join(names)}{guess})"
 
 
 def load_yaml(path: str | pathlib.Path) -> dict:

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from mpc_landing.core.flight.config import ConfigError, check_int, check_positive, check_range
 from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
+from mpc_landing.core.flight.schema import param, validate
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 
 METHOD_PAPER = "paper"
@@ -38,63 +38,50 @@ MODEL_CA = "ca"
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Settings of the target estimator (``target_estimator`` parameters).
+    """Settings of the target estimator (``target_estimator`` node, ``estimator.*``); each
+    field declared with its unit, range and reason (:func:`schema.param`). ``[paper]``
+    settings apply to method 'paper', ``[kalman]`` ones to 'kalman'."""
 
-    method: 'paper' (finite difference + 2nd-order low-pass, the paper's §IV) or 'kalman'.
-    lost_timeout: no accepted measurement for this long [s] -> ``detected = False``;
-        0.5 s outlasts a few dropped camera frames at 50 Hz without hiding a real loss.
-    cutoff_hz: [paper] low-pass cutoff [Hz] on the differentiated position; the paper
-        does not print it; 2 Hz passes a ground robot's manoeuvres and cuts the
-        differentiated camera noise.
-    damping: [paper] damping ratio [-] of that low-pass (Butterworth).
-    max_gap: [paper] a measurement gap longer than this [s] restarts the differentiator.
-    model: [kalman] 'cv' constant velocity or 'ca' constant acceleration, per axis.
-    process_noise: [kalman] spectral density of the white acceleration (cv) [m^2/s^3] or
-        jerk (ca) [m^2/s^5] driving each axis. 0.02 (cv): with 5 mm camera noise at 50 Hz
-        the velocity error is 0.04 m/s rms on a straight line, on a 1 m circle at
-        0.5 m/s and through a 1 m/s^2 reversal, on par with the paper's 2 Hz filter;
-        larger values follow manoeuvres faster and pass more noise.
-    measurement_noise: [kalman] standard deviation of one position measurement per axis
-        [m]; 5 mm for camera positions derived from mocap plus detection jitter.
-    gate: [kalman] reject a measurement whose Mahalanobis distance [-] to the prediction
-        exceeds this; 4.0 ~ the 99.9 % quantile for 3 degrees of freedom (sqrt 16.27).
-    gate_reset_count: [kalman] after this many consecutive gated measurements the filter
-        re-initialises on the measurement (the platform really is there; the prediction
-        drifted, e.g. it stopped during a gap).
-    initial_velocity_std: [kalman] prior standard deviation of the velocity [m/s] on the
-        first measurement of a track.
-    initial_acceleration_std: [kalman, ca] prior standard deviation [m/s^2].
-    """
-
-    method: str = METHOD_KALMAN
-    lost_timeout: float = 0.5
-    cutoff_hz: float = 2.0
-    damping: float = BUTTERWORTH_DAMPING
-    max_gap: float = 0.5
-    model: str = MODEL_CV
-    process_noise: float = 0.02
-    measurement_noise: float = 0.005
-    gate: float = 4.0
-    gate_reset_count: int = 10
-    initial_velocity_std: float = 1.0
-    initial_acceleration_std: float = 1.0
+    method: str = param(METHOD_KALMAN, "", "'paper' (finite difference + 2nd-order low-pass, "
+                        "the paper's §IV) or 'kalman'", choices=(METHOD_PAPER, METHOD_KALMAN))
+    lost_timeout: float = param(0.5, "s", "no accepted measurement for this long -> "
+                                "detected = false; 0.5 s outlasts a few dropped camera frames "
+                                "at 50 Hz without hiding a real loss", "(0, 10]")
+    cutoff_hz: float = param(2.0, "Hz", "[paper] low-pass cutoff on the differentiated "
+                             "position; the paper does not print it; 2 Hz passes a ground "
+                             "robot's manoeuvres and cuts the differentiated camera noise",
+                             "(0, 25]")
+    damping: float = param(BUTTERWORTH_DAMPING, "-", "[paper] damping ratio of that low-pass "
+                           "(Butterworth: 1/sqrt(2))", "(0, 5]")
+    max_gap: float = param(0.5, "s", "[paper] a measurement gap longer than this restarts the "
+                           "differentiator", "(0, 10]")
+    model: str = param(MODEL_CV, "", "[kalman] 'cv' constant velocity or 'ca' constant "
+                       "acceleration, per axis", choices=(MODEL_CV, MODEL_CA))
+    process_noise: float = param(0.02, "m^2/s^3 (cv), m^2/s^5 (ca)", "[kalman] spectral "
+                                 "density of the white acceleration (cv) or jerk (ca) driving "
+                                 "each axis; 0.02 (cv): with 5 mm camera noise at 50 Hz the "
+                                 "velocity error is 0.04 m/s rms on a line, a 1 m circle at "
+                                 "0.5 m/s and a 1 m/s^2 reversal, on par with the paper's 2 Hz "
+                                 "filter; larger values follow manoeuvres faster and pass more "
+                                 "noise", "(0, 100]")
+    measurement_noise: float = param(0.005, "m", "[kalman] standard deviation of one position "
+                                     "measurement per axis; 5 mm for camera positions derived "
+                                     "from mocap plus detection jitter", "(0, 1]")
+    gate: float = param(4.0, "-", "[kalman] reject a measurement whose Mahalanobis distance to "
+                        "the prediction exceeds this; 4.0 ~ the 99.9 % quantile for 3 degrees "
+                        "of freedom (sqrt 16.27)", "[1, 100]")
+    gate_reset_count: int = param(10, "-", "[kalman] after this many consecutive gated "
+                                  "measurements the filter re-initialises on the measurement "
+                                  "(the platform really is there; the prediction drifted, e.g. "
+                                  "it stopped during a gap)", "[1, 1000]")
+    initial_velocity_std: float = param(1.0, "m/s", "[kalman] prior standard deviation of the "
+                                        "velocity on the first measurement of a track",
+                                        "(0, 10]")
+    initial_acceleration_std: float = param(1.0, "m/s^2", "[kalman, ca] prior standard "
+                                            "deviation of the acceleration", "(0, 20]")
 
     def __post_init__(self) -> None:
-        if self.method not in (METHOD_PAPER, METHOD_KALMAN):
-            raise ConfigError(f"method: expected '{METHOD_PAPER}' or '{METHOD_KALMAN}', "
-                              f"got {self.method!r}")
-        if self.model not in (MODEL_CV, MODEL_CA):
-            raise ConfigError(f"model: expected '{MODEL_CV}' or '{MODEL_CA}', got {self.model!r}")
-        check_range("lost_timeout", self.lost_timeout, 0.0, 10.0, lo_open=True)
-        check_range("cutoff_hz", self.cutoff_hz, 0.0, 25.0, lo_open=True)
-        check_range("damping", self.damping, 0.0, 5.0, lo_open=True)
-        check_positive("max_gap", self.max_gap)
-        check_positive("process_noise", self.process_noise)
-        check_positive("measurement_noise", self.measurement_noise)
-        check_range("gate", self.gate, 1.0, None)
-        check_int("gate_reset_count", self.gate_reset_count, 1)
-        check_positive("initial_velocity_std", self.initial_velocity_std)
-        check_positive("initial_acceleration_std", self.initial_acceleration_std)
+        validate(self)
 
 
 def extrapolate(est: TargetEstimate, t: float) -> tuple[np.ndarray, np.ndarray]:

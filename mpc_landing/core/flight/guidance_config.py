@@ -8,13 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mpc_landing.core.flight.config import (
-    ConfigError,
-    check_int,
-    check_positive,
-    check_range,
-    check_vector,
-)
+from mpc_landing.core.flight.config import ConfigError, check_range
+from mpc_landing.core.flight.schema import param, validate
 
 #: Integration steps are capped at this [s] so a stalled caller cannot make a ramp jump.
 MAX_STEP = 0.1
@@ -22,158 +17,135 @@ MAX_STEP = 0.1
 
 @dataclass(frozen=True)
 class GuidanceConfig:
-    """Guidance parameters (``guidance`` node). Every value SI; origin in brackets.
-
-    Take-off
-      z_track: tracking/patrol altitude [m; map] [paper's z_track, not printed; with the
-        printed 63 s -> 65 s descent it is ~1 m].
-      vz_track: climb/return-to-altitude speed [m/s] [paper's v_z_track, not printed;
-        below PX4 MPC_TKO_SPEED 1.5 m/s for an indoor arena].
-      takeoff_tolerance: |z - z_track| [m] counted as "reached" [choice].
-      takeoff_hold: time within tolerance [s] before PATROL [choice; hysteresis].
-      takeoff_timeout: take-off not finished after this [s] -> ABORT [choice; paper
-        reaches z_track 5 s after take-off].
-    Patrol
-      patrol_center: spiral centre (x, y) [m; map]; empty = the take-off point [choice].
-      patrol_angular_speed: nominal spiral angular speed [rad/s] [choice].
-      patrol_radial_speed: radius growth/shrink rate [m/s] [choice: spiral pitch
-        2 pi 0.05/0.6 = 0.52 m, less than the camera footprint diameter at 1 m].
-      patrol_radius_min, patrol_radius_max: spiral radius bounds [m] [choice].
-      patrol_speed_max: bound on the patrol reference speed [m/s] [choice].
-      patrol_alternate: reverse the sense of rotation at every bounce of the radius [-]
-        [choice: beyond the paper; see Spiral].
-      patrol_timeout: time in one PATROL visit [s] before ABORT [choice: battery].
-    Detection hysteresis and dwell
-      acquire_ticks: consecutive detected updates to accept a detection [-] [choice].
-      lost_ticks: consecutive undetected updates to declare a loss [-] [choice].
-      min_dwell: minimum time in a mode before a non-safety switch [s] [choice].
-    Tracking and landing gate
-      track_settle_time: centred within hacc_rad this long [s] before LANDING [choice].
-      hacc_rad: horizontal acceptance radius [m] [PX4 PLD_HACC_RAD = 0.2].
-      vx_max, vy_max: platform speed limits per axis [m/s; map] for descending [paper's
-        x_rdb_max, y_rdb_max, not printed].
-      rel_speed_max: relative horizontal speed UAV - platform allowed [m/s] [DESIGN §9].
-      gate_horizon: horizon of the predicted relative error [s] [DESIGN §9; ~the MPC
-        horizon np Ts = 0.2 s plus the ~0.3 s attitude-loop lag].
-      gate_open_ticks: consecutive passing updates to open the gate [-] [hysteresis].
-      gate_hysteresis: factor (>= 1) on the gate thresholds while it is open [-].
-    Descent
-      descent_speed: descent speed [m/s] [PX4 MPC_LAND_SPEED = 0.7].
-      flare_height: height above the pad below which the descent slows [m] [choice].
-      flare_speed: final descent speed [m/s] [PX4 MPC_LAND_CRWL = 0.3].
-      descent_lead: how far the height command may run ahead of the UAV [m]
-        [anti-windup choice].
-      final_approach_height: height above the pad [m] below which a brief loss does not
-        abort [PX4 PLD_FAPPR_ALT = 0.1, raised: the camera cone's footprint under 0.3 m
-        is smaller than the pad's motion between frames].
-      final_approach_timeout: how long (target age) the descent may continue on the
-        prediction below final_approach_height [s] [PX4 precland uses 0.5 s beacon age
-        there; 1.0 s gives the estimator's 0.5 s plus margin].
-    Touchdown (platform frame, DESIGN §9)
-      gear_height: body origin to the bottom of the landing gear [m] [AR.Drone 2.0, ~5 cm;
-        measure on the vehicle].
-      touchdown_height: gear height above the pad top counted as contact [m] [choice].
-      touchdown_vz: relative vertical speed counted as "stopped" [m/s] [choice; PX4
-        LNDMC_Z_VEL_MAX = 0.5 in world frame].
-      touchdown_radius: horizontal error allowed at touchdown [m] [choice: pad radius].
-      touchdown_ticks: consecutive contact updates before motors off [-] [choice].
-      touchdown_push: how far below contact the height command goes, so the controller
-        presses the gear onto the pad [m] [choice].
-    Re-acquisition and safe end
-      search_timeout: time searching around the predicted platform before the spiral
-        restarts [s] [PX4 PLD_BTOUT = 5].
-      search_radius: radius of the search spiral around the prediction [m] [choice].
-      search_radial_speed: its growth rate [m/s] [choice].
-      search_prediction_max: the platform is extrapolated at most this long past its
-        last estimate [s] [choice: a turning robot invalidates longer predictions].
-      max_searches: searches allowed before ABORT [-] [PX4 PLD_MAX_SRCH = 3].
-      abort_hold_time: hover time at the start of ABORT [s] [choice].
-      abort_descent_speed: descent speed to the ground in ABORT [m/s] [PX4 MPC_LAND_CRWL].
-      ground_z: floor height [m; map] [arena].
-    Geofence and limits
-      geofence_min, geofence_max: (x, y, z) corners of the arena box [m; map] [arena].
-      geofence_breach_margin: UAV outside the box by more than this [m] -> ABORT [choice].
-      reference_speed_max: bound on the horizontal reference speed [m/s] [choice].
-      pose_timeout: UAV pose older than this [s] -> the last reference is held and no
-        switch happens [DESIGN §8].
+    """Guidance parameters (``guidance`` node, ``guidance.*``). Every value SI; each field
+    is declared with its unit, allowed range and origin in brackets (:func:`schema.param`).
     """
 
-    z_track: float = 1.0
-    vz_track: float = 0.5
-    takeoff_tolerance: float = 0.1
-    takeoff_hold: float = 1.0
-    takeoff_timeout: float = 15.0
-    patrol_center: tuple[float, ...] = ()
-    patrol_angular_speed: float = 0.6
-    patrol_radial_speed: float = 0.05
-    patrol_radius_min: float = 0.0
-    patrol_radius_max: float = 1.5
-    patrol_speed_max: float = 0.8
-    patrol_alternate: bool = True
-    patrol_timeout: float = 120.0
-    acquire_ticks: int = 3
-    lost_ticks: int = 3
-    min_dwell: float = 0.5
-    track_settle_time: float = 1.0
-    hacc_rad: float = 0.2
-    vx_max: float = 1.0
-    vy_max: float = 1.0
-    rel_speed_max: float = 0.3
-    gate_horizon: float = 0.5
-    gate_open_ticks: int = 3
-    gate_hysteresis: float = 1.25
-    descent_speed: float = 0.7
-    flare_height: float = 0.4
-    flare_speed: float = 0.3
-    descent_lead: float = 0.3
-    final_approach_height: float = 0.3
-    final_approach_timeout: float = 1.0
-    gear_height: float = 0.05
-    touchdown_height: float = 0.05
-    touchdown_vz: float = 0.15
-    touchdown_radius: float = 0.25
-    touchdown_ticks: int = 5
-    touchdown_push: float = 0.1
-    search_timeout: float = 5.0
-    search_radius: float = 0.5
-    search_radial_speed: float = 0.1
-    search_prediction_max: float = 3.0
-    max_searches: int = 3
-    abort_hold_time: float = 2.0
-    abort_descent_speed: float = 0.3
-    ground_z: float = 0.0
-    geofence_min: tuple[float, ...] = (-4.0, -4.0, -0.2)
-    geofence_max: tuple[float, ...] = (4.0, 4.0, 3.0)
-    geofence_breach_margin: float = 0.5
-    reference_speed_max: float = 2.0
-    pose_timeout: float = 0.2
+    # --- take-off
+    z_track: float = param(1.0, "m; map", "tracking/patrol altitude [paper's z_track, not "
+                           "printed; with the printed 63 s -> 65 s descent it is ~1 m]; inside "
+                           "the geofence", "(0, 20]")
+    vz_track: float = param(0.5, "m/s", "climb/return-to-altitude speed [paper's v_z_track, not "
+                            "printed; below PX4 MPC_TKO_SPEED 1.5 m/s for an indoor arena]",
+                            "(0, 3]")
+    takeoff_tolerance: float = param(0.1, "m", "|z - z_track| counted as reached [choice]",
+                                     "(0, 1]")
+    takeoff_hold: float = param(1.0, "s", "time within tolerance before PATROL [choice; "
+                                "hysteresis]", "[0, 10]")
+    takeoff_timeout: float = param(15.0, "s", "take-off not finished after this -> ABORT "
+                                   "[choice; the paper reaches z_track 5 s after take-off]",
+                                   "(0, 300]")
+    # --- patrol
+    patrol_center: tuple[float, ...] = param((), "m; map", "spiral centre (x, y); empty = the "
+                                             "take-off point [choice]", "[-100, 100]",
+                                             sizes=(0, 2))
+    patrol_angular_speed: float = param(0.6, "rad/s", "nominal spiral angular speed [choice]",
+                                        "(0, 5]")
+    patrol_radial_speed: float = param(0.05, "m/s", "spiral radius growth/shrink rate, below "
+                                       "patrol_speed_max [choice: spiral pitch 2 pi 0.05/0.6 = "
+                                       "0.52 m, less than the camera footprint diameter at 1 m]",
+                                       "(0, 2]")
+    patrol_radius_min: float = param(0.0, "m", "smallest spiral radius, at most "
+                                     "patrol_radius_max [choice]", "[0, 50]")
+    patrol_radius_max: float = param(1.5, "m", "largest spiral radius [choice]", "(0, 50]")
+    patrol_speed_max: float = param(0.8, "m/s", "bound on the patrol reference speed [choice]",
+                                    "(0, 5]")
+    patrol_alternate: bool = param(True, "", "reverse the sense of rotation at every bounce of "
+                                   "the radius [choice: beyond the paper; see Spiral]")
+    patrol_timeout: float = param(120.0, "s", "time in one PATROL visit before ABORT [choice: "
+                                  "battery]", "(0, 3600]")
+    # --- detection hysteresis and dwell
+    acquire_ticks: int = param(3, "-", "consecutive detected updates to accept a detection "
+                               "[choice]", "[1, 1000]")
+    lost_ticks: int = param(3, "-", "consecutive undetected updates to declare a loss [choice]",
+                            "[1, 1000]")
+    min_dwell: float = param(0.5, "s", "minimum time in a mode before a non-safety switch "
+                             "[choice]", "[0, 10]")
+    # --- tracking and landing gate
+    track_settle_time: float = param(1.0, "s", "centred within hacc_rad this long before "
+                                     "LANDING [choice]", "[0, 60]")
+    hacc_rad: float = param(0.2, "m", "horizontal acceptance radius [PX4 PLD_HACC_RAD = 0.2]",
+                            "(0, 2]")
+    vx_max: float = param(1.0, "m/s; map", "platform speed limit along x for descending "
+                          "[paper's x_rdb_max, not printed]", "(0, 5]")
+    vy_max: float = param(1.0, "m/s; map", "platform speed limit along y for descending "
+                          "[paper's y_rdb_max, not printed]", "(0, 5]")
+    rel_speed_max: float = param(0.3, "m/s", "relative horizontal speed UAV - platform allowed "
+                                 "for descending [beyond the paper: PX4 precland has no such "
+                                 "gate]", "(0, 2]")
+    gate_horizon: float = param(0.5, "s", "horizon of the predicted relative error of the "
+                                "landing gate [~the MPC horizon np Ts = 0.2 s plus the ~0.3 s "
+                                "attitude-loop lag]", "[0, 5]")
+    gate_open_ticks: int = param(3, "-", "consecutive passing updates to open the gate "
+                                 "[hysteresis]", "[1, 1000]")
+    gate_hysteresis: float = param(1.25, "-", "factor on the gate thresholds while it is open "
+                                   "[hysteresis]", "[1, 3]")
+    # --- descent
+    descent_speed: float = param(0.7, "m/s", "descent speed [PX4 MPC_LAND_SPEED = 0.7]",
+                                 "(0, 3]")
+    flare_height: float = param(0.4, "m", "height above the pad below which the descent slows "
+                                "[choice]", "[0, 3]")
+    flare_speed: float = param(0.3, "m/s", "final descent speed, at most descent_speed "
+                               "[PX4 MPC_LAND_CRWL = 0.3]", "(0, 1.5]")
+    descent_lead: float = param(0.3, "m", "how far the height command may run ahead of the UAV "
+                                "[anti-windup choice]", "(0, 2]")
+    final_approach_height: float = param(0.3, "m", "height above the pad below which a brief "
+                                         "loss does not abort [PX4 PLD_FAPPR_ALT = 0.1, raised: "
+                                         "the camera cone's footprint under 0.3 m is smaller "
+                                         "than the pad's motion between frames]", "[0, 2]")
+    final_approach_timeout: float = param(1.0, "s", "how long (target age) the descent may "
+                                          "continue on the prediction below "
+                                          "final_approach_height [PX4 precland uses 0.5 s "
+                                          "beacon age there; 1.0 s gives the estimator's 0.5 s "
+                                          "plus margin]", "[0, 5]")
+    # --- touchdown (platform frame)
+    gear_height: float = param(0.05, "m", "body origin to the bottom of the landing gear "
+                               "[AR.Drone 2.0, ~5 cm; measure on the vehicle]", "[0, 0.5]")
+    touchdown_height: float = param(0.05, "m", "gear height above the pad top counted as "
+                                    "contact [choice]", "(0, 0.3]")
+    touchdown_vz: float = param(0.15, "m/s", "relative vertical speed counted as stopped "
+                                "[choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame]", "(0, 1]")
+    touchdown_radius: float = param(0.25, "m", "horizontal error allowed at touchdown [choice: "
+                                    "pad radius]", "(0, 2]")
+    touchdown_ticks: int = param(5, "-", "consecutive contact updates before motors off "
+                                 "[choice]", "[1, 500]")
+    touchdown_push: float = param(0.1, "m", "how far below contact the height command goes, so "
+                                  "the controller presses the gear onto the pad [choice]",
+                                  "[0, 0.5]")
+    # --- re-acquisition and safe end
+    search_timeout: float = param(5.0, "s", "time searching around the predicted platform "
+                                  "before the spiral restarts [PX4 PLD_BTOUT = 5]", "(0, 600]")
+    search_radius: float = param(0.5, "m", "radius of the search spiral around the prediction "
+                                 "[choice]", "(0, 10]")
+    search_radial_speed: float = param(0.1, "m/s", "growth rate of the search spiral, below "
+                                       "reference_speed_max [choice]", "(0, 2]")
+    search_prediction_max: float = param(3.0, "s", "the platform is extrapolated at most this "
+                                         "long past its last estimate [choice: a turning robot "
+                                         "invalidates longer predictions]", "[0, 10]")
+    max_searches: int = param(3, "-", "searches allowed before ABORT [PX4 PLD_MAX_SRCH = 3]",
+                              "[0, 100]")
+    abort_hold_time: float = param(2.0, "s", "hover time at the start of ABORT [choice]",
+                                   "[0, 60]")
+    abort_descent_speed: float = param(0.3, "m/s", "descent speed to the ground in ABORT "
+                                       "[PX4 MPC_LAND_CRWL]", "(0, 2]")
+    ground_z: float = param(0.0, "m; map", "floor height [arena]", "[-100, 100]")
+    # --- geofence and limits
+    geofence_min: tuple[float, ...] = param((-4.0, -4.0, -0.2), "m; map", "(x, y, z) low "
+                                            "corner of the arena box, below geofence_max on "
+                                            "every axis [arena]", "[-1000, 1000]", sizes=3)
+    geofence_max: tuple[float, ...] = param((4.0, 4.0, 3.0), "m; map", "(x, y, z) high corner "
+                                            "of the arena box [arena]", "[-1000, 1000]",
+                                            sizes=3)
+    geofence_breach_margin: float = param(0.5, "m", "UAV outside the box by more than this -> "
+                                          "ABORT [choice]", "[0, 10]")
+    reference_speed_max: float = param(2.0, "m/s", "bound on the horizontal reference speed "
+                                       "[choice]", "(0, 5]")
+    pose_timeout: float = param(0.2, "s", "UAV pose older than this -> the last reference is "
+                                "held and no switch happens [safety: stale input]", "(0, 5]")
 
     def __post_init__(self) -> None:
-        for name in ("z_track", "vz_track", "takeoff_tolerance", "takeoff_timeout",
-                     "patrol_angular_speed", "patrol_radial_speed", "patrol_radius_max",
-                     "patrol_speed_max", "patrol_timeout", "hacc_rad", "vx_max", "vy_max",
-                     "rel_speed_max", "descent_speed", "flare_speed", "descent_lead",
-                     "touchdown_height", "touchdown_vz", "touchdown_radius",
-                     "search_timeout", "search_radius", "search_radial_speed",
-                     "abort_descent_speed", "reference_speed_max", "pose_timeout"):
-            check_positive(name, getattr(self, name))
-        for name in ("takeoff_hold", "min_dwell", "track_settle_time", "gate_horizon",
-                     "flare_height", "final_approach_height", "final_approach_timeout",
-                     "gear_height", "touchdown_push", "search_prediction_max",
-                     "abort_hold_time", "geofence_breach_margin", "patrol_radius_min"):
-            check_range(name, getattr(self, name), 0.0)
-        check_range("ground_z", self.ground_z)
-        check_range("gate_hysteresis", self.gate_hysteresis, 1.0, 3.0)
-        for name in ("acquire_ticks", "lost_ticks", "gate_open_ticks", "touchdown_ticks"):
-            check_int(name, getattr(self, name), 1)
-        check_int("max_searches", self.max_searches, 0)
-        if not isinstance(self.patrol_alternate, bool):
-            raise ConfigError(f"patrol_alternate: expected true/false, got {self.patrol_alternate!r}")
-        center = check_vector("patrol_center", self.patrol_center)
-        if len(center) not in (0, 2):
-            raise ConfigError(f"patrol_center: expected [] or [x, y], got {len(center)} values")
-        lo = check_vector("geofence_min", self.geofence_min, 3)
-        hi = check_vector("geofence_max", self.geofence_max, 3)
+        validate(self)
+        lo, hi = self.geofence_min, self.geofence_max
         for i, axis in enumerate("xyz"):
             if lo[i] >= hi[i]:
                 raise ConfigError(f"geofence_min: {axis} = {lo[i]:g} must be < geofence_max "

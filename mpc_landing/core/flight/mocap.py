@@ -24,14 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.config import (
-    ConfigError,
-    check_int,
-    check_positive,
-    check_range,
-    check_vector,
-)
+from mpc_landing.core.flight.config import check_range
 from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
+from mpc_landing.core.flight.schema import param, validate
 from mpc_landing.core.flight.types import PoseSample, TwistSample
 
 #: Rejection reasons, the keys of :attr:`MocapProcessor.rejected`.
@@ -48,50 +43,41 @@ REJECT_REASONS = (REJECT_NON_FINITE, REJECT_BAD_QUATERNION, REJECT_TIME_BACKWARD
 
 @dataclass(frozen=True)
 class MocapConfig:
-    """Settings of one rigid body's processing (``mocap_bridge`` parameters).
+    """Settings of one rigid body's processing (``mocap_bridge`` node, ``mocap.*``); each
+    field declared with its unit, range and reason (:func:`schema.param`)."""
 
-    output_rate_hz: pipeline rate [Hz] (DESIGN §2: 50 Hz).
-    velocity_cutoff_hz: low-pass cutoff [Hz] of the velocity differentiator; 10 Hz keeps
-        the lag ~20 ms while cutting sub-mm mocap noise amplified by the difference.
-    velocity_damping: damping ratio [-] of that low-pass (Butterworth).
-    max_speed: samples implying a speed above this [m/s] are jumps (marker swap, ghost);
-        well above the AR.Drone 2.0's ~5 m/s.
-    max_age: a sample older than this [s] when it arrives is stale (needs ``t_now``).
-    future_tolerance: a stamp may lead the receiver's clock by this much [s] (clock skew).
-    quat_norm_tolerance: | |q| - 1 | above this [-] is rejected; within it q is normalised.
-    frozen_count: this many consecutive bit-identical poses mean tracking is lost (Motive
-        repeats the last pose); from then on the repeats are rejected; 0 disables the
-        check (e.g. a noise-free simulation).
-    jump_reacquire_count: after this many consecutive jump rejections the body is taken
-        to have really moved (re-labelled, or a long occlusion) and the track restarts.
-    velocity_max_dt: a gap longer than this [s] restarts the velocity filter.
-    y_up: the mocap frame is Y-up and is converted to ``map`` Z-up.
-    """
-
-    output_rate_hz: float = 50.0
-    velocity_cutoff_hz: float = 10.0
-    velocity_damping: float = BUTTERWORTH_DAMPING
-    max_speed: float = 10.0
-    max_age: float = 0.1
-    future_tolerance: float = 0.05
-    quat_norm_tolerance: float = 0.05
-    frozen_count: int = 20
-    jump_reacquire_count: int = 25
-    velocity_max_dt: float = 0.2
-    y_up: bool = False
+    output_rate_hz: float = param(50.0, "Hz", "pipeline rate (the 50 Hz of the paper's "
+                                  "control loop)", "[1, 1000]")
+    velocity_cutoff_hz: float = param(10.0, "Hz", "low-pass cutoff of the velocity "
+                                      "differentiator, below output_rate_hz; 10 Hz keeps the "
+                                      "lag ~20 ms while cutting sub-mm mocap noise amplified "
+                                      "by the difference", "(0, 500]")
+    velocity_damping: float = param(BUTTERWORTH_DAMPING, "-", "damping ratio of that low-pass "
+                                    "(Butterworth: 1/sqrt(2))", "(0, 5]")
+    max_speed: float = param(10.0, "m/s", "samples implying a speed above this are jumps "
+                             "(marker swap, ghost); well above the AR.Drone 2.0's ~5 m/s",
+                             "(0, 50]")
+    max_age: float = param(0.1, "s", "a sample older than this when it arrives is stale",
+                           "(0, 5]")
+    future_tolerance: float = param(0.05, "s", "a stamp may lead the receiver's clock by this "
+                                    "much (clock skew)", "[0, 1]")
+    quat_norm_tolerance: float = param(0.05, "-", "| |q| - 1 | above this is rejected; within "
+                                       "it q is normalised", "(0, 0.5]")
+    frozen_count: int = param(20, "-", "this many consecutive bit-identical poses mean "
+                              "tracking is lost (Motive repeats the last pose); from then on "
+                              "the repeats are rejected; 0 disables the check (e.g. a "
+                              "noise-free simulation)", "[0, 10000]")
+    jump_reacquire_count: int = param(25, "-", "after this many consecutive jump rejections "
+                                      "the body is taken to have really moved (re-labelled, "
+                                      "or a long occlusion) and the track restarts",
+                                      "[1, 10000]")
+    velocity_max_dt: float = param(0.2, "s", "a gap longer than this restarts the velocity "
+                                   "filter", "(0, 5]")
+    y_up: bool = param(False, "", "the mocap frame is Y-up (Motive) and is converted to map "
+                       "Z-up")
 
     def __post_init__(self) -> None:
-        check_positive("output_rate_hz", self.output_rate_hz)
-        check_positive("velocity_damping", self.velocity_damping)
-        check_positive("max_speed", self.max_speed)
-        check_positive("max_age", self.max_age)
-        check_range("future_tolerance", self.future_tolerance, 0.0)
-        check_range("quat_norm_tolerance", self.quat_norm_tolerance, 0.0, 0.5, lo_open=True)
-        check_int("frozen_count", self.frozen_count, 0)
-        check_int("jump_reacquire_count", self.jump_reacquire_count, 1)
-        check_positive("velocity_max_dt", self.velocity_max_dt)
-        if not isinstance(self.y_up, bool):
-            raise ConfigError(f"y_up: expected true or false, got {self.y_up!r}")
+        validate(self)
         # The differentiator runs at the input rate (>= 2x the output rate); a cutoff above
         # the output rate would only pass noise that the decimated output then aliases.
         check_range("velocity_cutoff_hz", self.velocity_cutoff_hz, 0.0, self.output_rate_hz,
@@ -292,39 +278,34 @@ AXIS_WORLD = "world"  # along map -z: a gimballed camera that always looks strai
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """The detection model of the downward camera (DESIGN §5).
+    """The detection model of the downward camera (``mocap_bridge`` node, ``camera.*``).
 
-    half_angle_deg: half-angle of the field-of-view cone [deg], measured from the cone axis.
-    axis: 'body' = cone axis along the UAV's body -z (tilts with roll/pitch, a fixed
-        camera); 'world' = along map -z (a gimballed camera).
-    max_range: farthest camera-to-pad distance [m] at which the pad is still recognised.
-    min_range: closest distance [m] (the pad overfills the image below it); 0 disables.
-    camera_offset: camera position in the body frame [m; FLU].
-    dropout_probability: probability [-] that a frame that should see the pad does not
-        (blur, occlusion); drawn from the Generator given to :class:`CameraModel`.
-    marker_radius_m: radius [m] of the marker around the pad centre that must be partly in
-        view: the pad counts as seen while the nearest marker point is inside the cone, so
-        a camera a few centimetres above a pad it overlaps still sees it; 0 = the centre
-        itself must be inside the cone.
+    The pad counts as seen while the nearest point of its marker is inside the cone and
+    within range; each field declared with its unit, range and meaning.
     """
 
-    half_angle_deg: float = 30.0
-    axis: str = AXIS_BODY
-    max_range: float = 3.0
-    min_range: float = 0.0
-    camera_offset: tuple[float, ...] = (0.0, 0.0, 0.0)
-    dropout_probability: float = 0.0
-    marker_radius_m: float = 0.0
+    half_angle_deg: float = param(30.0, "deg", "half-angle of the field-of-view cone, "
+                                  "measured from the cone axis", "(0, 90)")
+    axis: str = param(AXIS_BODY, "", "'body' = cone axis along the UAV's body -z (tilts with "
+                      "roll/pitch, a fixed camera); 'world' = along map -z (a gimballed camera)",
+                      choices=(AXIS_BODY, AXIS_WORLD))
+    max_range: float = param(3.0, "m", "farthest camera-to-pad distance at which the pad is "
+                             "still recognised", "(0, 100]")
+    min_range: float = param(0.0, "m", "closest distance, below max_range (the pad overfills "
+                             "the image below it); 0 disables", "[0, 100]")
+    camera_offset: tuple[float, ...] = param((0.0, 0.0, 0.0), "m; FLU", "camera position in "
+                                             "the body frame", "[-2, 2]", sizes=3)
+    dropout_probability: float = param(0.0, "-", "probability that a frame that should see the "
+                                       "pad does not (blur, occlusion), drawn from the "
+                                       "generator given to CameraModel", "[0, 1]")
+    marker_radius_m: float = param(0.0, "m", "radius of the marker around the pad centre that "
+                                   "must be partly in view, so a camera a few centimetres above "
+                                   "a pad it overlaps still sees it; 0 = the centre itself must "
+                                   "be inside the cone", "[0, 5]")
 
     def __post_init__(self) -> None:
-        check_range("marker_radius_m", self.marker_radius_m, 0.0, 5.0)
-        check_range("half_angle_deg", self.half_angle_deg, 0.0, 90.0, lo_open=True, hi_open=True)
-        if self.axis not in (AXIS_BODY, AXIS_WORLD):
-            raise ConfigError(f"axis: expected '{AXIS_BODY}' or '{AXIS_WORLD}', got {self.axis!r}")
-        check_positive("max_range", self.max_range)
+        validate(self)
         check_range("min_range", self.min_range, 0.0, self.max_range, hi_open=True)
-        check_vector("camera_offset", self.camera_offset, 3)
-        check_range("dropout_probability", self.dropout_probability, 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -30,16 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.config import (
-    ConfigError,
-    check_int,
-    check_positive,
-    check_range,
-    check_vector,
-    config_dir,
-    from_mapping,
-    load_yaml,
-)
+from mpc_landing.core.flight.config import ConfigError, check_range, config_dir
 from mpc_landing.core.flight.model import (
     LinearModel,
     attitude_lag_model,
@@ -49,6 +40,7 @@ from mpc_landing.core.flight.model import (
 )
 from mpc_landing.core.flight.observer import DisturbanceObserver
 from mpc_landing.core.flight.qp import BACKENDS
+from mpc_landing.core.flight.schema import param, validate
 from mpc_landing.core.flight.types import Reference, VehicleState
 
 MODELS = ("paper", "attitude_lag")
@@ -62,88 +54,117 @@ MAX_PREDICTION_AGE_S = 0.25
 class ObserverSettings:
     """Disturbance observer (offset-free tracking); variances per 20 ms step."""
 
-    enabled: bool = True
-    q_state: float = 1e-6        #: process noise of the physical states
-    q_disturbance: float = 1e-4  #: random walk of the disturbances (bigger = faster)
-    r_measurement: float = 1e-4  #: measurement noise of position/velocity/attitude
+    enabled: bool = param(True, "", "disturbance observer on (offset-free tracking) or off")
+    q_state: float = param(1e-6, "-", "process noise of the physical states (variance per "
+                           "step)", "(0, 1]")
+    q_disturbance: float = param(1e-4, "-", "random walk of the disturbances (variance per "
+                                 "step; bigger = faster)", "(0, 1]")
+    r_measurement: float = param(1e-4, "-", "measurement noise of position, velocity and "
+                                 "attitude (variance)", "(0, 1]")
 
     def __post_init__(self):
-        if not isinstance(self.enabled, bool):
-            raise ConfigError(f"enabled: expected true/false, got {self.enabled!r}")
-        check_positive("q_state", self.q_state)
-        check_positive("q_disturbance", self.q_disturbance)
-        check_positive("r_measurement", self.r_measurement)
+        validate(self)
 
 
 @dataclass(frozen=True)
 class MPCSettings:
-    """Everything that defines the controller. Units in the field comments.
+    """Everything that defines the controller (``mpc_controller`` node, ``mpc.*``).
 
-    ``u_max``/``u_min`` are [thrust deviation in m*g, roll deg, pitch deg, yaw deg], the
-    paper's ``[0.5 mg, 45°, 45°, 180°]``; ``du_max`` optional per-step move limits in the same
-    units (``None``: none). ``w_y`` weighs [x, y, z, vx, vy, vz] errors, ``w_du`` the moves of
-    [u, phi, theta, psi] (the paper's W_y and W_Δu, squared in the cost as eq. 28).
+    The input limits are the paper's ``u_max = -u_min = [0.5 mg, 45°, 45°, 180°]``, kept
+    as a thrust key in units of the weight and an angle key in degrees; the 4-vectors
+    [thrust deviation in m*g, roll deg, pitch deg, yaw deg] the controller uses are the
+    properties :attr:`u_max`, :attr:`u_min` and :attr:`du_max`. ``w_y`` weighs
+    [x, y, z, vx, vy, vz] errors, ``w_du`` the moves of [u, phi, theta, psi] (the paper's W_y
+    and W_Δu, squared in the cost as eq. 28).
     """
 
-    name: str = "default"
-    model: str = "attitude_lag"            #: "paper" (eq. 17) or "attitude_lag"
-    mass_kg: float = 0.538                 #: [kg] (paper)
-    gravity: float = 9.81                  #: [m/s^2] (paper)
-    ts_s: float = 0.02                     #: [s] sampling time (paper: 50 Hz)
-    tau_attitude_s: float = 0.165          #: [s] roll/pitch lag of the inner loop
-    drag_per_s: tuple = (0.0, 0.0, 0.0)    #: [1/s] linear drag per axis in the model
-    n_p: int = 25                          #: prediction horizon [steps]
-    n_c: int = 25                          #: control horizon [steps]
-    w_y: tuple = (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
-    w_du: tuple = (0.8, 30.0, 30.0, 0.1)
-    u_max: tuple = (0.5, 45.0, 45.0, 180.0)
-    u_min: tuple = (-0.5, -45.0, -45.0, -180.0)
-    du_max: tuple | None = None
-    solver: str = "daqp"                   #: "proxsuite", "daqp" or "unconstrained" (eq. 31)
-    preview: str = "acceleration"          #: reference over the horizon
-    hover_thrust: float = 0.5              #: normalised thrust that hovers (0..1)
-    tilt_max_deg: float = 35.0             #: [deg] bound on the combined tilt
-    compensate_delay: bool = True          #: predict over measurement age + input delay
-    input_delay_s: float = 0.08            #: [s] command path delay to compensate
+    #: Keys of older params files and what replaced them (named in the error).
+    RENAMED = {"u_max": "thrust_max_g + angle_max_deg", "u_min": "thrust_min_g + angle_min_deg",
+               "du_max": "thrust_step_max_g + angle_step_max_deg"}
+
+    name: str = param("default", "", "configuration label (reports, logs)")
+    model: str = param("attitude_lag", "", "prediction model: paper = eq. (17), the attitude "
+                       "follows its command at once; attitude_lag = eq. (17) plus a first-order "
+                       "roll/pitch lag", choices=MODELS)
+    mass_kg: float = param(0.538, "kg", "vehicle mass [paper]", "[0.01, 100]")
+    gravity: float = param(9.81, "m/s^2", "gravity [paper]", "[9.7, 9.9]")
+    ts_s: float = param(0.02, "s", "sampling time [paper: 50 Hz]", "[0.001, 0.1]")
+    tau_attitude_s: float = param(0.165, "s", "roll/pitch lag of the inner loop in the "
+                                  "attitude_lag model (unused by the paper model)",
+                                  "[0.005, 1]")
+    drag_per_s: tuple[float, ...] = param((0.0, 0.0, 0.0), "1/s", "linear drag per axis "
+                                          "(x, y, z) in the model", "[0, 10]", sizes=3)
+    n_p: int = param(25, "steps", "prediction horizon, at least n_c", "[1, 400]")
+    n_c: int = param(25, "steps", "control horizon", "[1, 200]")
+    w_y: tuple[float, ...] = param((8.0, 8.0, 6.0, 2.0, 2.0, 2.0), "-", "weights of the "
+                                   "[x, y, z, vx, vy, vz] errors (the paper's W_y), at least "
+                                   "one > 0", "[0, 1000]", sizes=6)
+    w_du: tuple[float, ...] = param((0.8, 30.0, 30.0, 0.1), "-", "weights of the moves of "
+                                    "[u, phi, theta, psi] (the paper's W_du)", "(0, 1000]",
+                                    sizes=4)
+    thrust_max_g: float = param(0.5, "g", "largest thrust above hover, as vertical "
+                                "acceleration in units of gravity (0.5 = 0.5 m g) [paper]",
+                                "(0, 1]")
+    thrust_min_g: float = param(-0.5, "g", "largest thrust below hover, negative, in units of "
+                                "gravity [paper: -0.5]", "[-1, 0)")
+    angle_max_deg: tuple[float, ...] = param((45.0, 45.0, 180.0), "deg", "upper bounds of the "
+                                             "roll, pitch (each at most 89) and yaw inputs in "
+                                             "the heading frame [paper]", "(0, 180]", sizes=3)
+    angle_min_deg: tuple[float, ...] = param((-45.0, -45.0, -180.0), "deg", "lower bounds of "
+                                             "the roll, pitch (each at least -89) and yaw "
+                                             "inputs [paper]", "[-180, 0)", sizes=3)
+    thrust_step_max_g: float = param(0.0, "g", "largest thrust change per step; 0 together "
+                                     "with an empty angle_step_max_deg: no move limits",
+                                     "[0, 1]")
+    angle_step_max_deg: tuple[float, ...] = param((), "deg", "largest roll, pitch and yaw "
+                                                  "change per step; empty: no move limits "
+                                                  "(set both move limits or neither)",
+                                                  "(0, 180]", sizes=(0, 3))
+    solver: str = param("daqp", "", "QP solver of eq. (28), or unconstrained = the closed "
+                        "form eq. (31)", choices=SOLVERS)
+    preview: str = param("acceleration", "", "reference over the horizon: constant (the "
+                         "paper), constant velocity or constant acceleration of the target",
+                         choices=PREVIEWS)
+    hover_thrust: float = param(0.5, "-", "normalised collective thrust (0..1) that hovers",
+                                "[0.05, 0.95]")
+    tilt_max_deg: float = param(35.0, "deg", "bound on the combined tilt of the attitude "
+                                "setpoint", "[1, 89]")
+    compensate_delay: bool = param(True, "", "predict the state over the measurement age and "
+                                   "the input delay before solving")
+    input_delay_s: float = param(0.08, "s", "command path delay to compensate (link plus "
+                                 "attitude-loop dead time)", "[0, 0.5]")
     observer: ObserverSettings = field(default_factory=ObserverSettings)
 
     def __post_init__(self):
-        if self.model not in MODELS:
-            raise ConfigError(f"model: {self.model!r} is not one of {', '.join(MODELS)}")
-        if self.solver not in SOLVERS:
-            raise ConfigError(f"solver: {self.solver!r} is not one of {', '.join(SOLVERS)}")
-        if self.preview not in PREVIEWS:
-            raise ConfigError(f"preview: {self.preview!r} is not one of {', '.join(PREVIEWS)}")
-        check_range("mass_kg", self.mass_kg, 0.01, 100.0)
-        check_range("gravity", self.gravity, 0.1, 100.0)
-        check_range("ts_s", self.ts_s, 0.001, 1.0)
-        check_range("tau_attitude_s", self.tau_attitude_s, 0.005, 5.0)
-        for i, k in enumerate(check_vector("drag_per_s", self.drag_per_s, 3)):
-            check_range(f"drag_per_s[{i}]", k, 0.0, 10.0)
-        n_c = check_int("n_c", self.n_c, 1, 200)
-        check_int("n_p", self.n_p, n_c, 400)
-        for i, w in enumerate(check_vector("w_y", self.w_y, 6)):
-            check_range(f"w_y[{i}]", w, 0.0, None)
-        if not any(check_vector("w_y", self.w_y, 6)):
+        validate(self)
+        if self.n_p < self.n_c:
+            raise ConfigError(f"n_p: {self.n_p} is below n_c = {self.n_c} (the prediction "
+                              f"horizon holds the control horizon)")
+        if not any(self.w_y):
             raise ConfigError("w_y: at least one output weight must be > 0")
-        for i, w in enumerate(check_vector("w_du", self.w_du, 4)):
-            check_range(f"w_du[{i}]", w, 0.0, None, lo_open=True)
-        hi = check_vector("u_max", self.u_max, 4)
-        lo = check_vector("u_min", self.u_min, 4)
-        limits = (1.0, 89.0, 89.0, 180.0)
-        for i, (low, h) in enumerate(zip(lo, hi)):
-            if not low < h:
-                raise ConfigError(f"u_min[{i}]: {low:g} must be below u_max[{i}] = {h:g}")
-            check_range(f"u_max[{i}]", h, 0.0, limits[i], lo_open=True)
-            check_range(f"u_min[{i}]", low, -limits[i], 0.0, hi_open=True)
-        if self.du_max is not None:
-            for i, d in enumerate(check_vector("du_max", self.du_max, 4)):
-                check_range(f"du_max[{i}]", d, 0.0, None, lo_open=True)
-        check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
-        check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
-        check_range("input_delay_s", self.input_delay_s, 0.0, 1.0)
-        if not isinstance(self.compensate_delay, bool):
-            raise ConfigError(f"compensate_delay: expected true/false, got {self.compensate_delay!r}")
+        for i, axis in enumerate(("roll", "pitch")):
+            check_range(f"angle_max_deg[{i}]", self.angle_max_deg[i], 0.0, 89.0, lo_open=True)
+            check_range(f"angle_min_deg[{i}]", self.angle_min_deg[i], -89.0, 0.0, hi_open=True)
+        if (self.thrust_step_max_g > 0.0) != bool(self.angle_step_max_deg):
+            raise ConfigError("thrust_step_max_g: set both move limits (thrust_step_max_g > 0 "
+                              "and 3 angle_step_max_deg values) or neither")
+
+    @property
+    def u_max(self) -> tuple[float, ...]:
+        """Upper input bounds [thrust deviation in m*g, roll deg, pitch deg, yaw deg]."""
+        return (self.thrust_max_g, *self.angle_max_deg)
+
+    @property
+    def u_min(self) -> tuple[float, ...]:
+        """Lower input bounds, same units as :attr:`u_max`."""
+        return (self.thrust_min_g, *self.angle_min_deg)
+
+    @property
+    def du_max(self) -> tuple[float, ...] | None:
+        """Per-step move limits, same units as :attr:`u_max`; None: none."""
+        if not self.angle_step_max_deg:
+            return None
+        return (self.thrust_step_max_g, *self.angle_step_max_deg)
 
     @property
     def u_scale(self) -> np.ndarray:
@@ -159,18 +180,16 @@ SHIPPED = {"default": "mpc_controller.yaml", "paper": "mpc_controller_paper.yaml
 def load_settings(name_or_path: str) -> MPCSettings:
     """MPC settings by shipped name (``default``, ``paper``) or from a params file.
 
-    The file is in the ROS 2 params-file layout (``<node>: ros__parameters: mpc: {...}``),
-    so the node and the ROS-free core read the very same values.
+    The file is the mpc_controller node's ROS 2 params file (``mpc_controller:
+    ros__parameters: {rate_hz: ..., mpc: {...}}``), read and checked whole (every key
+    known, every value in range), so the node and the ROS-free core read the very same
+    values and refuse the same mistakes.
     """
+    from mpc_landing.core.flight.node_params import MpcControllerParams
+    from mpc_landing.core.flight.params_file import load_node_params
+
     path = config_dir() / SHIPPED[name_or_path] if name_or_path in SHIPPED else name_or_path
-    data = load_yaml(path)
-    if len(data) != 1:
-        raise ConfigError(f"{path}: expected one node block, got {sorted(data)}")
-    (node, block), = data.items()
-    params = (block or {}).get("ros__parameters") if isinstance(block, dict) else None
-    if not isinstance(params, dict) or "mpc" not in params:
-        raise ConfigError(f"{path}: expected {node}.ros__parameters.mpc")
-    return from_mapping(MPCSettings, params["mpc"], "mpc.")
+    return load_node_params(path, MpcControllerParams, "mpc_controller").mpc
 
 
 class Status(str, enum.Enum):

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.schema import param, validate
 
 # MAVLink constants (common.xml), as numbers so this module needs no dialect at import.
 MAV_TYPE_QUADROTOR = 2
@@ -100,31 +101,26 @@ class Command(str, enum.Enum):
 
 @dataclass(frozen=True)
 class SessionSettings:
-    """stale_timeout_s: max setpoint age that is still streamed [s];
-    stream_before_mode_s: streaming time before OFFBOARD is requested [s];
-    retry_period_s: period of command retries [s];
-    low_thrust: thrust commanded before a normal disarm [0..1], <= 0.09 (land detector);
-    low_thrust_before_disarm_s: low thrust time before the first disarm command [s];
-    disarm_timeout_s: give up the low-thrust disarm after this long and stop streaming [s];
-    state_timeout_s: PX4 state older than this (no HEARTBEAT) is unknown [s].
-    """
+    """The offboard session's timing (``px4_bridge`` node parameters of the same names);
+    each field declared with its unit and range (:func:`schema.param`)."""
 
-    stale_timeout_s: float = 0.1
-    stream_before_mode_s: float = 1.0
-    retry_period_s: float = 0.5
-    low_thrust: float = 0.05
-    low_thrust_before_disarm_s: float = 1.0
-    disarm_timeout_s: float = 5.0
-    state_timeout_s: float = 3.0
+    stale_timeout_s: float = param(0.1, "s", "max setpoint age that is still streamed",
+                                   "[0.005, 1]")
+    stream_before_mode_s: float = param(1.0, "s", "streaming time before OFFBOARD is requested "
+                                        "(PX4 needs a setpoint stream first)", "[0.5, 10]")
+    retry_period_s: float = param(0.5, "s", "period of command retries", "[0.05, 10]")
+    low_thrust: float = param(0.05, "-", "normalised thrust (0..1) commanded before a normal "
+                              "disarm, at most 0.09 so that PX4's land detector sees a landing",
+                              f"[0, {LAND_THRUST_MAX}]")
+    low_thrust_before_disarm_s: float = param(1.0, "s", "low thrust time before the first "
+                                              "disarm command", "[0.1, 10]")
+    disarm_timeout_s: float = param(5.0, "s", "give up the low-thrust disarm after this long "
+                                    "and stop streaming", "[0.5, 60]")
+    state_timeout_s: float = param(3.0, "s", "PX4 state older than this (no HEARTBEAT) is "
+                                   "unknown", "[1, 30]")
 
     def __post_init__(self):
-        for name in ("stale_timeout_s", "stream_before_mode_s", "retry_period_s",
-                     "low_thrust_before_disarm_s", "disarm_timeout_s", "state_timeout_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name}: {v} must be > 0")
-        if not 0.0 <= self.low_thrust <= LAND_THRUST_MAX:
-            raise ValueError(f"low_thrust: {self.low_thrust} must be in [0, {LAND_THRUST_MAX}]")
+        validate(self)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,141 @@
+"""The parameters of the onboard nodes, whole: node-level keys and the core's sections.
+
+One root config class per node; its fields are the node's parameters (names relative to
+the node), its nested config classes the sections (``guidance.*``, ``mpc.*`` ...). The node
+declares exactly these (``nodes/params.py``), the ROS-free loaders read params files
+against them (:func:`params_file.load_node_params`), and ``mpc-landing params`` writes the
+shipped ``config/<node>.yaml`` and ``docs/parameters.md`` from them. Adding a parameter is
+adding one ``param(...)`` field here (node level) or in the section's class.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.estimator import EstimatorConfig
+from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
+from mpc_landing.core.flight.mpc import MPCSettings
+from mpc_landing.core.flight.offboard import SessionSettings
+from mpc_landing.core.flight.schema import param, validate
+
+
+def _diagnostics_period() -> float:
+    return param(1.0, "s", "diagnostics publishing period", "[0.1, 60]")
+
+
+def _frame_id(what: str) -> str:
+    return param("map", "", f"frame of {what} (REP-103 map, Z up)")
+
+
+@dataclass(frozen=True)
+class MocapBridgeParams:
+    """``mocap_bridge``: mocap processing and the virtual downward camera."""
+
+    uav_body: str = param("uav", "", "mocap rigid-body name of the UAV: mocap/<uav_body>/pose")
+    platform_body: str = param("platform", "", "mocap rigid-body name of the landing platform, "
+                               "not uav_body: mocap/<platform_body>/pose")
+    frame_id: str = _frame_id("uav/pose, uav/twist and platform/pose")
+    mocap_best_effort: bool = param(False, "", "subscribe the mocap topics best effort (for "
+                                    "drivers that publish best effort; a reliable subscription "
+                                    "would not match them)")
+    detection_seed: int = param(0, "-", "seed of the camera's dropout generator "
+                                "(camera.dropout_probability), so a run is reproducible",
+                                "[0, 2147483647]")
+    diagnostics_period_s: float = _diagnostics_period()
+    mocap: MocapConfig = field(default_factory=MocapConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.uav_body == self.platform_body:
+            raise ConfigError(f"platform_body: '{self.platform_body}' is the same rigid body "
+                              f"as uav_body")
+
+
+@dataclass(frozen=True)
+class TargetEstimatorParams:
+    """``target_estimator``: the landing platform's position, velocity and acceleration."""
+
+    rate_hz: float = param(50.0, "Hz", "estimate update and publishing rate", "[1, 1000]")
+    frame_id: str = _frame_id("the target topics")
+    diagnostics_period_s: float = _diagnostics_period()
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclass(frozen=True)
+class GuidanceParams:
+    """``guidance``: the mission state machine (take-off, patrol, tracking, landing)."""
+
+    rate_hz: float = param(50.0, "Hz", "guidance update and reference rate", "[1, 1000]")
+    frame_id: str = _frame_id("the published reference")
+    autostart: bool = param(True, "", "take off at the first tick with a fresh UAV pose; "
+                            "false: wait for the guidance/start service")
+    stale_timeout_s: float = param(0.1, "s", "max age of uav/pose and uav/twist; older: no "
+                                   "reference is published", "[0.005, 5]", read_only=False)
+    target_timeout_s: float = param(0.1, "s", "max age of the target estimate; older: not "
+                                    "detected", "[0.005, 5]", read_only=False)
+    diagnostics_period_s: float = _diagnostics_period()
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclass(frozen=True)
+class MpcControllerParams:
+    """``mpc_controller``: the 50 Hz MPC position loop."""
+
+    rate_hz: float = param(50.0, "Hz", "control rate; must equal 1/mpc.ts_s", "[1, 1000]")
+    stale_timeout_s: float = param(0.1, "s", "pose, twist or reference older than this -> no "
+                                   "setpoint", "[0.005, 5]")
+    diagnostics_period_s: float = _diagnostics_period()
+    frame_id: str = _frame_id("the attitude setpoint")
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if abs(self.rate_hz * self.mpc.ts_s - 1.0) > 1e-6:
+            raise ConfigError(f"rate_hz: {self.rate_hz:g} Hz does not match mpc.ts_s = "
+                              f"{self.mpc.ts_s:g} s")
+
+
+#: pymavlink connection strings px4_bridge accepts.
+MAVLINK_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):[A-Za-z0-9_.\-]+:\d{1,5}$"
+                         r"|^/dev/\S+(,\d+)?$")
+
+
+@dataclass(frozen=True)
+class Px4BridgeParams(SessionSettings):
+    """``px4_bridge``: the MAVLink offboard link to PX4 (the session's timing inherited
+    from :class:`SessionSettings`, at node level)."""
+
+    url: str = param("udpin:127.0.0.1:14540", "", "pymavlink connection: "
+                     "udpin:|udpout:|udp:|tcp:host:port or a serial device /dev/<tty>[,baud]; "
+                     "PX4 SITL instance 0 sends its offboard link to udpin:127.0.0.1:14540")
+    target_system: int = param(1, "-", "PX4's system id MAV_SYS_ID (SITL: instance + 1)",
+                               "[1, 255]")
+    target_component: int = param(1, "-", "PX4's autopilot component id", "[1, 255]")
+    source_system: int = param(1, "-", "own system id: the autopilot's, as an onboard computer",
+                               "[1, 255]")
+    source_component: int = param(191, "-", "own component id (191: onboard computer)",
+                                  "[1, 255]")
+    rate_hz: float = param(50.0, "Hz", "setpoint streaming and session tick rate", "[5, 500]")
+    heartbeat_period_s: float = param(1.0, "s", "own HEARTBEAT period", "[0.1, 5]")
+    diagnostics_period_s: float = _diagnostics_period()
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if not MAVLINK_URL.match(self.url):
+            raise ConfigError(f"url: '{self.url}' is not udpin:|udpout:|udp:|tcp:host:port "
+                              f"or /dev/<serial>[,baud]")
+
+    def session(self) -> SessionSettings:
+        """The session's own settings (the inherited fields)."""
+        return SessionSettings(**{k: getattr(self, k)
+                                  for k in SessionSettings.__dataclass_fields__})
