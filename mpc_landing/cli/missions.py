@@ -49,9 +49,10 @@ def eval_main(args) -> int:
     from tqdm import tqdm
 
     from mpc_landing.core.evaluation.batch import format_table, run_batch, summarize
-    from mpc_landing.core.sim.scenarios import list_scenarios
+    from mpc_landing.core.sim.scenarios import list_scenarios, load_scenario
 
-    scenarios = args.scenario or list_scenarios()
+    # Loaded before the progress bar starts, so a bad file is the only line printed.
+    scenarios = [load_scenario(s) for s in (args.scenario or list_scenarios())]
     jobs = args.jobs or os.cpu_count() or 1
     config = None
     if args.estimator:

@@ -89,11 +89,9 @@ def _ros_default(entry: Entry) -> Any:
     return value
 
 
-def _range_note(entry: Entry) -> str:
-    """`` (allowed range [0.001, 1.0])`` in the parameter's own type."""
+def _ros_range(entry: Entry) -> str:
+    """The allowed range in the parameter's ROS type: ``[0.001, 1.0]``, ``(0.0, 3.0]``."""
     spec = entry.spec
-    if not spec.bounded:
-        return ""
 
     def fmt(bound, inf: str) -> str:
         if bound is None:
@@ -101,15 +99,39 @@ def _range_note(entry: Entry) -> str:
         return repr(float(bound)) if spec.kind in ("float", "floats") else str(int(bound))
 
     left, right = "(" if spec.lo_open else "[", ")" if spec.hi_open else "]"
-    return f" (allowed range {left}{fmt(spec.lo, '-inf')}, {fmt(spec.hi, 'inf')}{right})"
+    return f"{left}{fmt(spec.lo, '-inf')}, {fmt(spec.hi, 'inf')}{right}"
+
+
+_WANTED = {"float": "a float", "int": "an integer", "bool": "true or false", "str": "a string",
+           "floats": "a list of floats", "strs": "a list of strings"}
+
+
+def _refused(entry: Entry, exc: Exception, given: Any) -> StartupError:
+    """The StartupError for an override rclpy refused at declaration."""
+    kind = entry.spec.kind
+    if isinstance(exc, InvalidParameterValueException) and entry.spec.bounded:
+        return StartupError(f"parameter '{entry.name}': {given!r} is outside the allowed range "
+                            f"{_ros_range(entry)}")
+    if isinstance(exc, InvalidParameterTypeException):
+        hint = ""
+        if kind == "float" and isinstance(given, int) and not isinstance(given, bool):
+            hint = f" (ROS parameters are typed: write {float(given)!r})"
+        return StartupError(f"parameter '{entry.name}': expected {_WANTED[kind]}, got "
+                            f"{given!r}{hint}")
+    return StartupError(f"parameter '{entry.name}': {exc}")
+
+
+def _overrides(node) -> dict:
+    """``{name: Parameter}`` of the overrides rclpy holds for ``node``."""
+    # rclpy has no public accessor for them; this is the dict its declare_parameter
+    # consults, so a name in it that nobody declares would be ignored without a word.
+    return getattr(node, "_parameter_overrides", {})
 
 
 def refuse_undeclared(node, names) -> None:
     """StartupError for an override (params file, ``-p``, constructor) that names no
     parameter of ``node``: rclpy would ignore it silently."""
-    # rclpy has no public accessor for the overrides it holds for this node; this is the
-    # dict its declare_parameter consults, so a name in it that nobody declares is lost.
-    overrides = getattr(node, "_parameter_overrides", {})
+    overrides = _overrides(node)
     known = set(names) | set(BUILTIN)
     for name in overrides:
         if name in known or name.startswith("qos_overrides.") or node.has_parameter(name):
@@ -140,7 +162,8 @@ def declare(node, root_cls: type) -> tuple[dict[str, Any], Any]:
                 node.declare_parameter(e.name, default, descriptor(e))
         except (InvalidParameterValueException, InvalidParameterTypeException,
                 ParameterException) as exc:
-            raise StartupError(f"parameter '{e.name}': {exc}{_range_note(e)}") from None
+            given = _overrides(node).get(e.name)
+            raise _refused(e, exc, default if given is None else given.value) from None
         try:
             value = node.get_parameter(e.name).value
         except ParameterUninitializedException:

@@ -532,6 +532,10 @@ def load_scenario(name_or_path: str | pathlib.Path) -> Scenario:
             raise ConfigError(f"scenario {text!r}: no such shipped scenario "
                               f"(available: {', '.join(list_scenarios())})")
     data = load_yaml(path)
+    if not data:
+        # An empty file would silently be the default scenario under another name.
+        raise ConfigError(f"{path}: empty scenario file (expected a mapping of sections, "
+                          f"see docs/scenarios.md)")
     try:
         return scenario_from_mapping(data, name=path.stem)
     except ConfigError as exc:
