@@ -16,15 +16,9 @@ Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
 
 Parameters (:class:`core.flight.node_params.MocapBridgeParams`; ``mocap.*`` and
 ``camera.*`` are the core's ``MocapConfig`` and ``CameraConfig``, read-only; units and ranges
-in ``docs/parameters.md`` and ``config/mocap_bridge.yaml``). Node level:
-
-- ``uav_body`` ("uav"), ``platform_body`` ("platform"): mocap rigid-body names;
-- ``frame_id`` ("map"): frame of every output;
-- ``mocap_best_effort`` (false): subscribe with ``qos.sensor_qos()`` (best effort) for
-  drivers that publish best effort; a reliable subscription would not match them;
-- ``detection_seed`` (0): seed of the camera's dropout generator
-  (``camera.dropout_probability``), so a run is reproducible;
-- ``diagnostics_period_s`` (1.0 s).
+in ``docs/parameters.md`` and ``config/mocap_bridge.yaml``). Node level: ``uav_body``,
+``platform_body`` (the mocap rigid-body names), ``frame_id``, ``mocap_best_effort`` (subscribe
+with ``qos.sensor_qos()``), ``detection_seed``, ``diagnostics_period_s``.
 
 Each mocap sample goes to its body's processor with the node clock as ``t_now`` (stale and
 future stamps). A rejected sample (NaN, bad quaternion, time going back, stale, frozen,

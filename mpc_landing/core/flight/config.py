@@ -1,10 +1,12 @@
 """Typed, validated configuration: dataclasses built from YAML dicts, errors naming the key.
 
-Every settings object in the core is a frozen dataclass whose ``__post_init__`` checks its
-own ranges with :func:`check_range` / :func:`check_positive`, and is built from a mapping by
+Every settings object in the core is a frozen dataclass built from a mapping by
 :func:`from_mapping`, which refuses unknown keys (a typo must never fall back to a silent
-default). Values keep SI units; a key ending in ``_deg`` is in degrees and is converted by
-the consumer.
+default). Its fields are declared with :func:`schema.param` (unit, range, description) and
+checked by :func:`schema.validate` in ``__post_init__``; the checks here
+(:func:`check_range` ...) serve the rules between fields and the classes not declared that
+way. Values keep SI units; a key ending in ``_deg`` is in degrees and is converted by the
+consumer.
 """
 
 from __future__ import annotations
