@@ -222,9 +222,11 @@ shipped `config/*.yaml`, differs from what the declarations give).
   element, a rule between parameters), so a bad value stops the node at start-up with a
   message naming the parameter (exit code 2).
 - Every parameter is read-only (fixed once the node runs) unless it says *live*.
-- Unknown input is refused, never ignored: a key no node declares, a params-file block that
+- Unknown input is refused, never ignored: a key the node does not declare (in its own
+  block or in a wildcard block such as `/**` that applies to it), a params-file block that
   names no node of this package, a `-p` override of an undeclared name, a quoted number, an
-  integer where a float is expected (ROS parameters are typed: write `2.0`).
+  integer where a float is expected (ROS parameters are typed: write `2.0`), an empty,
+  missing or unparsable params file.
 - Params files keep the ROS 2 layout `<node>:` / `ros__parameters:`; the shipped ones are in
   `config/`, and `mpc-landing params <node>` prints a complete one with the defaults.
 
