@@ -168,7 +168,7 @@ class MPCSettings:
 
     @property
     def u_scale(self) -> np.ndarray:
-        """Factors from the YAML units [mg, deg, deg, deg] to [N, rad, rad, rad]."""
+        """Factors from the units of :attr:`u_max` [m g, deg, deg, deg] to [N, rad, rad, rad]."""
         d = math.pi / 180.0
         return np.array([self.mass_kg * self.gravity, d, d, d])
 
