@@ -1,15 +1,18 @@
 """Typed, validated configuration: dataclasses built from YAML dicts, errors naming the key.
 
-Every settings object in the core is a frozen dataclass whose ``__post_init__`` checks its
-own ranges with :func:`check_range` / :func:`check_positive`, and is built from a mapping by
+Every settings object in the core is a frozen dataclass built from a mapping by
 :func:`from_mapping`, which refuses unknown keys (a typo must never fall back to a silent
-default). Values keep SI units; a key ending in ``_deg`` is in degrees and is converted by
-the consumer.
+default). Its fields are declared with :func:`schema.param` (unit, range, description) and
+checked by :func:`schema.validate` in ``__post_init__``; the checks here
+(:func:`check_range` ...) serve the rules between fields and the classes not declared that
+way. Values keep SI units; a key ending in ``_deg`` is in degrees and is converted by the
+consumer.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import pathlib
 import sys
@@ -68,7 +71,12 @@ class ConfigError(ValueError):
 
 def check_range(name: str, value: float, lo: float | None = None, hi: float | None = None,
                 *, lo_open: bool = False, hi_open: bool = False) -> float:
-    """Return ``value`` as float if finite and within [lo, hi] (open ends optional)."""
+    """Return ``value`` as float if finite and within [lo, hi] (open ends optional).
+
+    A string (a quoted ``"0.03"`` in a YAML file) or a bool is not a number.
+    """
+    if isinstance(value, (str, bytes, bool)):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -124,9 +132,9 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, where: str = "") 
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where.rstrip('.') or cls.__name__}: expected a mapping, got {data!r}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    unknown = sorted(set(data) - set(fields))
+    unknown = [k for k in data if k not in fields]
     if unknown:
-        raise ConfigError(f"{where}{unknown[0]}: unknown key (allowed: {', '.join(sorted(fields))})")
+        raise ConfigError(f"{where}{unknown[0]}: {unknown_key_hint(unknown[0], fields, cls)}")
     hints = typing.get_type_hints(cls)
     kwargs = {}
     for key, value in data.items():
@@ -145,13 +153,27 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, where: str = "") 
         raise
 
 
+def unknown_key_hint(key: Any, allowed, cls: type | None = None) -> str:
+    """"unknown key" and the likeliest meant one (or the new name of a renamed key)."""
+    renamed = getattr(cls, "RENAMED", {}) if cls is not None else {}
+    if key in renamed:
+        return f"unknown key (renamed: {renamed[key]})"
+    names = sorted(str(a) for a in allowed)
+    close = difflib.get_close_matches(str(key), names, n=1)
+    guess = f"; did you mean {close[0]}?" if close else ""
+    return f"unknown key (allowed: {', '.join(names)}{guess})"
+
+
 def load_yaml(path: str | pathlib.Path) -> dict:
     """Read a YAML mapping; ConfigError naming the file on a parse error or a non-mapping."""
     path = pathlib.Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}: not valid YAML ({where}{problem})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
     if data is None:
