@@ -24,12 +24,12 @@ def _fly_composed(executor_kind: str, sim_limit_s: float = 40.0) -> dict:
     for n in FILES:
         args += ["--params-file", str(config_dir() / f"{n}.yaml")]
     scenario = load_scenario("default")
-    overrides = [Parameter("use_sim_time", value=True)] + [
-        Parameter(k, value=v) for k, v in camera_params(scenario).items()]
+    sim_time = [Parameter("use_sim_time", value=True)]
+    camera = [Parameter(k, value=v) for k, v in camera_params(scenario).items()]
     with private_context(args) as ctx:
         plant = SimPlant(context=ctx)
-        nodes = onboard.compose(onboard.FLIGHT_NODES, context=ctx,
-                                parameter_overrides=overrides)
+        nodes = onboard.compose(onboard.FLIGHT_NODES, context=ctx, parameter_overrides=sim_time,
+                                per_node={"mocap_bridge": camera})
         assert [n.get_name() for n in nodes] == ["mocap_bridge", "target_estimator",
                                                  "guidance", "mpc_controller"]
         probe = rclpy.create_node("probe", context=ctx)

@@ -24,10 +24,12 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
 import numpy as np
+import yaml
 
 from mpc_landing.cli.orchestrate import node_command, sim_overrides
 from mpc_landing.core.flight.config import config_dir
@@ -125,10 +127,18 @@ def _commands(composed: bool, executor: str | None, scenario: str) -> list[tuple
            "--ros-args"]
     for node in FLIGHT:
         cmd += ["--params-file", str(config_dir() / f"{node}.yaml")]
-    for p in over["mocap_bridge"]:      # the camera parameters: only mocap_bridge declares them
-        cmd += ["-p", p]
-    cmds.append(("onboard", cmd))
+    # The scenario's camera: only mocap_bridge declares those parameters (a global -p would
+    # be refused by the other nodes), so they go in a params file block of its own.
+    camera = {k: _yaml_value(v) for k, v in (p.split(":=", 1) for p in over["mocap_bridge"])}
+    path = os.path.join(tempfile.mkdtemp(prefix="bench_graph_"), "camera.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump({"mocap_bridge": {"ros__parameters": camera}}, f)
+    cmds.append(("onboard", cmd + ["--params-file", path]))
     return cmds
+
+
+def _yaml_value(text: str):
+    return yaml.safe_load(text)
 
 
 def fly(name: str, composed: bool, executor: str | None, scenario: str = "default",

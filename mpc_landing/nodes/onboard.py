@@ -63,13 +63,16 @@ def node_classes(px4_bridge: bool) -> tuple:
     return FLIGHT_NODES + (Px4Bridge,)
 
 
-def compose(classes, context=None, **node_kwargs) -> list:
+def compose(classes, context=None, parameter_overrides=(), per_node=None) -> list:
     """Construct every node; on a start-up error, destroy the ones already built and re-raise
-    (never a half-started flight graph)."""
+    (never a half-started flight graph). ``parameter_overrides`` go to every node (e.g.
+    ``use_sim_time``), ``per_node`` maps a node name to overrides of its own parameters."""
     nodes = []
+    per_node = per_node or {}
     try:
         for cls in classes:
-            nodes.append(cls(context=context, **node_kwargs))
+            own = list(parameter_overrides) + list(per_node.get(cls.NODE_NAME, ()))
+            nodes.append(cls(context=context, parameter_overrides=own))
     except BaseException:
         for n in nodes:
             n.destroy_node()
