@@ -1,8 +1,9 @@
 """``mpc-landing mpc-demo``: the MPC alone on the light plant, waypoints and a moving target.
 
 ROS-free. The ``paper`` configuration flies the plant its model assumes (eq. 17: the
-attitude follows at once); the flight default flies the plant with a PX4-like 0.13 s
-roll/pitch lag and 30 ms command delay, which is what its model was built for. ``--plant``
+attitude follows at once); the flight default flies the plant with a PX4-like 0.165 s
+roll/pitch lag and 80 ms of delay (the simulator's attitude loop fitted as first order plus
+dead time, with the link), which is what its model was built for. ``--plant``
 swaps them, which is how the paper's tuning is seen to oscillate.
 """
 

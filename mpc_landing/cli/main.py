@@ -25,11 +25,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "waypoint sequence and a 1 m/s circular target, with a plot",
                        description="Fly the MPC on the light plant (ROS-free). The paper "
                        "configuration flies the ideal eq. (17) plant, the flight default a plant "
-                       "with a PX4-like attitude lag and 30 ms delay (override with --plant).")
+                       "with a PX4-like attitude lag (0.165 s) and 80 ms delay (override with --plant).")
     d.add_argument("--config", default="default", help="MPC configuration: default | paper | "
                    "path to a params file (default: default)")
     d.add_argument("--plant", choices=("ideal", "px4"), default=None,
-                   help="light plant: ideal = eq. (17), px4 = 0.13 s attitude lag + 30 ms delay")
+                   help="light plant: ideal = eq. (17), px4 = 0.165 s attitude lag + 80 ms delay")
     d.add_argument("--plot", help="write the figure to this PNG")
     d.add_argument("--json", help="write the metrics to this JSON file")
 

@@ -1,4 +1,5 @@
-"""Baseline position controllers of the paper's section VI-A: PID and LQR.
+"""Baseline position controllers of the paper's section VI-A: PID and LQR (backstepping is
+in :mod:`mpc_landing.core.evaluation.backstepping`).
 
 Frames: like :mod:`mpc_landing.core.flight.mpc`: inputs in ``map``, solved in the heading frame,
 output attitude FLU -> ``map`` and normalised thrust. Both expose the MPC's interface
@@ -10,9 +11,10 @@ fly the mission, and share its output stage (:func:`mpc.attitude_thrust`).
   measurement -> acceleration setpoint (+ reference acceleration) -> thrust vector. Gains
   default to PX4's MPC_XY_P, MPC_XY_VEL_{P,I,D}_ACC, MPC_Z_P, MPC_Z_VEL_{P,I}_ACC.
 - LQR: infinite-horizon discrete LQR on the same prediction model as the MPC (eq. 17 or the
-  attitude-lag model), Q from the MPC's W_y, feed-forward of the reference acceleration; no
-  integral action and no constraints other than saturating the result (which is what
-  distinguishes it from the MPC).
+  attitude-lag model), Q from the MPC's W_y, feed-forward of the reference acceleration, an
+  integral of the position error (an LQI: without it a 2 % thrust error leaves centimetres of
+  offset), and no constraints other than saturating the result (which is what distinguishes
+  it from the MPC).
 """
 
 from __future__ import annotations
