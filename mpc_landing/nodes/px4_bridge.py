@@ -1,33 +1,51 @@
 """px4_bridge: the MAVLink offboard link to PX4 as an rclpy node (thin wrapper over
-:mod:`mpc_landing.core.flight.offboard`).
+:mod:`mpc_landing.core.flight.offboard` and :mod:`mpc_landing.io.mavlink`).
 
-Subscribes ``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint`` (paired by equal stamp;
-attitude FLU -> ``map``), ``guidance/arm`` (latched), ``px4_bridge/kill`` (std_msgs/Bool,
-true = forced disarm, a motor kill) and, for diagnostics only, ``uav/pose``. Sends
-SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.flight.frames`), the mode and
-arm commands the session decides, and a 1 Hz HEARTBEAT as MAV_TYPE_ONBOARD_CONTROLLER.
-Publishes ``px4/state`` (std_msgs/String, JSON ``{"mode", "armed", "phase"}``, latched, on
-change) and ``px4_bridge/diagnostics``.
+Topics and services (names relative; design in ``docs/px4_link.md``):
 
-It never arms or switches mode on its own initiative, only on an arm request, and stops
-streaming when the setpoints go stale so that PX4's offboard-loss failsafe takes over.
+| | name | type | QoS | meaning |
+|---|---|---|---|---|
+| sub | ``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint`` | QuaternionStamped, Vector3Stamped | pipeline | paired by equal stamp; attitude FLU -> ``map`` |
+| sub | ``guidance/arm`` | std_msgs/Bool | latched | True: OFFBOARD + arm; True -> False: touchdown confirmed |
+| sub | ``uav/twist`` | TwistStamped | pipeline | vertical velocity [m/s; map] for the failsafe setpoint's descent |
+| sub | ``uav/pose`` | PoseStamped | pipeline | diagnostics only (its age) |
+| pub | ``px4/state`` | std_msgs/String | latched, on change | JSON of :class:`offboard.Px4Status`: known, armed, mode, landed_state, authority, left_offboard, joined_in_flight, phase, failsafe |
+| pub | ``px4/battery`` | sensor_msgs/BatteryState | latched, on every SYS_STATUS / BATTERY_STATUS | voltage [V], current [A], percentage [0..1] |
+| pub | ``px4_bridge/diagnostics`` | DiagnosticArray | pipeline | link, lock, ignored messages by reason, session counts |
+| srv | ``px4_bridge/kill`` | std_srvs/Trigger | | forced disarm (param2 21196), a motor kill, until PX4 reports disarmed |
+
+Sends SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.flight.frames`),
+the mode and arm commands the session decides, and a 1 Hz HEARTBEAT as
+MAV_TYPE_ONBOARD_CONTROLLER. It never arms or switches mode on its own initiative, only on
+an arm request; on stale setpoints in flight it streams a level failsafe setpoint for
+``failsafe_stream_s``, then stops so PX4's own failsafe takes over; it disarms only after a
+touchdown confirmation and PX4's landed state; started while PX4 is armed in the air it joins
+without any command. The kill is a service, never a latched topic: a restarted bridge must
+not find an old kill waiting.
+
+Parameters (:data:`PARAMS`, shipped in ``config/px4_bridge.yaml``, all read-only): the link
+(``url``, ids, ``rate_hz``, ``heartbeat_period_s``), the session's settings
+(:class:`offboard.SessionSettings`), ``signing_key_file`` (empty: no signing) and
+``signing_link_id``, ``diagnostics_period_s``.
 """
 
 from __future__ import annotations
 
 import collections
-import json
+import math
 import re
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped
+from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
 
-from mpc_landing.core.flight.offboard import OffboardSession, SessionSettings
+from mpc_landing.core.flight.offboard import OffboardSession, SessionSettings, load_signing_key
 from mpc_landing.core.flight.pairing import SetpointPairer
-from mpc_landing.io.mavlink import MavlinkSender
+from mpc_landing.io.mavlink import MavlinkSender, open_link, setup_link_signing
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
@@ -54,14 +72,29 @@ PARAMS = (
               "OFFBOARD request [s]", 0.5, 10.0, read_only=True),
     ParamSpec("retry_period_s", _S.retry_period_s, "command retry period [s]", 0.05, 10.0,
               read_only=True),
-    ParamSpec("low_thrust", _S.low_thrust, "thrust before a normal disarm [0..1], <= 0.09 for "
-              "PX4's land detector", 0.0, 0.09, read_only=True),
+    ParamSpec("low_thrust", _S.low_thrust, "thrust after the touchdown confirmation [0..1], "
+              "<= 0.09 for PX4's land detector", 0.0, 0.09, read_only=True),
     ParamSpec("low_thrust_before_disarm_s", _S.low_thrust_before_disarm_s, "low thrust time "
               "before the first disarm command [s]", 0.1, 10.0, read_only=True),
-    ParamSpec("disarm_timeout_s", _S.disarm_timeout_s, "give up the low-thrust disarm [s]",
+    ParamSpec("disarm_timeout_s", _S.disarm_timeout_s, "PX4 not disarmed this long after the "
+              "touchdown: stop streaming, PX4's own failsafe lands and disarms [s]",
               0.5, 60.0, read_only=True),
-    ParamSpec("state_timeout_s", _S.state_timeout_s, "PX4 HEARTBEAT age after which its state "
-              "is unknown [s]", 1.0, 30.0, read_only=True),
+    ParamSpec("state_timeout_s", _S.state_timeout_s, "PX4 HEARTBEAT / EXTENDED_SYS_STATE age "
+              "after which its state is unknown [s]", 1.0, 30.0, read_only=True),
+    ParamSpec("hover_thrust", _S.hover_thrust, "thrust of the level failsafe setpoint without "
+              "a vertical velocity [0..1] (the vehicle's hover thrust)", 0.05, 0.95,
+              read_only=True),
+    ParamSpec("failsafe_stream_s", _S.failsafe_stream_s, "stale setpoints in flight: stream "
+              "the level failsafe setpoint this long, then stop and let PX4's offboard-loss "
+              "failsafe act [s]; 0 = stop at once", 0.0, 30.0, read_only=True),
+    ParamSpec("failsafe_descent_mps", _S.failsafe_descent_mps, "descent rate the failsafe "
+              "setpoint holds while uav/twist is fresh [m/s]", 0.0, 2.0, read_only=True),
+    ParamSpec("signing_key_file", "", "MAVLink 2 signing key (32 raw bytes or 64 hex digits); "
+              "empty: no signing. When set, every frame sent is signed and unsigned frames are "
+              "refused (PX4 needs the same key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)",
+              read_only=True),
+    ParamSpec("signing_link_id", 0, "MAVLink 2 signing link id of this link [-]", 0, 255,
+              read_only=True),
     ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
               read_only=True),
 )
@@ -78,8 +111,21 @@ def check_url(url: str) -> str:
     return url
 
 
+def battery_msg(voltage_v: float, current_a: float, remaining: float) -> BatteryState:
+    """sensor_msgs/BatteryState of PX4's battery report (NaN where unknown)."""
+    m = BatteryState()
+    m.voltage, m.current, m.percentage = float(voltage_v), float(current_a), float(remaining)
+    m.charge = m.capacity = m.design_capacity = m.temperature = math.nan
+    m.present = math.isfinite(voltage_v)
+    m.power_supply_status = (BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
+                             if math.isfinite(current_a) and current_a > 0.0
+                             else BatteryState.POWER_SUPPLY_STATUS_UNKNOWN)
+    m.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO
+    return m
+
+
 class Px4Bridge(Node):
-    """Wires the setpoint topics, arm request and a MAVLink connection to OffboardSession."""
+    """Wires the setpoint topics, arm request and a MAVLink link to OffboardSession."""
 
     NODE_NAME = "px4_bridge"
 
@@ -92,29 +138,40 @@ class Px4Bridge(Node):
                 stale_timeout_s=p["stale_timeout_s"], stream_before_mode_s=p["stream_before_mode_s"],
                 retry_period_s=p["retry_period_s"], low_thrust=p["low_thrust"],
                 low_thrust_before_disarm_s=p["low_thrust_before_disarm_s"],
-                disarm_timeout_s=p["disarm_timeout_s"], state_timeout_s=p["state_timeout_s"]))
+                disarm_timeout_s=p["disarm_timeout_s"], state_timeout_s=p["state_timeout_s"],
+                hover_thrust=p["hover_thrust"], failsafe_stream_s=p["failsafe_stream_s"],
+                failsafe_descent_mps=p["failsafe_descent_mps"]))
         except ValueError as exc:
             raise StartupError(f"parameter {exc}") from None
-        from pymavlink import mavutil
-
+        key = None
+        if p["signing_key_file"]:
+            try:
+                key = load_signing_key(p["signing_key_file"])
+            except ValueError as exc:
+                raise StartupError(f"parameter 'signing_key_file': {exc}") from None
         try:
-            self.conn = mavutil.mavlink_connection(url, source_system=p["source_system"],
-                                                   source_component=p["source_component"])
+            self.mav_link = open_link(url, p["source_system"], p["source_component"])
         except (OSError, ValueError) as exc:
             raise StartupError(f"parameter 'url': cannot open '{url}': {exc}") from None
-        self.link = MavlinkSender(self.conn, p["target_system"], p["target_component"])
+        if key is not None:
+            setup_link_signing(self.mav_link, key, p["signing_link_id"])
+        self.link = MavlinkSender(self.mav_link, p["target_system"], p["target_component"])
         self.counts: collections.Counter = collections.Counter()
         self.pairer = SetpointPairer(max_pending=_PAIR_DEPTH)
         self._pose_t: float | None = None
         self._state_text = ""
         self._phase = "idle"
+        self._n_events = self._n_link_events = 0
+        self._battery_t: float | None = None
         qos = pipeline_qos()
         self.create_subscription(QuaternionStamped, "mpc/attitude_setpoint", self._on_att, qos)
         self.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self._on_thr, qos)
         self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
-        self.create_subscription(Bool, "px4_bridge/kill", self._on_kill, latched_qos())
         self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
+        self.create_subscription(TwistStamped, "uav/twist", self._on_twist, qos)
+        self.create_service(Trigger, "px4_bridge/kill", self._on_kill)
         self.pub_state = self.create_publisher(String, "px4/state", latched_qos())
+        self.pub_battery = self.create_publisher(BatteryState, "px4/battery", latched_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, "px4_bridge/diagnostics", qos)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
@@ -122,7 +179,8 @@ class Px4Bridge(Node):
         self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
         self.get_logger().info(f"MAVLink {url}: target {p['target_system']}/"
                                f"{p['target_component']}, own {p['source_system']}/"
-                               f"{p['source_component']}")
+                               f"{p['source_component']}, signing "
+                               f"{'on' if key is not None else 'off'}")
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -151,13 +209,19 @@ class Px4Bridge(Node):
         self.get_logger().info(f"arm request: {msg.data}")
         self.session.arm_request(self._now(), bool(msg.data))
 
-    def _on_kill(self, msg: Bool) -> None:
-        if msg.data:
-            self.get_logger().error("kill requested: forced disarm")
-            self.session.kill(self._now())
+    def _on_kill(self, request, response):
+        self.get_logger().error("kill requested (px4_bridge/kill): forced disarm")
+        self.session.kill(self._now())
+        response.success = True
+        response.message = "forced disarm (21196) sent until PX4 reports disarmed"
+        return response
 
     def _on_pose(self, msg: PoseStamped) -> None:
         self._pose_t = conv.stamp_to_sec(msg.header.stamp)
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        self.session.vertical_velocity(conv.stamp_to_sec(msg.header.stamp),
+                                       float(msg.twist.linear.z))
 
     # --- the loop ------------------------------------------------------------------------
 
@@ -178,11 +242,31 @@ class Px4Bridge(Node):
         if tick.command is not None:
             self.get_logger().info(f"command {tick.command.value} ({tick.phase})",
                                    throttle_duration_sec=1.0)
-        text = json.dumps({"mode": self.session.px4_mode(now),
-                           "armed": self.session.px4_armed(now), "phase": tick.phase})
+        self._log_events()
+        text = self.session.status(now).to_json()
         if text != self._state_text:
             self._state_text = text
             self.pub_state.publish(String(data=text))
+        self._publish_battery(now)
+
+    def _log_events(self) -> None:
+        log = self.get_logger()
+        for events, attr in ((self.link.events, "_n_link_events"), (self.session.events, "_n_events")):
+            start = getattr(self, attr)
+            for _, text in events[start:]:
+                warn = any(w in text for w in ("left OFFBOARD", "failsafe:", "joined", "kill",
+                                               "not disarmed"))
+                (log.warn if warn else log.info)(text)
+            setattr(self, attr, len(events))
+
+    def _publish_battery(self, now: float) -> None:
+        b = self.session.last_battery
+        if b is None or b[0] == self._battery_t:
+            return
+        self._battery_t = b[0]
+        msg = battery_msg(*b[1:])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_battery.publish(msg)
 
     def _on_heartbeat(self) -> None:
         try:
@@ -193,15 +277,26 @@ class Px4Bridge(Node):
     def _publish_diagnostics(self) -> None:
         now = self._now()
         st = DiagnosticStatus(name="px4_bridge: link", hardware_id=self.params["url"])
-        known = self.session.px4_known(now)
-        st.level = DiagnosticStatus.OK if known else DiagnosticStatus.WARN
-        st.message = f"{self.session.px4_mode(now)}, phase {self._phase}"
+        status = self.session.status(now)
+        st.level = (DiagnosticStatus.ERROR if status.failsafe or status.left_offboard else
+                    DiagnosticStatus.OK if status.known else DiagnosticStatus.WARN)
+        st.message = (f"{status.mode}, phase {status.phase}"
+                      + (f", failsafe {status.failsafe}" if status.failsafe else "")
+                      + (", PX4 left OFFBOARD" if status.left_offboard else ""))
+        addr = self.link.autopilot_address
         values = {
-            "px4_heartbeat": known,
-            "armed": self.session.px4_armed(now),
+            "px4_heartbeat": status.known,
+            "armed": status.armed,
+            "landed_state": status.landed_state,
+            "authority": status.authority,
+            "joined_in_flight": status.joined_in_flight,
             "setpoint_fresh": self.session.fresh(now),
+            "autopilot_address": "none" if addr is None else f"{addr[0]}:{addr[1]}",
+            "signing_refused": getattr(self.mav_link, "signing_refused", "signing off"),
+            "unsent_before_lock": self.mav_link.unsent,
             "uav_pose_age_s": "none" if self._pose_t is None else f"{now - self._pose_t:.3f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
+            **{f"link.{k}": v for k, v in sorted(self.link.counts.items())},
             **{f"session.{k}": v for k, v in sorted(self.session.counts.items())},
             **{f"discarded_halves.{k}": v for k, v in sorted(self.pairer.discarded.items())},
         }
@@ -212,7 +307,7 @@ class Px4Bridge(Node):
 
     def destroy_node(self):
         try:
-            self.conn.close()
+            self.mav_link.close()
         except (AttributeError, OSError):
             pass
         return super().destroy_node()

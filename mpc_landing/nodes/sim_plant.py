@@ -55,10 +55,12 @@ Inputs (``link``)
 
 - ``topics`` (default): the setpoint topics and ``guidance/arm`` above.
 - ``mavlink``: none of those topics is subscribed. The node owns a PX4-like MAVLink endpoint
-  (:class:`mpc_landing.core.flight.offboard.Px4Peer`) listening on UDP ``mavlink_listen_port``
+  (:class:`mpc_landing.core.sim.px4_peer.Px4Peer`) listening on UDP ``mavlink_listen_port``
   (14580, as PX4 SITL) and sending to ``mavlink_send_port`` (14540, where px4_bridge's
-  ``udpin`` waits); it speaks heartbeat, modes, arming, acks, SET_ATTITUDE_TARGET and the
-  offboard-loss failsafe. The peer runs on the steady (wall) clock, like PX4, and is polled
+  ``udpin`` waits); it speaks heartbeat, modes, arming, acks, SET_ATTITUDE_TARGET, landed
+  state (its land detector is fed the simulator's ground contact), battery, the
+  offboard-loss failsafe and PX4's restore of OFFBOARD once setpoints stream again. The
+  peer runs on the steady (wall) clock, like PX4, and is polled
   before every plant step and from the lockstep tick. While it is armed in OFFBOARD, each
   new accepted setpoint (q FRD -> NED) is converted to FLU -> ``map``
   (:func:`frames.quat_ned_frd_to_map_flu`) and sent to the simulator at its current sim
@@ -366,11 +368,12 @@ class SimPlant(Node):
         """Before each step: poll the peer, follow its armed state, feed its setpoint (or,
         in AUTO.LAND, the descent it flies on its own) to the plant."""
         peer, wall = self.peer, self._wall()
+        truth = self.sim.truth()
+        peer.ground_contact(wall, truth.contact is not None)   # for the peer's land detector
         peer.poll(wall)
         self._peer_sp_seen = peer.counts["SET_ATTITUDE_TARGET"]
         t = self.sim.t
         if self._autopilot_flying():
-            truth = self.sim.truth()
             q, thrust, landed = self._autoland.command(
                 wall, frames.yaw_from_quat(truth.uav.orientation), float(truth.uav.velocity[2]),
                 truth.contact is not None, self.sim.params.hover_thrust)
