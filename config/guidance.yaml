@@ -3,7 +3,7 @@
 # unit and origin in the comment (test_params_files.py checks completeness). The ROS-free
 # core and the node read the same file; the dataclass defaults are the published values
 # (paper, PX4) the tuning started from.
-guidance:
+/**/guidance:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     guidance:
       z_track: 2.0   # tracking/patrol altitude [m; map]; paper's z_track is not printed. 2 m: the camera footprint (35 deg cone) on the pad is 1.2 m in radius, wide enough for the spiral pitch.

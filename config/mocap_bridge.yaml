@@ -3,7 +3,7 @@
 # unit and origin in the comment (test_params_files.py checks completeness). The ROS-free
 # core and the node read the same file; the dataclass defaults are the published values
 # (paper, PX4) the tuning started from.
-mocap_bridge:
+/**/mocap_bridge:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     mocap:
       output_rate_hz: 50.0   # pipeline rate [Hz] (DESIGN §2: 50 Hz).

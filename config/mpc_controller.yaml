@@ -4,7 +4,7 @@
 # Beyond the paper: a first-order roll/pitch lag in the prediction model (the inner attitude
 # loop is not instantaneous), heavier move weights on the angles, a 0.5 s horizon, a
 # constant-acceleration preview of the platform, delay compensation, disturbance observer.
-mpc_controller:
+/**/mpc_controller:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     rate_hz: 50.0                 # [Hz] control rate (read-only)
     stale_timeout_s: 0.1          # [s] pose/twist/reference older than this -> no setpoint

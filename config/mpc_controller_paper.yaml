@@ -1,7 +1,7 @@
 # mpc_controller with the paper's printed design (section V), reproducible on its own:
 # eq. (17) model, np = nc = 10, W_y = diag(8, 8, 6, 2, 2, 2), W_du = diag(0.8, 0.5, 0.1, 0.1),
 # u_max = -u_min = [0.5 mg, 45 deg, 45 deg, 180 deg]. Not the flight default (README, "Tuning").
-mpc_controller:
+/**/mpc_controller:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     rate_hz: 50.0                 # [Hz]
     stale_timeout_s: 0.1          # [s]

@@ -1,6 +1,6 @@
 # px4_bridge: the MAVLink offboard link to PX4 (facts in /work/shared/PX4.md).
 # ROS 2 params-file layout: `ros2 run mpc_landing px4_bridge --ros-args --params-file <this>`.
-px4_bridge:
+/**/px4_bridge:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     url: "udpin:127.0.0.1:14540"      # pymavlink connection; PX4 SITL instance 0 sends here
     target_system: 1                  # [-] PX4's MAV_SYS_ID (SITL: instance + 1)

@@ -2,7 +2,7 @@
 # Every value with its unit; the plant itself (physics, link, noise, platform path) is the
 # scenario file's business (config/scenarios/, docs/scenarios.md). Do not set use_sim_time:
 # this node is the clock source and refuses it.
-sim_plant:
+/**/sim_plant:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     scenario: default            # [-] shipped scenario name (config/scenarios/<name>.yaml) or a path to a scenario YAML
     seed: -1                     # [-] random seed of the run; -1 = the scenario's own seed

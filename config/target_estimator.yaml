@@ -3,7 +3,7 @@
 # unit and origin in the comment (test_params_files.py checks completeness). The ROS-free
 # core and the node read the same file; the dataclass defaults are the published values
 # (paper, PX4) the tuning started from.
-target_estimator:
+/**/target_estimator:   # the node under any namespace (mpc-landing run --namespace /veh1)
   ros__parameters:
     estimator:
       method: kalman   # 'paper' (finite difference + 2nd-order low-pass, the paper's §IV) or 'kalman'.

@@ -253,7 +253,7 @@ def test_target_wire_format_carries_the_measurement_time():
 
 def _bad_params(tmp_path, edit):
     data = yaml.safe_load(pathlib.Path(PARAMS).read_text())
-    edit(data["guidance"]["ros__parameters"])
+    edit(data["/**/guidance"]["ros__parameters"])
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)

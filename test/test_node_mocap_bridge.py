@@ -236,7 +236,7 @@ def test_y_up_input_is_converted_to_map():
 
 def _bad_params(tmp_path, edit):
     data = yaml.safe_load(pathlib.Path(PARAMS).read_text())
-    edit(data["mocap_bridge"]["ros__parameters"])
+    edit(data["/**/mocap_bridge"]["ros__parameters"])
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)

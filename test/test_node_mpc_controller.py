@@ -126,7 +126,7 @@ def test_nan_pose_is_rejected_and_counted():
 
 def _bad_params(tmp_path, edit):
     data = yaml.safe_load(pathlib.Path(PARAMS).read_text())
-    edit(data["mpc_controller"]["ros__parameters"])
+    edit(data["/**/mpc_controller"]["ros__parameters"])
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)

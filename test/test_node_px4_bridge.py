@@ -1,6 +1,7 @@
 """px4_bridge in a private context against the PX4-like peer on real UDP: paired setpoints
-and an arm request end with PX4 in OFFBOARD, armed, receiving the FRD -> NED attitude;
-bad parameters refuse to start naming the parameter."""
+and an arm request end with PX4 in OFFBOARD, armed, receiving the FRD -> NED attitude; the
+graph reads the autopilot (px4/state, px4/battery); the kill service is the only forced
+disarm; bad parameters refuse to start naming the parameter."""
 
 import socket
 import time
@@ -11,9 +12,12 @@ import rclpy
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import private_context, spin_until
-from std_msgs.msg import Bool
+from sensor_msgs.msg import BatteryState
+from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
 
 from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.offboard import Px4Status
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint
 from mpc_landing.core.sim.px4_peer import Px4Peer
 from mpc_landing.nodes import conversions as conv
@@ -56,6 +60,11 @@ def test_bridge_gets_peer_to_offboard_and_armed():
                 pub_att.publish(att)
                 pub_thr.publish(thr)
 
+        states, batteries = [], []
+        helper.create_subscription(String, "px4/state", lambda m: states.append(
+            Px4Status.from_json(m.data)), latched_qos())
+        helper.create_subscription(BatteryState, "px4/battery", batteries.append, latched_qos())
+        kill = helper.create_client(Trigger, "px4_bridge/kill")
         try:
             pub_arm.publish(Bool(data=True))
             assert spin_until(ex, lambda: peer.armed, 10.0, step_s=0.005, between=between), \
@@ -68,6 +77,22 @@ def test_bridge_gets_peer_to_offboard_and_armed():
             # The mode request came only after >= 1 s of streaming.
             t_mode = [t for t, e in peer.events if e == "mode OFFBOARD"][0]
             assert t_mode - first_sp[0] >= 0.9  # 1 s by the node clock, seen at the peer
+            # The graph reads the autopilot: armed in OFFBOARD, in the air, the battery.
+            assert spin_until(ex, lambda: states and states[-1].armed
+                              and states[-1].mode == "OFFBOARD", 3.0, step_s=0.005,
+                              between=between), states[-3:]
+            assert states[-1].authority == "companion" and not states[-1].joined_in_flight
+            assert spin_until(ex, lambda: batteries, 3.0, step_s=0.005, between=between)
+            assert 14.0 <= batteries[-1].voltage <= 16.8 and batteries[-1].percentage <= 1.0
+            assert peer.counts["COMMAND_LONG"] and not any("forced" in e for _, e in peer.events)
+            # The explicit kill: a forced disarm in flight.
+            assert kill.wait_for_service(timeout_sec=2.0)
+            fut = kill.call_async(Trigger.Request())
+            assert spin_until(ex, lambda: not peer.armed, 3.0, step_s=0.005, between=between)
+            assert fut.done() and fut.result().success
+            assert ("disarmed (forced)" in [e for _, e in peer.events])
+            assert spin_until(ex, lambda: states[-1].failsafe == "kill" and not states[-1].armed,
+                              3.0, step_s=0.005, between=between), states[-3:]
         finally:
             ex.shutdown()
             node.destroy_node()
@@ -79,6 +104,8 @@ def test_bridge_gets_peer_to_offboard_and_armed():
     ("target_system:=0", "target_system"),
     ("url:=bogus", "url"),
     ("low_thrust:=0.2", "low_thrust"),
+    ("hover_thrust:=0.99", "hover_thrust"),
+    ("signing_key_file:=/nonexistent/key", "signing_key_file"),
 ])
 def test_bad_parameter_refuses_to_start(override, name):
     with private_context(["--ros-args", "-p", override]) as ctx:

@@ -43,7 +43,7 @@ HOVER_Z = 1.0
 
 def _params(tmp_path, **changes):
     data = yaml.safe_load(PARAMS.read_text())
-    data["sim_plant"]["ros__parameters"].update(changes)
+    data["/**/sim_plant"]["ros__parameters"].update(changes)
     path = tmp_path / "sim_plant.yaml"
     path.write_text(yaml.safe_dump(data))
     return ["--ros-args", "--params-file", str(path)]

@@ -166,7 +166,7 @@ def test_nan_measurement_is_rejected_and_counted():
 
 def _bad_params(tmp_path, edit):
     data = yaml.safe_load(pathlib.Path(PARAMS).read_text())
-    edit(data["target_estimator"]["ros__parameters"])
+    edit(data["/**/target_estimator"]["ros__parameters"])
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)

@@ -11,12 +11,15 @@ from mpc_landing.cli import orchestrate
 
 
 def test_run_lands_records_and_stops_cleanly(tmp_path):
+    """The whole graph under a namespace, recorded: every node got its params file (guidance
+    flies z_track 2 m, not the dataclass default 1 m), lands, and every process exits 0."""
     bag = tmp_path / "run"
     exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
-    out = subprocess.run([str(exe), "run", "--record", str(bag), "--time-limit", "150"],
-                         capture_output=True, text=True, timeout=240)
+    out = subprocess.run([str(exe), "run", "--namespace", "/veh1", "--record", str(bag),
+                          "--time-limit", "150"], capture_output=True, text=True, timeout=240)
     log = out.stdout + out.stderr
     assert out.returncode == 0, log[-3000:]
+    assert "guidance: z_track 2 m" in log
     assert "[guidance]" in log and "LANDING -> LANDED" in log
     assert "mission ended: LANDED, motors off" in log
     for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
@@ -24,8 +27,8 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
         assert f"{node}=0" in log                # every node exited cleanly
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts["/guidance/mode"] >= 5 and counts["/mpc/attitude_setpoint"] > 300
-    assert counts["/mpc/attitude_setpoint"] == counts["/mpc/thrust_setpoint"]
+    assert counts["/veh1/guidance/mode"] >= 5 and counts["/veh1/mpc/attitude_setpoint"] > 300
+    assert counts["/veh1/mpc/attitude_setpoint"] == counts["/veh1/mpc/thrust_setpoint"]
 
 
 def test_sim_mavlink_profile_lands_through_px4_bridge():
@@ -38,6 +41,10 @@ def test_sim_mavlink_profile_lands_through_px4_bridge():
     assert out.returncode == 0, log[-3000:]
     assert "MAVLink peer: mode OFFBOARD" in log and "MAVLink peer: armed" in log
     assert "LANDING -> LANDED" in log and "mission ended: LANDED, motors off" in log
+    # The disarm rule: touchdown -> low thrust -> PX4's land detector -> a normal disarm.
+    assert "MAVLink peer: land detector: landed" in log and "command disarm" in log
+    assert "PX4 disarmed in OFFBOARD (landed state ON_GROUND)" in log
+    assert "disarmed (forced)" not in log and "failsafe: stale" not in log
     for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
                  "px4_bridge"):
         assert f"{node}=0" in log                # every node exited cleanly
@@ -55,3 +62,131 @@ def test_node_command_is_the_ros2_run_command():
     assert cmd[1:3] == ["-m", "mpc_landing.nodes.guidance"]
     assert "--params-file" in cmd and cmd[cmd.index("--params-file") + 1].endswith("guidance.yaml")
     assert "use_sim_time:=true" in cmd and "__ns:=uav1" in cmd
+
+
+# --- namespaces keep their parameters -------------------------------------------------------
+
+
+def _flatten(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _free_udp_port():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
+def test_nodes_under_a_namespace_get_every_value_of_their_shipped_params_file():
+    """The graph's nodes started as `mpc-landing run --namespace /veh1` starts them: each
+    reports (its get_parameters service) every value of its shipped params file, e.g.
+    guidance z_track 2.0 rather than the dataclass default 1.0; SIGINT stops each with 0."""
+    import signal
+
+    import rclpy
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import parameter_value_to_python
+    from ros_helpers import private_context
+
+    from mpc_landing.core.flight.config import config_dir, load_yaml
+
+    ns = "/veh1"
+    extra = {"px4_bridge": [f"url:=udpin:127.0.0.1:{_free_udp_port()}"]}
+    names = ["guidance", "mpc_controller", "target_estimator", "mocap_bridge", "sim_plant",
+             "px4_bridge"]
+    procs = {n: subprocess.Popen(orchestrate.node_command(n, False, ns, extra.get(n, ())),
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for n in names}
+    try:
+        with private_context() as ctx:
+            node = rclpy.create_node("param_probe", context=ctx)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(node)
+            for n in names:
+                (key, body), = load_yaml(config_dir() / f"{n}.yaml").items()
+                want = {k: v for k, v in _flatten(body["ros__parameters"]).items()
+                        if not (n == "px4_bridge" and k == "url")}
+                cli = node.create_client(GetParameters, f"{ns}/{n}/get_parameters")
+                assert cli.wait_for_service(timeout_sec=60.0), f"{ns}/{n} did not start"
+                fut = cli.call_async(GetParameters.Request(names=list(want)))
+                ex.spin_until_future_complete(fut, timeout_sec=30.0)
+                got = dict(zip(want, (parameter_value_to_python(v) for v in fut.result().values)))
+                got = {k: list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
+                       for k, v in got.items()}
+                wrong = {k: (got[k], v) for k, v in want.items()
+                         if (got[k] != v if not isinstance(v, float) else abs(got[k] - v) > 1e-12)}
+                assert not wrong, f"{ns}/{n}: (got, file) {wrong}"
+                if n == "guidance":
+                    assert got["guidance.z_track"] == 2.0
+            ex.shutdown()
+            node.destroy_node()
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        codes = {n: p.wait(timeout=30) for n, p in procs.items()}
+    assert codes == {n: 0 for n in names}, {n: procs[n].stdout.read()[-800:] for n in names}
+
+
+def test_a_params_file_that_misses_the_namespaced_node_is_refused(tmp_path):
+    plain = tmp_path / "guidance.yaml"
+    plain.write_text("guidance:\n  ros__parameters:\n    guidance:\n      z_track: 2.0\n")
+    orchestrate.check_params_file(plain, "guidance", "")          # root namespace: applies
+    with pytest.raises(ValueError, match=r"no key applies to node 'guidance' in namespace "
+                                         r"'/veh1'.*'/\*\*/guidance'"):
+        orchestrate.check_params_file(plain, "guidance", "/veh1")
+    for key in ("/**/guidance", "/**", "/veh1/guidance"):
+        f = tmp_path / "ok.yaml"
+        f.write_text(f"{key}:\n  ros__parameters: {{}}\n")
+        orchestrate.check_params_file(f, "guidance", "veh1")
+    f.write_text("/veh2/guidance:\n  ros__parameters: {}\n")
+    with pytest.raises(ValueError, match="veh1"):
+        orchestrate.check_params_file(f, "guidance", "/veh1")
+    for node in ("guidance", "mpc_controller", "px4_bridge", "sim_plant", "mocap_bridge",
+                 "target_estimator"):
+        assert "--params-file" in orchestrate.node_command(node, True, "/veh1")
+
+
+# --- mission end ------------------------------------------------------------------------------
+
+
+def _px4(**kw):
+    from mpc_landing.core.flight.offboard import Px4Status
+
+    base = dict(known=True, armed=True, mode="OFFBOARD", landed_state="IN_AIR",
+                authority="companion", phase="offboard_armed")
+    return Px4Status(**(base | kw))
+
+
+@pytest.mark.parametrize("mode,armed,px4,want", [
+    ("LANDED", False, None, (0, "LANDED, motors off", False)),
+    ("ABORT", False, _px4(armed=False, authority="none"), (1, "ABORT, motors off", False)),
+    ("TRACKING", True, None, None),
+    ("TRACKING", True, _px4(), None),
+    ("LANDING", True, _px4(mode="AUTO.LAND", authority="px4", left_offboard=True),
+     (1, "PX4 left OFFBOARD for AUTO.LAND", True)),
+    ("PATROL", True, _px4(mode="POSCTL", authority="px4", left_offboard=True),
+     (1, "PX4 left OFFBOARD for POSCTL", True)),
+    ("TRACKING", True, _px4(failsafe="stale_level", phase="failsafe_level"),
+     (1, "px4_bridge failsafe, setpoints stale (streaming its level", True)),
+    ("TRACKING", True, _px4(failsafe="stale_handover"), (1, "handed over to PX4", True)),
+    ("TRACKING", True, _px4(failsafe="kill", armed=False), (1, "motor kill", True)),
+    # guidance already confirmed the touchdown: the bridge's disarm sequence is no failsafe
+    ("LANDED", False, _px4(phase="waiting_for_px4_landed"), (0, "LANDED", False)),
+])
+def test_mission_end_rules(mode, armed, px4, want):
+    end = orchestrate.mission_end(mode, armed, px4)
+    if want is None:
+        assert end is None
+    else:
+        code, why, handed = end
+        assert code == want[0] and want[1] in why and handed == want[2]

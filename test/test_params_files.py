@@ -16,7 +16,8 @@ from mpc_landing.core.flight.mpc import MPCSettings, ObserverSettings, load_sett
 def _block(filename, key):
     data = load_yaml(config_dir() / filename)
     (node, body), = data.items()
-    assert node == filename.split(".")[0].replace("_paper", "")
+    # "/**/<node>": the node under any namespace (mpc-landing run --namespace).
+    assert node == "/**/" + filename.split(".")[0].replace("_paper", "")
     return body["ros__parameters"][key]
 
 

@@ -2,11 +2,22 @@
 
 Each node runs as its own process, ``python -m mpc_landing.nodes.<node> --ros-args
 --params-file <share>/config/<node>.yaml [-p use_sim_time:=true] [-r __ns:=<ns>]``, exactly
-what ``ros2 run mpc_landing <node> --ros-args ...`` would start. Their output is prefixed with
-the node name; the orchestrator watches them and shuts the whole graph down — SIGINT to every
-node, SIGTERM after a grace period, SIGKILL last — on Ctrl-C, on mission end (``guidance/mode``
-reaches LANDED or ABORT with motors off, read by a small monitor node in this process), on a
-time limit, or as soon as any node dies.
+what ``ros2 run mpc_landing <node> --ros-args ...`` would start. The shipped params files key
+their node as ``/**/<node>`` (any namespace); a params file whose keys would not reach the
+node under ``--namespace`` (a plain ``<node>:`` key matches the root namespace only, and
+ros2 drops it silently) is refused before anything starts (:func:`check_params_file`).
+Their output is prefixed with the node name; the orchestrator watches them and shuts the
+whole graph down — SIGINT to every node, SIGTERM after a grace period, SIGKILL last — on
+Ctrl-C, on mission end, on a time limit, or as soon as any node dies.
+
+Mission end (:func:`mission_end`, read by a small monitor node in this process):
+``guidance/mode`` reaches LANDED or ABORT with motors off; or, while guidance still flies,
+``px4/state`` (px4_bridge) says PX4 left OFFBOARD (its failsafe, an RC takeover: the
+companion's authority has ended) or the bridge is in a failsafe (stale setpoints, a kill).
+Then the autopilot flies: the graph keeps running until PX4 reports disarmed (at most
+``AUTOPILOT_WAIT_S``), so the outcome is seen, and the run exits 1 saying why. After a
+LANDED with PX4 still armed (sim_mavlink: the bridge's low thrust, PX4's land detector,
+then its disarm) it waits for that disarm the same way.
 
 Profiles (DESIGN §6): ``sim`` — sim_plant in lockstep with all nodes on sim time.
 ``sim_mavlink`` — sim_plant in lockstep with ``link:=mavlink`` (its PX4-like MAVLink peer on
@@ -27,7 +38,8 @@ import sys
 import threading
 import time
 
-from mpc_landing.core.flight.config import config_dir
+from mpc_landing.core.flight.config import config_dir, load_yaml
+from mpc_landing.core.flight.offboard import Px4Status
 
 #: Profile -> nodes in start order, and whether they run on sim time.
 PROFILES = {
@@ -50,6 +62,8 @@ PROFILE_PARAMS = {
     },
 }
 END_MODES = ("LANDED", "ABORT")
+#: After a mission end handed to the autopilot: wait this long for PX4 to disarm [s; wall].
+AUTOPILOT_WAIT_S = 60.0
 
 
 @dataclasses.dataclass
@@ -61,11 +75,32 @@ class NodeProcess:
     cmd: list
 
 
+def _key_matches(key: str, node: str, namespace: str) -> bool:
+    """Whether a params-file key reaches ``node`` in ``namespace`` (rcl's rules: ``/**``,
+    ``/**/<node>``, ``<node>`` = ``/<node>`` in the root namespace, or the full name)."""
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    full = f"{ns}/{node}"
+    key = key if key.startswith("/") else "/" + key
+    return key in ("/**", f"/**/{node}", full)
+
+
+def check_params_file(path, node: str, namespace: str = "") -> None:
+    """ValueError naming the file when none of its top-level keys reaches ``node`` under
+    ``namespace``: ros2 would silently start the node on its defaults."""
+    keys = list(load_yaml(path))
+    if not any(_key_matches(str(k), node, namespace) for k in keys):
+        where = f"namespace '{namespace}'" if namespace.strip("/") else "the root namespace"
+        raise ValueError(f"{path}: no key applies to node '{node}' in {where} (keys "
+                         f"{keys}); key it '/**/{node}' so it applies under any namespace")
+
+
 def node_command(node: str, sim_time: bool, namespace: str = "", extra_params=()) -> list:
-    """The command line that runs ``node`` with its shipped params file (if it has one)."""
+    """The command line that runs ``node`` with its shipped params file (if it has one);
+    ValueError if that file would not reach the node under ``namespace``."""
     cmd = [sys.executable, "-m", f"mpc_landing.nodes.{node}", "--ros-args"]
     params = config_dir() / f"{node}.yaml"
     if params.exists():
+        check_params_file(params, node, namespace)
         cmd += ["--params-file", str(params)]
     if sim_time:
         cmd += ["-p", "use_sim_time:=true"]
@@ -100,12 +135,14 @@ def start(profile: str, namespace: str = "", record: str | None = None,
     nodes = list(PROFILES[profile])
     if record:
         nodes.append(("recorder", True))
-    for node, sim_time in nodes:
+    cmds = []
+    for node, sim_time in nodes:          # every command first: a bad file starts nothing
         extra = list(PROFILE_PARAMS.get(profile, {}).get(node, ()))
         extra += list((overrides or {}).get(node, ()))
         if node == "recorder":
             extra.append(f"out:={record}")
-        cmd = node_command(node, sim_time, namespace, extra)
+        cmds.append((node, node_command(node, sim_time, namespace, extra)))
+    for node, cmd in cmds:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 env=env, start_new_session=True)
         threading.Thread(target=_pump, args=(node, proc.stdout, sys.stdout), daemon=True).start()
@@ -148,8 +185,10 @@ class _ModeMonitor:
         self.node = rclpy.create_node("orchestrator", namespace=namespace or None, context=self.ctx)
         self.mode = None
         self.armed = None
+        self.px4: Px4Status | None = None
         self.node.create_subscription(String, "guidance/mode", self._on_mode, latched_qos())
         self.node.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
+        self.node.create_subscription(String, "px4/state", self._on_px4, latched_qos())
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
@@ -158,6 +197,12 @@ class _ModeMonitor:
 
     def _on_arm(self, msg) -> None:
         self.armed = msg.data
+
+    def _on_px4(self, msg) -> None:
+        try:
+            self.px4 = Px4Status.from_json(msg.data)
+        except (TypeError, ValueError) as exc:
+            print(f"[orchestrator] px4/state not understood: {exc}", flush=True)
 
     def spin_once(self, timeout_s: float) -> None:
         self.ex.spin_once(timeout_sec=timeout_s)
@@ -181,6 +226,30 @@ def sim_overrides(scenario: str, seed: int | None = None) -> dict:
             "mocap_bridge": [f"{k}:={v}" for k, v in camera_params(sc).items()]}
 
 
+def mission_end(mode: str | None, armed: bool | None,
+                px4: Px4Status | None) -> tuple[int, str, bool] | None:
+    """Whether the mission has ended: ``(exit code, why, handed_to_autopilot)`` or None.
+
+    LANDED / ABORT with guidance's motors off ends it (0 for LANDED). While guidance still
+    flies (arm true), PX4 leaving OFFBOARD or a px4_bridge failsafe ends the companion's
+    mission: the autopilot has authority (``handed_to_autopilot``)."""
+    if mode in END_MODES and armed is False:
+        return (0 if mode == "LANDED" else 1), f"mission ended: {mode}, motors off", False
+    if px4 is None:
+        return None
+    if px4.failsafe == "kill":
+        return 1, "mission ended: motor kill (px4_bridge/kill)", True
+    if armed:
+        if px4.left_offboard:
+            return (1, f"mission ended: PX4 left OFFBOARD for {px4.mode}, the autopilot has "
+                       "authority", True)
+        if px4.failsafe.startswith("stale"):
+            how = ("streaming its level failsafe setpoint" if px4.failsafe == "stale_level"
+                   else "handed over to PX4's offboard-loss failsafe")
+            return 1, f"mission ended: px4_bridge failsafe, setpoints stale ({how})", True
+    return None
+
+
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
         record: str | None = None, overrides: dict | None = None) -> int:
     """Run the graph until mission end, a node's death, Ctrl-C or ``time_limit_s`` of wall
@@ -196,9 +265,13 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
             if dead:
                 why = f"node {dead[0].name} exited with code {dead[0].proc.returncode}"
                 break
-            if monitor.mode in END_MODES and monitor.armed is False:
-                outcome = 0 if monitor.mode == "LANDED" else 1
-                why = f"mission ended: {monitor.mode}, motors off"
+            end = mission_end(monitor.mode, monitor.armed, monitor.px4)
+            if end is not None:
+                outcome, why, handed = end
+                print(f"[orchestrator] {why}", flush=True)
+                if handed or (monitor.px4 is not None and monitor.px4.armed):
+                    # PX4 still armed: the bridge's landed disarm, or PX4's own failsafe.
+                    why += _wait_for_autopilot(monitor, nodes, deadline)
                 time.sleep(0.5)          # let the recorder take the last messages
                 break
     except KeyboardInterrupt:
@@ -211,8 +284,27 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     return outcome
 
 
+def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float) -> str:
+    """Keep the graph up while PX4 flies on its own, until it reports disarmed; says how it
+    ended."""
+    until = min(deadline, time.monotonic() + AUTOPILOT_WAIT_S)
+    while time.monotonic() < until:
+        monitor.spin_once(0.1)
+        if any(n.proc.poll() is not None for n in nodes):
+            return "; a node exited while the autopilot flew"
+        if monitor.px4 is not None and monitor.px4.known and not monitor.px4.armed:
+            return f"; PX4 disarmed in {monitor.px4.mode} (landed state {monitor.px4.landed_state})"
+    px4 = monitor.px4
+    return (f"; PX4 still armed in {px4.mode if px4 else 'UNKNOWN'} after "
+            f"{AUTOPILOT_WAIT_S:g} s")
+
+
 def cli_main(args) -> int:
     """``mpc-landing run``: the simulated profiles get the scenario's overrides."""
     overrides = sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
-    return run(args.profile, args.namespace, args.time_limit, args.record, overrides)
+    try:
+        return run(args.profile, args.namespace, args.time_limit, args.record, overrides)
+    except ValueError as exc:        # an unavailable profile, a params file that misses a node
+        print(f"mpc-landing run: error: {exc}", file=sys.stderr)
+        return 2
 

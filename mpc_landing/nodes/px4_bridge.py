@@ -254,9 +254,11 @@ class Px4Bridge(Node):
         for events, attr in ((self.link.events, "_n_link_events"), (self.session.events, "_n_events")):
             start = getattr(self, attr)
             for _, text in events[start:]:
-                warn = any(w in text for w in ("left OFFBOARD", "failsafe:", "joined", "kill",
-                                               "not disarmed"))
-                (log.warn if warn else log.info)(text)
+                if any(w in text for w in ("left OFFBOARD", "failsafe:", "joined", "kill",
+                                           "not disarmed")):
+                    log.warn(text)
+                else:
+                    log.info(text)
             setattr(self, attr, len(events))
 
     def _publish_battery(self, now: float) -> None:
