@@ -46,9 +46,16 @@ def mission_main(args) -> int:
 
 
 def eval_main(args) -> int:
+    """Ctrl-C: the missions finished so far are summarised and written (``"partial": true``),
+    exit code 130."""
     from tqdm import tqdm
 
-    from mpc_landing.core.evaluation.batch import format_table, run_batch, summarize
+    from mpc_landing.core.evaluation.batch import (
+        BatchInterrupted,
+        format_table,
+        run_batch,
+        summarize,
+    )
     from mpc_landing.core.sim.scenarios import list_scenarios
 
     scenarios = args.scenario or list_scenarios()
@@ -64,17 +71,26 @@ def eval_main(args) -> int:
                                   **({"model": model} if model else {}))
         config = dataclasses.replace(shipped, estimator=est)
     cells = len(scenarios) * (len(args.speed) if args.speed else 1)
-    with tqdm(total=cells * args.seeds, desc="eval", unit="mission") as bar:
-        results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs, config=config,
-                            progress=lambda r: bar.update(1), speeds=args.speed)
+    planned, partial = cells * args.seeds, False
+    try:
+        with tqdm(total=planned, desc="eval", unit="mission") as bar:
+            results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs, config=config,
+                                progress=lambda r: bar.update(1), speeds=args.speed)
+    except BatchInterrupted as exc:
+        results, partial = exc.results, True
     summary = summarize(results)
+    if partial:
+        print(f"PARTIAL (interrupted): {len(results)} of {planned} missions finished")
     print(format_table(summary))
     if args.json:
         _write_json(args.json, {"controller": args.controller, "seeds": args.seeds,
-                                "speeds": args.speed,
+                                "speeds": args.speed, "partial": partial,
+                                "missions_planned": planned, "missions_finished": len(results),
                                 "scenarios": summary,
                                 "missions": [r.to_json() | {"modes": None} for r in results]})
-    return 0
+        if partial:
+            print(f"wrote the finished missions to {args.json}")
+    return 130 if partial else 0
 
 
 def _write_json(path: str, data) -> None:

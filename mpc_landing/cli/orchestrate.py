@@ -142,30 +142,43 @@ def start(profile: str, namespace: str = "", record: str | None = None,
         if node == "recorder":
             extra.append(f"out:={record}")
         cmds.append((node, node_command(node, sim_time, namespace, extra)))
-    for node, cmd in cmds:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                env=env, start_new_session=True)
-        threading.Thread(target=_pump, args=(node, proc.stdout, sys.stdout), daemon=True).start()
-        started.append(NodeProcess(node, proc, cmd))
+    try:
+        for node, cmd in cmds:
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, env=env, start_new_session=True)
+            started.append(NodeProcess(node, proc, cmd))
+            threading.Thread(target=_pump, args=(node, proc.stdout, sys.stdout),
+                             daemon=True).start()
+    except KeyboardInterrupt:
+        stop(started)            # the children run in their own sessions: never orphan one
+        raise
     return started
 
 
 def stop(nodes: list[NodeProcess], grace_s: float = 5.0) -> dict[str, int]:
-    """SIGINT all (reverse start order), then SIGTERM, then SIGKILL; returns exit codes."""
+    """SIGINT all (reverse start order), then SIGTERM, then SIGKILL; returns exit codes.
+    Ctrl-C while waiting skips to the next signal at once (never leaves a node behind)."""
     for n in reversed(nodes):
         if n.proc.poll() is None:
             n.proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + grace_s
     for sig in (signal.SIGTERM, signal.SIGKILL):
-        for n in nodes:
-            remaining = max(0.0, deadline - time.monotonic())
-            try:
-                n.proc.wait(timeout=remaining)
-            except subprocess.TimeoutExpired:
-                n.proc.send_signal(sig)
         deadline = time.monotonic() + grace_s
+        for n in nodes:
+            while n.proc.poll() is None:
+                try:
+                    n.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    n.proc.send_signal(sig)
+                    break
+                except KeyboardInterrupt:
+                    deadline = 0.0           # asked again: escalate now
     for n in nodes:
-        n.proc.wait()
+        while True:
+            try:
+                n.proc.wait()
+                break
+            except KeyboardInterrupt:
+                n.proc.kill()
     return {n.name: n.proc.returncode for n in nodes}
 
 
@@ -175,17 +188,20 @@ class _ModeMonitor:
     def __init__(self, namespace: str):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import Bool, String
 
         from mpc_landing.nodes.qos import latched_qos
 
         self._rclpy = rclpy
         self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+        # Ctrl-C stays Python's KeyboardInterrupt here: run() stops the graph on it.
+        rclpy.init(context=self.ctx, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("orchestrator", namespace=namespace or None, context=self.ctx)
         self.mode = None
         self.armed = None
         self.px4: Px4Status | None = None
+        self.errors = 0
         self.node.create_subscription(String, "guidance/mode", self._on_mode, latched_qos())
         self.node.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
         self.node.create_subscription(String, "px4/state", self._on_px4, latched_qos())
@@ -205,7 +221,18 @@ class _ModeMonitor:
             print(f"[orchestrator] px4/state not understood: {exc}", flush=True)
 
     def spin_once(self, timeout_s: float) -> None:
-        self.ex.spin_once(timeout_sec=timeout_s)
+        """One executor turn; an error in taking a message is reported, never ends the run
+        (the monitor only watches; the nodes and their exit codes decide)."""
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            self.ex.spin_once(timeout_sec=timeout_s)
+        except ExternalShutdownException:
+            raise
+        except Exception as exc:             # RCLError on take, a bad message: not fatal
+            self.errors += 1
+            if self.errors <= 3:
+                print(f"[orchestrator] monitor: {type(exc).__name__}: {exc}", flush=True)
 
     def close(self) -> None:
         self.ex.shutdown()
@@ -253,11 +280,14 @@ def mission_end(mode: str | None, armed: bool | None,
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
         record: str | None = None, overrides: dict | None = None) -> int:
     """Run the graph until mission end, a node's death, Ctrl-C or ``time_limit_s`` of wall
-    time. Returns 0 when the mission ended in LANDED, 1 otherwise."""
+    time. Returns 0 when the mission ended in LANDED, 130 on Ctrl-C, 1 otherwise."""
+    from rclpy.executors import ExternalShutdownException
+
     nodes = start(profile, namespace, record, overrides)
-    monitor = _ModeMonitor(namespace)
+    monitor = None
     outcome, why = 1, "time limit"
     try:
+        monitor = _ModeMonitor(namespace)
         deadline = time.monotonic() + time_limit_s
         while time.monotonic() < deadline:
             monitor.spin_once(0.1)
@@ -274,10 +304,14 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
                     why += _wait_for_autopilot(monitor, nodes, deadline)
                 time.sleep(0.5)          # let the recorder take the last messages
                 break
-    except KeyboardInterrupt:
-        why = "interrupted"
+    except (KeyboardInterrupt, ExternalShutdownException):
+        outcome, why = 130, "interrupted"
     finally:
-        monitor.close()
+        try:
+            if monitor is not None:
+                monitor.close()
+        except KeyboardInterrupt:
+            pass
         codes = stop(nodes)
     print(f"[orchestrator] {why}; exit codes: "
           + ", ".join(f"{k}={v}" for k, v in codes.items()), flush=True)
@@ -304,6 +338,9 @@ def cli_main(args) -> int:
     overrides = sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
     try:
         return run(args.profile, args.namespace, args.time_limit, args.record, overrides)
+    except KeyboardInterrupt:        # while the nodes were being started (they are stopped)
+        print("[orchestrator] interrupted while starting the graph", flush=True)
+        return 130
     except ValueError as exc:        # an unavailable profile, a params file that misses a node
         print(f"mpc-landing run: error: {exc}", file=sys.stderr)
         return 2

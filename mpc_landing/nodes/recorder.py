@@ -10,6 +10,17 @@ publishers' offers as rosbag2 does; a topic in ``latched_topics`` with no publis
 subscribed transient local. The bag folder, its ``<name>_0.mcap`` and ``metadata.yaml`` are
 laid out by :mod:`mpc_landing.io.bag`; ``metadata.yaml`` is written when the node is destroyed
 (Ctrl-C or ``destroy_node``). No frames are touched.
+
+Nothing lost on Ctrl-C: :func:`runtime.run_node` (and ``mpc-landing record``) turn SIGINT into
+a shutdown request, so :meth:`Recorder.close` runs while the context is still valid and
+finishes the MCAP (summary, rosbag2 metadata record) and ``metadata.yaml``; close itself needs
+no ROS call (the publishers' offered QoS are cached at every discovery), so even a topic that
+never had a message is listed with its publishers' QoS. The open chunk is written out every
+``flush_period_s``, so even a SIGKILL loses at most that much. Dropped messages are counted
+and reported at close (log, ``mpc-landing record``'s summary, and the MCAP metadata record
+``mpc_landing.recorder``): before the first /clock (sim time), lost between the publisher and
+the recorder (gaps in the publication sequence number of a topic with one publisher: a full
+subscription queue, a lossy link), failed writes, and messages after close.
 """
 
 from __future__ import annotations
@@ -41,9 +52,10 @@ from mpc_landing.nodes.runtime import run_node
 
 #: The pipeline's topics (DESIGN §2); patterns match every topic under the prefix.
 DEFAULT_TOPICS = ("uav/pose", "uav/twist", "platform/pose", "target/*", "guidance/*", "mpc/*",
-                  "/clock", "mocap/*", "sim/*")
+                  "/clock", "mocap/*", "sim/*", "px4/*", "px4_bridge/*")
 #: Latched in the graph (qos.latched_qos): subscribed transient local even before discovery.
-DEFAULT_LATCHED = ("guidance/mode", "guidance/arm")
+DEFAULT_LATCHED = ("guidance/mode", "guidance/arm", "guidance/status", "px4/state",
+                   "px4/battery")
 
 PARAMS = (
     ParamSpec("out", "", "bag folder to create (must not exist); empty: "
@@ -54,6 +66,9 @@ PARAMS = (
               1, 100000, read_only=True),
     ParamSpec("compression", "none", "MCAP chunk compression: none | zstd | lz4",
               read_only=True),
+    ParamSpec("flush_period_s", 1.0, "write the open MCAP chunk out this often, so a killed "
+              "recorder loses at most this much [s; steady time]; 0 = only full chunks",
+              0.0, 3600.0, read_only=True),
 )
 #: String-array parameters: (name, default, description).
 ARRAY_PARAMS = (
@@ -159,11 +174,15 @@ class Recorder(Node):
         self._subs: dict[str, tuple[str, object, bag.QosProfile]] = {}  # topic: type, sub, qos
         self._skipped: dict[str, str] = {}                                # topic: why not
         self._type_hash: dict[str, str] = {}
+        self._offered: dict[str, list[bag.QosProfile]] = {}   # topic: publishers' QoS (cache)
+        self._seq: dict[str, int] = {}                          # topic: last publication seq
         self._closed_metadata: bag.BagMetadata | None = None
         self._discover()
         # Steady time: with use_sim_time, discovery must run before the first /clock.
-        self.create_timer(self.params["discovery_period_s"], self._discover,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.params["discovery_period_s"], self._discover, clock=steady)
+        if self.params["flush_period_s"] > 0.0:
+            self.create_timer(self.params["flush_period_s"], self._flush, clock=steady)
         self.get_logger().info(f"recording to {self.writer.folder}: "
                                f"{', '.join(s.pattern for s in self.specs)}")
 
@@ -193,11 +212,19 @@ class Recorder(Node):
                 self._subscribe(name, type_name)
 
     def _offers(self, name: str) -> list[bag.QosProfile]:
-        infos = self.get_publishers_info_by_topic(name)
+        """The publishers' offered QoS from the graph, cached for :meth:`close`; the cached
+        ones if the graph cannot be asked (context going down)."""
+        try:
+            infos = self.get_publishers_info_by_topic(name)
+        except Exception:       # RCLError / InvalidHandle while shutting down
+            return self._offered.get(name, [])
         for e in infos:
             if e.topic_type_hash.version > 0:
                 self._type_hash[name] = str(e.topic_type_hash)
-        return [qos_from_rclpy(e.qos_profile) for e in infos]
+        offers = [qos_from_rclpy(e.qos_profile) for e in infos]
+        if offers or name not in self._offered:
+            self._offered[name] = offers
+        return offers
 
     def _subscribe(self, name: str, type_name: str) -> None:
         try:
@@ -217,6 +244,10 @@ class Recorder(Node):
     # --- messages ------------------------------------------------------------------------
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        if self.writer.closed:
+            self.counts["dropped_after_close"] += 1
+            return
+        self._count_gap(topic, info.get("publication_sequence_number"))
         now_ns = self.get_clock().now().nanoseconds
         if now_ns <= 0:
             # use_sim_time before the first /clock: a t = 0 log time would corrupt the span.
@@ -236,6 +267,29 @@ class Recorder(Node):
             self.counts["write_failed"] += 1
             self.get_logger().error(f"{topic}: not recorded: {exc}", throttle_duration_sec=1.0)
 
+    def _count_gap(self, topic: str, seq) -> None:
+        """Messages lost before the recorder took them: a jump in the publication sequence
+        number, counted only while the topic has one publisher (the number is per writer)."""
+        if not seq:
+            return
+        last = self._seq.get(topic)
+        self._seq[topic] = int(seq)
+        if last is not None and int(seq) > last + 1 and len(self._offered.get(topic, ())) == 1:
+            self.counts["dropped_in_transport"] += int(seq) - last - 1
+
+    def _flush(self) -> None:
+        try:
+            self.writer.flush()
+        except (bag.BagError, OSError) as exc:
+            self.counts["flush_failed"] += 1
+            self.get_logger().error(f"bag flush: {exc}", throttle_duration_sec=5.0)
+
+    @property
+    def dropped(self) -> dict[str, int]:
+        """Dropped messages by reason (zeros included)."""
+        return {k: int(self.counts[k]) for k in ("dropped_before_clock", "dropped_in_transport",
+                                                 "write_failed", "dropped_after_close")}
+
     # --- shutdown ------------------------------------------------------------------------
 
     @property
@@ -244,17 +298,22 @@ class Recorder(Node):
         return {n: t for n, (t, _, _) in self._subs.items()}
 
     def close(self) -> bag.BagMetadata | None:
-        """Finish the bag (MCAP summary, metadata.yaml); idempotent. Topics subscribed but
-        silent are listed with count 0, as rosbag2 does."""
+        """Finish the bag (MCAP summary, metadata.yaml); idempotent, needs no ROS call. Topics
+        subscribed but silent are listed with count 0 and their publishers' QoS, as rosbag2
+        does; dropped messages are logged and stored in the MCAP metadata record
+        ``mpc_landing.recorder``."""
         if self._closed_metadata is not None:
             return self._closed_metadata
-        alive = self.context.ok()
-        # After Ctrl-C the context is gone and the node logger's /rosout publisher with it.
+        try:
+            alive = self.context.ok()
+        except Exception:
+            alive = False
+        # After the context is gone the node logger's /rosout publisher is gone with it.
         logger = self.get_logger() if alive else rclpy.logging.get_logger(
             f"mpc_landing.{self.NODE_NAME}")
         for name, (type_name, _, _) in self._subs.items():
             try:
-                offers = self._offers(name) if alive else []
+                offers = self._offers(name) if alive else self._offered.get(name, [])
                 if not self.writer.has_topic(name):
                     self.writer.add_topic(name, type_name, offers, self._type_hash.get(name, ""))
                 elif offers:
@@ -262,12 +321,16 @@ class Recorder(Node):
             except bag.BagError as exc:
                 logger.error(f"{name}: {exc}")
         t0 = time.monotonic()
-        md = self.writer.close()
+        dropped = self.dropped
+        md = self.writer.close(extra_metadata={"mpc_landing.recorder": {
+            f"dropped.{k}": str(v) for k, v in dropped.items()}})
         self._closed_metadata = md
+        total = sum(dropped.values())
         logger.info(
             f"wrote {self.writer.folder}: {md.message_count} messages on {len(md.topics)} "
             f"topics over {md.duration_ns * 1e-9:.3f} s (closed in "
-            f"{(time.monotonic() - t0) * 1e3:.0f} ms)")
+            f"{(time.monotonic() - t0) * 1e3:.0f} ms); dropped {total}"
+            + (" (" + ", ".join(f"{k} {v}" for k, v in dropped.items() if v) + ")" if total else ""))
         return md
 
     def destroy_node(self):
@@ -278,35 +341,50 @@ class Recorder(Node):
 
 
 def run_cli(args) -> int:
-    """``mpc-landing record``: record until Ctrl-C or ``--duration`` [s; wall time]."""
+    """``mpc-landing record``: record until Ctrl-C (SIGINT/SIGTERM) or ``--duration`` [s; wall
+    time]; the bag is closed valid either way (:class:`runtime.ShutdownRequest`)."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from mpc_landing.nodes.runtime import ShutdownRequest
 
     overrides = [Parameter("out", value=args.out)]
     if args.topic:
         overrides.append(Parameter("topics", value=list(args.topic)))
     if args.use_sim_time:
         overrides.append(Parameter("use_sim_time", value=True))
-    rclpy.init(args=None)
+    stop = ShutdownRequest().install()
     node = None
     try:
-        node = Recorder(parameter_overrides=overrides)
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        deadline = None if args.duration is None else time.monotonic() + args.duration
-        while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
-            ex.spin_once(timeout_sec=0.1)
-    except StartupError as exc:
-        print(f"mpc-landing record: error: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            if not stop.requested:
+                node = Recorder(parameter_overrides=overrides)
+                ex = SingleThreadedExecutor(context=node.context)
+                ex.add_node(node)
+                deadline = None if args.duration is None else time.monotonic() + args.duration
+                stop.spin(ex, deadline, time.monotonic)
+        except StartupError as exc:
+            print(f"mpc-landing record: error: {exc}", file=sys.stderr)
+            return 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            try:
+                if node is not None:
+                    md = node.close()
+                    node.destroy_node()
+                    dropped = node.dropped
+                    print(f"{node.writer.folder}: {md.message_count} messages, "
+                          + ", ".join(f"{t.name} {t.message_count}" for t in md.topics)
+                          + f"; dropped {sum(dropped.values())}"
+                          + "".join(f", {k} {v}" for k, v in dropped.items() if v), flush=True)
+            finally:
+                rclpy.try_shutdown()
+    except KeyboardInterrupt:
+        return 130
     finally:
-        if node is not None:
-            md = node.close()
-            node.destroy_node()
-            print(f"{node.writer.folder}: {md.message_count} messages, "
-                  + ", ".join(f"{t.name} {t.message_count}" for t in md.topics))
-        rclpy.try_shutdown()
+        stop.restore()
     return 0
 
 

@@ -1,14 +1,17 @@
 """Monte Carlo evaluation: many seeded missions, success with a confidence interval.
 
 ROS-free. Each mission is fully determined by (scenario, seed, controller, configs), so a
-batch is reproducible and can run in parallel processes.
+batch is reproducible and can run in parallel processes. Ctrl-C during a batch raises
+:class:`BatchInterrupted` carrying the missions finished so far (in job order); the worker
+processes ignore SIGINT and are terminated, so nothing half-finished is reported.
 """
 
 from __future__ import annotations
 
 import collections
 import math
-from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+import signal
 
 import numpy as np
 
@@ -54,33 +57,60 @@ def _one(job):
     return res
 
 
+def _one_indexed(item):
+    index, job = item
+    return index, _one(job)
+
+
+def _ignore_sigint() -> None:
+    # Workers: Ctrl-C reaches the whole process group; only the parent decides.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_batch`: ``results`` holds the missions that finished (in job
+    order, each as a full run would have it), ``planned`` how many were asked for."""
+
+    def __init__(self, results: list, planned: int):
+        super().__init__(f"interrupted after {len(results)} of {planned} missions")
+        self.results, self.planned = results, planned
+
+
 def run_batch(scenarios, seeds: int, controller: str = "mpc", jobs: int = 2,
               config: MissionConfig | None = None, progress=None, seed0: int = 0,
               controller_settings=None, speeds=None):
-    """Run ``seeds`` missions per scenario; returns the list of MissionResult.
+    """Run ``seeds`` missions per scenario; returns the list of MissionResult in job order
+    (scenario-major, then seed).
 
     scenarios: names or paths; seeds are ``seed0 .. seed0 + seeds - 1`` (the scenario's own
-    seed is replaced). ``progress(result)`` is called as each mission finishes.
+    seed is replaced). ``progress(result)`` is called as each mission finishes. Ctrl-C:
+    :class:`BatchInterrupted` with the finished missions.
     """
-    config = config or MissionConfig.shipped()
-    loaded = [load_scenario(s) if isinstance(s, str) else s for s in scenarios]
-    if speeds:
-        loaded = [with_speed(sc, v) for sc in loaded for v in speeds]
-    work = [(sc, seed0 + k, controller, config, controller_settings)
-            for sc in loaded for k in range(seeds)]
-    results = []
-    if jobs <= 1:
-        for job in work:
-            results.append(_one(job))
-            if progress:
-                progress(results[-1])
-        return results
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for res in pool.map(_one, work, chunksize=1):
-            results.append(res)
-            if progress:
-                progress(res)
-    return results
+    work: list = []
+    done: dict[int, object] = {}
+    try:
+        config = config or MissionConfig.shipped()
+        loaded = [load_scenario(s) if isinstance(s, str) else s for s in scenarios]
+        if speeds:
+            loaded = [with_speed(sc, v) for sc in loaded for v in speeds]
+        work = [(sc, seed0 + k, controller, config, controller_settings)
+                for sc in loaded for k in range(seeds)]
+        if jobs <= 1:
+            for index, job in enumerate(work):
+                done[index] = _one(job)
+                if progress:
+                    progress(done[index])
+        else:
+            # Leaving the block (normally or on Ctrl-C) terminates the workers.
+            with multiprocessing.get_context().Pool(jobs, initializer=_ignore_sigint) as pool:
+                for index, res in pool.imap_unordered(_one_indexed, enumerate(work),
+                                                      chunksize=1):
+                    done[index] = res
+                    if progress:
+                        progress(res)
+    except KeyboardInterrupt:
+        raise BatchInterrupted([done[i] for i in sorted(done)], len(work)) from None
+    return [done[i] for i in range(len(work))]
 
 
 def _stats(values, keys=("median", "p95", "max")) -> dict:

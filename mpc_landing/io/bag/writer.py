@@ -60,6 +60,11 @@ class BagWriter:
         self._closed = False
 
     @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
+
+    @property
     def message_count(self) -> int:
         """Messages written so far."""
         return sum(self._counts.values())
@@ -114,6 +119,13 @@ class BagWriter:
         self._start = log_time_ns if self._start is None else min(self._start, log_time_ns)
         self._end = log_time_ns if self._end is None else max(self._end, log_time_ns)
 
+    def flush(self) -> None:
+        """Write the open chunk (and its message index) to the file now: a process killed
+        later still leaves everything written so far readable (summary-less MCAP)."""
+        if self._closed:
+            return
+        self._writer.flush()
+
     def metadata(self) -> BagMetadata:
         """The metadata as it stands (what :meth:`close` writes)."""
         n = self.message_count
@@ -126,14 +138,17 @@ class BagWriter:
                            files=(FileInfo(self.relative_path, start, duration, n),),
                            ros_distro=self.ros_distro)
 
-    def close(self) -> BagMetadata | None:
-        """Finish the MCAP file (summary, and rosbag2's ``rosbag2`` metadata record) and write
-        metadata.yaml. Idempotent: returns None when already closed."""
+    def close(self, extra_metadata: dict[str, dict[str, str]] | None = None) -> BagMetadata | None:
+        """Finish the MCAP file (summary, rosbag2's ``rosbag2`` metadata record and any
+        ``extra_metadata`` records {name: {key: value}}) and write metadata.yaml. Idempotent:
+        returns None when already closed."""
         if self._closed:
             return None
         self._closed = True
         md = self.metadata()
         self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(md.to_dict())})
+        for name, record in (extra_metadata or {}).items():
+            self._writer.add_metadata(name, {str(k): str(v) for k, v in record.items()})
         self._writer.finish()
         self._stream.close()
         write_metadata(self.folder, md)

@@ -1,0 +1,61 @@
+"""Probe nodes for test_shutdown.py, run as ``python sigint_probe.py <kind> <dir>``: each
+writes marker files into <dir> at the moments a test wants to send SIGINT, and waits there
+for a ``go`` file (at most 20 s), so the signal lands exactly in that phase.
+
+kinds: ``busy`` (a 1 kHz timer publishing and a subscription, the RCLError race),
+``slow_init`` (SIGINT during construction), ``slow_destroy`` (SIGINT during destroy_node,
+which then publishes: it needs a valid context).
+"""
+
+import pathlib
+import sys
+import time
+
+from rclpy.node import Node
+from std_msgs.msg import Int32
+
+from mpc_landing.nodes.runtime import run_node
+
+KIND, DIR = sys.argv[1], pathlib.Path(sys.argv[2])
+
+
+def mark(name: str) -> None:
+    (DIR / name).write_text("")
+
+
+def wait_go(name: str = "go") -> None:
+    deadline = time.monotonic() + 20.0
+    while not (DIR / name).exists() and time.monotonic() < deadline:
+        time.sleep(0.005)
+
+
+class Probe(Node):
+    NODE_NAME = "sigint_probe"
+
+    def __init__(self):
+        if KIND == "slow_init":
+            mark("in_init")
+            wait_go()
+        super().__init__(self.NODE_NAME)
+        self.pub = self.create_publisher(Int32, "probe", 10)
+        self.create_subscription(Int32, "probe", lambda m: None, 10)
+        self.n = 0
+        self.create_timer(0.001, self._tick)
+        mark("spinning")
+
+    def _tick(self):
+        self.n += 1
+        self.pub.publish(Int32(data=self.n))   # RCLError if the context went away under us
+
+    def destroy_node(self):
+        if KIND == "slow_destroy":
+            mark("in_destroy")
+            wait_go()
+            self.pub.publish(Int32(data=-1))   # still a valid context here
+            mark("published_in_destroy")
+        super().destroy_node()
+        mark("destroyed")
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_node(Probe, sys.argv[:1]))

@@ -1,0 +1,340 @@
+"""Nothing lost on Ctrl-C: subprocesses get SIGINT at chosen moments (marker files and log
+lines say when, never a clock) and the outcomes are checked: the exit code, a cleanup that
+ran with a valid context, a recorder's bag that opens (metadata.yaml, MCAP with summary,
+counts that match), ``eval``'s partial JSON equal to what a full run gives for those
+missions."""
+
+import json
+import os
+import pathlib
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import rclpy
+from mcap.reader import make_reader
+from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import private_context
+from std_msgs.msg import Bool, Int32, String
+
+from mpc_landing.io import bag
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+
+HERE = pathlib.Path(__file__).parent
+EXE = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
+
+
+def _wait_for(cond, what, limit_s=60.0):
+    """Poll ``cond()`` (a bound for a hung child, not a timing assertion)."""
+    deadline = time.monotonic() + limit_s
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"never saw {what}")
+        time.sleep(0.005)
+
+
+def _probe(kind, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(HERE.parent) + os.pathsep + str(HERE))
+    return subprocess.Popen([sys.executable, str(HERE / "sigint_probe.py"), kind, str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+
+
+# --- runtime.run_node ---------------------------------------------------------------------------
+
+
+def test_sigint_while_a_1khz_timer_publishes_exits_0(tmp_path):
+    """The RCLError race: rclpy's own handler invalidated the context under the publishing
+    timer, which then raised RCLError and exited 1 (about 1 run in 6 here); now the signal
+    is a request and the node is destroyed first. 16 moments of the timer's cycle."""
+    for k, delay_s in enumerate([0.0, 0.001, 0.002, 0.003, 0.005, 0.008, 0.01, 0.015, 0.02,
+                                 0.03, 0.04, 0.06, 0.09, 0.13, 0.2, 0.3]):
+        d = tmp_path / str(k)
+        d.mkdir()
+        p = _probe("busy", d)
+        _wait_for(lambda: (d / "spinning").exists() or p.poll() is not None, "spinning")
+        time.sleep(delay_s)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=60)
+        assert p.returncode == 0, (delay_s, out)
+        assert (d / "destroyed").exists() and "Traceback" not in out
+
+
+def test_sigint_during_construction_exits_0(tmp_path):
+    p = _probe("slow_init", tmp_path)
+    _wait_for(lambda: (tmp_path / "in_init").exists(), "construction")
+    p.send_signal(signal.SIGINT)
+    (tmp_path / "go").write_text("")
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 0, out
+    assert (tmp_path / "destroyed").exists()          # built, then destroyed cleanly
+
+
+@pytest.mark.parametrize("signals,code", [(1, 0), (2, 0), (3, 130)])
+def test_sigint_during_destroy_lets_cleanup_finish_unless_repeated_three_times(tmp_path,
+                                                                               signals, code):
+    p = _probe("slow_destroy", tmp_path)
+    _wait_for(lambda: (tmp_path / "spinning").exists(), "spinning")
+    p.send_signal(signal.SIGINT)
+    _wait_for(lambda: (tmp_path / "in_destroy").exists(), "destroy")
+    for _ in range(signals - 1):
+        p.send_signal(signal.SIGINT)
+        time.sleep(0.05)                  # let each one be handled before the next
+    (tmp_path / "go").write_text("")
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == code, out
+    if code == 0:                         # the cleanup published with a valid context
+        assert (tmp_path / "published_in_destroy").exists() and (tmp_path / "destroyed").exists()
+
+
+def test_sigterm_is_a_clean_shutdown_too(tmp_path):
+    p = _probe("busy", tmp_path)
+    _wait_for(lambda: (tmp_path / "spinning").exists(), "spinning")
+    p.send_signal(signal.SIGTERM)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 0 and (tmp_path / "destroyed").exists(), out
+
+
+# --- the recorder --------------------------------------------------------------------------------
+
+
+class Publishers:
+    """In-process publishers: ``probe/fast`` (Int32, pipeline QoS) at every spin, and a latched
+    ``probe/quiet`` (String) that never publishes, plus a latched Bool published once."""
+
+    def __init__(self, ctx):
+        self.node = rclpy.create_node("shutdown_test_pub", context=ctx)
+        self.fast = self.node.create_publisher(Int32, "probe/fast", pipeline_qos())
+        self.quiet = self.node.create_publisher(String, "probe/quiet", latched_qos())
+        self.flag = self.node.create_publisher(Bool, "probe/flag", latched_qos())
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.sent = 0
+        self.flag.publish(Bool(data=True))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.sent += 1
+            self.fast.publish(Int32(data=self.sent))
+            self.ex.spin_once(timeout_sec=0.002)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
+def _check_bag(folder: pathlib.Path):
+    """The bag opens: metadata.yaml agrees with a finished MCAP (summary present)."""
+    opened = bag.open_bag(folder)
+    md = opened.metadata
+    with open(folder / f"{folder.name}_0.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None   # finished MCAP
+        assert summary.statistics.message_count == md.message_count
+        records = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert sum(1 for _ in bag.iter_messages(opened)) == md.message_count
+    assert "rosbag2" in records and "mpc_landing.recorder" in records
+    return md, records["mpc_landing.recorder"]
+
+
+def _recorder_cmd(out):
+    return [sys.executable, "-m", "mpc_landing.nodes.recorder", "--ros-args",
+            "-p", f"out:={out}", "-p", "topics:=[probe/*]", "-p", "discovery_period_s:=0.05",
+            "-p", "latched_topics:=[probe/quiet, probe/flag]"]
+
+
+def _record_and_interrupt(out, pubs, after_messages: int | None, signals: int = 1):
+    """Start a recorder, SIGINT it (``signals`` times) once it has subscribed and
+    ``after_messages`` more were published (None: as soon as it logged its start, before
+    any publisher exists); returns (exit code, log)."""
+    p = subprocess.Popen(_recorder_cmd(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stdout), daemon=True)
+    reader.start()
+    if after_messages is None:
+        _wait_for(lambda: any("recording to" in ln for ln in lines), "the recorder")
+    else:
+        _wait_for(lambda: any("subscribed /probe/fast" in ln for ln in lines)
+                  and any("subscribed /probe/quiet" in ln for ln in lines), "the subscriptions")
+        sent = pubs.sent
+        _wait_for(lambda: pubs.sent >= sent + after_messages, f"{after_messages} messages")
+    for _ in range(signals):
+        p.send_signal(signal.SIGINT)
+    p.wait(timeout=60)
+    reader.join(timeout=10)
+    return p.returncode, "".join(lines)
+
+
+def _check_recording(out, log, latched_arrived=True):
+    md, dropped = _check_bag(out)
+    assert "dropped" in log and set(dropped) >= {"dropped.dropped_in_transport",
+                                                 "dropped.dropped_before_clock"}
+    quiet = md.topic("/probe/quiet")                     # never published: listed, with QoS
+    assert quiet.message_count == 0
+    assert [q.durability for q in quiet.offered_qos_profiles] == ["transient_local"]
+    if latched_arrived:
+        assert md.topic("/probe/flag").message_count == 1
+    return md
+
+
+def test_recorder_closes_a_valid_bag_on_sigint_before_any_publisher(tmp_path):
+    code, log = _record_and_interrupt(tmp_path / "bag", None, None)
+    assert code == 0, log
+    md, _ = _check_bag(tmp_path / "bag")
+    assert md.message_count == 0 and "dropped 0" in log
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_recorder_closes_a_valid_bag_on_sigint_while_recording(tmp_path, signals):
+    """Six moments of a 500 Hz stream (once with a second SIGINT right behind the first)."""
+    with private_context() as ctx:
+        pubs = Publishers(ctx)
+        try:
+            for n in ((0, 1, 30, 200, 600, 1500) if signals == 1 else (0, 300)):
+                out = tmp_path / f"bag{n}"
+                code, log = _record_and_interrupt(out, pubs, n, signals)
+                assert code == 0, log
+                md = _check_recording(out, log, latched_arrived=n >= 200)
+                assert md.topic("/probe/fast").message_count >= min(n, 1)
+        finally:
+            pubs.close()
+
+
+def test_record_cli_closes_a_valid_bag_on_sigint(tmp_path):
+    out = tmp_path / "cli"
+    with private_context() as ctx:
+        pubs = Publishers(ctx)
+        p = subprocess.Popen([str(EXE), "record", "--out", str(out), "--topic", "probe/*"],
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            _wait_for(lambda: (out / "cli_0.mcap").exists(), "the bag")
+            sent = pubs.sent
+            _wait_for(lambda: pubs.sent > sent + 1000, "1000 messages")
+            p.send_signal(signal.SIGINT)
+            log, _ = p.communicate(timeout=60)
+        finally:
+            pubs.close()
+    assert p.returncode == 0, log
+    md, _ = _check_bag(out)
+    assert md.topic("/probe/fast").message_count > 0
+    assert f"{out}: {md.message_count} messages" in log and "dropped" in log
+
+
+# --- eval -------------------------------------------------------------------------------------------
+
+
+def _eval_until(tmp_path, finished_before_sigint: int, seeds: int = 12):
+    """``mpc-landing eval`` interrupted once its progress bar shows that many finished."""
+    js = tmp_path / f"e{finished_before_sigint}.json"
+    p = subprocess.Popen([str(EXE), "eval", "--scenario", "default", "--seeds", str(seeds),
+                          "--jobs", "2", "--json", str(js)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err = []
+    reader = threading.Thread(target=lambda: err.extend(iter(lambda: p.stderr.read(1), "")),
+                              daemon=True)
+    reader.start()
+    def shown():        # tqdm redraws at most every 0.1 s: it may skip a count
+        counts = [int(k) for k in re.findall(rf"(\d+)/{seeds} ", "".join(err))]
+        return counts and max(counts) >= finished_before_sigint
+
+    _wait_for(shown, "the progress bar", limit_s=300.0)
+    p.send_signal(signal.SIGINT)
+    out = p.stdout.read()
+    p.wait(timeout=120)
+    reader.join(timeout=10)
+    return p.returncode, out, js
+
+
+@pytest.mark.parametrize("finished", [0, 2])
+def test_eval_writes_the_missions_finished_so_far_marked_partial(tmp_path, finished):
+    code, out, js = _eval_until(tmp_path, finished)
+    assert code == 130, out
+    data = json.loads(js.read_text())
+    assert data["partial"] is True and data["missions_planned"] == 12
+    missions = data["missions"]
+    assert data["missions_finished"] == len(missions) >= finished
+    assert len(missions) < 12 and f"PARTIAL (interrupted): {len(missions)} of 12" in out
+    if missions:
+        assert data["scenarios"]["default"]["runs"] == len(missions)
+        # Each finished mission is exactly what an uninterrupted run gives for its seed.
+        from mpc_landing.core.evaluation.batch import run_batch
+        seeds = sorted(m["seed"] for m in missions)
+        full = {r.seed: r.to_json() | {"modes": None}
+                for r in run_batch(["default"], max(seeds) + 1, jobs=1)}
+        for m in missions:
+            assert m == json.loads(json.dumps(full[m["seed"]])), m["seed"]
+
+
+def test_recorder_counts_the_messages_lost_before_it_took_them(tmp_path):
+    """Depth 1 and 49 messages published while the recorder does not spin: it takes the
+    last one, and the gap in the publication sequence numbers is counted: recorded +
+    dropped = published, exactly."""
+    from rclpy.parameter import Parameter
+    from ros_helpers import spin_until
+
+    from mpc_landing.nodes.recorder import Recorder
+
+    with private_context() as ctx:
+        rec = Recorder(context=ctx, parameter_overrides=[
+            Parameter("out", value=str(tmp_path / "lossy")), Parameter("depth", value=1),
+            Parameter("topics", value=["probe/fast:std_msgs/msg/Int32"])])
+        node = rclpy.create_node("lossy_pub", context=ctx)
+        pub = node.create_publisher(Int32, "probe/fast", pipeline_qos())
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(rec)
+        ex.add_node(node)
+        try:
+            assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 10.0)
+            rec._discover()                              # the offer (one publisher) is known
+            pub.publish(Int32(data=1))
+            assert spin_until(ex, lambda: rec.writer.message_count == 1, 10.0)
+            for k in range(2, 51):
+                pub.publish(Int32(data=k))
+            assert spin_until(ex, lambda: rec.writer.message_count >= 2
+                              and rec._seq.get("/probe/fast") == 50, 10.0)
+            md = rec.close()
+        finally:
+            ex.shutdown()
+            rec.destroy_node()
+            node.destroy_node()
+    dropped = rec.dropped["dropped_in_transport"]
+    assert dropped > 0 and md.topic("/probe/fast").message_count + dropped == 50
+
+
+# --- mpc-landing run --record ------------------------------------------------------------------
+
+
+def test_ctrl_c_in_run_record_stops_every_node_with_0_and_keeps_the_bag(tmp_path):
+    """Ctrl-C to the orchestrator mid-flight: SIGINT to every node, each exits 0, the
+    recorder's bag opens with the flight so far."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([str(EXE), "run", "--record", str(out), "--time-limit", "150"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stdout), daemon=True)
+    reader.start()
+    _wait_for(lambda: any("-> PATROL" in ln for ln in lines) or p.poll() is not None,
+              "the flight", limit_s=150.0)
+    p.send_signal(signal.SIGINT)
+    p.wait(timeout=120)
+    reader.join(timeout=10)
+    log = "".join(lines)
+    assert p.returncode == 130, log[-3000:]
+    assert "[orchestrator] interrupted; exit codes: " in log
+    summary = [ln for ln in lines if "exit codes:" in ln][-1]
+    for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
+                 "recorder"):
+        assert f"{node}=0" in summary, summary
+    md, _ = _check_bag(out)
+    assert md.topic("/guidance/mode").message_count >= 2    # IDLE, TAKEOFF, PATROL ...
+    assert md.topic("/mpc/attitude_setpoint").message_count > 100
