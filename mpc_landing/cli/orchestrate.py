@@ -15,7 +15,8 @@ Mission end (:func:`mission_end`, read by a small monitor node in this process):
 ``px4/state`` (px4_bridge) says PX4 left OFFBOARD (its failsafe, an RC takeover: the
 companion's authority has ended) or the bridge is in a failsafe (stale setpoints, a kill).
 Then the autopilot flies: the graph keeps running until PX4 reports disarmed (at most
-``AUTOPILOT_WAIT_S``), so the outcome is seen, and the run exits 1 saying why. After a
+``AUTOPILOT_WAIT_S``), so the outcome is seen, and the run exits 1 saying why. The same
+when a node other than px4_bridge or sim_plant dies while PX4 is armed. After a
 LANDED with PX4 still armed (sim_mavlink: the bridge's low thrust, PX4's land detector,
 then its disarm) it waits for that disarm the same way.
 
@@ -294,6 +295,11 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
             dead = [n for n in nodes if n.proc.poll() is not None]
             if dead:
                 why = f"node {dead[0].name} exited with code {dead[0].proc.returncode}"
+                print(f"[orchestrator] {why}", flush=True)
+                if (monitor.px4 is not None and monitor.px4.armed
+                        and not {n.name for n in dead} & {"px4_bridge", "sim_plant"}):
+                    # The bridge and PX4 still run: see how the vehicle comes down.
+                    why += _wait_for_autopilot(monitor, nodes, deadline, dead)
                 break
             end = mission_end(monitor.mode, monitor.armed, monitor.px4)
             if end is not None:
@@ -318,13 +324,14 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     return outcome
 
 
-def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float) -> str:
+def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) -> str:
     """Keep the graph up while PX4 flies on its own, until it reports disarmed; says how it
-    ended."""
+    ended. ``dead``: nodes already gone (not waited for)."""
     until = min(deadline, time.monotonic() + AUTOPILOT_WAIT_S)
+    gone = {n.name for n in dead}
     while time.monotonic() < until:
         monitor.spin_once(0.1)
-        if any(n.proc.poll() is not None for n in nodes):
+        if any(n.proc.poll() is not None for n in nodes if n.name not in gone):
             return "; a node exited while the autopilot flew"
         if monitor.px4 is not None and monitor.px4.known and not monitor.px4.armed:
             return f"; PX4 disarmed in {monitor.px4.mode} (landed state {monitor.px4.landed_state})"
