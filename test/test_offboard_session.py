@@ -146,6 +146,15 @@ def test_no_sequence_of_inputs_gets_a_kill_or_an_unconfirmed_disarm(flying, even
     else:
         s, px4, t, armed_req = OffboardSession(), Px4(), 0.0, False
     fresh, confirmed = True, False
+    reports = []                                  # (t, landed state) PX4 sent
+    feed = px4.feed
+
+    def feed_and_note(s_, t_):
+        feed(s_, t_)
+        if px4.landed is not None:
+            reports.append((t_, px4.landed))
+
+    px4.feed = feed_and_note
     for what, n in events:
         if what == "arm_on":
             armed_req = True
@@ -168,8 +177,9 @@ def test_no_sequence_of_inputs_gets_a_kill_or_an_unconfirmed_disarm(flying, even
             px4.feed(s, t)
             k = s.tick(t)
             assert k.command is not Command.KILL
-            if k.command is Command.DISARM:
-                assert confirmed and px4.landed == ON_GROUND
+            if k.command is Command.DISARM:     # ON_GROUND reported within 1 s
+                assert confirmed and reports and reports[-1][1] == ON_GROUND
+                assert t - reports[-1][0] <= ob.LANDED_REPORT_MAX_AGE_S + 1e-9
             if k.send_setpoint:
                 assert np.all(np.isfinite(k.q_map_flu)) and 0.0 <= k.thrust <= 1.0
                 if k.thrust <= ob.LAND_THRUST_MAX:

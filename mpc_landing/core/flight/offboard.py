@@ -69,6 +69,8 @@ _MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "
 _AUTO_SUB_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
 #: PX4 "maybe landed" needs thrust <= MPC_MANTHR_MIN + 0.01 in attitude offboard.
 LAND_THRUST_MAX = 0.09
+#: A disarm needs an ON_GROUND report at most this old [s] (EXTENDED_SYS_STATE comes at 5 Hz).
+LANDED_REPORT_MAX_AGE_S = 1.0
 #: The bridge's failsafe thrust per (m/s) of vertical speed error, relative to hover
 #: [1/(m/s)], and its bounds relative to hover (never a free fall, never a climb-out).
 FAILSAFE_VZ_GAIN = 0.3
@@ -392,8 +394,9 @@ class OffboardSession:
         return LANDED_STATE_NAMES.get(self._landed[1], f"STATE{self._landed[1]}")
 
     def px4_landed(self, now: float) -> bool:
-        """PX4's land detector says ON_GROUND (EXTENDED_SYS_STATE, fresh)."""
-        return self.px4_landed_state_name(now) == "ON_GROUND"
+        """PX4's land detector says ON_GROUND, reported within LANDED_REPORT_MAX_AGE_S."""
+        return (self._landed is not None and self._landed[1] == MAV_LANDED_STATE_ON_GROUND
+                and 0.0 <= now - self._landed[0] <= LANDED_REPORT_MAX_AGE_S)
 
     @property
     def last_battery(self) -> tuple[float, float, float, float] | None:
