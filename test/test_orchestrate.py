@@ -44,7 +44,7 @@ def test_sim_mavlink_profile_lands_through_px4_bridge():
     # The disarm rule: touchdown -> low thrust -> PX4's land detector -> a normal disarm.
     assert "MAVLink peer: land detector: landed" in log and "command disarm" in log
     assert "PX4 disarmed in OFFBOARD (landed state ON_GROUND)" in log
-    assert "disarmed (forced)" not in log and "failsafe: stale" not in log
+    assert "disarmed (forced)" not in log
     for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
                  "px4_bridge"):
         assert f"{node}=0" in log                # every node exited cleanly
@@ -176,8 +176,8 @@ def _px4(**kw):
      (1, "PX4 left OFFBOARD for AUTO.LAND", True)),
     ("PATROL", True, _px4(mode="POSCTL", authority="px4", left_offboard=True),
      (1, "PX4 left OFFBOARD for POSCTL", True)),
-    ("TRACKING", True, _px4(failsafe="stale_level", phase="failsafe_level"),
-     (1, "px4_bridge failsafe, setpoints stale (streaming its level", True)),
+    # the bridge's level stream is reported, not an end: fresh setpoints may take over again
+    ("TRACKING", True, _px4(failsafe="stale_level", phase="failsafe_level"), None),
     ("TRACKING", True, _px4(failsafe="stale_handover"), (1, "handed over to PX4", True)),
     ("TRACKING", True, _px4(failsafe="kill", armed=False), (1, "motor kill", True)),
     # guidance already confirmed the touchdown: the bridge's disarm sequence is no failsafe

@@ -13,7 +13,8 @@ Ctrl-C, on mission end, on a time limit, or as soon as any node dies.
 Mission end (:func:`mission_end`, read by a small monitor node in this process):
 ``guidance/mode`` reaches LANDED or ABORT with motors off; or, while guidance still flies,
 ``px4/state`` (px4_bridge) says PX4 left OFFBOARD (its failsafe, an RC takeover: the
-companion's authority has ended) or the bridge is in a failsafe (stale setpoints, a kill).
+companion's authority has ended) or the bridge's failsafe reached its last stage (stale
+setpoints handed over to PX4's failsafe, a kill); its level failsafe stream is reported.
 Then the autopilot flies: the graph keeps running until PX4 reports disarmed (at most
 ``AUTOPILOT_WAIT_S``), so the outcome is seen, and the run exits 1 saying why. The same
 when a node other than px4_bridge or sim_plant dies while PX4 is armed. After a
@@ -259,8 +260,11 @@ def mission_end(mode: str | None, armed: bool | None,
     """Whether the mission has ended: ``(exit code, why, handed_to_autopilot)`` or None.
 
     LANDED / ABORT with guidance's motors off ends it (0 for LANDED). While guidance still
-    flies (arm true), PX4 leaving OFFBOARD or a px4_bridge failsafe ends the companion's
-    mission: the autopilot has authority (``handed_to_autopilot``)."""
+    flies (arm true), PX4 leaving OFFBOARD or the px4_bridge failsafe's last stage (it
+    stopped streaming, PX4's own failsafe decides) ends the companion's mission: the
+    autopilot has authority (``handed_to_autopilot``). The bridge's level failsafe stream
+    (``stale_level``) is reported, not an end: fresh setpoints within ``failsafe_stream_s``
+    take over again."""
     if mode in END_MODES and armed is False:
         return (0 if mode == "LANDED" else 1), f"mission ended: {mode}, motors off", False
     if px4 is None:
@@ -271,10 +275,9 @@ def mission_end(mode: str | None, armed: bool | None,
         if px4.left_offboard:
             return (1, f"mission ended: PX4 left OFFBOARD for {px4.mode}, the autopilot has "
                        "authority", True)
-        if px4.failsafe.startswith("stale"):
-            how = ("streaming its level failsafe setpoint" if px4.failsafe == "stale_level"
-                   else "handed over to PX4's offboard-loss failsafe")
-            return 1, f"mission ended: px4_bridge failsafe, setpoints stale ({how})", True
+        if px4.failsafe == "stale_handover":
+            return (1, "mission ended: px4_bridge failsafe, setpoints stale: handed over to "
+                       "PX4's offboard-loss failsafe", True)
     return None
 
 
@@ -287,6 +290,7 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     nodes = start(profile, namespace, record, overrides)
     monitor = None
     outcome, why = 1, "time limit"
+    reported_failsafe = ""
     try:
         monitor = _ModeMonitor(namespace)
         deadline = time.monotonic() + time_limit_s
@@ -301,6 +305,11 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
                     # The bridge and PX4 still run: see how the vehicle comes down.
                     why += _wait_for_autopilot(monitor, nodes, deadline, dead)
                 break
+            fs = monitor.px4.failsafe if monitor.px4 is not None else ""
+            if fs != reported_failsafe:
+                reported_failsafe = fs
+                if fs:
+                    print(f"[orchestrator] px4_bridge failsafe: {fs}", flush=True)
             end = mission_end(monitor.mode, monitor.armed, monitor.px4)
             if end is not None:
                 outcome, why, handed = end
