@@ -3,7 +3,7 @@
 # defaults are the published values (paper, PX4) the tuning started from.
 # Comments after the values come from the parameter declarations (`mpc-landing params
 # --write` rewrites them); notes above a key are kept.
-mocap_bridge:
+/**/mocap_bridge:
   ros__parameters:
     uav_body: uav                   # mocap rigid-body name of the UAV: mocap/<uav_body>/pose
     platform_body: platform         # mocap rigid-body name of the landing platform, not uav_body: mocap/<platform_body>/pose

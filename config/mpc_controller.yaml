@@ -6,7 +6,7 @@
 # constant-acceleration preview of the platform, delay compensation, disturbance observer.
 # Comments after the values come from the parameter declarations (`mpc-landing params
 # --write` rewrites them); notes above a key are kept.
-mpc_controller:
+/**/mpc_controller:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] control rate; must equal 1/mpc.ts_s; in [1, 1000]
     stale_timeout_s: 0.1            # [s] pose, twist or reference older than this -> no setpoint; in [0.005, 5]

@@ -3,7 +3,7 @@
 # u_max = -u_min = [0.5 mg, 45 deg, 45 deg, 180 deg]. Not the flight default (README, "Tuning").
 # Comments after the values come from the parameter declarations (`mpc-landing params
 # --write` rewrites them); notes above a key are kept.
-mpc_controller:
+/**/mpc_controller:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] control rate; must equal 1/mpc.ts_s; in [1, 1000]
     stale_timeout_s: 0.1            # [s] pose, twist or reference older than this -> no setpoint; in [0.005, 5]

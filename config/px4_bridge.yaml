@@ -2,15 +2,18 @@
 # ROS 2 params-file layout: `ros2 run mpc_landing px4_bridge --ros-args --params-file <this>`.
 # Comments after the values come from the parameter declarations (`mpc-landing params
 # --write` rewrites them); notes above a key are kept.
-px4_bridge:
+/**/px4_bridge:
   ros__parameters:
     stale_timeout_s: 0.1            # [s] max setpoint age that is still streamed; in [0.005, 1]
     stream_before_mode_s: 1.0       # [s] streaming time before OFFBOARD is requested (PX4 needs a setpoint stream first); in [0.5, 10]
     retry_period_s: 0.5             # [s] period of command retries; in [0.05, 10]
-    low_thrust: 0.05                # [-] normalised thrust (0..1) commanded before a normal disarm, at most 0.09 so that PX4's land detector sees a landing; in [0, 0.09]
+    low_thrust: 0.05                # [-] normalised thrust (0..1) commanded after the touchdown confirmation, at most 0.09 so that PX4's land detector sees a landing; in [0, 0.09]
     low_thrust_before_disarm_s: 1.0  # [s] low thrust time before the first disarm command; in [0.1, 10]
-    disarm_timeout_s: 5.0           # [s] give up the low-thrust disarm after this long and stop streaming; in [0.5, 60]
-    state_timeout_s: 3.0            # [s] PX4 state older than this (no HEARTBEAT) is unknown; in [1, 30]
+    disarm_timeout_s: 5.0           # [s] PX4 not disarmed this long after the touchdown confirmation: stop streaming (PX4's own failsafe lands and disarms); in [0.5, 60]
+    state_timeout_s: 3.0            # [s] PX4 state older than this (no HEARTBEAT / EXTENDED_SYS_STATE) is unknown; in [1, 30]
+    hover_thrust: 0.5               # [-] normalised thrust (0..1) of the bridge's level failsafe setpoint without a vertical velocity (PX4 does not apply MPC_THR_HOVER to attitude setpoints); in [0.05, 0.95]
+    failsafe_stream_s: 2.0          # [s] stale setpoints in flight: stream the level failsafe setpoint this long, then stop and let PX4's offboard-loss failsafe act; 0 = stop at once; in [0, 30]
+    failsafe_descent_mps: 0.3       # [m/s] descent rate the failsafe setpoint holds while a fresh vertical velocity is known; in [0, 2]
     url: "udpin:127.0.0.1:14540"    # pymavlink connection: udpin:|udpout:|udp:|tcp:host:port or a serial device /dev/<tty>[,baud]; PX4 SITL instance 0 sends its offboard link to udpin:127.0.0.1:14540
     target_system: 1                # [-] PX4's system id MAV_SYS_ID (SITL: instance + 1); in [1, 255]
     target_component: 1             # [-] PX4's autopilot component id; in [1, 255]
@@ -18,4 +21,6 @@ px4_bridge:
     source_component: 191           # [-] own component id (191: onboard computer); in [1, 255]
     rate_hz: 50.0                   # [Hz] setpoint streaming and session tick rate; in [5, 500]
     heartbeat_period_s: 1.0         # [s] own HEARTBEAT period; in [0.1, 5]
+    signing_key_file: ""            # MAVLink 2 signing key file (32 raw bytes or 64 hex digits); empty: no signing. When set, every frame sent is signed and unsigned frames are refused (PX4 needs the same key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)
+    signing_link_id: 0              # [-] MAVLink 2 signing link id of this link; in [0, 255]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]

@@ -4,7 +4,7 @@
 # this node is the clock source and refuses it.
 # Comments after the values come from the parameter declarations (`mpc-landing params
 # --write` rewrites them); notes above a key are kept.
-sim_plant:
+/**/sim_plant:
   ros__parameters:
     scenario: default               # shipped scenario name (config/scenarios/<name>.yaml) or a path to a scenario YAML
     seed: -1                        # [-] random seed of the run; -1 = the scenario's own seed; in [-1, 9223372036854775807]

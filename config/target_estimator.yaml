@@ -3,7 +3,7 @@
 # defaults are the published values (paper, PX4) the tuning started from.
 # Comments after the values come from the parameter declarations (`mpc-landing params
 # --write` rewrites them); notes above a key are kept.
-target_estimator:
+/**/target_estimator:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] estimate update and publishing rate; in [1, 1000]
     frame_id: map                   # frame of the target topics (REP-103 map, Z up)

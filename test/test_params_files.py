@@ -21,6 +21,15 @@ def test_shipped_file_is_what_the_declarations_give(path):
     assert path.read_text() == expected, f"{path} is stale: run `mpc-landing params --write`"
 
 
+def test_shipped_blocks_apply_under_any_namespace():
+    """`/**/<node>` keys: mpc-landing run --namespace /veh1 keeps the files."""
+    import yaml
+
+    for path in sorted((ROOT / "config").glob("*.yaml")):
+        (key,) = yaml.safe_load(path.read_text())
+        assert key == "/**/" + path.stem.replace("_paper", ""), path.name
+
+
 def test_check_command_passes_and_template_command_prints(capsys):
     from mpc_landing.cli.main import main
 

@@ -184,7 +184,9 @@ def render_params_file(node: str, values: dict[str, Any] | None = None,
                   "# Written by `mpc-landing params`: every parameter with its unit, meaning and",
                   f"# allowed range. Use: ros2 run mpc_landing {node} --ros-args --params-file "
                   f"<this>"]
-    lines = [*header, f"{block or node}:", "  ros__parameters:"]
+    # "/**/<node>": the block applies under any namespace (mpc-landing run --namespace).
+    key = block or f"/**/{node}"
+    lines = [*header, f"{key}:", "  ros__parameters:"]
     lines += _lines(root, full, notes or {}, "", 4)
     return "\n".join(lines) + "\n"
 

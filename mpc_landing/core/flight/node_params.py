@@ -127,6 +127,11 @@ class Px4BridgeParams(SessionSettings):
                                   "[1, 255]")
     rate_hz: float = param(50.0, "Hz", "setpoint streaming and session tick rate", "[5, 500]")
     heartbeat_period_s: float = param(1.0, "s", "own HEARTBEAT period", "[0.1, 5]")
+    signing_key_file: str = param("", "", "MAVLink 2 signing key file (32 raw bytes or 64 hex "
+                                  "digits); empty: no signing. When set, every frame sent is "
+                                  "signed and unsigned frames are refused (PX4 needs the same "
+                                  "key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)")
+    signing_link_id: int = param(0, "-", "MAVLink 2 signing link id of this link", "[0, 255]")
     diagnostics_period_s: float = _diagnostics_period()
 
     def __post_init__(self) -> None:

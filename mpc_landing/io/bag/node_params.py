@@ -9,9 +9,10 @@ from mpc_landing.core.flight.schema import param, validate
 
 #: The pipeline's topics; patterns match every topic under the prefix.
 DEFAULT_TOPICS = ("uav/pose", "uav/twist", "platform/pose", "target/*", "guidance/*", "mpc/*",
-                  "/clock", "mocap/*", "sim/*")
+                  "/clock", "mocap/*", "sim/*", "px4/*", "px4_bridge/*")
 #: Latched in the graph: subscribed transient local even before discovery.
-DEFAULT_LATCHED = ("guidance/mode", "guidance/arm")
+DEFAULT_LATCHED = ("guidance/mode", "guidance/arm", "guidance/status", "px4/state",
+                   "px4/battery")
 #: MCAP chunk compressions the writer offers.
 COMPRESSIONS = ("none", "zstd", "lz4")
 
@@ -27,6 +28,9 @@ class RecorderParams:
     depth: int = param(100, "messages", "history depth of each recording subscription",
                        "[1, 100000]")
     compression: str = param("none", "", "MCAP chunk compression", choices=COMPRESSIONS)
+    flush_period_s: float = param(1.0, "s, steady", "write the open MCAP chunk out this often, "
+                                  "so a killed recorder loses at most this much; 0 = only full "
+                                  "chunks", "[0, 3600]")
     topics: tuple[str, ...] = param(DEFAULT_TOPICS, "", "topics to record: names (relative to "
                                     "the node namespace or absolute), glob patterns ('mpc/*'), "
                                     "or 'topic:pkg/msg/Type' pairs")
