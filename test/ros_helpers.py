@@ -1,12 +1,32 @@
-"""Private rclpy contexts and bounded spinning for node tests (the rclpy tests' idiom)."""
+"""Private rclpy contexts, a /clock the test owns, and bounded spinning for node tests.
+
+Node tests never measure wall time (docs/testing.md). The nodes under test run on
+``use_sim_time`` and :class:`SimClock` moves their time: each step feeds the inputs stamped
+at the new time, publishes ``/clock`` and runs every callback that follows before it returns
+(the nodes' timers due at the new time, their outputs reaching the test's subscriptions).
+Publishers and subscriptions in one context meet in one DDS participant, which delivers in
+the publishing call, so a step is a deterministic unit of work at any machine speed.
+Loops are bounded by sim time or by a condition; the wall-clock bound left in
+:func:`spin_until` and :func:`settle` only stops a hung test (``HANG_S``), it is never what a
+test asserts.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import socket
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.clock import ClockType
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+#: Wall-clock hang guard [s]: far beyond what any wait takes on a loaded machine.
+HANG_S = 120.0
+
+SIM_TIME = [Parameter("use_sim_time", value=True)]
 
 
 @contextlib.contextmanager
@@ -20,9 +40,40 @@ def private_context(args=None):
         rclpy.try_shutdown(context=ctx)
 
 
-def spin_until(executor: SingleThreadedExecutor, condition, timeout_s: float, step_s: float = 0.01,
-               between=None) -> bool:
-    """Spin once at a time until ``condition()`` or the deadline; ``between()`` runs each turn."""
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that is free now (the OS picks it: never 14540/14580 unless
+    free and chosen by the OS from its ephemeral range)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
+def spin_ready(executor: SingleThreadedExecutor, limit: int = 100_000) -> int:
+    """Run every callback that is ready now, and the ones they make ready, until a wait
+    without timeout finds nothing; returns how many ran. Never sleeps."""
+    ran = 0
+    while ran < limit:
+        batch = 0
+        try:
+            while True:
+                handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+                handler()
+                if handler.exception() is not None:
+                    raise handler.exception()
+                batch += 1
+        except TimeoutException:
+            pass
+        ran += batch
+        if batch == 0:
+            return ran
+    raise AssertionError(f"spin_ready: still busy after {limit} callbacks")
+
+
+def spin_until(executor: SingleThreadedExecutor, condition, timeout_s: float = HANG_S,
+               step_s: float = 0.01, between=None) -> bool:
+    """Spin once at a time until ``condition()``; ``between()`` runs each turn. For events
+    that take no sim time (discovery, a service answer, UDP); ``timeout_s`` [s, wall] is a
+    hang guard only."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if between is not None:
@@ -31,3 +82,75 @@ def spin_until(executor: SingleThreadedExecutor, condition, timeout_s: float, st
         if condition():
             return True
     return condition()
+
+
+def settle(executor: SingleThreadedExecutor, condition, what: str) -> None:
+    """Spin until ``condition()``; AssertionError naming ``what`` after ``HANG_S`` of wall
+    time (a hang, not a slow machine)."""
+    if not spin_until(executor, condition, HANG_S, step_s=0.001):
+        raise AssertionError(f"hung for {HANG_S:.0f} s waiting for {what}")
+
+
+def ros_timers_idle(node) -> bool:
+    """No timer of ``node`` on the node clock (ROS/sim time) is due: every one due at the
+    current sim time has fired."""
+    return not any(t.is_ready() for t in node.timers
+                   if t.clock.clock_type == ClockType.ROS_TIME)
+
+
+class SimClock:
+    """The test's ``/clock``: the ``nodes`` (all on ``use_sim_time``) see exactly its time.
+
+    ``helper`` publishes it; ``t_ns`` is the current sim time [ns]. The constructor waits
+    until every node subscribes ``/clock`` and sets the start time ``start_s`` [s].
+    """
+
+    def __init__(self, executor: SingleThreadedExecutor, helper, nodes, start_s: float = 100.0):
+        self.ex, self.nodes = executor, list(nodes)
+        self.pub = helper.create_publisher(Clock, "/clock", 10)
+        settle(executor, lambda: self.pub.get_subscription_count() >= len(self.nodes),
+               f"{len(self.nodes)} /clock subscriptions")
+        self.t_ns = int(round(start_s * 1e9))
+        self.steps = 0
+        self._set(self.t_ns)
+
+    @property
+    def t(self) -> float:
+        """Current sim time [s]."""
+        return self.t_ns * 1e-9
+
+    def _set(self, t_ns: int) -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self.pub.publish(msg)
+        self.settle()
+
+    def settle(self) -> None:
+        """Run what is ready until every node's clock reads ``t_ns`` and none of their sim
+        timers is due."""
+        while True:
+            spin_ready(self.ex)
+            if all(n.get_clock().now().nanoseconds == self.t_ns and ros_timers_idle(n)
+                   for n in self.nodes):
+                return
+            settle(self.ex, lambda: all(n.get_clock().now().nanoseconds == self.t_ns
+                                        for n in self.nodes), f"sim time {self.t:.3f} s")
+
+    def step(self, dt_s: float, before=None) -> None:
+        """Advance by ``dt_s`` [s]: ``before(t)`` publishes the inputs stamped at the new time
+        ``t`` [s], then /clock, then everything that follows runs."""
+        self.t_ns += int(round(dt_s * 1e9))
+        self.steps += 1
+        if before is not None:
+            before(self.t)
+        self._set(self.t_ns)
+
+    def run(self, sim_s: float, dt_s: float, before=None, until=None) -> bool:
+        """Step by ``dt_s`` for at most ``sim_s`` [s] of sim time, or until ``until()``;
+        whether ``until`` held (True when there is none)."""
+        end_ns = self.t_ns + int(round(sim_s * 1e9))
+        while self.t_ns < end_ns:
+            if until is not None and until():
+                return True
+            self.step(dt_s, before)
+        return until() if until is not None else True

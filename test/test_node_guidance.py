@@ -1,5 +1,6 @@
-"""guidance in a private context: take-off with autostart, latched mode/arm, tracking a
-detected target, stale input, the start service, the target wire format, bad parameters."""
+"""guidance in a private context on sim time (the test's /clock, 10 ms steps): take-off with
+autostart, latched mode/arm, tracking a detected target, stale input, the start service, the
+target wire format, bad parameters."""
 
 import math
 import pathlib
@@ -12,7 +13,7 @@ import rclpy
 import yaml
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context, spin_until
+from ros_helpers import HANG_S, SIM_TIME, SimClock, private_context, spin_until
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
@@ -27,6 +28,8 @@ from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 
 PARAMS = str(config_dir() / "guidance.yaml")
 YAW = 0.4
+DT = 0.01                      # sim time per test step [s]: the UAV state's 100 Hz
+TICKS_PER_S = 50               # the node's rate_hz
 
 
 def _args(*extra):
@@ -34,10 +37,11 @@ def _args(*extra):
 
 
 class Rig:
-    """The guidance plus a helper that plays mocap_bridge and target_estimator."""
+    """The guidance on sim time plus a helper that plays mocap_bridge and target_estimator
+    and owns the /clock."""
 
     def __init__(self, ctx):
-        self.node = GuidanceNode(context=ctx)
+        self.node = GuidanceNode(context=ctx, parameter_overrides=SIM_TIME)
         self.helper = h = rclpy.create_node("test_helper", context=ctx)
         qos, latched = pipeline_qos(), latched_qos()
         self.pub_pose = h.create_publisher(PoseStamped, "uav/pose", qos)
@@ -64,21 +68,19 @@ class Rig:
         self.send_pose = True
         self.target = None             # t -> TargetEstimate, or None: estimator silent
         self.sent_targets: list[TargetEstimate] = []
-        self._last_uav = self._last_target = -1.0
+        self.clock = SimClock(self.ex, h, [self.node])
 
     def now(self):
-        return self.helper.get_clock().now().nanoseconds * 1e-9
+        return self.clock.t
 
-    def feed(self):
-        """UAV state at ~100 Hz, the target at ~50 Hz, as the real publishers would."""
-        t = self.now()
-        if t - self._last_uav >= 0.01 and self.send_pose:
-            self._last_uav = t
+    def feed(self, t):
+        """Each step: the UAV state stamped ``t`` (100 Hz); every other step the target
+        (50 Hz, on the odd 10 ms, between the node's ticks), as the real publishers would."""
+        if self.send_pose:
             q = frames.quat_from_euler(0.0, 0.0, YAW)
             self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, self.uav, q), "map"))
             self.pub_twist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
-        if t - self._last_target >= 0.02 and self.target is not None:
-            self._last_target = t
+        if self.clock.steps % 2 == 1 and self.target is not None:
             est = self.target(t)
             *stamped, detected, last = conv.target_to_msgs(est, "map")
             self.pub_detected.publish(detected)
@@ -88,8 +90,9 @@ class Rig:
                 pub.publish(msg)
             self.sent_targets.append(est)
 
-    def run(self, seconds, until=lambda: False):
-        return spin_until(self.ex, until, seconds, between=self.feed)
+    def run(self, seconds, until=None):
+        """Step for ``seconds`` [s] of sim time or until ``until()``."""
+        return self.clock.run(seconds, DT, before=self.feed, until=until)
 
     def close(self):
         self.ex.shutdown()
@@ -134,7 +137,7 @@ def test_autostart_takes_off_arms_and_climbs_toward_z_track():
             late.create_subscription(Bool, "guidance/arm", lambda m: got_arm.append(m.data),
                                      latched_qos())
             rig.ex.add_node(late)
-            assert rig.run(3.0, until=lambda: got_mode and got_arm)
+            assert spin_until(rig.ex, lambda: got_mode and got_arm)   # no time needed
             rig.run(0.2)
             assert got_mode == ["TAKEOFF"] and got_arm == [True]   # only the current one
             rig.ex.remove_node(late)
@@ -161,8 +164,8 @@ def test_detected_target_is_tracked_and_its_loss_sends_back_to_patrol():
             assert rig.modes[-2:] == ["PATROL", "TRACKING"]
             n = len(rig.ref_pose)
             rig.run(0.5)
+            assert len(rig.ref_pose) - n == 0.5 * TICKS_PER_S           # one per tick
             tracked = list(zip(rig.ref_pose[n + 2:], rig.ref_twist[n + 2:]))
-            assert len(tracked) >= 15
             sent_t = np.array([e.t for e in rig.sent_targets])
             for pm, tm in tracked:
                 ref, vel = conv.pose_from_msg(pm), conv.twist_from_msg(tm)
@@ -195,10 +198,11 @@ def test_stale_uav_pose_stops_references_but_keeps_mode_and_arm():
             modes, arm = list(rig.modes), list(rig.arm)
             rig.send_pose = False
             rig.run(0.3)                                      # > stale_timeout_s = 0.1
-            n = len(rig.ref_pose)
+            n, skipped = len(rig.ref_pose), rig.node.counts["skipped_stale"]
+            assert skipped >= 0.15 * TICKS_PER_S              # stale from 0.1 s on
             rig.run(0.4)
             assert len(rig.ref_pose) == n
-            assert rig.node.counts["skipped_stale"] >= 15
+            assert rig.node.counts["skipped_stale"] - skipped == 0.4 * TICKS_PER_S  # every tick
             assert rig.status[-1] == "no reference: stale uav/pose, uav/twist"
             assert rig.modes == modes and rig.arm == arm and modes[-1] == "TAKEOFF"
             assert rig.node.guidance.mode.value == "TAKEOFF"
@@ -213,13 +217,15 @@ def test_without_autostart_the_start_service_takes_off():
         rig = Rig(ctx)
         try:
             client = rig.helper.create_client(Trigger, "guidance/start")
-            assert client.wait_for_service(timeout_sec=5.0)
+            assert client.wait_for_service(timeout_sec=HANG_S)
             rig.run(0.5)
-            assert rig.modes == ["IDLE"] and rig.arm == [False] and len(rig.ref_pose) >= 10
+            # The tick at the start has no UAV pose yet; every later one a reference.
+            assert rig.modes == ["IDLE"] and rig.arm == [False]
+            assert len(rig.ref_pose) == 0.5 * TICKS_PER_S
 
             def call():
                 future = client.call_async(Trigger.Request())
-                assert rig.run(5.0, until=future.done)
+                assert spin_until(rig.ex, future.done)             # no time needed
                 return future.result()
             first = call()
             assert first.success and first.message == "take-off requested"

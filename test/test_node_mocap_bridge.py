@@ -1,5 +1,6 @@
-"""mocap_bridge in a private context: 100 Hz mocap -> 50 Hz uav/pose equal to the core's,
-rejection counted and reported, platform/pose only inside the camera cone, Y-up input."""
+"""mocap_bridge in a private context on sim time (the test's /clock, one 10 ms step per mocap
+sample): 100 Hz mocap -> 50 Hz uav/pose equal to the core's, rejection counted and reported,
+platform/pose only inside the camera cone, Y-up input."""
 
 import math
 import pathlib
@@ -14,7 +15,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context, spin_until
+from ros_helpers import SIM_TIME, SimClock, private_context
 
 from mpc_landing.core.evaluation.mission import load_node_block
 from mpc_landing.core.flight import frames
@@ -26,7 +27,7 @@ from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.qos import pipeline_qos
 
 PARAMS = str(config_dir() / "mocap_bridge.yaml")
-RATE_NS = 10_000_000            # 100 Hz mocap
+DT = 0.01                       # sim time per test step [s] = the mocap's 100 Hz
 FAST_DIAG = ["-p", "diagnostics_period_s:=0.2"]
 
 
@@ -45,14 +46,15 @@ def _pose_msg(t_ns: int, p, q) -> PoseStamped:
 
 
 class Rig:
-    """The bridge plus a helper node that plays 100 Hz mocap and records the outputs.
+    """The bridge on sim time plus a helper node that plays 100 Hz mocap, records the outputs
+    and owns the /clock.
 
     Mocap stamps sit on a 10 ms grid shifted by 5 ms, so no sample falls on a 50 Hz output
-    tick (at epoch-sized stamps a tie would be decided by float rounding).
+    tick (a tie would be decided by float rounding).
     """
 
     def __init__(self, ctx):
-        self.node = MocapBridge(context=ctx)
+        self.node = MocapBridge(context=ctx, parameter_overrides=SIM_TIME)
         self.helper = h = rclpy.create_node("test_helper", context=ctx)
         qos = pipeline_qos()
         self.pub_uav = h.create_publisher(PoseStamped, "mocap/uav/pose", qos)
@@ -69,31 +71,21 @@ class Rig:
         self.pad = None
         self.sent_uav: list[PoseStamped] = []
         self.sent_pad: list[PoseStamped] = []
-        self._k = None
+        self.clock = SimClock(self.ex, h, [self.node])
 
-    def now_ns(self) -> int:
-        return self.helper.get_clock().now().nanoseconds
-
-    def feed(self):
-        """Publish every 100 Hz sample due by now."""
-        now = self.now_ns()
-        if self._k is None:
-            self._k = now // RATE_NS
-        while self._k * RATE_NS + RATE_NS // 2 <= now:
-            t_ns = self._k * RATE_NS + RATE_NS // 2
-            self._k += 1
-            for body, pub, sent in ((self.uav, self.pub_uav, self.sent_uav),
-                                    (self.pad, self.pub_pad, self.sent_pad)):
-                if body is not None:
-                    msg = _pose_msg(t_ns, *body(t_ns * 1e-9))
-                    pub.publish(msg)
-                    sent.append(msg)
+    def feed(self, t):
+        """Each step to sim time ``t``: the sample of each body taken 5 ms before."""
+        t_ns = self.clock.t_ns - 5_000_000
+        for body, pub, sent in ((self.uav, self.pub_uav, self.sent_uav),
+                                (self.pad, self.pub_pad, self.sent_pad)):
+            if body is not None:
+                msg = _pose_msg(t_ns, *body(t_ns * 1e-9))
+                pub.publish(msg)
+                sent.append(msg)
 
     def run(self, seconds):
-        spin_until(self.ex, lambda: False, seconds, step_s=0.002, between=self.feed)
-
-    def drain(self):
-        spin_until(self.ex, lambda: False, 0.1, step_s=0.002)
+        """Step for ``seconds`` [s] of sim time, every output received when it returns."""
+        self.clock.run(seconds, DT, before=self.feed)
 
     def close(self):
         self.ex.shutdown()
@@ -119,9 +111,8 @@ def test_100hz_input_gives_50hz_output_equal_to_the_core():
         try:
             rig.uav = _moving([0.5, 0.2, 1.0], v, frames.quat_from_euler(0.0, 0.0, 0.3))
             rig.run(1.0)
-            rig.drain()
             proc = rig.node.uav_proc
-            assert proc.rejected_total == 0 and proc.accepted == len(rig.sent_uav) >= 80
+            assert proc.rejected_total == 0 and proc.accepted == len(rig.sent_uav) == 100
             # The same samples through the core alone.
             core = MocapProcessor(load_node_block("mocap_bridge.yaml", "mocap", MocapConfig))
             expected = []
@@ -157,8 +148,8 @@ def test_nan_sample_is_rejected_counted_and_reported():
             rig.uav = good
             rig.run(0.2)
             rig.uav = lambda t: (np.array([np.nan, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
-            assert spin_until(rig.ex, lambda: math.isnan(rig.sent_uav[-1].pose.position.x), 1.0,
-                              step_s=0.002, between=rig.feed)
+            rig.clock.step(DT, rig.feed)
+            assert math.isnan(rig.sent_uav[-1].pose.position.x)
             rig.uav = good                                       # exactly one NaN sample
             n_diag = len(rig.diag)
             rig.run(0.5)
@@ -166,7 +157,7 @@ def test_nan_sample_is_rejected_counted_and_reported():
             assert proc.rejected["non_finite"] == 1 and proc.rejected_total == 1
             assert proc.accepted == len(rig.sent_uav) - 1
             assert all(math.isfinite(m.pose.position.x) for m in rig.poses)
-            assert len(rig.poses) >= 30                                      # kept flowing
+            assert len(rig.poses) >= 0.6 * 50                                # kept flowing
             report = {kv.key: kv.value for st in rig.diag[-1].status if st.name.endswith(": uav")
                       for kv in st.values}
             assert len(rig.diag) > n_diag
@@ -182,7 +173,6 @@ def test_platform_pose_only_inside_the_camera_cone():
             rig.uav = _moving([0.0, 0.0, 2.0], [0.02, 0.0, 0.0])
             rig.pad = _moving([0.0, 0.0, 0.3], [0.02, 0.0, 0.0])              # under the UAV
             rig.run(0.6)
-            rig.drain()
             seen = list(rig.platform)
             assert len(seen) >= 20
             pad_out = [conv.pose_from_msg(m) for m in seen]
@@ -198,7 +188,6 @@ def test_platform_pose_only_inside_the_camera_cone():
             outputs_before = rig.node.pad_proc.outputs
             n_uav = len(rig.poses)
             rig.run(1.0)
-            rig.drain()
             assert len(rig.platform) == len(seen)                              # none more
             assert len(rig.poses) - n_uav >= 40                                # UAV still flows
             # The jump is first rejected, then re-acquired; its outputs are all outside.
@@ -219,7 +208,6 @@ def test_y_up_input_is_converted_to_map():
             assert rig.node.mocap_cfg.y_up
             rig.uav = _moving([1.0, 2.0, 3.0], [0.1, 0.0, 0.0], q_yup)
             rig.run(0.6)
-            rig.drain()
             assert len(rig.poses) >= 20
             for m in rig.poses:
                 s = conv.pose_from_msg(m)

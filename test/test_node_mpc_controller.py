@@ -1,5 +1,6 @@
-"""mpc_controller in a private context: paired setpoints equal the core's, stale input
-stops them, bad parameters refuse to start naming the parameter."""
+"""mpc_controller in a private context on sim time (the test's /clock, one 20 ms step per
+tick): paired setpoints equal the core's, stale input stops them, bad parameters refuse to
+start naming the parameter."""
 
 import pathlib
 import subprocess
@@ -11,7 +12,7 @@ import rclpy
 import yaml
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context, spin_until
+from ros_helpers import SIM_TIME, SimClock, private_context, spin_until
 from std_msgs.msg import Bool
 
 from mpc_landing.core.flight import frames
@@ -26,13 +27,15 @@ from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 PARAMS = str(config_dir() / "mpc_controller.yaml")
 POS, REF = np.array([0.2, -0.1, 0.8]), np.array([0.5, 0.3, 1.0])
 YAW = 0.4
+DT = 0.02                      # sim time per test step [s] = one controller tick (50 Hz)
 
 
 class Rig:
-    """The controller plus a helper node that feeds it and records its output."""
+    """The controller on sim time plus a helper node that feeds it, records its output and
+    owns the /clock."""
 
     def __init__(self, ctx):
-        self.node = MpcController(context=ctx)
+        self.node = MpcController(context=ctx, parameter_overrides=SIM_TIME)
         self.helper = rclpy.create_node("test_helper", context=ctx)
         qos = pipeline_qos()
         h = self.helper
@@ -48,18 +51,23 @@ class Rig:
         self.ex.add_node(self.node)
         self.ex.add_node(h)
         self.send_pose = True
+        self.clock = SimClock(self.ex, h, [self.node])
 
     def now(self):
-        return self.helper.get_clock().now().nanoseconds * 1e-9
+        return self.clock.t
 
-    def feed(self):
-        t = self.now()
+    def feed(self, t):
+        """Each step, before the tick at ``t``: state and reference stamped ``t``."""
         q = frames.quat_from_euler(0.0, 0.0, YAW)
         if self.send_pose:
             self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, POS, q), "map"))
         self.pub_twist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
         self.pub_rpose.publish(conv.pose_to_msg(PoseSample(t, REF, q), "map"))
         self.pub_rtwist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
+
+    def run(self, seconds, until=None):
+        """Step for ``seconds`` [s] of sim time or until ``until()``."""
+        return self.clock.run(seconds, DT, before=self.feed, until=until)
 
     def close(self):
         self.ex.shutdown()
@@ -72,8 +80,8 @@ def test_paired_setpoints_equal_the_core():
         rig = Rig(ctx)
         try:
             rig.pub_arm.publish(Bool(data=True))
-            assert spin_until(rig.ex, lambda: len(rig.att) >= 3 and len(rig.thr) >= 3, 10.0,
-                              between=rig.feed)
+            assert rig.run(1.0, until=lambda: len(rig.att) >= 3 and len(rig.thr) >= 3)
+            assert len(rig.att) == len(rig.thr) == rig.clock.steps      # one per tick
             for a, b in zip(rig.att, rig.thr):
                 assert a.header.stamp == b.header.stamp
             # The first command after arming, recomputed by the core from the same inputs.
@@ -94,19 +102,21 @@ def test_stale_pose_stops_setpoints_and_disarm_silences():
         rig = Rig(ctx)
         try:
             rig.pub_arm.publish(Bool(data=True))
-            assert spin_until(rig.ex, lambda: len(rig.att) >= 5, 10.0, between=rig.feed)
+            assert rig.run(1.0, until=lambda: len(rig.att) >= 5)
             rig.send_pose = False
-            spin_until(rig.ex, lambda: False, 0.3, between=rig.feed)     # pose goes stale
-            n = len(rig.att)
-            spin_until(rig.ex, lambda: False, 0.5, between=rig.feed)
+            rig.run(0.3)                                                # pose goes stale
+            n, skipped = len(rig.att), rig.node.counts["skipped_stale"]
+            assert n >= 5 + 0.1 / DT - 1 and skipped >= 0.15 / DT   # fresh for 0.1 s only
+            rig.run(0.5)
             assert len(rig.att) == n                                    # nothing more
-            assert rig.node.counts["skipped_stale"] >= 10
+            assert rig.node.counts["skipped_stale"] - skipped == round(0.5 / DT)  # every tick
             rig.send_pose = True
-            assert spin_until(rig.ex, lambda: len(rig.att) > n, 5.0, between=rig.feed)
+            rig.clock.step(DT, rig.feed)
+            assert len(rig.att) == n + 1                                # the next tick
             rig.pub_arm.publish(Bool(data=False))
-            spin_until(rig.ex, lambda: not rig.node._armed, 5.0, between=rig.feed)
+            assert spin_until(rig.ex, lambda: not rig.node._armed)      # no time needed
             n = len(rig.att)
-            spin_until(rig.ex, lambda: False, 0.3, between=rig.feed)
+            rig.run(0.3)
             assert len(rig.att) == n
         finally:
             rig.close()
@@ -118,7 +128,7 @@ def test_nan_pose_is_rejected_and_counted():
         try:
             msg = conv.pose_to_msg(PoseSample(rig.now(), np.array([np.nan, 0.0, 1.0])), "map")
             rig.pub_pose.publish(msg)
-            assert spin_until(rig.ex, lambda: rig.node.guard.rejected["uav_pose.non_finite"] == 1, 5.0)
+            assert spin_until(rig.ex, lambda: rig.node.guard.rejected["uav_pose.non_finite"] == 1)
             assert rig.node._pose is None
         finally:
             rig.close()

@@ -1,6 +1,6 @@
-"""target_estimator in a private context: the velocity of a constant-velocity platform,
-detected -> false after lost_timeout, the measurement time carried for the age, bad input
-and bad parameters."""
+"""target_estimator in a private context on sim time (the test's /clock, 10 ms steps): the
+velocity of a constant-velocity platform, detected -> false after lost_timeout, the
+measurement time carried for the age, bad input and bad parameters."""
 
 import math
 import pathlib
@@ -14,7 +14,7 @@ import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context, spin_until
+from ros_helpers import SIM_TIME, SimClock, private_context, spin_until
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
@@ -25,20 +25,21 @@ from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
 
 PARAMS = str(config_dir() / "target_estimator.yaml")
-CAMERA_NS = 20_000_000            # 50 Hz platform/pose
+DT = 0.01                         # sim time per test step [s]
 P0, V = np.array([0.4, -0.2, 0.3]), np.array([0.5, -0.3, 0.0])
 
 
 class Rig:
-    """The estimator plus a helper that plays the camera and records the target topics."""
+    """The estimator on sim time plus a helper that plays the camera, records the target
+    topics and owns the /clock."""
 
     def __init__(self, ctx):
-        self.node = TargetEstimatorNode(context=ctx)
+        self.node = TargetEstimatorNode(context=ctx, parameter_overrides=SIM_TIME)
         self.helper = h = rclpy.create_node("test_helper", context=ctx)
         qos = pipeline_qos()
         self.pub = h.create_publisher(PoseStamped, "platform/pose", qos)
         self.pose, self.twist, self.accel, self.last = [], [], [], []
-        self.detected = []                       # (helper clock at receipt [s], value)
+        self.detected = []                       # (sim time at receipt [s], value)
         h.create_subscription(PoseStamped, "target/pose", self.pose.append, qos)
         h.create_subscription(TwistStamped, "target/twist", self.twist.append, qos)
         h.create_subscription(AccelStamped, "target/accel", self.accel.append, qos)
@@ -50,23 +51,18 @@ class Rig:
         self.ex.add_node(h)
         self.camera_on = True
         self.sent: list[float] = []              # stamps of the published measurements [s]
-        self._k = None
         self._t0 = None
+        self.clock = SimClock(self.ex, h, [self.node])
 
     def now(self) -> float:
-        return self.helper.get_clock().now().nanoseconds * 1e-9
+        """Sim time [s] (the node's clock, which follows the test's /clock)."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
-    def feed(self):
-        """Publish the 50 Hz measurements due by now (stamps 10 ms off the node's ticks)."""
-        now = self.helper.get_clock().now().nanoseconds
-        if self._k is None:
-            self._k = now // CAMERA_NS
-        while self._k * CAMERA_NS + CAMERA_NS // 2 <= now:
-            t_ns = self._k * CAMERA_NS + CAMERA_NS // 2
-            self._k += 1
-            if not self.camera_on:
-                continue
-            t = t_ns * 1e-9
+    def feed(self, t):
+        """The 50 Hz camera: a measurement stamped ``t`` every other step, on the odd 10 ms
+        (between the node's ticks)."""
+        if self.clock.steps % 2 == 1 and self.camera_on:
+            t_ns = self.clock.t_ns
             self._t0 = t if self._t0 is None else self._t0
             msg = PoseStamped()
             msg.header.stamp = Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
@@ -80,8 +76,9 @@ class Rig:
     def truth(self, t):
         return P0 + V * (t - self._t0)
 
-    def run(self, seconds, until=lambda: False):
-        return spin_until(self.ex, until, seconds, step_s=0.002, between=self.feed)
+    def run(self, seconds, until=None, camera=True):
+        """Step for ``seconds`` [s] of sim time or until ``until()``."""
+        return self.clock.run(seconds, DT, before=self.feed if camera else None, until=until)
 
     def close(self):
         self.ex.shutdown()
@@ -94,7 +91,8 @@ def test_constant_velocity_platform_gives_its_velocity():
         rig = Rig(ctx)
         try:
             rig.run(2.0)
-            assert len(rig.sent) >= 90 and rig.node.estimator.accepted >= 0.9 * len(rig.sent)
+            assert len(rig.sent) == 100 and rig.node.estimator.accepted == len(rig.sent)
+            assert rig.node.counts["published"] == 2.0 / 0.02 + 1     # every tick, t0 too
             assert rig.node.estimator.rejected_gate == 0
             # The last half second: velocity within 2 cm/s, position (predicted to the
             # tick) within 1 cm, acceleration near zero.
@@ -151,13 +149,13 @@ def test_nan_measurement_is_rejected_and_counted():
         rig = Rig(ctx)
         try:
             msg = PoseStamped()
-            msg.header.stamp = rig.helper.get_clock().now().to_msg()
+            msg.header.stamp = conv.ns_to_stamp(rig.clock.t_ns)
             msg.pose.position.x = math.nan
             msg.pose.orientation.w = 1.0
             rig.pub.publish(msg)
             rejected = rig.node.guard.rejected
-            assert spin_until(rig.ex, lambda: rejected["platform_pose.non_finite"] == 1, 5.0)
-            spin_until(rig.ex, lambda: len(rig.detected) >= 5, 2.0)
+            assert spin_until(rig.ex, lambda: rejected["platform_pose.non_finite"] == 1)
+            assert rig.run(1.0, until=lambda: len(rig.detected) >= 5, camera=False)
             assert rig.node.estimator.accepted == 0
             assert not any(d for _, d in rig.detected) and rig.last == []   # no track, no age
         finally:
