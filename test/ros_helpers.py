@@ -48,23 +48,28 @@ def free_udp_port() -> int:
         return so.getsockname()[1]
 
 
-def spin_ready(executor: SingleThreadedExecutor, limit: int = 100_000) -> int:
-    """Run every callback that is ready now, and the ones they make ready, until a wait
-    without timeout finds nothing; returns how many ran. Never sleeps."""
-    ran = 0
+def spin_ready(executor: SingleThreadedExecutor, until=None, limit: int = 1_000_000) -> int:
+    """Run every callback that is ready now, and the ones they make ready, until a fresh
+    wait without timeout finds nothing or ``until()`` holds; returns how many ran. Never
+    sleeps. (A graph that answers itself, as a lockstep plant with a controller, runs until
+    ``until``.)"""
+    ran = timeouts = 0
     while ran < limit:
-        batch = 0
         try:
-            while True:
-                handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
-                handler()
-                if handler.exception() is not None:
-                    raise handler.exception()
-                batch += 1
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
         except TimeoutException:
-            pass
-        ran += batch
-        if batch == 0:
+            # The first one may only end the batch of an earlier wait; the second comes
+            # from a fresh wait that found nothing.
+            timeouts += 1
+            if timeouts == 2:
+                return ran
+            continue
+        timeouts = 0
+        handler()
+        if handler.exception() is not None:
+            raise handler.exception()
+        ran += 1
+        if until is not None and until():
             return ran
     raise AssertionError(f"spin_ready: still busy after {limit} callbacks")
 
@@ -89,6 +94,14 @@ def settle(executor: SingleThreadedExecutor, condition, what: str) -> None:
     time (a hang, not a slow machine)."""
     if not spin_until(executor, condition, HANG_S, step_s=0.001):
         raise AssertionError(f"hung for {HANG_S:.0f} s waiting for {what}")
+
+
+def take_over_timer(node, callback):
+    """Cancel ``node``'s timer that calls ``callback`` (a bound method of the node, e.g. a
+    steady-clock tick): the test calls it itself, at the times it chooses. Returns it."""
+    timer = next(t for t in node.timers if t.callback == callback)
+    timer.cancel()
+    return callback
 
 
 def ros_timers_idle(node) -> bool:

@@ -1,11 +1,10 @@
 """Bags: schemas from the installed .msg files, rosbag2 metadata.yaml v9, a recording made in
-a private context read back with the mcap libraries, replay timing and /clock, and clear
-errors for a missing or corrupt bag."""
+a private context on sim time (the test's /clock: log times are exact) read back with the mcap
+libraries, replay order, pacing and /clock, and clear errors for a missing or corrupt bag."""
 
 import math
 import pathlib
 import shutil
-import statistics
 import sys
 import time
 
@@ -19,7 +18,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from ros_helpers import private_context, spin_until
+from ros_helpers import SIM_TIME, SimClock, private_context, spin_ready, spin_until
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
@@ -49,11 +48,12 @@ def _pose(k: int) -> PoseStamped:
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """Record N_POSE poses and N_ARM arm flags published in-process, then close the bag."""
+    """Record N_POSE poses and N_ARM arm flags published in-process, one per POSE_DT_S step of
+    the test's sim time, then close the bag."""
     out = tmp_path_factory.mktemp("bags") / "flight"
-    sent = {"/uav/pose": [], "/guidance/arm": []}      # (wall time [ns], message)
+    sent = {"/uav/pose": [], "/guidance/arm": []}      # (sim time when sent [ns], message)
     with private_context() as ctx:
-        rec = Recorder(context=ctx, parameter_overrides=[
+        rec = Recorder(context=ctx, parameter_overrides=SIM_TIME + [
             Parameter("out", value=str(out)),
             Parameter("topics", value=["uav/pose", "guidance/*"]),
             Parameter("discovery_period_s", value=0.05)])
@@ -65,23 +65,21 @@ def recorded(tmp_path_factory):
         ex.add_node(helper)
         try:
             assert spin_until(ex, lambda: pub_pose.get_subscription_count() > 0
-                              and pub_arm.get_subscription_count() > 0, 5.0)
-            t0, k = time.monotonic(), 0
-
-            def publish_due():
-                nonlocal k
-                while k < N_POSE and time.monotonic() >= t0 + k * POSE_DT_S:
-                    msg = _pose(k)
-                    sent["/uav/pose"].append((time.time_ns(), msg))
-                    pub_pose.publish(msg)
-                    if k % ARM_EVERY == 0:
-                        flag = Bool(data=(k // ARM_EVERY) % 2 == 0)
-                        sent["/guidance/arm"].append((time.time_ns(), flag))
-                        pub_arm.publish(flag)
-                    k += 1
-
-            assert spin_until(ex, lambda: rec.writer.message_count >= N_POSE + N_ARM, 5.0,
-                              step_s=0.002, between=publish_due)
+                              and pub_arm.get_subscription_count() > 0)
+            clock = SimClock(ex, helper, [rec])
+            for k in range(N_POSE):
+                if k:
+                    clock.step(POSE_DT_S)                  # the recorder's clock reads t_k
+                msg = _pose(k)
+                sent["/uav/pose"].append((clock.t_ns, msg))
+                pub_pose.publish(msg)
+                if k % ARM_EVERY == 0:
+                    flag = Bool(data=(k // ARM_EVERY) % 2 == 0)
+                    sent["/guidance/arm"].append((clock.t_ns, flag))
+                    pub_arm.publish(flag)
+                spin_ready(ex)
+            assert rec.writer.message_count == N_POSE + N_ARM
+            assert not rec.counts["dropped_before_clock"]
             subscribed = rec.subscribed
             md = rec.close()
         finally:
@@ -123,8 +121,8 @@ def test_mcap_decodes_to_the_values_sent_with_the_ros2_profile(recorded):
         p, q = got.pose.position, got.pose.orientation
         assert (p.x, p.y, p.z) == (sent.pose.position.x, sent.pose.position.y, sent.pose.position.z)
         assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, sent.pose.orientation.z, sent.pose.orientation.w)
-        # Log time = receive time on the node clock (ROS time = system time here).
-        assert 0 <= message.log_time - sent_ns < 0.5e9
+        # Log time = receive time on the node clock: the sim time it was sent at.
+        assert message.log_time == sent_ns
     arms = [decoded.data for _, decoded in by_topic["/guidance/arm"]]
     assert arms == [m.data for _, m in recorded["sent"]["/guidance/arm"]] == [True, False] * 2
     # Channel metadata as rosbag2 writes it: the publishers' QoS as a YAML string.
@@ -180,9 +178,8 @@ def test_metadata_yaml_matches_the_mcap(recorded):
     assert info["message_count"] == st.message_count == N_POSE + N_ARM
     assert info["starting_time"]["nanoseconds_since_epoch"] == st.message_start_time
     assert info["duration"]["nanoseconds"] == st.message_end_time - st.message_start_time
-    # 19 pose periods of 20 ms, give or take scheduling.
-    assert info["duration"]["nanoseconds"] == pytest.approx((N_POSE - 1) * POSE_DT_S * 1e9,
-                                                            abs=0.06e9)
+    # 19 pose periods of 20 ms of sim time.
+    assert info["duration"]["nanoseconds"] == round((N_POSE - 1) * POSE_DT_S * 1e9)
     assert info["files"] == [{"path": "flight_0.mcap",
                               "starting_time": info["starting_time"],
                               "duration": info["duration"], "message_count": st.message_count}]
@@ -305,11 +302,12 @@ def test_replay_at_rate_2_keeps_the_timing_and_publishes_clock(recorded):
         ex.add_node(sink)
         try:
             pubs = list(node._pubs.values()) + [node._pub_clock]
-            assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs), 5.0)
+            assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs))
+            resumed = time.monotonic()                  # playback starts after this [s, steady]
             node.resume()
             assert spin_until(ex, lambda: node.done and len(got["/uav/pose"]) == N_POSE
-                              and len(got["/guidance/arm"]) == N_ARM, 5.0, step_s=0.001)
-            spin_until(ex, lambda: False, 0.05, step_s=0.005)     # the last /clock in flight
+                              and len(got["/guidance/arm"]) == N_ARM, step_s=0.001)
+            spin_ready(ex)                                   # the last /clock taken too
         finally:
             ex.shutdown()
             node.destroy_node()
@@ -317,18 +315,17 @@ def test_replay_at_rate_2_keeps_the_timing_and_publishes_clock(recorded):
     # Every message, byte for byte as recorded.
     for topic in ("/uav/pose", "/guidance/arm"):
         assert [d for _, d in got[topic]] == [m.data for m in stored[topic]]
-    # Inter-arrival = original / rate.
-    recv = [t for t, _ in got["/uav/pose"]]
-    logged = [m.log_time_ns * 1e-9 for m in stored["/uav/pose"]]
-    span_log = logged[-1] - logged[0]
-    assert recv[-1] - recv[0] == pytest.approx(span_log / 2.0, abs=0.03)
-    gap_err = [abs((r1 - r0) - (l1 - l0) / 2.0)
-               for r0, r1, l0, l1 in zip(recv, recv[1:], logged, logged[1:])]
-    assert statistics.median(gap_err) < 0.008
+    # Paced at rate 2: no message goes out before its log time / rate after the start. Only
+    # this one-sided bound is asserted: a busy machine may publish late, never early (how
+    # late is the machine's business, not the replayer's).
+    start_log = md.starting_time_ns
+    for topic in ("/uav/pose", "/guidance/arm"):
+        for (t_recv, _), m in zip(got[topic], stored[topic]):
+            assert t_recv - resumed >= (m.log_time_ns - start_log) * 1e-9 / 2.0 - 0.001
     # /clock: the bag's log time, never backwards, within the bag, at every message's time.
     ns = [c.clock.sec * 10**9 + c.clock.nanosec
           for c in (deserialize_message(d, ClockMsg) for _, d in got["/clock"])]
-    assert ns == sorted(ns) and len(ns) >= N_POSE + N_ARM
+    assert ns == sorted(ns) and len(set(ns)) == len(ns)
     assert md.starting_time_ns <= ns[0] and ns[-1] <= md.end_time_ns
     assert {m.log_time_ns for ms in stored.values() for m in ms} <= set(ns)
     assert node.counts["/uav/pose"] == N_POSE and node.passes == 1
@@ -349,9 +346,9 @@ def test_replay_loops_a_filtered_topic(recorded):
         ex.add_node(sink)
         try:
             assert node.topics == ("/uav/pose",) and node._pub_clock is None
-            assert spin_until(ex, lambda: node._pubs["/uav/pose"].get_subscription_count() > 0, 5.0)
+            assert spin_until(ex, lambda: node._pubs["/uav/pose"].get_subscription_count() > 0)
             node.resume()
-            assert spin_until(ex, lambda: len(got) >= N_POSE + 5, 5.0, step_s=0.002)
+            assert spin_until(ex, lambda: len(got) >= N_POSE + 5, step_s=0.002)
             assert node.passes >= 2 and not node.done
         finally:
             ex.shutdown()
@@ -423,9 +420,9 @@ def test_typed_topic_is_subscribed_at_once_and_again_for_best_effort_publishers(
             assert rec.subscribed == {"/mocap/pose": "geometry_msgs/msg/PoseStamped"}
             assert rec._subs["/mocap/pose"][2].reliability == "reliable"
             pub = helper.create_publisher(PoseStamped, "mocap/pose", sensor_qos())
-            assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 5.0)
+            assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
             assert rec._subs["/mocap/pose"][2].reliability == "best_effort"
-            assert spin_until(ex, lambda: rec.writer.message_count >= 3, 5.0,
+            assert spin_until(ex, lambda: rec.writer.message_count >= 3,
                               between=lambda: pub.publish(_pose(7)))
             md = rec.close()
         finally:

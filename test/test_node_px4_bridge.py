@@ -1,16 +1,23 @@
-"""px4_bridge in a private context against the PX4-like peer on real UDP: paired setpoints
-and an arm request end with PX4 in OFFBOARD, armed, receiving the FRD -> NED attitude;
-bad parameters refuse to start naming the parameter."""
-
-import socket
-import time
+"""px4_bridge in a private context against the PX4-like peer on real UDP (free ports), on sim
+time: the test owns /clock, calls the bridge's 50 Hz tick once per 20 ms sim step and polls
+the peer at the same sim time, so every decision happens at a known time. Paired setpoints
+and an arm request end with PX4 in OFFBOARD, armed, receiving the FRD -> NED attitude, the
+mode request only after 1 s of streaming; bad parameters refuse to start naming the
+parameter."""
 
 import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context, spin_until
+from ros_helpers import (
+    SIM_TIME,
+    SimClock,
+    free_udp_port,
+    private_context,
+    spin_ready,
+    take_over_timer,
+)
 from std_msgs.msg import Bool
 
 from mpc_landing.core.flight import frames
@@ -21,20 +28,17 @@ from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.px4_bridge import Px4Bridge
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 
-
-def _free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
-        so.bind(("127.0.0.1", 0))
-        return so.getsockname()[1]
+DT = 0.02                      # sim time per step [s] = one bridge tick (rate_hz 50)
 
 
 def test_bridge_gets_peer_to_offboard_and_armed():
-    px4_port, comp_port = _free_port(), _free_port()
+    px4_port, comp_port = free_udp_port(), free_udp_port()
     peer = Px4Peer(px4_port, comp_port)
     q = frames.quat_from_euler(0.1, 0.0, 0.5)
     args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}"]
     with private_context(args) as ctx:
-        node = Px4Bridge(context=ctx)
+        node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
+        tick = take_over_timer(node, node._on_tick)     # the 50 Hz steady tick
         helper = rclpy.create_node("test_helper", context=ctx)
         pub_att = helper.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", pipeline_qos())
         pub_thr = helper.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", pipeline_qos())
@@ -42,32 +46,45 @@ def test_bridge_gets_peer_to_offboard_and_armed():
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(helper)
-        last = [0.0]
+        clock = SimClock(ex, helper, [node])
         first_sp = []
 
-        def between():
-            peer.poll(time.monotonic())
+        def setpoint(t):
+            att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, q, 0.6), "map")
+            pub_att.publish(att)
+            pub_thr.publish(thr)
+
+        def step():
+            """One sim step: a setpoint stamped at the new time, /clock, the bridge's tick,
+            then PX4 handles what arrived (its answers reach the bridge at the next tick)."""
+            clock.step(DT, before=setpoint)
+            tick()
+            spin_ready(ex)
+            peer.poll(clock.t)
             if peer.counts["SET_ATTITUDE_TARGET"] and not first_sp:
-                first_sp.append(time.monotonic())
-            if time.monotonic() - last[0] >= 0.02:
-                last[0] = time.monotonic()
-                t = helper.get_clock().now().nanoseconds * 1e-9
-                att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, q, 0.6), "map")
-                pub_att.publish(att)
-                pub_thr.publish(thr)
+                first_sp.append(clock.t)
 
         try:
+            peer.poll(clock.t)          # PX4 is up first: its heartbeat tells udpin where to send
             pub_arm.publish(Bool(data=True))
-            assert spin_until(ex, lambda: peer.armed, 10.0, step_s=0.005, between=between), \
-                (peer.events, node.session.counts)
+            spin_ready(ex)
+            for _ in range(round(10.0 / DT)):              # at most 10 s of sim time
+                step()
+                if peer.armed:
+                    break
+            assert peer.armed, (peer.events, node.session.counts)
             assert peer.mode == "OFFBOARD"
-            assert spin_until(ex, lambda: peer.setpoint is not None, 2.0, step_s=0.005,
-                              between=between)
+            step()
+            assert peer.setpoint is not None
             assert np.allclose(peer.setpoint[1], frames.quat_map_flu_to_ned_frd(q), atol=1e-6)
             assert abs(peer.setpoint[2] - 0.6) < 1e-6
-            # The mode request came only after >= 1 s of streaming.
+            # The mode request came after 1 s of streaming by the node clock (sim time), at
+            # the first tick that had it, seen by PX4 in the same step.
             t_mode = [t for t, e in peer.events if e == "mode OFFBOARD"][0]
-            assert t_mode - first_sp[0] >= 0.9  # 1 s by the node clock, seen at the peer
+            assert 1.0 - 1e-9 <= t_mode - first_sp[0] <= 1.0 + DT + 1e-9
+            # Armed at the first tick that knew OFFBOARD: after PX4's next 1 Hz heartbeat.
+            t_armed = [t for t, e in peer.events if e == "armed"][0]
+            assert t_mode < t_armed <= t_mode + 1.0 + 2 * DT + 1e-9
         finally:
             ex.shutdown()
             node.destroy_node()

@@ -1,15 +1,15 @@
-"""sim_plant in a private context: the watchdog paces an idle lockstep plant and the mocap
-comes at the scenario's rate of sim time; a responding controller drives it one step per
-setpoint, faster than real time, with no watchdog step; half and non-finite setpoints never
-reach the plant; disarm stops the motors (real-time mode); in MAVLink mode px4_bridge flies it through the
-plant's PX4-like peer and offboard loss ends in AUTO.LAND on the ground; bad parameters
-refuse to start.
+"""sim_plant in a private context, its time in the test's hands: the watchdog paces an idle
+lockstep plant once per watchdog_s of (test-driven) wall time and the mocap comes at the
+scenario's rate of sim time; a responding controller drives it one step per setpoint with
+no watchdog step; half and non-finite setpoints never reach the plant; disarm stops the
+motors (real-time mode: sim time never runs ahead of the wall clock); in MAVLink mode
+px4_bridge flies it through the plant's PX4-like peer and offboard loss ends in AUTO.LAND on
+the ground; bad parameters refuse to start.
 Plus the pure pairing/pacing helpers of core/sim/lockstep.py."""
 
 import json
 import math
 import pathlib
-import socket
 import subprocess
 import sys
 import time
@@ -22,7 +22,15 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_helpers import private_context, spin_until
+from ros_helpers import (
+    SIM_TIME,
+    free_udp_port,
+    private_context,
+    settle,
+    spin_ready,
+    spin_until,
+    take_over_timer,
+)
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
@@ -100,6 +108,23 @@ class Rig:
         self.helper.destroy_node()
 
 
+class DrivenWall:
+    """The plant's wall clock in the test's hands.
+
+    SimPlant reads the steady clock only through ``_wall()`` (the lockstep watchdog, the
+    MAVLink peer and its AUTO.LAND, the real-time factor) and polls the watchdog from a
+    steady-clock ``_on_tick`` timer. Both are taken over: ``t`` [s] is the wall time the
+    plant sees, and ``tick()`` is that poll, run when the test says.
+    """
+
+    def __init__(self, node, t0: float = 1000.0):
+        self.t = t0
+        node._wall = lambda: self.t
+        node._wall0 = node._last_step_wall = t0
+        node.pacer.start(t0)
+        self.tick = take_over_timer(node, node._on_tick)
+
+
 def hover_answer(rig, stamp):
     """A controller that answers each tick with the paired hover setpoint stamped at it."""
     t = conv.stamp_to_sec(stamp)
@@ -124,16 +149,21 @@ def test_watchdog_paces_idle_lockstep_and_mocap_follows_sim_time(tmp_path):
         rig = Rig(ctx)
         try:
             assert rig.node.scenario.name == "default" and rig.node.scenario.seed == 7
-            wall0 = time.monotonic()
-            assert spin_until(rig.ex, lambda: rig.sim_s() >= 2.0 and rig.clock
-                              and rig.clock[-1] >= 2.0, 10.0, step_s=0.002)
-            wall = time.monotonic() - wall0
+            wall = DrivenWall(rig.node)
             steps = rig.node.pacer.steps
+            for k in range(100):                                 # 2 s of sim time
+                wall.t += 0.006                                  # 0.6 watchdog_s: not yet
+                wall.tick()
+                assert steps["watchdog"] == k
+                wall.t += 0.006                                  # 1.2 watchdog_s: one step
+                wall.tick()
+                assert steps["watchdog"] == k + 1
+                spin_ready(rig.ex)
             n = steps["watchdog"]
             assert set(steps) == {"watchdog"}                    # nobody sent a setpoint
             assert rig.node.sim_time_ns == n * 20_000_000        # N watchdog periods = N steps
-            assert 0.3 * wall / 0.01 <= n <= wall / 0.01 + 1     # about one step per 10 ms
             assert rig.clock[-1] == pytest.approx(n * 0.02, abs=1e-9)
+            assert rig.clock[-n:] == pytest.approx([0.02 * (k + 1) for k in range(n)])
             # Mocap at the scenario's 100 Hz of *sim* time, stamped on its grid.
             rate = rig.node.scenario.mocap.rate_hz
             for poses in (rig.mocap_uav, rig.mocap_pad):
@@ -143,27 +173,37 @@ def test_watchdog_paces_idle_lockstep_and_mocap_follows_sim_time(tmp_path):
                 assert all(s % 10_000_000 == 0 for s in in_1s)
             assert rig.mocap_uav[0].header.frame_id == "mocap"
             # Ground truth at 50 Hz of sim time: one per step, on the ground, at rest.
-            assert len({conv.stamp_to_ns(m.header.stamp) for m in rig.truth}) >= n - 2
+            assert len({conv.stamp_to_ns(m.header.stamp) for m in rig.truth}) >= n
             assert rig.truth[-1].pose.position.z == pytest.approx(rig.node.scenario.plant.gear_height)
         finally:
             rig.close()
 
 
-def test_lockstep_steps_once_per_setpoint_faster_than_real_time_and_hovers(tmp_path):
+def test_lockstep_steps_once_per_setpoint_never_on_the_watchdog_and_hovers(tmp_path):
     with private_context(_params(tmp_path, scenario=_hover_scenario(tmp_path))) as ctx:
         rig = Rig(ctx, answer=hover_answer)
         try:
-            assert spin_until(rig.ex, lambda: rig.node.counts["setpoints_applied"] >= 1, 5.0,
-                              step_s=0.001)
-            start_watchdog = rig.node.pacer.steps["watchdog"]
-            start_sim, wall0 = rig.sim_s(), time.monotonic()
-            assert spin_until(rig.ex, lambda: rig.sim_s() >= start_sim + 2.0, 10.0, step_s=0.001)
-            wall = time.monotonic() - wall0
-            speed = (rig.sim_s() - start_sim) / wall
-            print(f"lockstep with a responding controller: {speed:.1f} sim s per wall s")
-            assert wall < 2.0                                    # faster than real time
             node = rig.node
-            assert node.pacer.steps["watchdog"] == start_watchdog   # never waited it out
+            wall = DrivenWall(node)
+            applied = lambda: node.counts["setpoints_applied"] >= 1   # noqa: E731
+            for _ in range(10):
+                # Until the helper has answered a /clock: watchdog_s passes, the plant steps.
+                if spin_ready(rig.ex, until=applied) or applied():
+                    break
+                wall.t += node.pacer.watchdog_s * 1.05
+                wall.tick()
+            assert applied()
+            # From here the wall clock stands still: only setpoints can step the plant, each
+            # in the callback that completes it, so the graph runs on by itself.
+            start_watchdog = node.pacer.steps["watchdog"]
+            start_sim, start_sp = rig.sim_s(), node.pacer.steps["setpoint"]
+            wall0 = time.monotonic()
+            spin_ready(rig.ex, until=lambda: rig.sim_s() >= start_sim + 2.0)
+            print(f"lockstep with a responding controller: "
+                  f"{2.0 / (time.monotonic() - wall0):.1f} sim s per wall s (not asserted)")
+            assert rig.sim_s() == pytest.approx(start_sim + 2.0)
+            assert node.pacer.steps["watchdog"] == start_watchdog
+            assert node.pacer.steps["setpoint"] - start_sp == round(2.0 / 0.02)
             # One step per applied setpoint (each one stamped at the tick it answers).
             assert node.pacer.steps["setpoint"] in (node.counts["setpoints_applied"],
                                                     node.counts["setpoints_applied"] - 1)
@@ -181,8 +221,13 @@ def test_half_and_non_finite_setpoints_never_reach_the_plant(tmp_path):
     with private_context(args) as ctx:
         rig = Rig(ctx, answer=attitude_only_answer)
         try:
-            assert spin_until(rig.ex, lambda: rig.sim_s() >= 0.5, 10.0, step_s=0.002)
             node = rig.node
+            wall = DrivenWall(node)
+            for _ in range(25):                                  # 0.5 s of sim time
+                wall.t += 0.0105
+                wall.tick()
+                spin_ready(rig.ex)
+            assert rig.sim_s() == pytest.approx(0.5)
             assert node.counts["setpoints_received"] == 0 and node.sim.truth().sent == 0
             assert node.pairer.discarded["attitude"] >= 10 and node.pairer.discarded["thrust"] >= 10
             assert set(node.pacer.steps) == {"watchdog"}
@@ -193,10 +238,11 @@ def test_half_and_non_finite_setpoints_never_reach_the_plant(tmp_path):
             att.quaternion.x = math.nan
             rig.pub_att.publish(att)
             rig.pub_thr.publish(thr)
-            assert spin_until(rig.ex, lambda: node.rejected["invalid_orientation"] == 1, 5.0)
+            spin_ready(rig.ex)
+            assert node.rejected["invalid_orientation"] == 1
             assert node.counts["setpoints_applied"] == 0 and node.sim.truth().sent == 0
             rig.diag.clear()
-            assert spin_until(rig.ex, lambda: rig.diag, 5.0)
+            assert spin_until(rig.ex, lambda: rig.diag)          # its steady timer: 0.1 s
             values = {kv.key: kv.value for kv in rig.diag[-1].status[0].values}
             assert int(values["half_discarded.attitude"]) >= 10
             assert values["rejected.invalid_orientation"] == "1"
@@ -210,16 +256,16 @@ def test_disarm_stops_the_motors_in_real_time_mode_and_touchdown_is_reported(tmp
     z0 = 0.5
     args = _params(tmp_path, scenario=_hover_scenario(tmp_path, z0), mode="realtime")
     with private_context(args) as ctx:
+        wall0 = time.monotonic()                     # before the plant and its step timer
         rig = Rig(ctx)
         try:
-            wall0 = time.monotonic()
-            spin_until(rig.ex, lambda: False, 0.3)
+            settle(rig.ex, lambda: rig.sim_s() >= 0.3, "0.3 s of sim time")
             truth = rig.node.sim.truth()
             assert truth.armed and np.all(truth.uav.motor_speeds > 100.0)
             rig.pub_arm.publish(Bool(data=False))
-            assert spin_until(rig.ex, lambda: not rig.node.sim.truth().armed, 5.0)
+            settle(rig.ex, lambda: not rig.node.sim.truth().armed, "the disarm")
             # Motors off: it falls to the ground, and the touchdown is published once.
-            assert spin_until(rig.ex, lambda: rig.touchdowns, 5.0)
+            settle(rig.ex, lambda: rig.touchdowns, "the touchdown")
             truth = rig.node.sim.truth()
             assert not truth.armed and np.all(truth.uav.motor_speeds < 1.0)
             assert rig.truth[-1].pose.position.z < z0 - 0.2
@@ -227,90 +273,98 @@ def test_disarm_stops_the_motors_in_real_time_mode_and_touchdown_is_reported(tmp
             assert td["index"] == 1 and td["surface"] == "ground"
             assert td["relative_velocity"][2] < -0.5 and td["t"] <= rig.sim_s()
             assert td["position"][2] == pytest.approx(truth.uav.position[2], abs=0.01)
-            # Real time: sim time follows the wall clock (a loaded machine may lag; the timer
-            # may already have stepped while the rig was being built, before wall0).
-            wall = time.monotonic() - wall0
-            assert 0.5 * wall <= rig.sim_s() <= wall + 0.1
+            # Real time: a steady timer steps it, step_s per period, so sim time never runs
+            # ahead of the wall clock (on a busy machine it falls behind: not asserted).
             assert set(rig.node.pacer.steps) == {"timer"}
+            assert rig.sim_s() <= time.monotonic() - wall0 + 0.02
         finally:
             rig.close()
 
 
 def test_real_time_without_clock_stamps_on_the_wall_clock(tmp_path):
     with private_context(_params(tmp_path, mode="realtime", publish_clock=False)) as ctx:
+        before_ns = time.time_ns()
         rig = Rig(ctx)
         try:
-            assert spin_until(rig.ex, lambda: len(rig.mocap_uav) >= 5, 5.0)
+            settle(rig.ex, lambda: len(rig.mocap_uav) >= 5, "5 mocap samples")
             assert not rig.clock                                   # no /clock at all
-            stamp = conv.stamp_to_sec(rig.mocap_uav[-1].header.stamp)
-            assert abs(stamp - time.time()) < 0.5
+            # Stamps = the wall clock at start + sim time (on the mocap's 10 ms grid).
+            node = rig.node
+            assert before_ns <= node._t0_ns <= time.time_ns()
+            for m in rig.mocap_uav:
+                offset = conv.stamp_to_ns(m.header.stamp) - node._t0_ns
+                assert offset % 10_000_000 == 0 and 0 <= offset <= node.sim_time_ns
         finally:
             rig.close()
 
 
-def _free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
-        so.bind(("127.0.0.1", 0))
-        return so.getsockname()[1]
-
-
 def test_mavlink_mode_flies_through_px4_bridge_and_auto_lands_on_offboard_loss(tmp_path):
-    """sim_plant (link mavlink, lockstep) + px4_bridge in one executor. The helper and the
-    bridge are on the wall clock (no use_sim_time): the helper stamps its paired hover
-    setpoints with its own wall clock, which is what the bridge's freshness check compares
-    against; the plant ignores the stamps in this mode (the peer is the input)."""
-    listen, send = _free_port(), _free_port()
+    """sim_plant (link mavlink, lockstep) + px4_bridge on sim time, as in the sim_mavlink
+    profile, in one executor; the helper plays mpc_controller (each /clock answered with the
+    hover setpoint stamped at it). The test owns the plant's wall clock (its PX4-like peer
+    runs on it, as PX4 on its own clock) and both steady ticks: each round the wall clock
+    advances one period, the bridge ticks (it streams its latest fresh setpoint), then the
+    plant (the peer takes the setpoint and the plant steps: lockstep at the bridge's rate)."""
+    listen, send = free_udp_port(), free_udp_port()
     args = _params(tmp_path, scenario=_hover_scenario(tmp_path), link="mavlink",
                    mavlink_listen_port=listen, mavlink_send_port=send)
+    period = 0.0201                  # wall time per round [s]: one bridge period, and a bit
     with private_context(args) as ctx:
         rig = Rig(ctx)
-        bridge = Px4Bridge(context=ctx, parameter_overrides=[
+        bridge = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME + [
             Parameter("url", value=f"udpin:127.0.0.1:{send}")])
         rig.ex.add_node(bridge)
+        bridge_tick = take_over_timer(bridge, bridge._on_tick)
         peer, node = rig.node.peer, rig.node
-        streaming, last = [True], [0.0]
+        wall = DrivenWall(node)
+        streaming = [True]
+        last_sp = [0, None]          # SET_ATTITUDE_TARGETs at the peer, wall time of the last
 
-        def between():
-            if streaming[0] and time.monotonic() - last[0] >= 0.02:
-                last[0] = time.monotonic()
-                t = rig.helper.get_clock().now().nanoseconds * 1e-9
-                att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, LEVEL, 0.5), "map")
-                rig.pub_att.publish(att)
-                rig.pub_thr.publish(thr)
+        def answer(r, stamp):
+            if streaming[0]:
+                hover_answer(r, stamp)
+        rig.answer = answer
+
+        def run(rounds, until):
+            for _ in range(rounds):
+                if until():
+                    return True
+                wall.t += period
+                bridge_tick()
+                wall.tick()
+                spin_ready(rig.ex)
+                if peer.counts["SET_ATTITUDE_TARGET"] > last_sp[0]:
+                    last_sp[:] = [peer.counts["SET_ATTITUDE_TARGET"], wall.t]
+            return until()
 
         try:
             assert all(name not in ("mpc/attitude_setpoint", "guidance/arm")
                        for name, _ in node.get_subscriber_names_and_types_by_node(
                            "sim_plant", node.get_namespace()))
             rig.pub_arm.publish(Bool(data=True))
-            wall0 = time.monotonic()
-            assert spin_until(rig.ex, lambda: peer.armed and node.sim.truth().armed
-                              and node.counts["setpoints_applied"] > 0, 15.0, step_s=0.002,
-                              between=between), (peer.events, bridge.session.counts)
-            print(f"mavlink: OFFBOARD + armed after {time.monotonic() - wall0:.2f} s wall")
+            spin_ready(rig.ex)
+            assert run(750, lambda: peer.armed and node.sim.truth().armed       # 15 s
+                       and node.counts["setpoints_applied"] > 0), (peer.events,
+                                                                   bridge.session.counts)
             assert peer.mode == "OFFBOARD"
             rig.truth.clear()
-            sim0, wall1 = rig.sim_s(), time.monotonic()
-            assert spin_until(rig.ex, lambda: rig.sim_s() >= sim0 + 2.0, 10.0, step_s=0.002,
-                              between=between)
-            speed = (rig.sim_s() - sim0) / (time.monotonic() - wall1)
-            print(f"mavlink lockstep: {speed:.2f} sim s per wall s")
+            sim0, steps0 = rig.sim_s(), node.pacer.steps["setpoint"]
+            run(100, lambda: False)                                  # 2 s at the bridge's rate
+            assert node.pacer.steps["setpoint"] - steps0 == 100      # one step per round
+            assert rig.sim_s() - sim0 == pytest.approx(2.0)
             z = np.array([m.pose.position.z for m in rig.truth])
             assert len(z) >= 50 and np.max(np.abs(z - HOVER_Z)) < 0.05, (z.min(), z.max())
-            assert node.pacer.steps["setpoint"] > 50
-            # Setpoints stop: > 1 s later the peer switches to AUTO.LAND and lands it.
+            # Setpoints stop: the bridge streams the last one while fresh (0.1 s of sim time),
+            # then stops; 1 s of silence later the peer switches to AUTO.LAND and lands it.
             streaming[0] = False
-            t_stop = time.monotonic()
-            assert spin_until(rig.ex, lambda: peer.mode == "AUTO.LAND", 5.0, step_s=0.002)
-            assert time.monotonic() - t_stop > 1.0
+            assert run(250, lambda: peer.mode == "AUTO.LAND")
+            t_loss = [t for t, e in peer.events if e == "offboard lost: AUTO.LAND"][0]
+            assert 1.0 < t_loss - last_sp[1] <= 1.0 + period + 1e-9
             assert peer.armed and node.sim.truth().armed
-            assert spin_until(rig.ex, lambda: not peer.armed and not node.sim.truth().armed,
-                              20.0, step_s=0.002), (peer.events, node.sim.truth().uav.position)
-            print(f"mavlink: landed and disarmed {time.monotonic() - t_stop:.2f} s after the "
-                  f"setpoints stopped")
+            assert run(1000, lambda: not peer.armed and not node.sim.truth().armed), (
+                peer.events, node.sim.truth().uav.position)
             # Motors spin down with their lag (watchdog steps now: nobody streams).
-            assert spin_until(rig.ex, lambda: np.all(node.sim.truth().uav.motor_speeds < 1.0),
-                              10.0, step_s=0.002)
+            assert run(1000, lambda: np.all(node.sim.truth().uav.motor_speeds < 1.0))
             truth = node.sim.truth()
             assert truth.contact == "ground"
             assert truth.uav.position[2] == pytest.approx(node.scenario.plant.gear_height,
