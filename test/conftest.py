@@ -7,16 +7,17 @@ import os
 import tempfile
 
 #: Domain ids whose DDS ports stay out of Linux's ephemeral range (32768-60999) with Fast
-#: DDS: 1-101 and 215-232. 0 is left out: it is every unconfigured ROS graph's domain.
-DOMAINS = (*range(1, 102), *range(215, 233))
+#: DDS: 0-101 and 215-232. 0 is left out (every unconfigured ROS graph's domain), and the
+#: ids people tend to export for their own graphs (100 and up) come last.
+DOMAINS = (*range(1, 100), *range(215, 233), 100, 101)
 
 
 def _claim_domain(avoid: str | None) -> tuple[int, object]:
     """The first free domain id from a pid-dependent start, held by an exclusive lock on a
     file in the temp dir for this process's lifetime (released by the OS at exit)."""
-    start = os.getpid() % len(DOMAINS)
+    start = os.getpid() % 99
     for i in range(len(DOMAINS)):
-        domain = DOMAINS[(start + i) % len(DOMAINS)]
+        domain = DOMAINS[(start + i) % 99] if i < 99 else DOMAINS[i]
         if str(domain) == avoid:
             continue
         lock = open(os.path.join(tempfile.gettempdir(),

@@ -111,6 +111,23 @@ def ros_timers_idle(node) -> bool:
                    if t.clock.clock_type == ClockType.ROS_TIME)
 
 
+class DrivenWall:
+    """The plant's wall clock in the test's hands.
+
+    SimPlant reads the steady clock only through ``_wall()`` (the lockstep watchdog, the
+    MAVLink peer and its AUTO.LAND, the real-time factor) and polls the watchdog from a
+    steady-clock ``_on_tick`` timer. Both are taken over: ``t`` [s] is the wall time the
+    plant sees, and ``tick()`` is that poll, run when the test says.
+    """
+
+    def __init__(self, node, t0: float = 1000.0):
+        self.t = t0
+        node._wall = lambda: self.t
+        node._wall0 = node._last_step_wall = t0
+        node.pacer.start(t0)
+        self.tick = take_over_timer(node, node._on_tick)
+
+
 class SimClock:
     """The test's ``/clock``: the ``nodes`` (all on ``use_sim_time``) see exactly its time.
 

@@ -1,6 +1,11 @@
 """The whole graph headless: sim_plant (lockstep), mocap_bridge, target_estimator, guidance
 and mpc_controller spun in ONE executor with their shipped params files, on sim time. The
-default mission must land on the moving pad, as the ROS-free runner does."""
+default mission must land on the moving pad, as the ROS-free runner does.
+
+Deterministic at any machine speed: the plant's wall clock is the test's (ros_helpers.
+DrivenWall), so its watchdog steps only when the graph has nothing left to do (before arming
+and after the disarm, when nobody sends setpoints), never because an answer was slow. How
+fast the graph runs is printed, never asserted (that is `mpc-landing bench`'s business)."""
 
 import json
 import time
@@ -9,7 +14,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_helpers import private_context
+from ros_helpers import DrivenWall, private_context, spin_ready
 from std_msgs.msg import String
 
 from mpc_landing.core.evaluation.mission import camera_params, run_mission
@@ -37,8 +42,9 @@ def graph_run():
     return fly_graph("default")
 
 
-def fly_graph(scenario_name: str, wall_limit_s: float = 120.0) -> dict:
-    """Spin the five nodes in one executor until the mission ends; what happened."""
+def fly_graph(scenario_name: str, sim_limit_s: float = 60.0) -> dict:
+    """Spin the five nodes in one executor until the mission ends (or ``sim_limit_s`` [s] of
+    sim time pass); what happened."""
     scenario = load_scenario(scenario_name)
     sim_time = [Parameter("use_sim_time", value=True)]
     camera = [Parameter(k, value=v) for k, v in camera_params(scenario).items()]
@@ -56,17 +62,32 @@ def fly_graph(scenario_name: str, wall_limit_s: float = 120.0) -> dict:
         ex = SingleThreadedExecutor(context=ctx)
         for n in nodes + [probe]:
             ex.add_node(n)
+        plant = nodes[0]
+        wall = DrivenWall(plant)
+
+        def done():
+            return bool(modes and modes[-1] in ("LANDED", "ABORT")) or \
+                plant.sim_time_ns * 1e-9 >= sim_limit_s
+
         t0 = time.monotonic()
         try:
-            while time.monotonic() - t0 < wall_limit_s and not (modes and modes[-1] in ("LANDED", "ABORT")):
-                ex.spin_once(timeout_sec=0.05)
-            wall = time.monotonic() - t0
+            while not done():
+                # The graph runs on by itself while the controller answers each /clock;
+                # when it falls idle (nobody streams), watchdog_s of wall time passes.
+                if not spin_ready(ex, until=done) and not done():
+                    wall.t += plant.pacer.watchdog_s * 1.05
+                    wall.tick()
+            wall_s = time.monotonic() - t0
             counts = dict(nodes[4].counts)
+            steps = dict(plant.pacer.steps)
         finally:
             ex.shutdown()
             for n in nodes + [probe]:
                 n.destroy_node()
-    return {"modes": modes, "touchdowns": touchdowns, "wall": wall, "counts": counts}
+    sim_s = plant.sim_time_ns * 1e-9
+    print(f"graph: {sim_s:.2f} s of sim time in {wall_s:.2f} s wall ({sim_s / wall_s:.1f}x, "
+          f"not asserted); plant steps {steps}")
+    return {"modes": modes, "touchdowns": touchdowns, "counts": counts, "steps": steps}
 
 
 def test_graph_lands_on_the_moving_pad(graph_run):
@@ -79,8 +100,9 @@ def test_graph_lands_on_the_moving_pad(graph_run):
     offset = (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5
     assert offset < 0.05
     assert td["relative_speed"] < 0.5
-    assert td["t"] / r["wall"] > 1.0             # lockstep: faster than real time (measured 12.9 s in 5.6 s)
     assert r["counts"]["published"] > 200 and r["counts"].get("invalid_input", 0) == 0
+    # Lockstep: from the first setpoint to the disarm, every step was a setpoint's.
+    assert r["steps"]["setpoint"] >= r["counts"]["published"] - 1
 
 
 def test_graph_matches_the_ros_free_runner(graph_run):

@@ -24,6 +24,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_helpers import (
     SIM_TIME,
+    DrivenWall,
     free_udp_port,
     private_context,
     settle,
@@ -106,23 +107,6 @@ class Rig:
         self.ex.shutdown()
         self.node.destroy_node()
         self.helper.destroy_node()
-
-
-class DrivenWall:
-    """The plant's wall clock in the test's hands.
-
-    SimPlant reads the steady clock only through ``_wall()`` (the lockstep watchdog, the
-    MAVLink peer and its AUTO.LAND, the real-time factor) and polls the watchdog from a
-    steady-clock ``_on_tick`` timer. Both are taken over: ``t`` [s] is the wall time the
-    plant sees, and ``tick()`` is that poll, run when the test says.
-    """
-
-    def __init__(self, node, t0: float = 1000.0):
-        self.t = t0
-        node._wall = lambda: self.t
-        node._wall0 = node._last_step_wall = t0
-        node.pacer.start(t0)
-        self.tick = take_over_timer(node, node._on_tick)
 
 
 def hover_answer(rig, stamp):

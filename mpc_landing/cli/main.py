@@ -15,6 +15,17 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr")
 
 
+def _udp_port(text: str) -> int:
+    """argparse type: a UDP port 1..65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = 0
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a UDP port 1..65535")
+    return port
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mpc-landing",
@@ -85,6 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
     r.add_argument("--record", help="also record the run to this bag folder (rosbag2 + MCAP)")
     r.add_argument("--time-limit", type=float, default=300.0, help="wall-time limit [s]")
+    r.add_argument("--mavlink-listen-port", type=_udp_port, default=14580,
+                   help="sim_mavlink: UDP port the plant's PX4-like peer listens on (default "
+                   "14580, PX4 SITL's; pick another to run beside a PX4 SITL)")
+    r.add_argument("--mavlink-send-port", type=_udp_port, default=14540,
+                   help="sim_mavlink: UDP port the peer sends to, where px4_bridge listens "
+                   "(default 14540, PX4 SITL's)")
 
     b = sub.add_parser("bench", help="benchmarks that print figures",
                        description="Benchmarks that print figures (not timed tests).")

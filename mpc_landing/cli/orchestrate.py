@@ -10,9 +10,11 @@ time limit, or as soon as any node dies.
 
 Profiles (DESIGN §6): ``sim`` — sim_plant in lockstep with all nodes on sim time.
 ``sim_mavlink`` — sim_plant in lockstep with ``link:=mavlink`` (its PX4-like MAVLink peer on
-UDP 14580 -> 14540; the plant is the clock source, not on sim time) and px4_bridge
-(``udpin:127.0.0.1:14540``, target = the peer) between the controller and the plant, every
-other node on sim time; it runs at about real time (the bridge streams on the steady clock).
+UDP 14580 -> 14540 by default, PX4 SITL's ports; ``mavlink_ports`` picks others, e.g. to run
+beside a PX4 SITL or a second graph; the plant is the clock source, not on sim time) and
+px4_bridge (``udpin:127.0.0.1:<send port>``, target = the peer) between the controller and the
+plant, every other node on sim time; it runs at about real time (the bridge streams on the
+steady clock).
 ``hardware`` needs a shutdown that lands and disarms before stopping the nodes; it is not
 built yet, so asking for it fails with a message saying so rather than starting half a graph.
 """
@@ -37,18 +39,22 @@ PROFILES = {
                     ("guidance", True), ("mpc_controller", True), ("px4_bridge", True)),
 }
 PLANNED_PROFILES = ("hardware",)
-#: sim_mavlink: the MAVLink ports of the plant's PX4-like peer (PX4 SITL instance 0).
+#: sim_mavlink: the default MAVLink ports of the plant's PX4-like peer (PX4 SITL instance 0).
 MAVLINK_LISTEN_PORT = 14580
 MAVLINK_SEND_PORT = 14540
-#: Parameters a profile sets on its nodes (before the caller's overrides).
-PROFILE_PARAMS = {
-    "sim_mavlink": {
-        "sim_plant": ("link:=mavlink", f"mavlink_listen_port:={MAVLINK_LISTEN_PORT}",
-                      f"mavlink_send_port:={MAVLINK_SEND_PORT}"),
-        "px4_bridge": (f"url:=udpin:127.0.0.1:{MAVLINK_SEND_PORT}", "target_system:=1",
-                       "target_component:=1"),
-    },
-}
+
+
+def profile_params(profile: str, mavlink_ports: tuple[int, int] | None = None) -> dict:
+    """Parameters a profile sets on its nodes (before the caller's overrides): node ->
+    ("name:=value", ...). ``mavlink_ports``: (listen, send) UDP ports of the plant's peer
+    in sim_mavlink (default PX4 SITL's 14580, 14540); px4_bridge listens on ``send``."""
+    if profile != "sim_mavlink":
+        return {}
+    listen, send = mavlink_ports or (MAVLINK_LISTEN_PORT, MAVLINK_SEND_PORT)
+    return {"sim_plant": ("link:=mavlink", f"mavlink_listen_port:={listen}",
+                          f"mavlink_send_port:={send}"),
+            "px4_bridge": (f"url:=udpin:127.0.0.1:{send}", "target_system:=1",
+                           "target_component:=1")}
 END_MODES = ("LANDED", "ABORT")
 
 
@@ -85,8 +91,10 @@ def _pump(name: str, stream, out) -> None:
 
 
 def start(profile: str, namespace: str = "", record: str | None = None,
-          overrides: dict | None = None) -> list[NodeProcess]:
-    """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...]."""
+          overrides: dict | None = None,
+          mavlink_ports: tuple[int, int] | None = None) -> list[NodeProcess]:
+    """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...];
+    ``mavlink_ports`` see :func:`profile_params`."""
     if profile in PLANNED_PROFILES:
         why = "needs a shutdown that lands and disarms first"
         raise ValueError(f"profile '{profile}' is not available yet: it {why}; "
@@ -100,8 +108,9 @@ def start(profile: str, namespace: str = "", record: str | None = None,
     nodes = list(PROFILES[profile])
     if record:
         nodes.append(("recorder", True))
+    fixed = profile_params(profile, mavlink_ports)
     for node, sim_time in nodes:
-        extra = list(PROFILE_PARAMS.get(profile, {}).get(node, ()))
+        extra = list(fixed.get(node, ()))
         extra += list((overrides or {}).get(node, ()))
         if node == "recorder":
             extra.append(f"out:={record}")
@@ -182,10 +191,11 @@ def sim_overrides(scenario: str, seed: int | None = None) -> dict:
 
 
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
-        record: str | None = None, overrides: dict | None = None) -> int:
+        record: str | None = None, overrides: dict | None = None,
+        mavlink_ports: tuple[int, int] | None = None) -> int:
     """Run the graph until mission end, a node's death, Ctrl-C or ``time_limit_s`` of wall
     time. Returns 0 when the mission ended in LANDED, 1 otherwise."""
-    nodes = start(profile, namespace, record, overrides)
+    nodes = start(profile, namespace, record, overrides, mavlink_ports)
     monitor = _ModeMonitor(namespace)
     outcome, why = 1, "time limit"
     try:
@@ -214,5 +224,10 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
 def cli_main(args) -> int:
     """``mpc-landing run``: the simulated profiles get the scenario's overrides."""
     overrides = sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
-    return run(args.profile, args.namespace, args.time_limit, args.record, overrides)
+    ports = (args.mavlink_listen_port, args.mavlink_send_port)
+    if ports[0] == ports[1]:
+        print(f"mpc-landing run: error: --mavlink-listen-port and --mavlink-send-port must "
+              f"differ (both {ports[0]})", file=sys.stderr)
+        return 2
+    return run(args.profile, args.namespace, args.time_limit, args.record, overrides, ports)
 
