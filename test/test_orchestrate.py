@@ -14,8 +14,9 @@ from mpc_landing.cli import orchestrate
 def test_run_lands_records_and_stops_cleanly(tmp_path):
     bag = tmp_path / "run"
     exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
-    out = subprocess.run([str(exe), "run", "--record", str(bag), "--time-limit", "150"],
-                         capture_output=True, text=True, timeout=240)
+    # The limits only stop a hang (~15 s quiet, ~10x that on a loaded machine).
+    out = subprocess.run([str(exe), "run", "--record", str(bag), "--time-limit", "300"],
+                         capture_output=True, text=True, timeout=600)
     log = out.stdout + out.stderr
     assert out.returncode == 0, log[-3000:]
     assert "[guidance]" in log and "LANDING -> LANDED" in log
@@ -36,9 +37,9 @@ def test_sim_mavlink_profile_lands_through_px4_bridge():
     would take them (measured: "cannot bind UDP 14580: Address already in use", exit 2)."""
     exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
     listen, send = free_udp_port(), free_udp_port()
-    out = subprocess.run([str(exe), "run", "--profile", "sim_mavlink", "--time-limit", "200",
+    out = subprocess.run([str(exe), "run", "--profile", "sim_mavlink", "--time-limit", "300",
                           "--mavlink-listen-port", str(listen), "--mavlink-send-port", str(send)],
-                         capture_output=True, text=True, timeout=260)
+                         capture_output=True, text=True, timeout=600)
     log = out.stdout + out.stderr
     assert out.returncode == 0, log[-3000:]
     assert f"MAVLink peer on UDP {listen} -> {send}" in log
