@@ -8,6 +8,7 @@ and after the disarm, when nobody sends setpoints), never because an answer was 
 fast the graph runs is printed, never asserted (that is `mpc-landing bench`'s business)."""
 
 import json
+import math
 import time
 
 import pytest
@@ -85,8 +86,9 @@ def fly_graph(scenario_name: str, sim_limit_s: float = 60.0) -> dict:
             for n in nodes + [probe]:
                 n.destroy_node()
     sim_s = plant.sim_time_ns * 1e-9
-    print(f"graph: {sim_s:.2f} s of sim time in {wall_s:.2f} s wall ({sim_s / wall_s:.1f}x, "
-          f"not asserted); plant steps {steps}")
+    td = [(round(d["t"], 2), round(math.hypot(*d["horizontal_offset"][:2]), 4)) for d in touchdowns]
+    print(f"graph: touchdowns (t [s], offset [m]) {td}; {sim_s:.2f} s of sim time in "
+          f"{wall_s:.2f} s wall ({sim_s / wall_s:.1f}x, not asserted); plant steps {steps}")
     return {"modes": modes, "touchdowns": touchdowns, "counts": counts, "steps": steps}
 
 

@@ -98,6 +98,9 @@ def test_bridge_gets_peer_to_offboard_and_armed():
     ("low_thrust:=0.2", "low_thrust"),
 ])
 def test_bad_parameter_refuses_to_start(override, name):
-    with private_context(["--ros-args", "-p", override]) as ctx:
+    # A free port, not the default 14540 (PX4 SITL's), in case the refusal came after the
+    # connection was opened; the override comes last and wins.
+    url = f"url:=udpin:127.0.0.1:{free_udp_port()}"
+    with private_context(["--ros-args", "-p", url, "-p", override]) as ctx:
         with pytest.raises(StartupError, match=name):
             Px4Bridge(context=ctx)

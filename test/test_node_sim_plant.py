@@ -370,7 +370,10 @@ def test_mavlink_mode_flies_through_px4_bridge_and_auto_lands_on_offboard_loss(t
     ({"link": "serial"}, r"parameter 'link': 'serial' is not one of topics, mavlink"),
 ])
 def test_bad_mavlink_parameter_refuses_to_start_naming_it(tmp_path, changes, message):
-    with private_context(_params(tmp_path, **changes)) as ctx:
+    # The ports not under test are free ones: never PX4 SITL's defaults, even if a refusal
+    # came only after the peer had bound its socket.
+    ports = {"mavlink_listen_port": free_udp_port(), "mavlink_send_port": free_udp_port()}
+    with private_context(_params(tmp_path, **{**ports, **changes})) as ctx:
         with pytest.raises(StartupError, match=message):
             SimPlant(context=ctx)
 
