@@ -82,7 +82,7 @@ def test_an_override_naming_no_parameter_is_refused(node):
 
 def _params_file(tmp_path, edit):
     data = yaml.safe_load(GUIDANCE_YAML.read_text())
-    edit(data["guidance"]["ros__parameters"])
+    edit(data["/**/guidance"]["ros__parameters"])
     path = tmp_path / "guidance.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)

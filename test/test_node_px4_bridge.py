@@ -1,17 +1,24 @@
-"""px4_bridge in a private context against the PX4-like peer on real UDP: paired setpoints
-and an arm request end with PX4 in OFFBOARD, armed, receiving the FRD -> NED attitude; the
-graph reads the autopilot (px4/state, px4/battery); the kill service is the only forced
-disarm; bad parameters refuse to start naming the parameter."""
-
-import socket
-import time
+"""px4_bridge in a private context against the PX4-like peer on real UDP (free ports), on sim
+time: the test owns /clock, calls the bridge's 50 Hz tick once per 20 ms sim step and polls
+the peer at the same sim time, so every decision happens at a known time. Paired setpoints
+and an arm request end with PX4 in OFFBOARD, armed, receiving the FRD -> NED attitude, the
+mode request only after 1 s of streaming; the graph reads the autopilot (px4/state,
+px4/battery); the kill service is the only forced disarm; bad parameters refuse to start
+naming the parameter."""
 
 import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context, spin_until
+from ros_helpers import (
+    SIM_TIME,
+    SimClock,
+    free_udp_port,
+    private_context,
+    spin_ready,
+    take_over_timer,
+)
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
@@ -25,20 +32,17 @@ from mpc_landing.nodes.params import StartupError
 from mpc_landing.nodes.px4_bridge import Px4Bridge
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 
-
-def _free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
-        so.bind(("127.0.0.1", 0))
-        return so.getsockname()[1]
+DT = 0.02                      # sim time per step [s] = one bridge tick (rate_hz 50)
 
 
 def test_bridge_gets_peer_to_offboard_and_armed():
-    px4_port, comp_port = _free_port(), _free_port()
+    px4_port, comp_port = free_udp_port(), free_udp_port()
     peer = Px4Peer(px4_port, comp_port)
     q = frames.quat_from_euler(0.1, 0.0, 0.5)
     args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}"]
     with private_context(args) as ctx:
-        node = Px4Bridge(context=ctx)
+        node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
+        tick = take_over_timer(node, node._on_tick)     # the 50 Hz steady tick
         helper = rclpy.create_node("test_helper", context=ctx)
         pub_att = helper.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", pipeline_qos())
         pub_thr = helper.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", pipeline_qos())
@@ -46,19 +50,30 @@ def test_bridge_gets_peer_to_offboard_and_armed():
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(helper)
-        last = [0.0]
+        clock = SimClock(ex, helper, [node])
         first_sp = []
 
-        def between():
-            peer.poll(time.monotonic())
+        def setpoint(t):
+            att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, q, 0.6), "map")
+            pub_att.publish(att)
+            pub_thr.publish(thr)
+
+        def step():
+            """One sim step: a setpoint stamped at the new time, /clock, the bridge's tick,
+            then PX4 handles what arrived (its answers reach the bridge at the next tick)."""
+            clock.step(DT, before=setpoint)
+            tick()
+            spin_ready(ex)
+            peer.poll(clock.t)
             if peer.counts["SET_ATTITUDE_TARGET"] and not first_sp:
-                first_sp.append(time.monotonic())
-            if time.monotonic() - last[0] >= 0.02:
-                last[0] = time.monotonic()
-                t = helper.get_clock().now().nanoseconds * 1e-9
-                att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, q, 0.6), "map")
-                pub_att.publish(att)
-                pub_thr.publish(thr)
+                first_sp.append(clock.t)
+
+        def step_until(condition, sim_s: float) -> bool:
+            for _ in range(round(sim_s / DT)):
+                if condition():
+                    return True
+                step()
+            return condition()
 
         states, batteries = [], []
         helper.create_subscription(String, "px4/state", lambda m: states.append(
@@ -66,33 +81,41 @@ def test_bridge_gets_peer_to_offboard_and_armed():
         helper.create_subscription(BatteryState, "px4/battery", batteries.append, latched_qos())
         kill = helper.create_client(Trigger, "px4_bridge/kill")
         try:
+            peer.poll(clock.t)          # PX4 is up first: its heartbeat tells udpin where to send
             pub_arm.publish(Bool(data=True))
-            assert spin_until(ex, lambda: peer.armed, 10.0, step_s=0.005, between=between), \
-                (peer.events, node.session.counts)
+            spin_ready(ex)
+            for _ in range(round(10.0 / DT)):              # at most 10 s of sim time
+                step()
+                if peer.armed:
+                    break
+            assert peer.armed, (peer.events, node.session.counts)
             assert peer.mode == "OFFBOARD"
-            assert spin_until(ex, lambda: peer.setpoint is not None, 2.0, step_s=0.005,
-                              between=between)
+            step()
+            assert peer.setpoint is not None
             assert np.allclose(peer.setpoint[1], frames.quat_map_flu_to_ned_frd(q), atol=1e-6)
             assert abs(peer.setpoint[2] - 0.6) < 1e-6
-            # The mode request came only after >= 1 s of streaming.
+            # The mode request came after 1 s of streaming by the node clock (sim time), at
+            # the first tick that had it, seen by PX4 in the same step.
             t_mode = [t for t, e in peer.events if e == "mode OFFBOARD"][0]
-            assert t_mode - first_sp[0] >= 0.9  # 1 s by the node clock, seen at the peer
+            assert 1.0 - 1e-9 <= t_mode - first_sp[0] <= 1.0 + DT + 1e-9
+            # Armed at the first tick that knew OFFBOARD: after PX4's next 1 Hz heartbeat.
+            t_armed = [t for t, e in peer.events if e == "armed"][0]
+            assert t_mode < t_armed <= t_mode + 1.0 + 2 * DT + 1e-9
             # The graph reads the autopilot: armed in OFFBOARD, in the air, the battery.
-            assert spin_until(ex, lambda: states and states[-1].armed
-                              and states[-1].mode == "OFFBOARD", 3.0, step_s=0.005,
-                              between=between), states[-3:]
+            assert step_until(lambda: states and states[-1].armed
+                              and states[-1].mode == "OFFBOARD", 3.0), states[-3:]
             assert states[-1].authority == "companion" and not states[-1].joined_in_flight
-            assert spin_until(ex, lambda: batteries, 3.0, step_s=0.005, between=between)
+            assert step_until(lambda: batteries, 3.0)
             assert 14.0 <= batteries[-1].voltage <= 16.8 and batteries[-1].percentage <= 1.0
             assert peer.counts["COMMAND_LONG"] and not any("forced" in e for _, e in peer.events)
             # The explicit kill: a forced disarm in flight.
-            assert kill.wait_for_service(timeout_sec=2.0)
+            assert kill.wait_for_service(timeout_sec=10.0)      # discovery: a hang guard only
             fut = kill.call_async(Trigger.Request())
-            assert spin_until(ex, lambda: not peer.armed, 3.0, step_s=0.005, between=between)
-            assert fut.done() and fut.result().success
-            assert ("disarmed (forced)" in [e for _, e in peer.events])
-            assert spin_until(ex, lambda: states[-1].failsafe == "kill" and not states[-1].armed,
-                              3.0, step_s=0.005, between=between), states[-3:]
+            assert step_until(lambda: not peer.armed, 3.0)
+            assert step_until(fut.done, 1.0) and fut.result().success
+            assert "disarmed (forced)" in [e for _, e in peer.events]
+            assert step_until(lambda: states[-1].failsafe == "kill" and not states[-1].armed,
+                              3.0), states[-3:]
         finally:
             ex.shutdown()
             node.destroy_node()
@@ -108,6 +131,9 @@ def test_bridge_gets_peer_to_offboard_and_armed():
     ("signing_key_file:=/nonexistent/key", "signing_key_file"),
 ])
 def test_bad_parameter_refuses_to_start(override, name):
-    with private_context(["--ros-args", "-p", override]) as ctx:
+    # A free port, not the default 14540 (PX4 SITL's), in case the refusal came after the
+    # connection was opened; the override comes last and wins.
+    url = f"url:=udpin:127.0.0.1:{free_udp_port()}"
+    with private_context(["--ros-args", "-p", url, "-p", override]) as ctx:
         with pytest.raises(StartupError, match=name):
             Px4Bridge(context=ctx)

@@ -176,7 +176,7 @@ def test_wildcard_and_namespaced_blocks_apply_in_order(tmp_path):
 
 def test_an_old_mpc_file_names_the_renamed_keys(tmp_path):
     data = yaml.safe_load(SHIPPED_MPC.read_text())
-    mpc = data["mpc_controller"]["ros__parameters"]["mpc"]
+    mpc = data["/**/mpc_controller"]["ros__parameters"]["mpc"]
     del mpc["thrust_max_g"], mpc["angle_max_deg"]
     mpc["u_max"] = [0.5, 45.0, 45.0, 180.0]
     with pytest.raises(ConfigError, match=r"mpc.u_max: unknown key \(renamed: thrust_max_g \+ "
@@ -208,10 +208,10 @@ def _bad_mpc_files(tmp_path):
         return data
 
     return {
-        "unknown key": (edited(lambda d: d["mpc_controller"]["ros__parameters"]["mpc"].update(
+        "unknown key": (edited(lambda d: d["/**/mpc_controller"]["ros__parameters"]["mpc"].update(
             n_pp=3)), "mpc.n_pp: unknown key"),
-        "misspelt block": ({"mpc_controler": good["mpc_controller"]}, "unknown node block"),
-        "quoted number": (edited(lambda d: d["mpc_controller"]["ros__parameters"]["mpc"].update(
+        "misspelt block": ({"mpc_controler": good["/**/mpc_controller"]}, "unknown node block"),
+        "quoted number": (edited(lambda d: d["/**/mpc_controller"]["ros__parameters"]["mpc"].update(
             input_delay_s="0.03")), "mpc.input_delay_s: expected a number, got '0.03'"),
         "unparsable": ("mpc_controller: {ros__parameters: [\n", "not valid YAML"),
         "empty": ("\n", "empty params file"),
