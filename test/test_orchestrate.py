@@ -142,9 +142,14 @@ def test_nodes_under_a_namespace_get_every_value_of_their_shipped_params_file():
                 assert cli.wait_for_service(timeout_sec=60.0), f"{ns}/{n} did not start"
                 fut = cli.call_async(GetParameters.Request(names=list(want)))
                 ex.spin_until_future_complete(fut, timeout_sec=30.0)
-                got = dict(zip(want, (parameter_value_to_python(v) for v in fut.result().values)))
+                values = fut.result().values
+                assert len(values) == len(want), (n, len(values), len(want))
+                got = dict(zip(want, (parameter_value_to_python(v) for v in values)))
                 got = {k: list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
                        for k, v in got.items()}
+                # rcl cannot type an empty YAML list: the node holds it as "not set" (None),
+                # which its declaration reads as the empty default.
+                got = {k: [] if v is None and want[k] == [] else v for k, v in got.items()}
                 wrong = {k: (got[k], v) for k, v in want.items()
                          if (got[k] != v if not isinstance(v, float) else abs(got[k] - v) > 1e-12)}
                 assert not wrong, f"{ns}/{n}: (got, file) {wrong}"

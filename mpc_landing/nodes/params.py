@@ -156,8 +156,13 @@ def declare(node, root_cls: type) -> tuple[dict[str, Any], Any]:
         default = _ros_default(e)
         try:
             if isinstance(default, list) and not default:
-                # An empty list carries no type: declare the type; unset = the empty default.
-                node.declare_parameter(e.name, _ARRAY[e.spec.kind], descriptor(e))
+                # An empty list carries no type (rclpy would call it a byte array), and a
+                # parameter declared by type alone stays unset, which makes every
+                # get_parameters request that names it fail (ros2 param get/dump). So it is
+                # declared set to [] with dynamic typing; the schema checks what it holds.
+                d = descriptor(e)
+                d.dynamic_typing, d.type = True, Parameter.Type.NOT_SET.value
+                node.declare_parameter(e.name, [], d)
             else:
                 node.declare_parameter(e.name, default, descriptor(e))
         except (InvalidParameterValueException, InvalidParameterTypeException,
@@ -168,6 +173,8 @@ def declare(node, root_cls: type) -> tuple[dict[str, Any], Any]:
             value = node.get_parameter(e.name).value
         except ParameterUninitializedException:
             value = default
+        if value is None and isinstance(default, list) and not default:
+            value = []            # a params file's `[]` arrives untyped (rcl: not set)
         if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
             value = list(value)
         values[e.name] = value
