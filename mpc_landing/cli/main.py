@@ -74,10 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "named <scenario>@<speed>)")
     e.add_argument("--json", help="write the summary and every mission to this JSON file")
 
-    c = sub.add_parser("compare", help="the paper's section VI-A: MPC vs PID vs LQR on a "
+    c = sub.add_parser("compare", help="the paper's section VI-A: MPC vs PID vs LQR vs backstepping on a "
                        "waypoint sequence in the simulator, with a table and a plot",
                        description="Fly the waypoint sequence in the full simulator with the MPC "
-                       "flight default (mpc), the paper's tuning (mpc_paper), PID and LQR.")
+                       "flight default (mpc), the paper's tuning (mpc_paper), PID, LQR and backstepping.")
     c.add_argument("--json", help="write the metrics to this JSON file")
     c.add_argument("--plot", help="write the figure to this PNG")
 

@@ -80,6 +80,7 @@ class BacksteppingController(_Base):
         q = state.orientation / np.linalg.norm(state.orientation)
         z_body = _heading_vectors(self._frame_yaw, frames.rotmat_from_quat(q)[:, 2])[0]
         zz = max(float(z_body[2]), 0.2)
+        self._cos_tilt = zz
         g = self.settings.gravity
         return np.array([g * z_body[0] / zz, g * z_body[1] / zz, 0.0])
 
@@ -102,4 +103,8 @@ class BacksteppingController(_Base):
         a_c = a + s.tau_attitude_s * (dalpha2 - e2 - k3 * e3)
         a_c[2] = alpha2[2]                        # z: two steps (no lag on the thrust)
         a_c -= s.ki * self._integral
-        return _accel_to_input(a_c, s.gravity, s.mass_kg)
+        _, phi, theta = _accel_to_input(a_c, s.gravity, s.mass_kg)
+        # Thrust for the attitude the vehicle has now, not the commanded one: the inner loop
+        # lags, and a thrust sized for the new tilt would climb until the tilt is reached.
+        thrust_n = s.mass_kg * (s.gravity + a_c[2]) / self._cos_tilt - s.mass_kg * s.gravity
+        return thrust_n, phi, theta

@@ -1,4 +1,4 @@
-"""The paper's section VI-A comparison, in the full simulator: MPC vs PID vs LQR.
+"""The paper's section VI-A comparison, in the full simulator: MPC vs PID vs LQR vs backstepping.
 
 Frames: ``map``. Every controller flies the same waypoint sequence
 (:data:`waypoints.PAPER_WAYPOINTS`) on the same nonlinear plant (PX4-like attitude loop,
