@@ -42,6 +42,13 @@ guidance:
       touchdown_radius: 0.25   # horizontal error allowed at touchdown [m] [choice: pad radius].
       touchdown_ticks: 5   # consecutive contact updates before motors off [-] [choice].
       touchdown_push: 0.1   # how far below contact the height command goes, so the controller presses the gear onto the pad [m] [...
+      touchdown_vxy: 0.5   # relative horizontal speed counted as "stopped" [m/s] [PX4 LNDMC_XY_VEL_MAX = 1.5 in world frame; relative to the pad here].
+      land_thrust_max: 0.4   # commanded thrust [0..1] at or below which a vehicle in contact rests on the surface (maybe landed) [0.8 x hover 0.5: in free air it would sink at 2 m/s^2].
+      maybe_landed_time: 0.1   # contact with low thrust held this long -> maybe landed [s] [PX4 0.25 s; shorter on a moving pad].
+      landed_time: 0.1   # maybe landed held this long -> landed, motors off [s] [PX4 0.3 s; shorter on a moving pad].
+      unknown_surface_speed: 0.1   # vertical standstill speed for a contact on a surface of unknown height (position untrusted, or neither floor nor pad) [m/s] [choice].
+      unknown_surface_thrust_max: 0.3   # commanded thrust [0..1] at or below which a vehicle holding its height rests on something [0.6 x hover: no vehicle hovers there].
+      unknown_surface_time: 1.0   # that standstill at that thrust held this long -> maybe landed [s] [choice].
       search_timeout: 5.0   # time searching around the predicted platform before the spiral restarts [s] [PX4 PLD_BTOUT = 5].
       search_radius: 0.5   # radius of the search spiral around the prediction [m] [choice].
       search_radial_speed: 0.1   # its growth rate [m/s] [choice].
@@ -53,5 +60,10 @@ guidance:
       geofence_min: [-4.0, -4.0, -0.2]   # (x, y, z) corners of the arena box [m; map] [arena].
       geofence_max: [4.0, 4.0, 3.0]   # (x, y, z) corners of the arena box [m; map] [arena].
       geofence_breach_margin: 0.5   # UAV outside the box by more than this [m] -> ABORT [choice].
+      geofence_brake_accel: 3.0   # deceleration assumed for the stopping point [m/s^2] [less than half of g tan 35 deg].
+      geofence_reaction_time: 0.25   # time before the braking starts [s] [MPC input delay + attitude lag, 0.08 + 0.165 s].
       reference_speed_max: 2.0   # bound on the horizontal reference speed [m/s] [choice].
-      pose_timeout: 0.2   # UAV pose older than this [s] -> the last reference is held and no switch happens [DESIGN §8].
+      pose_timeout: 0.2   # UAV pose older than this [s] -> FAILSAFE_DESCEND (the controller flies level and descends on its own) [DESIGN §8].
+      implausible_depth: 0.15   # gear measured this far below the floor (or the pad top while over it) -> position wrong -> FAILSAFE_DESCEND [m] [choice].
+      join_height: 0.15   # a guidance (re)started with the gear this far above the floor [m], moving vertically faster than join_speed, joins the flight (FAILSAFE_HOLD) [choice].
+      join_speed: 0.2   # the vertical speed of that rule [m/s] [choice]; the autopilot's armed state and fresh controller setpoints decide first.

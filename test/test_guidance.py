@@ -40,6 +40,8 @@ class World:
         self.v = np.zeros(3)
         self.t = 0.0
         self.follow = True
+        self.pressed = False
+        self.armed_last = False
         self.g.start(start)
         self.out = None
         self.outs = []
@@ -56,8 +58,13 @@ class World:
                               False, age)
 
     def step(self):
+        # The controller's thrust as the land detector reads it: hover in the air, the
+        # controller's floor (half hover) while the gear is pressed onto a surface.
+        thrust = (0.25 if self.pressed else 0.5) if self.armed_last else None
         self.out = self.g.update(self.t, PoseSample(self.t, self.p.copy()),
-                                 TwistSample(self.t, self.v.copy()), self.estimate())
+                                 TwistSample(self.t, self.v.copy()), self.estimate(),
+                                 thrust=thrust)
+        self.armed_last = self.out.armed
         self.outs.append(self.out)
         t_next = self.t + DT
         if self.out.armed and self.follow:
@@ -69,11 +76,14 @@ class World:
         pp, pv = self.pad(t_next)
         on_pad = math.hypot(self.p[0] - pp[0], self.p[1] - pp[1]) < 0.3
         floor = self.cfg.ground_z + self.cfg.gear_height
+        self.pressed = False
         if on_pad and self.p[2] < pp[2] + self.cfg.gear_height:
             self.p[2] = pp[2] + self.cfg.gear_height
             self.v[2] = pv[2]
+            self.pressed = True
         elif self.p[2] < floor:
             self.p[2], self.v[2] = floor, 0.0
+            self.pressed = True
         if not self.out.armed and on_pad and self.p[2] <= pp[2] + self.cfg.gear_height + 1e-9:
             self.p[:2] = pp[:2]  # carried by the platform once landed
         self.t = t_next
@@ -319,25 +329,54 @@ def test_descends_with_flare_and_lands():
     assert not w.out.armed
 
 
-def test_touchdown_needs_n_consecutive_contact_ticks():
+def test_touchdown_needs_contact_then_low_thrust_held_through_the_stages():
     w = landing_world()
     cfg = w.cfg
-    contact = []
+    contact, low = [], []
     while w.g.mode == Mode.LANDING:
         pp, pv = w.pad(w.t)
         h = w.p[2] - pp[2] - cfg.gear_height  # platform frame: gear above the pad top
         contact.append(h < cfg.touchdown_height and abs(w.v[2] - pv[2]) < cfg.touchdown_vz
                        and math.hypot(*(w.p[:2] - pp[:2])) < cfg.touchdown_radius)
+        low.append(w.pressed)     # World commands 0.25 (<= land_thrust_max) when pressed
         w.step()
-    # LANDED on the touchdown_ticks-th consecutive contact tick, not before.
-    assert contact[-cfg.touchdown_ticks:] == [True] * cfg.touchdown_ticks
-    assert not all(contact[-cfg.touchdown_ticks - 1:]) or len(contact) == cfg.touchdown_ticks
+    # Ground contact after touchdown_ticks, then maybe landed and landed, each held: the
+    # last contact_ticks + (maybe_landed_time + landed_time) / DT ticks all in contact, and
+    # the low thrust for the two time stages.
+    n_low = int(round((cfg.maybe_landed_time + cfg.landed_time) / DT))
+    assert all(contact[-(cfg.touchdown_ticks + n_low):])
+    assert all(low[-n_low:])
+    first = contact.index(True)
+    assert len(contact) - first >= cfg.touchdown_ticks + n_low
     tr = w.g.transitions[-1]
-    assert tr.to_mode == Mode.LANDED and "relative vz" in tr.reason
+    assert tr.to_mode == Mode.LANDED and "relative vz" in tr.reason and "thrust 0.25" in tr.reason
     assert w.g.disarmed_at == tr.t and not w.out.armed
     # The height command pressed the gear onto the pad, never deeper than touchdown_push.
     zs = [o.reference.position[2] for o in w.outs if o.mode == Mode.LANDING]
     assert 0.2 + cfg.gear_height - cfg.touchdown_push - 1e-9 <= min(zs) < 0.2 + cfg.gear_height
+
+
+def test_contact_at_hover_thrust_never_switches_the_motors_off():
+    """A height and a velocity that say "on the pad" are not enough: a vehicle still held
+    up by its rotors (hover thrust: an offset mocap, a lagging descent) stays armed."""
+    w = landing_world()
+    cfg = w.cfg
+    w.follow = False
+    for _ in range(int(3.0 / DT)):
+        pp, pv = w.pad(w.t)
+        w.p = np.array([pp[0], pp[1], pp[2] + cfg.gear_height + 0.01])
+        w.v = pv.copy()
+        w.pressed = False                  # the World then reports hover thrust
+        w.step()
+    assert w.g.mode == Mode.LANDING and w.out.armed
+    # The same at a thrust that cannot hold it in the air: landed within the stage times.
+    for _ in range(cfg.touchdown_ticks + 15):
+        pp, pv = w.pad(w.t)
+        w.p = np.array([pp[0], pp[1], pp[2] + cfg.gear_height + 0.01])
+        w.v = pv.copy()
+        w.pressed = True
+        w.step()
+    assert w.g.mode == Mode.LANDED and not w.out.armed
 
 
 def test_no_touchdown_while_still_descending_fast():
@@ -457,7 +496,9 @@ def test_lost_below_final_approach_continues_on_prediction_and_lands():
     vis["on"] = False
     w.run_for(0.1)
     assert w.g.mode == Mode.LANDING and "predicted platform" in w.out.reason
-    w.run_until(lambda w: w.g.mode != Mode.LANDING, t_max=w.t + 1.0)
+    # Contact within the final-approach timeout; the detector's stages then finish even
+    # though the target age passes it.
+    w.run_until(lambda w: w.g.mode != Mode.LANDING, t_max=w.t + 1.5)
     assert w.g.mode == Mode.LANDED  # touched down on the predicted pad, never patrolled
     assert Mode.PATROL not in w.modes()[2:]
 
@@ -559,14 +600,27 @@ def test_geofence_breach_aborts():
 
 # --- input checks and configuration ----------------------------------------------------------
 
-def test_stale_uav_pose_holds_last_reference():
+def test_stale_uav_pose_goes_to_failsafe_descend_and_holds_last_reference():
     w = World(visible=lambda t, u, p: False)
     w.run_until(in_mode(Mode.PATROL))
     last = w.out.reference
     out = w.g.update(w.t, PoseSample(w.t - 0.5, w.p), TwistSample(w.t, w.v),
                      TargetEstimate(w.t, np.zeros(3)))
-    assert "stale" in out.reason and out.mode == Mode.PATROL
+    assert "0.500 s old" in out.reason and out.mode == Mode.FAILSAFE_DESCEND and out.armed
+    assert "UAV state lost" in w.g.transitions[-1].reason
     np.testing.assert_allclose(out.reference.position, last.position)
+    np.testing.assert_allclose(out.reference.velocity, np.zeros(3))
+    # Fresh again: hold, then land in place; never back to the patrol.
+    w.t += DT
+    w.run_for(0.1)
+    assert w.g.mode == Mode.FAILSAFE_HOLD and "trusted again" in w.g.transitions[-1].reason
+    w.run_until(lambda w: w.g.finished, t_max=w.t + 20.0)
+    assert w.g.mode == Mode.FAILSAFE_HOLD and not w.out.armed
+    # The pad (at the origin, 0.2 m high, never seen) was under it: landed on a surface of
+    # unknown height, by standstill at a thrust that cannot hold it in the air.
+    assert w.p[2] - w.cfg.gear_height == pytest.approx(0.2)
+    assert "landed on the surface under it" in w.g.end_reason
+    assert Mode.PATROL not in w.modes()[w.modes().index(Mode.FAILSAFE_DESCEND):]
 
 
 def test_time_backwards_and_bad_state_raise():

@@ -11,6 +11,7 @@ from mpc_landing.core.flight.estimator import EstimatorConfig
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
 from mpc_landing.core.flight.mpc import MPCSettings, ObserverSettings, load_settings
+from mpc_landing.core.flight.state_monitor import FailsafeSettings
 
 
 def _block(filename, key):
@@ -35,6 +36,8 @@ def test_every_field_is_in_the_shipped_file(filename, key, cls):
     assert not missing, f"{filename}: {key} lacks {missing}"
     if cls is MPCSettings and block["observer"].get("enabled"):
         assert set(block["observer"]) == {f.name for f in dataclasses.fields(ObserverSettings)}
+    if cls is MPCSettings:
+        assert set(block["failsafe"]) == {f.name for f in dataclasses.fields(FailsafeSettings)}
 
 
 def test_shipped_files_load():
@@ -49,8 +52,9 @@ def test_node_declares_every_mpc_setting():
     for f in dataclasses.fields(MPCSettings):
         if f.name == "du_max":
             continue
-        if f.name == "observer":
-            for g in dataclasses.fields(ObserverSettings):
-                assert f"mpc.observer.{g.name}" in declared
+        if f.name in ("observer", "failsafe"):
+            sub = ObserverSettings if f.name == "observer" else FailsafeSettings
+            for g in dataclasses.fields(sub):
+                assert f"mpc.{f.name}.{g.name}" in declared, g.name
         else:
             assert f"mpc.{f.name}" in declared, f.name

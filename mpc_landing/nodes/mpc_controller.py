@@ -40,6 +40,7 @@ from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 
 _D = MPCSettings()
 _O = _D.observer
+_F = _D.failsafe
 
 #: Node parameters (names relative to the node). Units in each description.
 PARAMS = (
@@ -84,6 +85,53 @@ PARAMS = (
               1e-15, 1e3, read_only=True),
     ParamSpec("mpc.observer.r_measurement", _O.r_measurement, "observer measurement noise [-]",
               1e-15, 1e3, read_only=True),
+    ParamSpec("mpc.failsafe.enabled", _F.enabled, "onboard failsafe (state monitor, failsafe "
+              "descents) on/off", read_only=True),
+    ParamSpec("mpc.failsafe.stale_timeout_s", _F.stale_timeout_s, "UAV state older than this "
+              "is not trusted [s]", 0.005, 5.0, read_only=True),
+    ParamSpec("mpc.failsafe.frozen_samples", _F.frozen_samples, "bit-identical poses in a row "
+              "while flying that mean a frozen stream [-]", 2, 1000, read_only=True),
+    ParamSpec("mpc.failsafe.airborne_thrust_ratio", _F.airborne_thrust_ratio, "thrust / hover "
+              "at or above which a repeated pose is frozen data [-]", 0.0, 2.0, read_only=True),
+    ParamSpec("mpc.failsafe.accel_noise", _F.accel_noise, "std of the commanded-acceleration "
+              "error in the predictor [m/s^2]", 1e-6, 1e3, read_only=True),
+    ParamSpec("mpc.failsafe.position_noise_m", _F.position_noise_m, "std of the position "
+              "measurement [m]", 1e-9, 10.0, read_only=True),
+    ParamSpec("mpc.failsafe.gate_sigmas", _F.gate_sigmas, "innovation gate [sigmas]", 1.0,
+              100.0, read_only=True),
+    ParamSpec("mpc.failsafe.gate_min_m", _F.gate_min_m, "innovation gate lower bound [m]", 0.0,
+              10.0, read_only=True),
+    ParamSpec("mpc.failsafe.step_gate_m", _F.step_gate_m, "sample-to-sample move beyond the "
+              "predicted one that is a jump [m]", 0.001, 10.0, read_only=True),
+    ParamSpec("mpc.failsafe.recovery_samples", _F.recovery_samples, "smooth samples before "
+              "the trust comes back [-]", 1, 10000, read_only=True),
+    ParamSpec("mpc.failsafe.input_delay_s", _F.input_delay_s, "command path delay of the "
+              "predictor [s]", 0.0, 1.0, read_only=True),
+    ParamSpec("mpc.failsafe.tau_attitude_s", _F.tau_attitude_s, "roll/pitch lag of the "
+              "predictor [s]", 0.005, 5.0, read_only=True),
+    ParamSpec("mpc.failsafe.drag_per_s", _F.drag_per_s, "horizontal linear drag of the "
+              "predictor and the failsafe descent [1/s]", 0.0, 10.0, read_only=True),
+    ParamSpec("mpc.failsafe.descent_speed", _F.descent_speed, "failsafe descent rate [m/s]",
+              0.05, 3.0, read_only=True),
+    ParamSpec("mpc.failsafe.brake_accel", _F.brake_accel, "horizontal braking bound of the "
+              "failsafe descent [m/s^2]", 0.1, 10.0, read_only=True),
+    ParamSpec("mpc.failsafe.brake_time_s", _F.brake_time_s, "time constant of that braking "
+              "[s]", 0.05, 10.0, read_only=True),
+    ParamSpec("mpc.failsafe.blind_handover_s", _F.blind_handover_s, "without a trusted state "
+              "this long: stop the setpoints, PX4's Land takes over [s]", 0.1, 600.0,
+              read_only=True),
+    ParamSpec("mpc.failsafe.reference_hold_s", _F.reference_hold_s, "guidance silent, state "
+              "trusted: hold this long, then descend in place [s]", 0.0, 600.0, read_only=True),
+    ParamSpec("mpc.failsafe.descent_lead_m", _F.descent_lead_m, "failsafe height command lead "
+              "[m]", 0.01, 5.0, read_only=True),
+    ParamSpec("mpc.failsafe.land_thrust_ratio", _F.land_thrust_ratio, "own land detection: "
+              "thrust at or below this x hover is low [-]", 0.05, 1.0, read_only=True),
+    ParamSpec("mpc.failsafe.land_time_s", _F.land_time_s, "vertical standstill at low thrust "
+              "this long -> ground idle [s]", 0.0, 60.0, read_only=True),
+    ParamSpec("mpc.failsafe.land_speed_max", _F.land_speed_max, "vertical standstill below "
+              "this [m/s]", 0.001, 5.0, read_only=True),
+    ParamSpec("mpc.failsafe.idle_thrust", _F.idle_thrust, "ground idle thrust after the own "
+              "confirmed landing [0..1]", 0.0, 0.2, read_only=True),
 )
 
 

@@ -8,12 +8,21 @@ One component per future node, each exchanging exactly what its topics carry (DE
   :class:`CameraModel` (``platform/pose`` only while the pad is in view);
 - target_estimator: :class:`TargetEstimator` (``target/pose``, ``target/twist``,
   ``target/detected``);
-- guidance: :class:`Guidance` (``guidance/reference/*``, ``guidance/mode``, ``guidance/arm``);
-- mpc_controller: the position controller (``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint``);
-- sim_plant: :class:`Simulator` (setpoints in through the link delay, mocap out).
+- guidance: :class:`Guidance` (``guidance/reference/*``, ``guidance/mode``, ``guidance/arm``),
+  with the node's stale rule (UAV state older than ``NODE_STALE_TIMEOUT_S``:
+  :meth:`Guidance.state_lost`, no reference) and its inputs from the controller (the
+  commanded thrust of ``mpc/thrust_setpoint``, the verdict of ``mpc/state_trust``) and
+  the autopilot (armed, OFFBOARD);
+- mpc_controller: the position controller inside its failsafe layer
+  (:class:`SafeController`: ``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint``,
+  ``mpc/state_trust``), a reference older than ``NODE_STALE_TIMEOUT_S`` counting as none;
+- sim_plant: :class:`Simulator` (setpoints in through the link delay, mocap out), with the
+  autopilot's offboard-loss failsafe emulated (:mod:`mpc_landing.core.sim.autopilot`).
 
 No component sees another's internals or the ground truth; the runner only moves the data
-between them, in the order the topics would.
+between them, in the order the topics would. A :class:`FaultInjector` may alter the data
+on its way (fault injection, :mod:`mpc_landing.core.evaluation.faults`); without one the
+runner is the nominal mission.
 """
 
 from __future__ import annotations
@@ -30,12 +39,14 @@ from mpc_landing.core.evaluation.baselines import (
     PIDController,
     PIDSettings,
 )
+from mpc_landing.core.evaluation.fault_injection import FaultInjector, RaisingBackend
 from mpc_landing.core.flight.config import ConfigError, config_dir, from_mapping, load_yaml
 from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator
 from mpc_landing.core.flight.guidance import Guidance
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
-from mpc_landing.core.flight.mpc import PositionMPC, load_settings
+from mpc_landing.core.flight.mpc import PositionMPC, Status, load_settings
+from mpc_landing.core.flight.safe_controller import SafeController
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint, Mode, VehicleState
 from mpc_landing.core.sim.scenarios import Scenario, load_scenario
 from mpc_landing.core.sim.simulator import Simulator
@@ -48,6 +59,10 @@ TILT_LIMIT_DEG = 60.0
 
 #: Simulated time after the guidance finished before the run is judged [s].
 SETTLE_S = 1.0
+
+#: The nodes' ``stale_timeout_s`` (guidance and mpc_controller defaults): an input older
+#: than this is not used [s].
+NODE_STALE_TIMEOUT_S = 0.1
 
 
 def make_controller(name: str, settings=None):
@@ -161,17 +176,31 @@ class MissionResult:
         return d
 
 
+@dataclass(frozen=True)
+class SetpointRecord:
+    """One setpoint as sent to the plant: t [s], thrust [0..1], |q| [-], tilt [deg]."""
+
+    t: float
+    thrust: float
+    quat_norm: float
+    tilt_deg: float
+
+
 class MissionRunner:
-    """Flies one scenario with one controller, ROS-free, faster than real time."""
+    """Flies one scenario with one controller, ROS-free, faster than real time.
+
+    faults: :class:`Fault` specs injected on the way (see :mod:`fault_injection`).
+    """
 
     def __init__(self, scenario: Scenario, controller: str = "mpc",
                  config: MissionConfig | None = None, log: bool = False,
-                 controller_settings=None):
+                 controller_settings=None, faults=()):
         self.scenario = scenario
         self.controller_name = controller
+        self._controller_settings = controller_settings
         self.config = config or MissionConfig.shipped()
-        self.sim = Simulator(scenario)
-        self.controller = make_controller(controller, controller_settings)
+        self.sim = Simulator(scenario, offboard_failsafe=True)
+        self.safe = SafeController(make_controller(controller, controller_settings))
         self.ts = self.controller.settings.ts_s
         mc = dataclasses.replace(self.config.mocap, y_up=scenario.mocap.y_up)
         self.uav_proc = MocapProcessor(mc, "uav")
@@ -180,25 +209,43 @@ class MissionRunner:
                                   rng=self.sim.rng_detection)
         self.estimator = TargetEstimator(self.config.estimator)
         self.guidance = Guidance(self.config.guidance)
+        #: Every guidance core of the run (a restart builds a new one).
+        self.guidances = [self.guidance]
+        self.faults = FaultInjector(faults)
         self.log = MissionLog() if log else None
-        self._armed = False
+        #: Every setpoint sent to the plant (checked by the fault suite).
+        self.setpoints: list[SetpointRecord] = []
+        self._armed = False                   # guidance/arm as last published (latched)
         self._uav = self._twist = self._pad = None
+        self._bridge_uav = None                # the bridge's own UAV pose (its camera)
+        self._ref = None                       # last published reference and its time
+        self._ref_t: float | None = None
+        self._thrust: float | None = None      # last published thrust and its time
+        self._thrust_t: float | None = None
+        self._trust = None                     # last mpc/state_trust verdict
+        self._restarted_guidance = False
 
-    def run(self, progress=None) -> MissionResult:
+    @property
+    def controller(self):
+        """The position controller inside the failsafe layer."""
+        return self.safe.controller
+
+    def run(self, progress=None, watch=None) -> MissionResult:
         """Run until the guidance finishes (motors off) or the time limit; ``progress(t)``
-        is called once per simulated second."""
+        is called once per simulated second, ``watch(t, truth)`` every period (judges)."""
         sc = self.scenario
-        g = self.guidance
-        g.start(0.0)
+        self.guidance.start(0.0)
         n = int(math.ceil(sc.time_limit_s / self.ts))
         max_tilt = 0.0
         first_detection = None
+        inj = self.faults
         for k in range(n + 1):
             t = k * self.ts
+            inj.update_mode(t, self.guidance.mode.value)
             self._read_mocap(t)
             measurement = None
-            if self._uav is not None and self._pad is not None:
-                if self.camera.detect(self._uav, self._pad.position).detected:
+            if self._bridge_uav is not None and self._pad is not None:
+                if self.camera.detect(self._bridge_uav, self._pad.position).detected:
                     measurement = self._pad
             est = self.estimator.update(t, measurement)
             if est.detected and first_detection is None:
@@ -206,18 +253,8 @@ class MissionRunner:
             if self._uav is None:
                 self.sim.advance(self.ts)
                 continue
-            out = g.update(t, self._uav, self._twist, est)
-            if out.armed != self._armed:
-                self.sim.set_armed(out.armed, t)
-                self._armed = out.armed
-                self.controller.reset()
-            cmd = None
-            if out.armed:
-                state = VehicleState(self._uav.t, self._uav.position, self._twist.linear,
-                                     self._uav.orientation)
-                cmd = self.controller.step(t, state, out.reference)
-                if cmd.status.value != "INVALID_INPUT":
-                    self.sim.send_setpoint(t, AttitudeThrustSetpoint(t, cmd.orientation, cmd.thrust))
+            out = self._guidance_tick(t, est)
+            self._controller_tick(t, k)
             truth = self.sim.truth()
             tilt = math.degrees(truth.uav.tilt)
             max_tilt = max(max_tilt, tilt) if truth.contact is None else max_tilt
@@ -226,30 +263,129 @@ class MissionRunner:
                 lg.t.append(t)
                 lg.uav.append(truth.uav.position.tolist())
                 lg.platform.append(truth.platform.position.tolist())
-                lg.reference.append(out.reference.position.tolist())
-                lg.mode.append(out.mode.value)
+                ref = out.reference if out is not None else self._ref
+                lg.reference.append(ref.position.tolist() if ref is not None else [math.nan] * 3)
+                lg.mode.append(self.guidance.mode.value)
                 lg.tilt_deg.append(tilt)
                 lg.detected.append(bool(est.detected))
-                lg.thrust.append(cmd.thrust if cmd is not None else 0.0)
+                lg.thrust.append(self._thrust if self._thrust_t == t else 0.0)
                 lg.target.append(est.position.tolist())
             if progress is not None and k % int(round(1.0 / self.ts)) == 0:
                 progress(t)
-            if g.finished or tilt > TILT_LIMIT_DEG:
+            if watch is not None:
+                watch(t, truth)
+            if self._over(truth) or tilt > TILT_LIMIT_DEG:
                 break
+            self.sim.external_force = inj.plant_force(t)
             self.sim.advance(self.ts)
         # Let the last commands through the link and the vehicle come to rest, so "resting
         # on the pad with motors off" is judged on settled physics.
         self.sim.advance(SETTLE_S)
         return evaluate(self, max_tilt, first_detection)
 
+    def _over(self, truth) -> bool:
+        """The mission has ended: the guidance finished, or the autopilot landed and
+        disarmed on its own after the guidance's end of authority."""
+        if self.guidance.finished:
+            return True
+        return (not truth.armed and self._armed and truth.contact is not None
+                and any("disarmed" in e for _, e in truth.autopilot_events))
+
+    # --- the guidance node ---------------------------------------------------------------
+
+    def _guidance_tick(self, t: float, est):
+        inj = self.faults
+        if not inj.alive("guidance", t):
+            return None                        # dead: nothing published, arm stays latched
+        if inj.restart_due("guidance", t):
+            self.guidance = Guidance(self.config.guidance)
+            self.guidances.append(self.guidance)
+            self.guidance.start(t)             # autostart
+            self._restarted_guidance = True
+        g = self.guidance
+        fresh = NODE_STALE_TIMEOUT_S
+        if t - self._uav.t > fresh or t - self._twist.t > fresh:
+            out = g.state_lost(t, f"uav/pose {t - self._uav.t:.2f} s old (node stale rule)")
+        else:
+            thrust = (self._thrust if self._thrust_t is not None and t - self._thrust_t <= fresh
+                      else None)
+            trust = self._trust if self._trust is not None and t - self._trust.t <= fresh else None
+            # The autopilot's report: once this guidance flies (or when it starts late).
+            ap = (self.sim.autopilot_state()
+                  if g.mode is not Mode.IDLE or self._restarted_guidance else None)
+            out = g.update(t, self._uav, self._twist, self._target(est), thrust=thrust,
+                           trust=trust, autopilot=ap)
+            self._ref, self._ref_t = out.reference, t
+        if out.armed != self._armed:
+            self.sim.set_armed(out.armed, t)
+            self._armed = out.armed
+            self.safe.reset()                  # the controller node resets on arm changes
+        return out
+
+    @staticmethod
+    def _target(est):
+        return est
+
+    # --- the controller node -------------------------------------------------------------
+
+    def _controller_tick(self, t: float, k: int) -> None:
+        inj = self.faults
+        if not inj.alive("controller", t):
+            return
+        if inj.restart_due("controller", t):
+            self.safe = SafeController(make_controller(self.controller_name,
+                                                       self._controller_settings))
+        if not self._armed or inj.skip_controller(t, k):
+            return
+        ctrl = self.controller
+        backend = getattr(ctrl, "backend", None)
+        if backend is not None:
+            broken = inj.qp_raises(t)
+            if broken and not isinstance(backend, RaisingBackend):
+                ctrl.backend = RaisingBackend(backend)
+            elif not broken and isinstance(backend, RaisingBackend):
+                ctrl.backend = backend.inner
+        state = VehicleState(self._uav.t, self._uav.position, self._twist.linear,
+                             self._uav.orientation)
+        ref = (self._ref if self._ref_t is not None and t - self._ref_t <= NODE_STALE_TIMEOUT_S
+               else None)
+        co = self.safe.step(t, state, ref)
+        self._trust = co.trust
+        cmd = co.command
+        if cmd is None or cmd.status is Status.INVALID_INPUT:
+            return
+        self._thrust, self._thrust_t = float(cmd.thrust), t
+        q = np.asarray(cmd.orientation, dtype=float)
+        qn = float(np.sqrt(q @ q)) if np.all(np.isfinite(q)) else math.nan
+        tilt = (math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
+                                                      / (qn * qn)))))
+                if math.isfinite(qn) and qn > 0 else math.nan)
+        self.setpoints.append(SetpointRecord(t, float(cmd.thrust), qn, tilt))
+        send, delay = inj.setpoint(t)
+        if send:
+            self.sim.send_setpoint(t + delay, AttitudeThrustSetpoint(t, cmd.orientation,
+                                                                     cmd.thrust))
+
     def _read_mocap(self, t: float) -> None:
+        inj = self.faults
         for body, pose in self.sim.mocap_samples():
+            pose = inj.pose("mocap_uav" if body == "uav" else "mocap_platform", pose, t)
+            if pose is None:
+                continue
             proc = self.uav_proc if body == "uav" else self.pad_proc
             res = proc.push(pose.t, pose.position, pose.orientation, t_now=t)
             if res.output is None:
                 continue
             if body == "uav":
-                self._uav, self._twist = res.output.pose, res.output.twist
+                self._bridge_uav = res.output.pose
+                p = inj.pose("uav_state", res.output.pose, t)
+                tw = inj.twist("uav_state", res.output.twist, res.output.pose, t)
+                if p is None or tw is None or not (np.all(np.isfinite(p.position))
+                                                   and np.all(np.isfinite(tw.linear))):
+                    continue                   # the nodes' input guards reject it
+                if self._uav is not None and (p.t < self._uav.t or p.t > t + 0.05):
+                    continue                   # time going back / future stamp: rejected
+                self._uav, self._twist = p, tw
             else:
                 self._pad = res.output.pose
 
@@ -264,8 +400,9 @@ def evaluate(runner: MissionRunner, max_tilt_deg: float, first_detection: float 
     g, sim = runner.guidance, runner.sim
     truth = sim.truth()
     td = truth.first_touchdown
-    modes = tuple([(0.0, Mode.IDLE.value)] + [(tr.t, tr.to_mode.value) for tr in g.transitions])
-    transitions = tuple((tr.t, tr.from_mode.value, tr.to_mode.value, tr.reason) for tr in g.transitions)
+    every = [tr for gi in runner.guidances for tr in gi.transitions]
+    modes = tuple([(0.0, Mode.IDLE.value)] + [(tr.t, tr.to_mode.value) for tr in every])
+    transitions = tuple((tr.t, tr.from_mode.value, tr.to_mode.value, tr.reason) for tr in every)
     landed_mode = any(m == Mode.LANDED.value for _, m in modes)
     failure = ""
     if max_tilt_deg > TILT_LIMIT_DEG:

@@ -28,7 +28,7 @@ def config_dir() -> pathlib.Path:
     The source tree's ``config/`` when running from a checkout or an editable install,
     otherwise ``<prefix>/share/mpc_landing/config`` where setup.py installs it.
     """
-    src = pathlib.Path(__file__).resolve().parents[2] / "config"
+    src = pathlib.Path(__file__).resolve().parents[3] / "config"
     if (src / "mpc_controller.yaml").is_file():
         return src
     return pathlib.Path(sys.prefix) / "share" / "mpc_landing" / "config"

@@ -26,12 +26,38 @@ Modes (``types.Mode``) and their switching conditions:
   otherwise hold the current height (the paper's "wait"). Below ``flare_height`` the
   descent slows to ``flare_speed``. Lost target above ``final_approach_height``
   (PLD_FAPPR_ALT) -> PATROL; below it the descent continues on the predicted platform
-  for up to ``final_approach_timeout``. Touchdown is decided in the platform frame
-  (height above the pad top minus gear height, relative vertical speed) for
-  ``touchdown_ticks`` consecutive ticks -> motors off -> LANDED.
+  for up to ``final_approach_timeout``. Touchdown is decided by the land detector
+  (:mod:`land_detector`) in the platform frame: height above the pad top minus gear
+  height, relative vertical and horizontal speed, for ``touchdown_ticks`` (ground
+  contact; the height command then steps to the push depth), then the commanded thrust
+  at or below ``land_thrust_max`` for ``maybe_landed_time`` (maybe landed) and
+  ``landed_time`` more (landed) -> motors off -> LANDED.
 - ABORT (safe end): after ``max_searches`` losses (PLD_MAX_SRCH), a patrol or take-off
-  timeout, or a geofence breach: hold position for ``abort_hold_time``, descend slowly to
-  the ground in place, motors off on contact (mode stays ABORT, disarmed).
+  timeout, or the geofence (see below): hold position for ``abort_hold_time``, descend
+  slowly in place, motors off on the land detector's confirmation on the floor or the
+  pad (mode stays ABORT, disarmed).
+- FAILSAFE_HOLD: the same hold and descent in place, after a loss of information with
+  the position trusted: the UAV state trusted again after a loss, a start while the
+  vehicle is airborne (:meth:`Guidance.join_in_flight`), the autopilot leaving OFFBOARD.
+  Never back to TRACKING or LANDING.
+- FAILSAFE_DESCEND: the UAV state is stale (``pose_timeout``), or the controller says it
+  is not trusted (``trust``: frozen, implausible, jumped), or the measured gear height is
+  ``implausible_depth`` below the floor or the pad: the controller flies level and
+  descends on its own; the reference holds the last trusted position. Motors off only
+  when the velocity is trusted (trust VELOCITY_ONLY) and the unknown-surface detector
+  confirms (standstill under ``unknown_surface_speed`` at a thrust at or below
+  ``unknown_surface_thrust_max`` for ``unknown_surface_time``). Trust back -> FAILSAFE_HOLD,
+  unless the position was lost (then FAILSAFE_DESCEND to the ground).
+
+No single signal switches the motors off: the land detector needs the height *and* the
+relative velocity *and* a low commanded thrust held through its stages; without a height
+(unknown surface) a standstill at a thrust that cannot hold the vehicle in the air, held
+for a second. The autopilot's own disarm (its landing, a kill) ends the mission too.
+
+Geofence: in TAKEOFF to LANDING, ABORT when the UAV is outside the box by more than
+``geofence_breach_margin`` or when its stopping point (reaction ``geofence_reaction_time``
+then ``geofence_brake_accel``) is; the reference velocity towards a face is bounded to
+what stops inside that margin.
 
 Every switch is hysteretic: detection needs ``acquire_ticks`` consecutive detected ticks,
 a loss ``lost_ticks`` consecutive undetected ones, and a mode must be held ``min_dwell``
@@ -48,8 +74,28 @@ import numpy as np
 
 from mpc_landing.core.flight.estimator import extrapolate
 from mpc_landing.core.flight.guidance_config import MAX_STEP, GuidanceConfig
+from mpc_landing.core.flight.land_detector import (
+    LandDetector,
+    LandStage,
+    surface_contact,
+    unknown_surface_contact,
+)
 from mpc_landing.core.flight.patrol import Spiral
-from mpc_landing.core.flight.types import Mode, PoseSample, Reference, TargetEstimate, TwistSample
+from mpc_landing.core.flight.types import (
+    FLYING_MODES,
+    SAFE_END_MODES,
+    AutopilotState,
+    Mode,
+    PoseSample,
+    Reference,
+    StateTrust,
+    TargetEstimate,
+    Trust,
+    TwistSample,
+)
+
+#: Modes in which the geofence applies (the safety modes hold inside it by construction).
+MISSION_MODES = frozenset({Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING})
 
 
 @dataclass(frozen=True)
@@ -142,6 +188,7 @@ class Guidance:
         self._start_t: float | None = None
         self._t: float | None = None
         self._t_entry = 0.0
+        self._last_p = np.zeros(3)
         self._detect_in_row = 0
         self._lost_in_row = 0
         self._last_good: TargetEstimate | None = None
@@ -177,10 +224,23 @@ class Guidance:
         self._h_cmd = 0.0
         self._gate_open = False
         self._gate_pass = 0
-        self._touch = 0
-        # abort
+        # land detectors: known surface (pad, floor) and unknown height
+        self._land = LandDetector(c.touchdown_ticks, c.maybe_landed_time, c.landed_time)
+        self._land_unknown = LandDetector(c.touchdown_ticks, c.unknown_surface_time,
+                                          c.landed_time)
+        # abort / failsafe
         self._abort_xy = np.zeros(2)
         self._abort_since = 0.0
+        self._hold_z = 0.0
+        # inputs of the tick besides the state (see update)
+        self._thrust: float | None = None
+        self._trust: StateTrust | None = None
+        self._autopilot: AutopilotState | None = None
+        self._ap_armed_seen = False
+        #: The position was found wrong this flight: never trusted again before a landing.
+        self.position_lost = False
+        #: Why the motors went off (or the mission ended), for the operator.
+        self.end_reason = ""
         self._handlers = {
             Mode.IDLE: self._idle,
             Mode.TAKEOFF: self._takeoff,
@@ -189,6 +249,8 @@ class Guidance:
             Mode.LANDING: self._landing,
             Mode.LANDED: self._landed,
             Mode.ABORT: self._abort,
+            Mode.FAILSAFE_HOLD: self._failsafe_hold,
+            Mode.FAILSAFE_DESCEND: self._failsafe_descend,
         }
 
     # --- public ---------------------------------------------------------------------------
@@ -202,12 +264,42 @@ class Guidance:
 
     @property
     def finished(self) -> bool:
-        """The mission is over: LANDED, or ABORT with the motors off."""
-        return self.mode == Mode.LANDED or (self.mode == Mode.ABORT and not self.armed)
+        """The mission is over: LANDED, or a safe-end mode with the motors off."""
+        return self.mode == Mode.LANDED or (self.mode in SAFE_END_MODES and not self.armed)
+
+    def join_in_flight(self, t: float, reason: str, p=None) -> None:
+        """Take over a vehicle that is already flying (a guidance started or restarted in
+        the air): FAILSAFE_HOLD, motors on, never a disarm; acted on at once.
+
+        p: the UAV position [m; map] to hold (default: the last one seen).
+        """
+        if self.mode is not Mode.IDLE:
+            return
+        p = np.asarray(p if p is not None else self._last_p, dtype=float)
+        self.armed = True
+        self._switch(float(t), Mode.FAILSAFE_HOLD, f"joined in flight: {reason}", p)
+
+    def state_lost(self, t: float, reason: str) -> GuidanceOutput:
+        """No usable UAV state this tick (the node's stale rule): in flight, FAILSAFE_DESCEND
+        (the controller flies level and descends on its own); the last reference held."""
+        t = float(t)
+        if self.armed and self.mode in FLYING_MODES and self.mode is not Mode.FAILSAFE_DESCEND:
+            self._switch(t, Mode.FAILSAFE_DESCEND, f"UAV state lost: {reason}", self._last_p)
+        ref = self._last_ref if self._last_ref is not None else Reference(t, self._last_p.copy())
+        ref = Reference(t, ref.position, np.zeros(3), np.zeros(3), ref.yaw)
+        self._last_ref = ref
+        return GuidanceOutput(t, ref, self.mode, self.armed, f"no UAV state: {reason}")
 
     def update(self, t: float, uav_pose: PoseSample, uav_twist: TwistSample,
-               target: TargetEstimate) -> GuidanceOutput:
+               target: TargetEstimate, thrust: float | None = None,
+               trust: StateTrust | None = None,
+               autopilot: AutopilotState | None = None) -> GuidanceOutput:
         """One tick at time ``t`` [s]; returns the reference and the mode.
+
+        thrust: the controller's latest commanded collective thrust [0..1], None when none
+        is fresh (then no landing is ever confirmed); trust: the controller's verdict on the
+        UAV state (None: not known, only the stale rule applies); autopilot: what the
+        autopilot reports (None: not known).
 
         Raises ValueError when ``t`` goes backwards or the UAV pose/twist is not finite.
         """
@@ -223,6 +315,11 @@ class Guidance:
         if p.shape != (3,) or v.shape != (3,) or not _all_finite(p.tolist(), v.tolist()):
             raise ValueError(f"Guidance.update: bad UAV state position={p.tolist()} "
                              f"velocity={v.tolist()}")
+        self._thrust = (float(thrust) if thrust is not None and math.isfinite(float(thrust))
+                        else None)
+        self._trust = trust
+        if autopilot is not None:
+            self._autopilot = autopilot
 
         valid = _valid_target(target)
         self._tick_target, self._tick_target_ok = target, valid
@@ -235,19 +332,21 @@ class Guidance:
             self._lost_in_row += 1
 
         stale = max(t - float(uav_pose.t), t - float(uav_twist.t))
-        if stale > self.cfg.pose_timeout and self.mode != Mode.IDLE:
-            ref = self._last_ref if self._last_ref is not None else Reference(t, p.copy())
-            ref = Reference(t, ref.position, ref.velocity, ref.acceleration, ref.yaw)
-            return GuidanceOutput(t, ref, self.mode, self.armed,
-                                  f"stale UAV state ({stale:.3f} s old): holding last reference")
+        if self.mode is Mode.IDLE:
+            evidence = self._airborne_evidence(p, v, stale)
+            if evidence:
+                self.join_in_flight(t, evidence, p)
+        self._last_p = p.copy()
+        if self.armed and self.mode in FLYING_MODES and self._autopilot is not None:
+            self._follow_autopilot(t, p)
+        if stale > self.cfg.pose_timeout and self.mode is not Mode.IDLE:
+            return self.state_lost(t, f"UAV state {stale:.3f} s old "
+                                      f"(limit {self.cfg.pose_timeout:g} s)")
 
-        flying = self.mode in (Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING)
-        if flying:
-            px, py, pz = p.tolist()
-            blo, bhi = self._breach_lo, self._breach_hi
-            if (px < blo[0] or py < blo[1] or pz < blo[2]
-                    or px > bhi[0] or py > bhi[1] or pz > bhi[2]):
-                self._switch(t, Mode.ABORT, f"geofence breach at {np.round(p, 2).tolist()}", p)
+        if self.armed and self.mode in FLYING_MODES:
+            self._judge_trust(t, p)
+        if self.mode in MISSION_MODES:
+            self._geofence(t, p, v)
 
         handler = self._handlers
         # A handler may switch mode; the new mode's handler then produces this tick's
@@ -257,9 +356,103 @@ class Guidance:
             ref, status = handler[mode](t, dt, p, v, target)
             if self.mode == mode:
                 break
-        ref = self._limit(ref)
+        ref = self._limit(ref, p)
         self._last_ref = ref
         return GuidanceOutput(t, ref, self.mode, self.armed, status)
+
+    # --- safety inputs --------------------------------------------------------------------
+
+    def _airborne_evidence(self, p: np.ndarray, v: np.ndarray, stale: float) -> str:
+        """Why the vehicle is flying though this guidance is IDLE ('' if it is not)."""
+        ap = self._autopilot
+        if ap is not None:
+            return "the autopilot reports armed" if ap.armed else ""
+        if self._thrust is not None:
+            return f"the controller is streaming setpoints (thrust {self._thrust:.2f})"
+        c = self.cfg
+        h = float(p[2]) - c.ground_z - c.gear_height
+        if stale <= c.pose_timeout and h > c.join_height and abs(float(v[2])) > c.join_speed:
+            return f"gear {h:.2f} m above the floor, vz {float(v[2]):+.2f} m/s"
+        return ""
+
+    def _follow_autopilot(self, t: float, p: np.ndarray) -> None:
+        ap = self._autopilot
+        if ap.armed:
+            self._ap_armed_seen = True
+        if not self._ap_armed_seen:
+            return          # the arm request has not reached the autopilot yet
+        if not ap.armed:
+            if self.mode not in SAFE_END_MODES:
+                self._switch(t, Mode.FAILSAFE_HOLD, "autopilot disarmed the motors", p)
+            self._motors_off(t, "the autopilot disarmed (its own landing, or a kill)")
+        elif not ap.offboard and self.mode not in SAFE_END_MODES:
+            self._switch(t, Mode.FAILSAFE_HOLD, "the autopilot left OFFBOARD (its failsafe or "
+                                                "a pilot): the landing is not resumed", p)
+
+    def _judge_trust(self, t: float, p: np.ndarray) -> None:
+        c = self.cfg
+        tr = self._trust
+        if tr is not None and tr.level is Trust.VELOCITY_ONLY:
+            self.position_lost = True
+        if tr is not None and not tr.trusted:
+            if self.mode is not Mode.FAILSAFE_DESCEND:
+                self._switch(t, Mode.FAILSAFE_DESCEND,
+                             f"UAV state {tr.level.value}: {tr.reason}", p)
+            return
+        depth = self._depth_below_surface(p)
+        if depth > c.implausible_depth:
+            self.position_lost = True
+            if self.mode is not Mode.FAILSAFE_DESCEND:
+                self._switch(t, Mode.FAILSAFE_DESCEND,
+                             f"UAV position implausible: gear {depth:.2f} m below the surface "
+                             f"under it", p)
+            return
+        if self.mode is Mode.FAILSAFE_DESCEND and not self.position_lost:
+            why = tr.reason if tr is not None and tr.reason else "fresh again"
+            self._switch(t, Mode.FAILSAFE_HOLD, f"UAV state trusted again ({why}): hold, then "
+                                                f"land in place", p)
+
+    def _depth_below_surface(self, p: np.ndarray) -> float:
+        """How far the measured gear is below the floor, or below the pad top when over the
+        pad [m] (<= 0 when it is not)."""
+        c = self.cfg
+        depth = c.ground_z - (float(p[2]) - c.gear_height)
+        g = self._tick_target
+        if g is not None and self._tick_target_ok:
+            tp = np.asarray(g.position, dtype=float)
+            if math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1])) < c.touchdown_radius:
+                depth = max(depth, float(tp[2]) - (float(p[2]) - c.gear_height))
+        return depth
+
+    def _geofence(self, t: float, p: np.ndarray, v: np.ndarray) -> None:
+        px, py, pz = p.tolist()
+        blo, bhi = self._breach_lo, self._breach_hi
+        if (px < blo[0] or py < blo[1] or pz < blo[2]
+                or px > bhi[0] or py > bhi[1] or pz > bhi[2]):
+            self._switch(t, Mode.ABORT, f"geofence breach at {np.round(p, 2).tolist()}", p)
+            return
+        stop = self._stopping_point(p, v)
+        for i, axis in enumerate("xyz"):
+            if (i < 2 and stop[i] < blo[i]) or stop[i] > bhi[i]:
+                self._switch(t, Mode.ABORT, f"geofence: stopping point {stop[i]:.2f} m in "
+                                            f"{axis} outside the fence (at {float(p[i]):.2f} m, "
+                                            f"{float(v[i]):+.2f} m/s)", p)
+                return
+
+    def _stopping_point(self, p: np.ndarray, v: np.ndarray) -> list:
+        """Where the UAV stops per axis [m; map]: reaction time, then constant braking."""
+        c = self.cfg
+        a, tr = c.geofence_brake_accel, c.geofence_reaction_time
+        return [float(p[i]) + float(v[i]) * tr + float(v[i]) * abs(float(v[i])) / (2.0 * a)
+                for i in range(3)]
+
+    def _speed_towards(self, dist: float) -> float:
+        """The largest speed [m/s] that stops within ``dist`` [m] (reaction + braking)."""
+        c = self.cfg
+        a, tr = c.geofence_brake_accel, c.geofence_reaction_time
+        if dist <= 0.0:
+            return 0.0
+        return a * (math.sqrt(tr * tr + 2.0 * dist / a) - tr)
 
     # --- helpers --------------------------------------------------------------------------
 
@@ -284,15 +477,36 @@ class Guidance:
             self._h_cmd = float(p[2] - tgt.position[2] - self.cfg.gear_height)
             self._gate_open = False
             self._gate_pass = 0
-            self._touch = 0
+            self._reset_land()
         elif to == Mode.LANDED:
-            self.armed = False
-            self.disarmed_at = t
-        elif to == Mode.ABORT:
+            self._motors_off(t, reason)
+        elif to in (Mode.ABORT, Mode.FAILSAFE_HOLD):
+            # Hold where the vehicle is (inside the fence), at the height it has.
             self._abort_xy = np.clip(p[:2], self._lo[:2], self._hi[:2])
             self._z_cmd = float(np.clip(p[2], self._lo[2], self._hi[2]))
+            self._hold_z = self._z_cmd
             self._abort_since = t
-            self._touch = 0
+            self._reset_land()
+        elif to == Mode.FAILSAFE_DESCEND:
+            # The last position that was trusted: the reference holds it (the controller
+            # flies its own descent while the state is not trusted).
+            last = self._last_ref.position if self._last_ref is not None else p
+            self._abort_xy = np.clip(np.asarray(last[:2], dtype=float), self._lo[:2],
+                                     self._hi[:2])
+            self._hold_z = float(np.clip(last[2], self._lo[2], self._hi[2]))
+            self._z_cmd = self._hold_z
+            self._abort_since = t
+            self._reset_land()
+
+    def _reset_land(self) -> None:
+        self._land.reset()
+        self._land_unknown.reset()
+
+    def _motors_off(self, t: float, reason: str) -> None:
+        if self.armed or self.disarmed_at is None:
+            self.disarmed_at = t
+        self.armed = False
+        self.end_reason = reason
 
     def _current_z_cmd(self, p: np.ndarray) -> float:
         # Continue from the last reference altitude so a switch does not step z.
@@ -356,8 +570,20 @@ class Guidance:
         self._switch(t, Mode.PATROL, f"{why}; search {self.search_count}/"
                                      f"{self.cfg.max_searches} around the predicted platform", p)
 
-    def _limit(self, ref: Reference) -> Reference:
+    def _limit(self, ref: Reference, p: np.ndarray) -> Reference:
         vx, vy, vz = _floats(ref.velocity)
+        if self.mode in MISSION_MODES:
+            # Towards a face of the fence no faster than what stops before the breach box.
+            px, py = float(p[0]), float(p[1])
+            blo, bhi = self._breach_lo, self._breach_hi
+            if vx > 0.0:
+                vx = min(vx, self._speed_towards(bhi[0] - px))
+            elif vx < 0.0:
+                vx = max(vx, -self._speed_towards(px - blo[0]))
+            if vy > 0.0:
+                vy = min(vy, self._speed_towards(bhi[1] - py))
+            elif vy < 0.0:
+                vy = max(vy, -self._speed_towards(py - blo[1]))
         vmax = self.cfg.reference_speed_max
         # math.hypot and np.hypot agree to an ulp: away from the limit the fast one decides;
         # near it (and for the scaling) numpy's, as always.
@@ -528,7 +754,9 @@ class Guidance:
         if self._lost:
             age = self._target_age(t, target)
             low = h_uav < c.final_approach_height
-            if low and age <= c.final_approach_timeout:
+            # Once in ground contact the pad is under the gear: the detector finishes.
+            touching = self._land.stage >= LandStage.GROUND_CONTACT
+            if low and (age <= c.final_approach_timeout or touching):
                 on_prediction = True
             elif low:
                 self._on_lost(t, f"target lost for {age:.2f} s below the final-approach "
@@ -539,18 +767,13 @@ class Guidance:
                 return self._last_ref, "target lost"
             else:
                 on_prediction = True
-        vz_rel = float(v[2] - tv[2])
-        err = math.hypot(p[0] - tp[0], p[1] - tp[1])
-
-        if (h_uav < c.touchdown_height and abs(vz_rel) < c.touchdown_vz
-                and err < c.touchdown_radius):
-            self._touch += 1
-        else:
-            self._touch = 0
-        if self._touch >= c.touchdown_ticks:
-            self._switch(t, Mode.LANDED, f"touchdown on the platform: height {h_uav:.3f} m, "
-                                         f"relative vz {vz_rel:.2f} m/s", p)
+        stage, surface, detail = self._touchdown(t, p, v, (tp, tv))
+        if stage is LandStage.LANDED:
+            self._switch(t, Mode.LANDED, f"touchdown on the {surface}: {detail}", p)
             return self._hold_here(t, p), "motors off"
+        if self._land.stage >= LandStage.GROUND_CONTACT:
+            # In contact: press the gear onto the pad so the thrust comes down.
+            self._h_cmd = -c.touchdown_push
 
         why_not = self._gate(p, v, tp, tv, ta)
         if why_not:
@@ -589,31 +812,104 @@ class Guidance:
     def _landed(self, t, dt, p, v, target):
         return self._hold_here(t, p), "landed, motors off"
 
-    def _abort(self, t, dt, p, v, target):
+    # --- touchdown ----------------------------------------------------------------------
+
+    def _touchdown(self, t: float, p: np.ndarray, v: np.ndarray, pad) -> tuple:
+        """Both land detectors for this tick: (stage, surface name, detail).
+
+        pad: (position, velocity) of the pad top [m, m/s; map] when it is known, else None.
+        Known surfaces: the pad (relative height, vertical and horizontal speed, inside the
+        touchdown radius) and the floor; either confirms with the thrust at or below
+        ``land_thrust_max``. Unknown surface: standstill at or below
+        ``unknown_surface_thrust_max`` for ``unknown_surface_time``.
+        """
+        c = self.cfg
+        z_gear = float(p[2]) - c.gear_height
+        vxy = math.hypot(float(v[0]), float(v[1]))
+        floor = surface_contact(z_gear - c.ground_z, float(v[2]), vxy, None,
+                                c.touchdown_height, c.touchdown_vz, c.touchdown_vxy)
+        surface, h, vz_rel, problem = "floor", z_gear - c.ground_z, float(v[2]), floor
+        if pad is not None:
+            tp, tv = (np.asarray(x, dtype=float) for x in pad)
+            err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
+            h_pad = z_gear - float(tp[2])
+            vxy_rel = math.hypot(float(v[0] - tv[0]), float(v[1] - tv[1]))
+            on_pad = surface_contact(h_pad, float(v[2] - tv[2]), vxy_rel, err,
+                                     c.touchdown_height, c.touchdown_vz, c.touchdown_vxy,
+                                     c.touchdown_radius)
+            if not on_pad or floor:
+                surface, h, vz_rel, problem = "platform", h_pad, float(v[2] - tv[2]), on_pad
+        stage = self._land.update(t, problem, self._thrust, c.land_thrust_max)
+        unknown = self._land_unknown.update(t, unknown_surface_contact(v, c.unknown_surface_speed),
+                                            self._thrust, c.unknown_surface_thrust_max)
+        thrust = "unknown" if self._thrust is None else f"{self._thrust:.2f}"
+        if stage is LandStage.LANDED:
+            return stage, surface, (f"height {h:.3f} m, relative vz {vz_rel:.2f} m/s, thrust "
+                                    f"{thrust} (<= {c.land_thrust_max:g} for "
+                                    f"{c.maybe_landed_time + c.landed_time:g} s)")
+        if unknown is LandStage.LANDED:
+            return unknown, "surface under it (height unknown)", (
+                f"standstill, thrust {thrust} (<= {c.unknown_surface_thrust_max:g} for "
+                f"{c.unknown_surface_time + c.landed_time:g} s), measured gear height "
+                f"{h:.2f} m above the {surface}")
+        return max(stage, unknown), surface, self._land.why_not
+
+    def _land_in_place(self, t, dt, p, v, what: str):
+        """Hold ``abort_hold_time`` at the entry point, then descend in place; motors off
+        on the land detector's confirmation (floor, the pad if known, or unknown surface)."""
         c = self.cfg
         if not self.armed:
-            return self._hold_here(t, p), "abort: on the ground, motors off"
+            return self._hold_here(t, p), f"{what}: on the ground, motors off"
         vz_ref = 0.0
-        status = "abort: holding position"
+        status = f"{what}: holding position"
         if t - self._abort_since >= c.abort_hold_time:
             floor = max(c.ground_z + c.gear_height - c.touchdown_push, float(p[2]) - c.descent_lead)
             new = max(self._z_cmd - c.abort_descent_speed * dt, floor)
             if new < self._z_cmd:
                 vz_ref = -c.abort_descent_speed
                 self._z_cmd = new
-            status = "abort: descending to land in place"
-            h_ground = float(p[2] - c.ground_z - c.gear_height)
-            # Contact: near the floor, or commanded down but not moving (landed on
-            # something, e.g. the platform).
-            stalled = float(p[2]) - self._z_cmd >= 0.9 * c.descent_lead
-            if abs(v[2]) < c.touchdown_vz and (h_ground < c.touchdown_height or stalled):
-                self._touch += 1
-            else:
-                self._touch = 0
-            if self._touch >= c.touchdown_ticks:
-                self.armed = False
-                self.disarmed_at = t
-                return self._hold_here(t, p), "abort: ground contact, motors off"
+            status = f"{what}: descending to land in place"
+            pad = None
+            if self._last_good is not None:
+                # The pad where it is estimated (or predicted), at the height it was last
+                # seen at: a ground robot does not change height, a prediction might.
+                tp, tv, _ = self._target_now(t, self._tick_target)
+                tp = np.array([tp[0], tp[1], float(self._last_good.position[2])])
+                pad = (tp, np.array([tv[0], tv[1], 0.0]))
+            stage, surface, detail = self._touchdown(t, p, v, pad)
+            if stage is LandStage.LANDED:
+                self._motors_off(t, f"{what}: landed on the {surface} ({detail})")
+                return self._hold_here(t, p), f"{what}: ground contact, motors off"
+            if self._land.stage >= LandStage.GROUND_CONTACT:
+                self._z_cmd = floor
+                status = f"{what}: ground contact ({detail})"
         ref = Reference(t, np.array([self._abort_xy[0], self._abort_xy[1], self._z_cmd]),
                         np.array([0.0, 0.0, vz_ref]))
         return ref, status
+
+    def _abort(self, t, dt, p, v, target):
+        return self._land_in_place(t, dt, p, v, "abort")
+
+    def _failsafe_hold(self, t, dt, p, v, target):
+        return self._land_in_place(t, dt, p, v, "failsafe hold")
+
+    def _failsafe_descend(self, t, dt, p, v, target):
+        c = self.cfg
+        ref = Reference(t, np.array([self._abort_xy[0], self._abort_xy[1], self._hold_z]))
+        if not self.armed:
+            return self._hold_here(t, p), "failsafe descent: on the ground, motors off"
+        tr = self._trust
+        if tr is None or tr.level is not Trust.VELOCITY_ONLY:
+            why = tr.reason if tr is not None and tr.reason else "no trusted UAV state"
+            return ref, f"failsafe descent: the controller flies level and descends ({why})"
+        # Velocity trusted, position not: only the unknown-surface detector can confirm.
+        stage = self._land_unknown.update(t, unknown_surface_contact(v, c.unknown_surface_speed),
+                                          self._thrust, c.unknown_surface_thrust_max)
+        if stage is LandStage.LANDED:
+            thrust = "unknown" if self._thrust is None else f"{self._thrust:.2f}"
+            self._motors_off(t, f"failsafe descent: landed without position (standstill, "
+                                f"thrust {thrust} <= {c.unknown_surface_thrust_max:g} for "
+                                f"{c.unknown_surface_time + c.landed_time:g} s)")
+            return self._hold_here(t, p), "failsafe descent: ground contact, motors off"
+        return ref, (f"failsafe descent on velocity only ({tr.reason}); land detector: "
+                     f"{self._land_unknown.why_not}")

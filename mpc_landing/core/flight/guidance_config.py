@@ -76,9 +76,27 @@ class GuidanceConfig:
       touchdown_vz: relative vertical speed counted as "stopped" [m/s] [choice; PX4
         LNDMC_Z_VEL_MAX = 0.5 in world frame].
       touchdown_radius: horizontal error allowed at touchdown [m] [choice: pad radius].
-      touchdown_ticks: consecutive contact updates before motors off [-] [choice].
+      touchdown_ticks: consecutive contact updates for the land detector's first stage
+        (ground contact) [-] [choice].
       touchdown_push: how far below contact the height command goes, so the controller
         presses the gear onto the pad [m] [choice].
+      touchdown_vxy: relative horizontal speed counted as "stopped" [m/s] [PX4
+        LNDMC_XY_VEL_MAX = 1.5 in world frame; relative to the pad here].
+      land_thrust_max: commanded thrust [0..1] at or below which a vehicle in contact
+        rests on the surface (second stage, maybe landed) [0.8 x hover 0.5: in free air it
+        would sink at 2 m/s^2; PX4 uses MPC_MANTHR_MIN + 0.01 in its maybe-landed stage].
+      maybe_landed_time: contact with low thrust held this long -> maybe landed [s] [PX4
+        MAYBE_LAND_DETECTOR_TRIGGER_TIME 0.25 s; shorter on a moving pad].
+      landed_time: maybe landed held this long -> landed, motors off [s] [PX4
+        LAND_DETECTOR_TRIGGER_TIME 0.3 s; shorter on a moving pad].
+      unknown_surface_speed: vertical standstill speed for a contact on a surface of
+        unknown height (position untrusted, or something under the vehicle that is neither
+        floor nor pad) [m/s] [choice].
+      unknown_surface_thrust_max: commanded thrust [0..1] at or below which a standing
+        vehicle of unknown height rests on something [0.6 x hover: only a surface can hold
+        it still at that thrust].
+      unknown_surface_time: that standstill at that thrust held this long -> maybe landed
+        [s] [choice: 1 s, several times the time a free vehicle needs to move].
     Re-acquisition and safe end
       search_timeout: time searching around the predicted platform before the spiral
         restarts [s] [PX4 PLD_BTOUT = 5].
@@ -93,9 +111,21 @@ class GuidanceConfig:
     Geofence and limits
       geofence_min, geofence_max: (x, y, z) corners of the arena box [m; map] [arena].
       geofence_breach_margin: UAV outside the box by more than this [m] -> ABORT [choice].
+      geofence_brake_accel: deceleration assumed for the stopping point [m/s^2] [less than
+        half of g tan 35 deg, the tilt limit].
+      geofence_reaction_time: time before the braking starts [s] [the MPC's input delay and
+        attitude lag, 0.08 + 0.165 s].
       reference_speed_max: bound on the horizontal reference speed [m/s] [choice].
-      pose_timeout: UAV pose older than this [s] -> the last reference is held and no
-        switch happens [DESIGN §8].
+      pose_timeout: UAV pose older than this [s] -> FAILSAFE_DESCEND (the controller flies
+        level and descends on its own) [DESIGN §8].
+    Failsafe and restart
+      implausible_depth: the gear measured this far below the floor (or below the pad top
+        while over the pad) means the position is wrong -> FAILSAFE_DESCEND [m] [choice].
+      join_height: a guidance that starts (or restarts) with the gear this far above the
+        floor [m], the vehicle also moving vertically faster than join_speed, joins the
+        flight in FAILSAFE_HOLD instead of starting IDLE [choice]; the autopilot's armed
+        state and fresh controller setpoints, when known, decide first.
+      join_speed: the vertical speed of that rule [m/s] [choice].
     """
 
     z_track: float = 1.0
@@ -134,6 +164,13 @@ class GuidanceConfig:
     touchdown_radius: float = 0.25
     touchdown_ticks: int = 5
     touchdown_push: float = 0.1
+    touchdown_vxy: float = 0.5
+    land_thrust_max: float = 0.4
+    maybe_landed_time: float = 0.1
+    landed_time: float = 0.1
+    unknown_surface_speed: float = 0.1
+    unknown_surface_thrust_max: float = 0.3
+    unknown_surface_time: float = 1.0
     search_timeout: float = 5.0
     search_radius: float = 0.5
     search_radial_speed: float = 0.1
@@ -145,8 +182,13 @@ class GuidanceConfig:
     geofence_min: tuple[float, ...] = (-4.0, -4.0, -0.2)
     geofence_max: tuple[float, ...] = (4.0, 4.0, 3.0)
     geofence_breach_margin: float = 0.5
+    geofence_brake_accel: float = 3.0
+    geofence_reaction_time: float = 0.25
     reference_speed_max: float = 2.0
     pose_timeout: float = 0.2
+    implausible_depth: float = 0.15
+    join_height: float = 0.15
+    join_speed: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("z_track", "vz_track", "takeoff_tolerance", "takeoff_timeout",
@@ -155,8 +197,15 @@ class GuidanceConfig:
                      "rel_speed_max", "descent_speed", "flare_speed", "descent_lead",
                      "touchdown_height", "touchdown_vz", "touchdown_radius",
                      "search_timeout", "search_radius", "search_radial_speed",
-                     "abort_descent_speed", "reference_speed_max", "pose_timeout"):
+                     "abort_descent_speed", "reference_speed_max", "pose_timeout",
+                     "touchdown_vxy", "unknown_surface_speed", "geofence_brake_accel",
+                     "implausible_depth", "join_height", "join_speed"):
             check_positive(name, getattr(self, name))
+        for name in ("land_thrust_max", "unknown_surface_thrust_max"):
+            check_range(name, getattr(self, name), 0.0, 1.0, lo_open=True)
+        for name in ("maybe_landed_time", "landed_time", "unknown_surface_time",
+                     "geofence_reaction_time"):
+            check_range(name, getattr(self, name), 0.0, 10.0)
         for name in ("takeoff_hold", "min_dwell", "track_settle_time", "gate_horizon",
                      "flare_height", "final_approach_height", "final_approach_timeout",
                      "gear_height", "touchdown_push", "search_prediction_max",

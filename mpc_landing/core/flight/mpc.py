@@ -49,6 +49,7 @@ from mpc_landing.core.flight.model import (
 )
 from mpc_landing.core.flight.observer import DisturbanceObserver
 from mpc_landing.core.flight.qp import BACKENDS
+from mpc_landing.core.flight.state_monitor import FailsafeSettings
 from mpc_landing.core.flight.types import Reference, VehicleState
 
 MODELS = ("paper", "attitude_lag")
@@ -106,6 +107,7 @@ class MPCSettings:
     compensate_delay: bool = True          #: predict over measurement age + input delay
     input_delay_s: float = 0.08            #: [s] command path delay to compensate
     observer: ObserverSettings = field(default_factory=ObserverSettings)
+    failsafe: FailsafeSettings = field(default_factory=FailsafeSettings)
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -178,7 +180,13 @@ class Status(str, enum.Enum):
 
     OK = "OK"                              #: QP solved (or closed form requested)
     FALLBACK_QP_FAILED = "FALLBACK_QP_FAILED"  #: QP failed; clipped closed-form step used
+    #: the QP backend (or the step around it) raised; clipped closed-form step (or, if the
+    #: step itself failed, level hover at the last yaw) used, the exception in ``detail``
+    FALLBACK_SOLVER_ERROR = "FALLBACK_SOLVER_ERROR"
     INVALID_INPUT = "INVALID_INPUT"        #: non-finite input; level hover at last yaw
+    #: not the MPC's: the onboard failsafe's command (blind descent, ground idle), see
+    #: :mod:`mpc_landing.core.flight.safe_controller`
+    FAILSAFE = "FAILSAFE"
 
 
 @dataclass(frozen=True)
@@ -284,6 +292,8 @@ class PositionMPC:
         self._lag_mean = (1.0 - math.exp(-r)) / r
         self._tilt_max = math.radians(s.tilt_max_deg)
         self._zero_d = np.zeros(nd)
+        #: Steps by fallback status (diagnostics): FALLBACK_QP_FAILED, FALLBACK_SOLVER_ERROR.
+        self.fallbacks: collections.Counter = collections.Counter()
         self.observer = None
         if s.observer.enabled:
             o = s.observer
@@ -292,8 +302,17 @@ class PositionMPC:
 
     # --- state ------------------------------------------------------------------------
 
-    def reset(self) -> None:
-        """Forget the previous input, warm start, held heading and disturbance estimate."""
+    def reset(self, keep_disturbance: bool = False) -> None:
+        """Forget the previous input, warm start, held heading and disturbance estimate.
+
+        keep_disturbance: keep the observer's disturbance estimate (its state restarts
+        from the next measurement), for a restart after the failsafe flew the vehicle.
+        """
+        d = None
+        if keep_disturbance and self.observer is not None and self.observer.xo is not None:
+            d = self._rotate_state(np.concatenate([np.zeros(self.nx), self.observer.disturbance]),
+                                   self._yaw_frame or 0.0)[self.nx:]
+        self._d_restart = d                       # [map-aligned] disturbance for the restart
         self._u_prev = np.zeros(self.nu)          # heading frame of self._yaw_frame
         self._yaw_frame: float | None = None      # [rad; map] frame of _u_prev
         self._yaw_hold: float | None = None
@@ -332,11 +351,24 @@ class PositionMPC:
     # --- the step ---------------------------------------------------------------------
 
     def step(self, t: float, state: VehicleState, ref: Reference) -> MPCCommand:
-        """One control step at time ``t`` [s] (the time the command is issued)."""
+        """One control step at time ``t`` [s] (the time the command is issued).
+
+        Never raises: a QP backend that raises gives the clipped closed-form step, any
+        other failure inside the step a level hover at the last yaw, both with status
+        ``FALLBACK_SOLVER_ERROR`` (counted in :attr:`fallbacks`).
+        """
         t0 = time.perf_counter()
         problem = invalid_input(t, state, ref)
         if problem:
             return self._fallback_hover(t, problem, t0)
+        try:
+            return self._step(t, state, ref, t0)
+        except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
+            self.fallbacks[Status.FALLBACK_SOLVER_ERROR.value] += 1
+            return self._fallback_hover(t, f"step raised {type(exc).__name__}: {exc}", t0,
+                                        Status.FALLBACK_SOLVER_ERROR)
+
+    def _step(self, t: float, state: VehicleState, ref: Reference, t0: float) -> MPCCommand:
         s = self.settings
         roll_m, pitch_m, yaw_meas = frames.euler_from_quat(state.orientation / math.sqrt(
             float(state.orientation @ state.orientation)))
@@ -376,6 +408,13 @@ class PositionMPC:
 
         d = self._zero_d
         if self.observer is not None:
+            if self._d_restart is not None:
+                # Restart after a failsafe: the state from this measurement, the
+                # disturbance learnt before (map-aligned, into this heading frame).
+                d_h = self._rotate_state(np.concatenate([np.zeros(self.nx), self._d_restart]),
+                                         -yaw)[self.nx:]
+                self.observer.xo = np.concatenate([x, d_h])
+                self._d_restart = None
             d = self.observer.update(x, self._acting_input(state.t))
 
         x = self._predict_delay(t, state.t, x, d)
@@ -396,19 +435,27 @@ class PositionMPC:
         else:
             g = self._g @ w
             z_warm = np.concatenate([self._z_prev[self.nu:], self._z_prev[-self.nu:]])
-            if self.du_hi is not None:
-                cl, cu = self._move_bounds(self._u_prev)
-                res = self.backend.solve(g, z_warm, self.nu, cl, cu)
-            else:
-                res = self.backend.solve(g, z_warm, self.nu)
-            iters, solve_dt = res.iterations, res.solve_time_s
-            if res.success and np.isfinite(res.z).all():
+            try:
+                if self.du_hi is not None:
+                    cl, cu = self._move_bounds(self._u_prev)
+                    res = self.backend.solve(g, z_warm, self.nu, cl, cu)
+                else:
+                    res = self.backend.solve(g, z_warm, self.nu)
+            except Exception as exc:  # noqa: BLE001 - a backend failure is a fallback step
+                res = None
+                status = Status.FALLBACK_SOLVER_ERROR
+                detail = f"{self.backend.name} raised {type(exc).__name__}: {exc}"
+            if res is not None:
+                iters, solve_dt = res.iterations, res.solve_time_s
+            if res is not None and res.success and np.isfinite(res.z).all():
                 z = np.minimum(np.maximum(res.z, self.lb), self.ub)
                 active = int(np.count_nonzero((z <= self._lb_tol) | (z >= self._ub_tol)))
             else:
                 z = np.minimum(np.maximum(-self._h_inv @ g, self.lb), self.ub)
-                status = Status.FALLBACK_QP_FAILED
-                detail = f"{self.backend.name}: {res.status}"
+                if res is not None:
+                    status = Status.FALLBACK_QP_FAILED
+                    detail = f"{self.backend.name}: {res.status}"
+            self.fallbacks[status.value] += status is not Status.OK
             u0 = z[:self.nu]
         self._z_prev = z
         tilt_now = (x[6], x[7]) if self.nx == 8 else None
@@ -498,10 +545,11 @@ class PositionMPC:
         self._last_cmd = cmd
         return cmd
 
-    def _fallback_hover(self, t: float, problem: str, t0: float) -> MPCCommand:
+    def _fallback_hover(self, t: float, problem: str, t0: float,
+                        status: Status = Status.INVALID_INPUT) -> MPCCommand:
         """Level attitude at the last yaw, hover thrust: bounded, never NaN."""
         yaw = self._yaw_frame if self._yaw_frame is not None else 0.0
-        return MPCCommand(t=t, status=Status.INVALID_INPUT,
+        return MPCCommand(t=t, status=status,
                           u=np.array([0.0, 0.0, 0.0, yaw]),
                           orientation=frames.quat_from_euler(0.0, 0.0, yaw),
                           thrust=self.settings.hover_thrust,

@@ -95,8 +95,70 @@ class Mode(str, enum.Enum):
     TRACKING = "TRACKING"
     LANDING = "LANDING"
     LANDED = "LANDED"
-    #: Search cap reached or geofence breach: hold position, then land in place.
+    #: Search cap reached, a timeout, or the geofence (breach or predicted stopping point
+    #: outside it): hold position, then land in place.
     ABORT = "ABORT"
+    #: Loss of information with the UAV position still trusted (the state came back after
+    #: a loss, the guidance joined a flight, the autopilot left OFFBOARD): hold position,
+    #: then land in place; never back to a landing on the pad.
+    FAILSAFE_HOLD = "FAILSAFE_HOLD"
+    #: The UAV position is not trusted (stale, frozen, jumped or implausible): the
+    #: controller flies level and descends at a set rate; motors off only on a confirmed
+    #: ground contact judged without the position (velocity and thrust).
+    FAILSAFE_DESCEND = "FAILSAFE_DESCEND"
+
+
+#: Modes in which the guidance holds the motors on and flies.
+FLYING_MODES = frozenset({Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING, Mode.ABORT,
+                          Mode.FAILSAFE_HOLD, Mode.FAILSAFE_DESCEND})
+
+#: Modes whose end (motors off) is a safe end away from the pad.
+SAFE_END_MODES = frozenset({Mode.ABORT, Mode.FAILSAFE_HOLD, Mode.FAILSAFE_DESCEND})
+
+
+class Trust(str, enum.Enum):
+    """How far the UAV state (``uav/pose`` + ``uav/twist``) can be believed."""
+
+    #: Fresh, changing, consistent with the commanded motion: position and velocity usable.
+    TRUSTED = "TRUSTED"
+    #: Fresh and self-consistent again, but the position jumped away from where the
+    #: commanded motion put it (and stays there): velocity usable, absolute position not.
+    VELOCITY_ONLY = "VELOCITY_ONLY"
+    #: Stale, frozen or implausible: nothing usable.
+    NONE = "NONE"
+
+
+@dataclass(frozen=True)
+class StateTrust:
+    """The controller's verdict on the UAV state (``mpc/state_trust``).
+
+    t: time of the verdict [s]; level: :class:`Trust`; reason: why (empty when trusted
+    from the start); since: time the level was entered [s].
+    """
+
+    t: float
+    level: Trust
+    reason: str = ""
+    since: float = 0.0
+
+    @property
+    def trusted(self) -> bool:
+        return self.level is Trust.TRUSTED
+
+
+@dataclass(frozen=True)
+class AutopilotState:
+    """What the autopilot (PX4, or the sim's stand-in) reports about itself.
+
+    t: time of the report [s]; armed: motors armed; offboard: in OFFBOARD mode (the
+    companion has authority); landed: the autopilot's own land detector says landed
+    (``None`` when not reported).
+    """
+
+    t: float
+    armed: bool
+    offboard: bool = True
+    landed: bool | None = None
 
 
 @dataclass(frozen=True)

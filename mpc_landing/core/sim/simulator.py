@@ -36,7 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, AutopilotState, PoseSample
+from mpc_landing.core.sim.autopilot import OFFBOARD, OffboardFailsafe
 from mpc_landing.core.sim.contact import ContactModel, TouchdownEvent
 from mpc_landing.core.sim.platform_paths import (
     Q_MAP_YUP_TUPLE,
@@ -66,7 +67,9 @@ class Truth:
     t: [s]; uav: plant state; armed: motors on (as applied after the link delay);
     platform: pad state; contact: surface the UAV touches now ("ground", "pad", None);
     touchdowns: every touchdown after a flight, in order; setpoint: the setpoint the inner
-    loop is flying now; sent/dropped/applied: setpoints through the link (counts).
+    loop is flying now; sent/dropped/applied: setpoints through the link (counts);
+    autopilot_mode: OFFBOARD or AUTO.LAND (with the offboard failsafe, else OFFBOARD);
+    autopilot_events: (t, text) of the autopilot's mode changes.
     """
 
     t: float
@@ -79,6 +82,8 @@ class Truth:
     sent: int = 0
     dropped: int = 0
     applied: int = 0
+    autopilot_mode: str = OFFBOARD
+    autopilot_events: tuple = ()
 
     @property
     def first_touchdown(self) -> TouchdownEvent | None:
@@ -109,10 +114,19 @@ class Simulator:
     Random streams: mocap ``default_rng([seed, 2])``, link ``[seed, 3]``, disturbance
     ``[seed, 4]``, :attr:`rng_detection` ``[seed, 5]`` for the camera model that the
     caller runs (the random walk path uses ``[seed, 1]``).
+
+    offboard_failsafe: the plant's autopilot emulates PX4's offboard-loss failsafe
+    (:class:`autopilot.OffboardFailsafe`: no setpoint for 1 s while armed -> AUTO.LAND,
+    setpoints back -> OFFBOARD), instead of holding the last setpoint for ever. Off for
+    the plant-only tests; the mission runner and sim_plant switch it on.
+    ``external_force`` [N; map] is added to the scenario's disturbance (fault injection).
     """
 
-    def __init__(self, scenario) -> None:
+    def __init__(self, scenario, offboard_failsafe: bool = False) -> None:
         self.scenario = scenario
+        self.autopilot = OffboardFailsafe() if offboard_failsafe else None
+        #: Extra external force on the UAV [N; map] (fault injection), or None.
+        self.external_force: tuple | None = None
         seed = scenario.seed
         self._rng_mocap = np.random.default_rng([seed, 2])
         self._rng_link = np.random.default_rng([seed, 3])
@@ -238,8 +252,12 @@ class Simulator:
                 if kind == "sp":
                     self._pending_sp = payload
                     self._applied += 1
+                    if self.autopilot is not None:
+                        self.autopilot.setpoint(t)
                 else:
                     self._armed = payload
+            if self.autopilot is not None:
+                self._autopilot_step(t)
             force = self._force(h)
             plant.step(t, h, self._pending_sp, self._armed, force)
             self._pending_sp = None
@@ -248,7 +266,38 @@ class Simulator:
             if self._t >= (self._mocap_k * self._mocap_period) - 1e-9:
                 self._sample_mocap()
 
+    def _autopilot_step(self, t: float) -> None:
+        """The emulated autopilot before a plant step: in AUTO.LAND it flies its own
+        descent (from the truth, as PX4's estimator would) and disarms when it lands."""
+        ap = self.autopilot
+        if not self._armed:
+            ap.update(t, False, 0.0, 0.0, False, 0.0)
+            return
+        if ap.mode == OFFBOARD and ap.armed and ap.setpoint_age(t) <= ap.of_loss_t:
+            return                       # the cheap common case, every internal step
+        x = self.plant.raw
+        yaw = frames.yaw_from_quat((x[6], x[7], x[8], x[9]))
+        sp, disarm = ap.update(t, True, yaw, x[5], self.contact.surface is not None,
+                               self.params.hover_thrust)
+        if sp is not None:
+            self._pending_sp = AttitudeThrustSetpoint(t, sp[0], sp[1])
+        if disarm:
+            self._armed = False
+
+    def autopilot_state(self) -> AutopilotState:
+        """What the autopilot reports now (armed as applied, mode); no physics truth."""
+        mode = self.autopilot.mode if self.autopilot is not None else OFFBOARD
+        return AutopilotState(self._t, bool(self._armed), mode == OFFBOARD)
+
     def _force(self, h: float):
+        base = self._force_base(h)
+        ef = self.external_force
+        if ef is None:
+            return base
+        b = base if base is not None else (0.0, 0.0, 0.0)
+        return (b[0] + ef[0], b[1] + ef[1], b[2] + ef[2])
+
+    def _force_base(self, h: float):
         fc = self._f_const
         if self._gust_std <= 0.0:
             return fc if (fc[0] or fc[1] or fc[2]) else None
@@ -355,4 +404,6 @@ class Simulator:
         return Truth(t=self._t, uav=self.plant.state, armed=self.plant.armed,
                      platform=self.trajectory.state(self._t), contact=self.contact.surface,
                      touchdowns=tuple(self.contact.touchdowns), setpoint=self.plant.setpoint,
-                     sent=self._sent, dropped=self._dropped, applied=self._applied)
+                     sent=self._sent, dropped=self._dropped, applied=self._applied,
+                     autopilot_mode=self.autopilot.mode if self.autopilot else OFFBOARD,
+                     autopilot_events=tuple(self.autopilot.events) if self.autopilot else ())

@@ -1,0 +1,459 @@
+"""Onboard judgement of the UAV state: trusted, velocity only, or nothing (ROS-free).
+
+Frames: positions [m; map], velocities [m/s; map], attitudes (w, x, y, z) FLU -> map, the
+commanded thrust normalised 0..1 (hover = ``hover_thrust``). Time only from arguments.
+
+:class:`StateMonitor` watches the ``uav/pose`` + ``uav/twist`` samples the controller
+receives and predicts where the vehicle must be from what the controller commanded (a
+per-axis Kalman predictor on position and velocity driven by the commanded acceleration:
+collective thrust along the commanded body z, the roll/pitch reaching the vehicle through
+a first-order lag after the command-path delay, the observer's vertical disturbance, a
+linear drag). Each new sample is judged:
+
+- stale: the newest sample is older than ``stale_timeout_s`` -> NONE;
+- frozen: ``frozen_samples`` consecutive bit-identical poses while the vehicle is flying
+  (commanded thrust at least ``airborne_thrust_ratio`` x hover, or a predicted speed above
+  0.1 m/s) -> NONE at once. A vehicle standing on the ground (thrust below that) may
+  repeat its pose; mocap noise never repeats one in flight;
+- jumped: the position moved from the previous sample by more than ``step_gate_m`` beyond
+  what the prediction moved it (a velocity step no vehicle makes in one period) -> NONE.
+  The mocap bridge already drops single-sample ghosts (its ``max_speed``), so a step that
+  reaches here is a real fault;
+- diverged: without such a step, the position drifted further from the prediction than
+  the innovation gate (``gate_sigmas`` standard deviations of the predicted innovation, at
+  least ``gate_min_m``): the vehicle does not do what it is commanded (a setpoint path
+  much slower than the model, a failing motor, a push) -> VELOCITY_ONLY: the samples are
+  right, but the controller's model of the vehicle is not; the failsafe descent flies on
+  the measured velocity with low gains.
+
+From NONE the trust comes back only after ``recovery_samples`` consecutive fresh, changing
+samples that agree with the prediction (whose uncertainty has grown over the gap), or —
+if they agree with each other but not with the prediction (the position jumped and stays
+offset, e.g. a re-calibrated rigid body) — as VELOCITY_ONLY: the velocity is usable, the
+absolute position is not, for the rest of the flight (:meth:`reset` at the next landing).
+"""
+
+from __future__ import annotations
+
+import bisect
+import collections
+import math
+from dataclasses import dataclass
+
+from mpc_landing.core.flight.config import ConfigError, check_int, check_positive, check_range
+from mpc_landing.core.flight.types import StateTrust, Trust, VehicleState
+
+#: History of commands kept for the predictor [s] (covers the longest gap it bridges).
+HISTORY_S = 30.0
+
+#: Largest integration step of the predictor [s].
+PREDICT_STEP_S = 0.02
+
+#: Bound on the controller's vertical disturbance estimate the predictor takes [m/s^2]: a
+#: 10 % thrust error. An estimate beyond it is the estimator's failure, not the vehicle's.
+DISTURBANCE_Z_MAX = 1.0
+
+
+@dataclass(frozen=True)
+class FailsafeSettings:
+    """The controller's onboard failsafe (``mpc.failsafe.*``). Every value SI.
+
+    enabled: run the state monitor and the failsafe actions [-]; false = the old
+      behaviour (no setpoint from stale inputs, none of the checks below).
+    stale_timeout_s: the UAV state older than this is stale [s] [2.5 periods at 50 Hz: one
+      missing sample is tolerated, the second is not].
+    frozen_samples: this many consecutive bit-identical poses in flight mean a frozen
+      stream [-] [2: one exact repeat; mocap noise never repeats a pose in flight].
+    airborne_thrust_ratio: commanded thrust / hover thrust at or above which the vehicle
+      is flying, so that a repeated pose is frozen data [-] [on the ground, before take-off
+      and pressed onto the pad, the controller commands less].
+    accel_noise: standard deviation of the error of the commanded acceleration (lag,
+      thrust scale, drag, wind) in the predictor [m/s^2] [measured on the eval missions,
+      see docs/safety.md].
+    position_noise_m: standard deviation of the position measurement [m] [mocap 1.5 mm
+      plus the pipeline's rounding, with margin].
+    gate_sigmas: innovation gate in standard deviations of the predicted innovation [-].
+    gate_min_m: the gate never below this [m].
+    step_gate_m: a sample-to-sample move this much beyond the predicted one is a jump [m]
+      [2 cm in 20 ms: a 1 m/s velocity step; noise and model error give < 3 mm].
+    recovery_samples: consecutive consistent samples before the trust comes back [-].
+    input_delay_s: command path delay (link + attitude-loop dead time) of the predictor
+      [s] [as mpc.input_delay_s].
+    tau_attitude_s: roll/pitch lag of the vehicle in the predictor [s] [as
+      mpc.tau_attitude_s].
+    drag_per_s: horizontal linear drag of the vehicle in the predictor and the blind
+      descent [1/s] [AR.Drone 2.0 frame in the sim: 0.2 N s/m / 0.538 kg = 0.37; identify
+      on the vehicle].
+    descent_speed: the failsafe descent rate [m/s] [PX4 Land without position: MPC_LAND_SPEED
+      0.7; gentler here].
+    brake_accel: the blind descent brakes the last trusted horizontal velocity with at most
+      this deceleration [m/s^2] [~12 deg of tilt].
+    brake_time_s: time constant of that braking [s].
+    blind_handover_s: after this long without a trusted state the controller stops its
+      setpoints, so that PX4's own offboard-loss failsafe (Land, with its own estimator and
+      land detector) takes the vehicle down [s] [choice: 3 m of descent at 0.3 m/s].
+    reference_hold_s: with the guidance silent (no fresh reference) but the state trusted,
+      hold the position this long before descending in place [s].
+    descent_lead_m: how far the failsafe height command runs ahead of the vehicle [m]
+      [as guidance.descent_lead].
+    land_thrust_ratio: the controller's own land detection (descending in place without
+      the guidance): commanded thrust at or below this x hover counts as low [-].
+    land_time_s: low thrust and vertical standstill held this long before ground idle [s].
+    land_speed_max: vertical "standstill" below this speed [m/s].
+    idle_thrust: thrust after the controller's own confirmed landing [0..1] [PX4's land
+      detector wants <= MPC_MANTHR_MIN + 0.01 = 0.09].
+    """
+
+    enabled: bool = True
+    stale_timeout_s: float = 0.05
+    frozen_samples: int = 2
+    airborne_thrust_ratio: float = 0.8
+    accel_noise: float = 3.0
+    position_noise_m: float = 0.003
+    gate_sigmas: float = 8.0
+    gate_min_m: float = 0.03
+    step_gate_m: float = 0.02
+    recovery_samples: int = 10
+    input_delay_s: float = 0.08
+    tau_attitude_s: float = 0.165
+    drag_per_s: float = 0.37
+    descent_speed: float = 0.4
+    brake_accel: float = 2.0
+    brake_time_s: float = 0.7
+    blind_handover_s: float = 10.0
+    reference_hold_s: float = 2.0
+    descent_lead_m: float = 0.3
+    land_thrust_ratio: float = 0.6
+    land_time_s: float = 1.0
+    land_speed_max: float = 0.1
+    idle_thrust: float = 0.05
+
+    def __post_init__(self):
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"enabled: expected true/false, got {self.enabled!r}")
+        check_range("stale_timeout_s", self.stale_timeout_s, 0.005, 5.0)
+        check_int("frozen_samples", self.frozen_samples, 2, 1000)
+        check_range("airborne_thrust_ratio", self.airborne_thrust_ratio, 0.0, 2.0, lo_open=True)
+        check_positive("accel_noise", self.accel_noise)
+        check_positive("position_noise_m", self.position_noise_m)
+        check_range("gate_sigmas", self.gate_sigmas, 1.0, 100.0)
+        check_range("gate_min_m", self.gate_min_m, 0.0, 10.0)
+        check_range("step_gate_m", self.step_gate_m, 0.001, 10.0)
+        check_int("recovery_samples", self.recovery_samples, 1, 10000)
+        check_range("input_delay_s", self.input_delay_s, 0.0, 1.0)
+        check_range("tau_attitude_s", self.tau_attitude_s, 0.005, 5.0)
+        check_range("drag_per_s", self.drag_per_s, 0.0, 10.0)
+        check_range("descent_speed", self.descent_speed, 0.05, 3.0)
+        check_range("brake_accel", self.brake_accel, 0.1, 10.0)
+        check_range("brake_time_s", self.brake_time_s, 0.05, 10.0)
+        check_range("blind_handover_s", self.blind_handover_s, 0.1, 600.0)
+        check_range("reference_hold_s", self.reference_hold_s, 0.0, 600.0)
+        check_range("descent_lead_m", self.descent_lead_m, 0.01, 5.0)
+        check_range("land_thrust_ratio", self.land_thrust_ratio, 0.05, 1.0)
+        check_range("land_time_s", self.land_time_s, 0.0, 60.0)
+        check_range("land_speed_max", self.land_speed_max, 0.001, 5.0)
+        check_range("idle_thrust", self.idle_thrust, 0.0, 0.2)
+
+
+def thrust_direction(q) -> tuple[float, float, float]:
+    """Body +z of attitude ``q`` (w, x, y, z) FLU -> map, in ``map``."""
+    w, x, y, z = (float(c) for c in q)
+    n = w * w + x * x + y * y + z * z
+    if n <= 0.0:
+        return 0.0, 0.0, 1.0
+    s = 2.0 / n
+    return s * (x * z + w * y), s * (y * z - w * x), 1.0 - s * (x * x + y * y)
+
+
+class Predictor:
+    """Position/velocity of the vehicle from the commanded acceleration, with covariance.
+
+    t [s]; p, v [m, m/s; map]; a_h: the horizontal thrust acceleration the vehicle has now
+    (the command through the attitude lag) [m/s^2; map]; pp, pv, vv: the shared per-axis
+    covariance [m^2, m^2/s, m^2/s^2].
+    """
+
+    def __init__(self, t: float, p, v, a_h=(0.0, 0.0), pos_var: float = 1e-5,
+                 vel_var: float = 1e-2):
+        self.t = float(t)
+        self.p = [float(x) for x in p]
+        self.v = [float(x) for x in v]
+        self.a_h = [float(a_h[0]), float(a_h[1])]
+        self.pp, self.pv, self.vv = pos_var, 0.0, vel_var
+
+    def copy(self) -> "Predictor":
+        out = Predictor.__new__(Predictor)
+        out.t, out.p, out.v, out.a_h = self.t, list(self.p), list(self.v), list(self.a_h)
+        out.pp, out.pv, out.vv = self.pp, self.pv, self.vv
+        return out
+
+    def advance(self, t: float, accel, accel_noise: float, tau: float, drag: float) -> None:
+        """Propagate to ``t`` [s] (no-op backwards). ``accel(t) -> (thrust_acc (3,), dz)``:
+        the commanded thrust acceleration vector acting at ``t`` [m/s^2; map] and the
+        vertical disturbance [m/s^2]."""
+        q2 = accel_noise * accel_noise
+        while self.t < t - 1e-9:
+            dt = min(PREDICT_STEP_S, t - self.t)
+            (fx, fy, fz), dz = accel(self.t)
+            k = 1.0 - math.exp(-dt / tau)
+            ax, ay = self.a_h
+            ax += (fx - ax) * k
+            ay += (fy - ay) * k
+            self.a_h = [ax, ay]
+            # The vertical thrust follows the thrust magnitude at once and the lagged tilt.
+            f2 = fx * fx + fy * fy + fz * fz
+            h2 = ax * ax + ay * ay
+            az = math.sqrt(max(f2 - h2, 0.0)) - 9.81 + dz
+            p, v = self.p, self.v
+            acc = (ax - drag * v[0], ay - drag * v[1], az)
+            for i in range(3):
+                p[i] += v[i] * dt + 0.5 * acc[i] * dt * dt
+                v[i] += acc[i] * dt
+            # Covariance of [p, v] per axis: F P F' + G G' q.
+            pp, pv, vv = self.pp, self.pv, self.vv
+            pp = pp + 2.0 * dt * pv + dt * dt * vv + 0.25 * dt ** 4 * q2
+            pv = pv + dt * vv + 0.5 * dt ** 3 * q2
+            vv = vv + dt * dt * q2
+            self.pp, self.pv, self.vv = pp, pv, vv
+            self.t += dt
+
+    def innovation(self, z, r: float) -> tuple[float, float]:
+        """(|z - p| [m], its predicted standard deviation [m]) for a position ``z``."""
+        d = math.sqrt(sum((float(z[i]) - self.p[i]) ** 2 for i in range(3)))
+        return d, math.sqrt(self.pp + r)
+
+    def update(self, z, r: float) -> None:
+        """Fuse position ``z`` [m; map] with measurement variance ``r`` [m^2]."""
+        s = self.pp + r
+        k0, k1 = self.pp / s, self.pv / s
+        for i in range(3):
+            nu = float(z[i]) - self.p[i]
+            self.p[i] += k0 * nu
+            self.v[i] += k1 * nu
+        pp, pv, vv = self.pp, self.pv, self.vv
+        self.pp, self.pv, self.vv = (1.0 - k0) * pp, (1.0 - k0) * pv, vv - k1 * pv
+
+
+class StateMonitor:
+    """The state judgement of the module docstring; one per controller.
+
+    cfg: :class:`FailsafeSettings`; hover_thrust: normalised hover thrust [0..1];
+    gravity [m/s^2].
+    """
+
+    def __init__(self, cfg: FailsafeSettings, hover_thrust: float, gravity: float = 9.81):
+        self.cfg = cfg
+        self.hover = float(hover_thrust)
+        self.gravity = float(gravity)
+        self._r = cfg.position_noise_m ** 2
+        self.counts: dict[str, int] = {"stale": 0, "frozen": 0, "jump": 0, "diverged": 0,
+                                       "recovered": 0, "position_lost": 0}
+        #: Largest normalised innovation [sigmas] and step [m] seen while trusted (tuning).
+        self.max_innovation_sigmas = 0.0
+        self.max_step_m = 0.0
+        self.reset()
+
+    # --- state -----------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything (after a landing, or a new flight)."""
+        self.level = Trust.TRUSTED
+        self.reason = ""
+        self.since = 0.0
+        self.position_lost = False
+        self.predictor: Predictor | None = None
+        self._recent: collections.deque = collections.deque(maxlen=1000)
+        self._recovery = 0
+        self._last_t: float | None = None
+        self._last_pose: tuple | None = None
+        self._prev_pos: tuple | None = None
+        self._same = 0
+        self._cmd_t: list[float] = []
+        self._cmd: list[tuple] = []       # (thrust acceleration (3,), vertical disturbance)
+        self._thrust_ratio = 0.0
+        self._t = 0.0
+        self._lost_t: float | None = None
+        #: The newest sample [VehicleState] seen.
+        self.last_sample: VehicleState | None = None
+
+    @property
+    def verdict(self) -> StateTrust:
+        return StateTrust(self._t, self.level, self.reason, self.since)
+
+    # --- inputs ----------------------------------------------------------------------
+
+    def command(self, t: float, q, thrust: float, disturbance_z: float = 0.0) -> None:
+        """Record the setpoint issued at ``t`` [s]: attitude ``q`` (w, x, y, z) FLU -> map,
+        normalised ``thrust``, the controller's vertical disturbance estimate [m/s^2]."""
+        ratio = float(thrust) / self.hover
+        bx, by, bz = thrust_direction(q)
+        g = ratio * self.gravity
+        if self._cmd_t and t <= self._cmd_t[-1]:
+            self._cmd_t.pop()
+            self._cmd.pop()
+        self._cmd_t.append(float(t))
+        dz = min(max(float(disturbance_z), -DISTURBANCE_Z_MAX), DISTURBANCE_Z_MAX)
+        self._cmd.append(((g * bx, g * by, g * bz), dz))
+        self._thrust_ratio = ratio
+        if self._cmd_t[0] < t - HISTORY_S and len(self._cmd_t) > 64:
+            cut = bisect.bisect_left(self._cmd_t, t - HISTORY_S)
+            del self._cmd_t[:cut]
+            del self._cmd[:cut]
+
+    def accel(self, t: float):
+        """(thrust acceleration (3,) [m/s^2; map], vertical disturbance) acting at ``t``:
+        the newest command issued ``input_delay_s`` before, hover before any command."""
+        i = bisect.bisect_right(self._cmd_t, t - self.cfg.input_delay_s + 1e-9) - 1
+        if i < 0:
+            return ((0.0, 0.0, self.gravity), 0.0) if not self._cmd else self._cmd[0]
+        return self._cmd[i]
+
+    @property
+    def airborne(self) -> bool:
+        """The commanded motion says the vehicle flies (frozen data cannot be right)."""
+        if self._thrust_ratio >= self.cfg.airborne_thrust_ratio:
+            return True
+        pr = self.predictor
+        return pr is not None and math.sqrt(sum(x * x for x in pr.v)) > 0.1
+
+    def assess(self, t_now: float, state: VehicleState | None) -> StateTrust:
+        """The verdict at ``t_now`` [s] given the newest sample ``state`` (None: none yet).
+        A sample is judged once, when its stamp is newer than the previous one."""
+        self._t = float(t_now)
+        cfg = self.cfg
+        if state is None:
+            if self.predictor is not None:
+                self._lose(t_now, "no UAV state")
+            else:
+                self._set(t_now, Trust.NONE, "no UAV state yet")
+            return self.verdict
+        if self._last_t is None or state.t > self._last_t:
+            self._ingest(state)
+        age = t_now - float(state.t)
+        if age > cfg.stale_timeout_s:
+            if self.level is not Trust.NONE:
+                self.counts["stale"] += 1
+            self._lose(t_now, f"stale: newest sample {age:.2f} s old "
+                              f"(limit {cfg.stale_timeout_s:g} s)")
+        return self.verdict
+
+    def tilt_acceleration(self, t: float) -> tuple[float, float]:
+        """The horizontal thrust acceleration the vehicle has (the commands through the
+        lag) at the newest sample [m/s^2; map]; zeros before the first."""
+        pr = self.predictor
+        return (0.0, 0.0) if pr is None else (pr.a_h[0], pr.a_h[1])
+
+    # --- the judgement ---------------------------------------------------------------
+
+    def _set(self, t: float, level: Trust, reason: str) -> None:
+        if level is not self.level:
+            self.since = t
+        self.level = level
+        self.reason = reason
+
+    def _lose(self, t: float, reason: str) -> None:
+        if self.level is not Trust.NONE:
+            self._set(t, Trust.NONE, reason)
+            self._lost_t = t
+            self._recent.clear()
+
+    def _advance(self, pr: Predictor, t: float) -> None:
+        cfg = self.cfg
+        pr.advance(t, self.accel, cfg.accel_noise, cfg.tau_attitude_s, cfg.drag_per_s)
+
+    def predicted(self, t: float) -> Predictor | None:
+        """A copy of the predictor propagated to ``t`` [s] (None before the first sample)."""
+        if self.predictor is None:
+            return None
+        pr = self.predictor.copy()
+        self._advance(pr, t)
+        return pr
+
+    def _ingest(self, s: VehicleState) -> None:
+        cfg = self.cfg
+        pos = tuple(float(x) for x in s.position)
+        pose = pos + tuple(float(x) for x in s.orientation)
+        if not all(math.isfinite(x) for x in pose):
+            return
+        self._last_t = float(s.t)
+        self.last_sample = s
+        same = pose == self._last_pose
+        self._last_pose = pose
+        self._same = self._same + 1 if same else 1
+        pr = self.predictor
+        if pr is None:
+            self.predictor = Predictor(s.t, pos, s.velocity)
+            self._prev_pos = pos
+            self._set(s.t, Trust.TRUSTED, "")
+            return
+        before = list(pr.p)
+        self._advance(pr, s.t)
+        prev = self._prev_pos
+        self._prev_pos = pos
+        if self._same >= cfg.frozen_samples and self.airborne:
+            if self.level is not Trust.NONE:
+                self.counts["frozen"] += 1
+            self._lose(s.t, f"frozen: {self._same} bit-identical poses while flying")
+            self._recent.clear()
+            return
+        d, sd = pr.innovation(pos, self._r)
+        gate = max(cfg.gate_min_m, cfg.gate_sigmas * sd)
+        if self.level is not Trust.NONE:
+            # Step: the move since the previous sample against the predicted move.
+            step = 0.0
+            if prev is not None:
+                step = math.sqrt(sum((pos[i] - prev[i] - (pr.p[i] - before[i])) ** 2
+                                     for i in range(3)))
+            self.max_step_m = max(self.max_step_m, step) if step <= cfg.step_gate_m \
+                else self.max_step_m
+            if step > cfg.step_gate_m:
+                self.counts["jump"] += 1
+                self._lose(s.t, f"jump: the position stepped {step:.3f} m beyond the predicted "
+                                f"move in one sample (gate {cfg.step_gate_m:g} m)")
+                self._recent.clear()
+                self._recent.append((float(s.t), pos))
+                return
+            if d <= gate:
+                self.max_innovation_sigmas = max(self.max_innovation_sigmas, d / sd)
+                pr.update(pos, self._r)
+                return
+            # Moving consistently, but away from what was commanded.
+            self.counts["diverged"] += 1
+            self.position_lost = True
+            self.predictor = Predictor(s.t, pos, pr.v, pr.a_h, pos_var=self._r, vel_var=pr.vv)
+            self._set(s.t, Trust.VELOCITY_ONLY,
+                      f"diverged: the vehicle is {d:.2f} m from where its commands put it "
+                      f"(gate {gate:.3f} m): it does not follow them; velocity only")
+            return
+        # NONE: recovering. The new samples must first be smooth among themselves (each
+        # within step_gate_m of the straight line through the two before it: no model
+        # involved, the model may be what failed); then the newest is compared with the
+        # prediction carried over the gap: on it -> TRUSTED, off it -> VELOCITY_ONLY.
+        gap = s.t - (self._lost_t if self._lost_t is not None else s.t)
+        hist = self._recent
+        if len(hist) >= 2:
+            (t0, p0), (t1, p1) = hist[-2], hist[-1]
+            k = (s.t - t1) / (t1 - t0) if t1 > t0 else 0.0
+            dev = math.sqrt(sum((pos[i] - p1[i] - k * (p1[i] - p0[i])) ** 2 for i in range(3)))
+            if dev > cfg.step_gate_m:
+                hist.clear()
+        hist.append((float(s.t), pos))
+        if len(hist) < cfg.recovery_samples:
+            return
+        (t0, p0), (t1, p1) = hist[-2], hist[-1]
+        vel = [(p1[i] - p0[i]) / (t1 - t0) for i in range(3)]
+        self.counts["recovered"] += 1
+        if d <= gate and not self.position_lost:
+            self.predictor = Predictor(s.t, pos, vel, pr.a_h, pos_var=self._r, vel_var=pr.vv)
+            self._set(s.t, Trust.TRUSTED, f"consistent again after {gap:.2f} s "
+                                          f"({cfg.recovery_samples} smooth samples, on the "
+                                          f"prediction)")
+            return
+        if not self.position_lost:
+            self.counts["position_lost"] += 1
+        self.position_lost = True
+        self.predictor = Predictor(s.t, pos, vel, pr.a_h, pos_var=self._r, vel_var=pr.vv)
+        why = (f"position {d:.2f} m from the prediction after {gap:.2f} s (gate {gate:.2f} m): "
+               f"it jumped and stays there" if d > gate else "position lost earlier")
+        self._set(s.t, Trust.VELOCITY_ONLY, f"{why}; {cfg.recovery_samples} smooth samples: "
+                                            f"velocity only")
