@@ -187,23 +187,26 @@ def test_detected_target_is_tracked_and_its_loss_sends_back_to_patrol():
             rig.close()
 
 
-def test_stale_uav_pose_stops_references_but_keeps_mode_and_arm():
+def test_stale_uav_pose_stops_references_goes_failsafe_and_keeps_the_motors_on():
     with private_context(_args()) as ctx:
         rig = Rig(ctx)
         try:
             assert rig.run(3.0, until=lambda: len(rig.ref_pose) >= 10 and rig.arm[-1:] == [True])
-            modes, arm = list(rig.modes), list(rig.arm)
+            arm = list(rig.arm)
             rig.send_pose = False
             rig.run(0.3)                                      # > stale_timeout_s = 0.1
             n = len(rig.ref_pose)
             rig.run(0.4)
-            assert len(rig.ref_pose) == n
+            assert len(rig.ref_pose) == n                     # no reference from stale state
             assert rig.node.counts["skipped_stale"] >= 15
-            assert rig.status[-1] == "no reference: stale uav/pose, uav/twist"
-            assert rig.modes == modes and rig.arm == arm and modes[-1] == "TAKEOFF"
-            assert rig.node.guidance.mode.value == "TAKEOFF"
+            assert rig.status[-1].startswith("no UAV state: stale uav/pose, uav/twist")
+            # In flight: FAILSAFE_DESCEND (the controller descends on its own), motors on.
+            assert rig.modes[-2:] == ["TAKEOFF", "FAILSAFE_DESCEND"] and rig.arm == arm
+            assert rig.node.guidance.transitions[-1].reason.startswith("UAV state lost")
             rig.send_pose = True
             assert rig.run(2.0, until=lambda: len(rig.ref_pose) > n + 5)
+            # Back: hold, then land in place; never back to the take-off.
+            assert rig.modes[-1] == "FAILSAFE_HOLD" and rig.arm[-1] is True
         finally:
             rig.close()
 

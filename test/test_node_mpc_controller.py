@@ -1,5 +1,5 @@
 """mpc_controller in a private context: paired setpoints equal the core's, stale input
-stops them, bad parameters refuse to start naming the parameter."""
+gives the level failsafe descent, bad parameters refuse to start naming the parameter."""
 
 import pathlib
 import subprocess
@@ -12,7 +12,7 @@ import yaml
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import private_context, spin_until
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import config_dir
@@ -48,6 +48,14 @@ class Rig:
         self.ex.add_node(self.node)
         self.ex.add_node(h)
         self.send_pose = True
+        self.ref = REF
+        # Mocap noise [m] after the first pose: a real stream never repeats a pose in flight.
+        self.noise = 0.0
+        self._rng = np.random.default_rng(0)
+        self._k = 0
+        self.trust = []
+        h.create_subscription(String, "mpc/state_trust", lambda m: self.trust.append(
+            conv.trust_from_msg(m)), latched_qos())
 
     def now(self):
         return self.helper.get_clock().now().nanoseconds * 1e-9
@@ -56,9 +64,11 @@ class Rig:
         t = self.now()
         q = frames.quat_from_euler(0.0, 0.0, YAW)
         if self.send_pose:
-            self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, POS, q), "map"))
+            p = POS + (self._rng.normal(0.0, self.noise, 3) if self._k and self.noise else 0.0)
+            self._k += 1
+            self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, p, q), "map"))
         self.pub_twist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
-        self.pub_rpose.publish(conv.pose_to_msg(PoseSample(t, REF, q), "map"))
+        self.pub_rpose.publish(conv.pose_to_msg(PoseSample(t, self.ref, q), "map"))
         self.pub_rtwist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
 
     def close(self):
@@ -89,20 +99,33 @@ def test_paired_setpoints_equal_the_core():
             rig.close()
 
 
-def test_stale_pose_stops_setpoints_and_disarm_silences():
+def test_stale_pose_flies_the_level_failsafe_descent_and_disarm_silences():
+    """Stale UAV state: the stream goes on, level at the held yaw (the old tilt is not
+    flown on), mpc/state_trust says why; the state back and consistent: the MPC again."""
     with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
         rig = Rig(ctx)
+        rig.ref, rig.noise = POS, 2e-4           # hovering where it is, with mocap noise
         try:
             rig.pub_arm.publish(Bool(data=True))
             assert spin_until(rig.ex, lambda: len(rig.att) >= 5, 10.0, between=rig.feed)
+            assert rig.node.safe.action.value == "NOMINAL"
             rig.send_pose = False
-            spin_until(rig.ex, lambda: False, 0.3, between=rig.feed)     # pose goes stale
+            assert spin_until(rig.ex, lambda: rig.node.safe.action.value == "BLIND_DESCENT",
+                              2.0, between=rig.feed)
             n = len(rig.att)
-            spin_until(rig.ex, lambda: False, 0.5, between=rig.feed)
-            assert len(rig.att) == n                                    # nothing more
-            assert rig.node.counts["skipped_stale"] >= 10
+            spin_until(rig.ex, lambda: False, 0.3, between=rig.feed)
+            assert len(rig.att) > n + 5                  # setpoints go on, from the failsafe
+            q = conv.quat_from_msg(rig.att[-1].quaternion)
+            roll, pitch, yaw = frames.euler_from_quat(q)
+            assert abs(roll) < 1e-6 and abs(pitch) < 1e-6 and yaw == pytest.approx(YAW, abs=1e-6)
+            assert 0.25 <= rig.thr[-1].vector.z <= 1.0
+            assert rig.trust[-1].level.value == "NONE" and "stale" in rig.trust[-1].reason
             rig.send_pose = True
-            assert spin_until(rig.ex, lambda: len(rig.att) > n, 5.0, between=rig.feed)
+            assert spin_until(rig.ex, lambda: rig.node.safe.action.value == "NOMINAL", 5.0,
+                              between=rig.feed)
+            assert spin_until(rig.ex, lambda: rig.trust[-1].level.value == "TRUSTED", 2.0,
+                              between=rig.feed)
+            assert "consistent again" in rig.trust[-1].reason
             rig.pub_arm.publish(Bool(data=False))
             spin_until(rig.ex, lambda: not rig.node._armed, 5.0, between=rig.feed)
             n = len(rig.att)

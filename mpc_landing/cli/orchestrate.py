@@ -49,7 +49,7 @@ PROFILE_PARAMS = {
                        "target_component:=1"),
     },
 }
-END_MODES = ("LANDED", "ABORT")
+END_MODES = ("LANDED", "ABORT", "FAILSAFE_HOLD", "FAILSAFE_DESCEND")
 
 
 @dataclasses.dataclass

@@ -18,8 +18,11 @@ from geometry_msgs.msg import (
 
 from mpc_landing.core.flight.types import (
     AttitudeThrustSetpoint,
+    AutopilotState,
     PoseSample,
     Reference,
+    StateTrust,
+    Trust,
     TwistSample,
     VehicleState,
 )
@@ -239,3 +242,42 @@ def touchdown_to_msg(event, index: int, stamp_offset_s: float = 0.0):
         "tilt": float(event.tilt),
     }
     return String(data=json.dumps(payload))
+
+
+def trust_to_msg(trust: StateTrust):
+    """The controller's verdict on the UAV state -> ``mpc/state_trust`` (std_msgs/String,
+    JSON ``{"t", "level", "reason", "since"}``: times [s] on the controller's clock, level
+    one of TRUSTED | VELOCITY_ONLY | NONE)."""
+    import json
+
+    from std_msgs.msg import String
+
+    return String(data=json.dumps({"t": float(trust.t), "level": trust.level.value,
+                                   "reason": trust.reason, "since": float(trust.since)}))
+
+
+def trust_from_msg(msg) -> StateTrust:
+    """``mpc/state_trust`` -> StateTrust; ValueError naming what is wrong."""
+    import json
+
+    try:
+        d = json.loads(msg.data)
+        return StateTrust(float(d["t"]), Trust(d["level"]), str(d.get("reason", "")),
+                          float(d.get("since", d["t"])))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"mpc/state_trust: not a verdict ({exc}): {msg.data[:80]!r}") from None
+
+
+def autopilot_from_msg(msg, now: float) -> AutopilotState | None:
+    """``px4/state`` (px4_bridge's JSON ``{"mode", "armed", ...}``) -> AutopilotState at
+    ``now`` [s], None while the bridge does not know PX4's state (mode UNKNOWN)."""
+    import json
+
+    try:
+        d = json.loads(msg.data)
+        mode, armed = str(d["mode"]), bool(d["armed"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"px4/state: not a PX4 state ({exc}): {msg.data[:80]!r}") from None
+    if mode == "UNKNOWN":
+        return None
+    return AutopilotState(now, armed, mode == "OFFBOARD")

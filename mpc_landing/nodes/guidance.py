@@ -15,10 +15,13 @@ Topics (names relative):
 | pub | ``guidance/reference/pose`` | PoseStamped | pipeline | r(k) position [m; ``frame_id``]; orientation = yaw setpoint (roll = pitch = 0) |
 | pub | ``guidance/reference/twist`` | TwistStamped | pipeline | r(k) velocity [m/s; ``frame_id``] |
 | pub | ``guidance/reference/accel`` | AccelStamped | pipeline | feed-forward [m/s^2; ``frame_id``] |
-| pub | ``guidance/mode`` | std_msgs/String | latched | IDLE, TAKEOFF, PATROL, TRACKING, LANDING, LANDED, ABORT; on change |
+| pub | ``guidance/mode`` | std_msgs/String | latched | IDLE, TAKEOFF, PATROL, TRACKING, LANDING, LANDED, ABORT, FAILSAFE_HOLD, FAILSAFE_DESCEND; on change |
 | pub | ``guidance/arm`` | std_msgs/Bool | latched | motors on/off; on change |
 | pub | ``guidance/status`` | std_msgs/String | latched | the core's reason text of the tick; on change |
 | pub | ``guidance/diagnostics`` | diagnostic_msgs/DiagnosticArray | pipeline | counts, rejected inputs by reason |
+| sub | ``mpc/thrust_setpoint`` | geometry_msgs/Vector3Stamped | pipeline | the commanded thrust (z, 0..1) for the land detector; also the controller's liveness |
+| sub | ``mpc/state_trust`` | std_msgs/String | latched | the controller's verdict on the UAV state (JSON, see ``conversions.trust_to_msg``) |
+| sub | ``px4/state`` | std_msgs/String | latched | px4_bridge's PX4 state (JSON ``mode``, ``armed``): the autopilot input |
 | srv | ``guidance/start`` | std_srvs/Trigger | | take-off request when ``autostart`` is false |
 
 The three references share the stamp of the tick (node clock). The core's ``yaw = None``
@@ -40,8 +43,14 @@ Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``autostart`` (tr
 
 Safety: a rejected input (non-finite, zero quaternion, time going back, future stamp) is
 counted and never replaces the last good sample. With the UAV pose or twist older than
-``stale_timeout_s`` the core is not stepped and no reference is published (the controller
-stops its setpoints after its own timeout); mode and arm stay latched.
+``stale_timeout_s`` no reference is published and, in flight, the core switches to
+FAILSAFE_DESCEND (:meth:`Guidance.state_lost`; the controller flies its own failsafe
+descent); arm stays on. The controller's thrust (fresh within ``stale_timeout_s``) feeds
+the land detector, and with it the controller's latest ``mpc/state_trust`` verdict (a
+verdict of a silent controller is not used). Mode and arm are first published after the
+first tick with a UAV state, never before: a guidance restarted in flight joins it
+(FAILSAFE_HOLD, armed) when PX4 reports armed, the controller is streaming setpoints, or
+the vehicle is airborne and moving, and never sends a disarm first.
 """
 
 from __future__ import annotations
@@ -51,7 +60,7 @@ import math
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
@@ -106,6 +115,9 @@ class GuidanceNode(VehicleStateInputs, Node):
         self._held_yaw: float | None = None     # UAV heading latched on leaving IDLE [rad]
         self._n_transitions = 0
         self._mode = self._armed = self._status = None   # last published values
+        self._thrust: tuple[float, float] | None = None  # (stamp [s], commanded thrust)
+        self._trust = None                               # latest mpc/state_trust verdict
+        self._autopilot = None                           # latest px4/state, or None
         self.counts: collections.Counter = collections.Counter()
 
         qos, latched = pipeline_qos(), latched_qos()
@@ -116,6 +128,9 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.create_subscription(TimeReference, "target/last_measurement",
                                  self._on_last_measurement, qos)
         self.create_subscription(Bool, "target/detected", self._on_detected, qos)
+        self.create_subscription(Vector3Stamped, "mpc/thrust_setpoint", self._on_thrust, qos)
+        self.create_subscription(String, "mpc/state_trust", self._on_trust, latched)
+        self.create_subscription(String, "px4/state", self._on_px4_state, latched)
         self.pub_ref_pose = self.create_publisher(PoseStamped, "guidance/reference/pose", qos)
         self.pub_ref_twist = self.create_publisher(TwistStamped, "guidance/reference/twist", qos)
         self.pub_ref_accel = self.create_publisher(AccelStamped, "guidance/reference/accel", qos)
@@ -128,9 +143,9 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.add_post_set_parameters_callback(self._on_params_set)
         self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
-        # Latch the initial state at once, so a late px4_bridge learns "disarmed, IDLE".
-        self._publish_state(self.guidance.mode, self.guidance.armed,
-                            "waiting for the UAV pose")
+        # Mode and arm are latched only once a UAV state has been seen: a guidance that
+        # starts while the vehicle flies must never send "disarmed" first.
+        self.pub_status.publish(String(data="waiting for the UAV pose"))
         how = "at the first UAV pose" if self.params["autostart"] else "on guidance/start"
         self.get_logger().info(f"guidance: z_track {self.cfg.z_track:g} m, take-off {how}")
 
@@ -167,6 +182,27 @@ class GuidanceNode(VehicleStateInputs, Node):
 
     def _on_detected(self, msg: Bool) -> None:
         self._tdetected = bool(msg.data)
+
+    def _on_thrust(self, msg: Vector3Stamped) -> None:
+        z = float(msg.vector.z)
+        if math.isfinite(z):
+            self._thrust = (conv.stamp_to_sec(msg.header.stamp), z)
+        else:
+            self.guard.rejected["thrust_setpoint.non_finite"] += 1
+
+    def _on_trust(self, msg: String) -> None:
+        try:
+            self._trust = conv.trust_from_msg(msg)
+        except ValueError as exc:
+            self.guard.rejected["state_trust.malformed"] += 1
+            self.get_logger().warn(str(exc), throttle_duration_sec=1.0)
+
+    def _on_px4_state(self, msg: String) -> None:
+        try:
+            self._autopilot = conv.autopilot_from_msg(msg, self._now())
+        except ValueError as exc:
+            self.guard.rejected["px4_state.malformed"] += 1
+            self.get_logger().warn(str(exc), throttle_duration_sec=1.0)
 
     def _add_target_part(self, index: int, msg) -> None:
         """File pose (0), twist (1) or accel (2) under its stamp; once a stamp has all
@@ -217,6 +253,14 @@ class GuidanceNode(VehicleStateInputs, Node):
     # --- the loop ------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
+        try:
+            self._tick()
+        except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
+            self.counts["callback_error"] += 1
+            self.get_logger().error(f"guidance tick failed: {type(exc).__name__}: {exc}",
+                                    throttle_duration_sec=1.0)
+
+    def _tick(self) -> None:
         now = self._now()
         timeout = self.params["stale_timeout_s"]
         fresh = InputGuard.fresh
@@ -228,25 +272,30 @@ class GuidanceNode(VehicleStateInputs, Node):
         stale = [name for name, s in (("uav/pose", self._pose), ("uav/twist", self._twist))
                  if not fresh(s.t, now, timeout)]
         if stale:
-            # Never a reference from stale state; mode and arm stay latched as they are.
+            # Never a reference from stale state; in flight the core goes FAILSAFE_DESCEND.
             self.counts["skipped_stale"] += 1
-            why = f"no reference: stale {', '.join(stale)}"
-            self.get_logger().warn(why, throttle_duration_sec=1.0)
-            self._publish_state(self._mode, self._armed, why)
+            why = f"stale {', '.join(stale)}"
+            self.get_logger().warn(f"no reference: {why}", throttle_duration_sec=1.0)
+            if self._mode is not None:
+                out = self.guidance.state_lost(now, why)
+                self._log_transitions()
+                self._publish_state(out.mode, out.armed, out.reason)
             return
         if self.params["autostart"] and not self._started:
             self._start(now, "autostart")
+        thrust = (self._thrust[1] if self._thrust is not None
+                  and fresh(self._thrust[0], now, timeout) else None)
+        # The controller's verdict counts while the controller speaks (its thrust is fresh).
+        trust = self._trust if thrust is not None else None
         try:
-            out = self.guidance.update(now, self._pose, self._twist, self._target(now))
+            out = self.guidance.update(now, self._pose, self._twist, self._target(now),
+                                       thrust=thrust, trust=trust, autopilot=self._autopilot)
         except ValueError as exc:
             # Only a clock going back can get here (inputs are guarded): skip the tick.
             self.counts["update_error"] += 1
             self.get_logger().error(f"no reference: {exc}", throttle_duration_sec=1.0)
             return
-        for tr in self.guidance.transitions[self._n_transitions:]:
-            self.get_logger().info(f"mode {tr.from_mode.value} -> {tr.to_mode.value}: "
-                                   f"{tr.reason}")
-        self._n_transitions = len(self.guidance.transitions)
+        self._log_transitions()
         heading = frames.yaw_from_quat(frames.quat_normalize(self._pose.orientation))
         if out.mode is Mode.IDLE:
             self._held_yaw = None
@@ -259,6 +308,18 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.pub_ref_accel.publish(accel)
         self.counts["published"] += 1
         self._publish_state(out.mode, out.armed, out.reason)
+
+    def _log_transitions(self) -> None:
+        for tr in self.guidance.transitions[self._n_transitions:]:
+            text = f"mode {tr.from_mode.value} -> {tr.to_mode.value}: {tr.reason}"
+            if tr.to_mode.value.startswith("FAILSAFE") or tr.to_mode is Mode.ABORT:
+                self.get_logger().warn(text)
+            else:
+                self.get_logger().info(text)
+        self._n_transitions = len(self.guidance.transitions)
+        if self.guidance.end_reason and self.counts["end_logged"] == 0 and not self.guidance.armed:
+            self.counts["end_logged"] += 1
+            self.get_logger().info(f"motors off: {self.guidance.end_reason}")
 
     def _publish_state(self, mode: Mode, armed: bool, status: str) -> None:
         """Mode, arm and status, each only when it changed (all latched)."""
@@ -277,7 +338,8 @@ class GuidanceNode(VehicleStateInputs, Node):
         st = DiagnosticStatus(name="guidance: state machine", hardware_id="mpc_landing")
         g = self.guidance
         bad = self.counts["skipped_stale"] + self.counts["update_error"]
-        st.level = (DiagnosticStatus.ERROR if g.mode is Mode.ABORT else
+        st.level = (DiagnosticStatus.ERROR if g.mode in (Mode.ABORT, Mode.FAILSAFE_HOLD,
+                                                          Mode.FAILSAFE_DESCEND) else
                     DiagnosticStatus.WARN if bad else DiagnosticStatus.OK)
         st.message = f"{g.mode.value}: {self._status}"
         age = math.inf if self._t_meas is None else self._now() - self._t_meas
@@ -286,6 +348,11 @@ class GuidanceNode(VehicleStateInputs, Node):
             "armed": g.armed,
             "started": self._started,
             "search_count": g.search_count,
+            "end_reason": g.end_reason,
+            "position_lost": g.position_lost,
+            "controller_trust": "unknown" if self._trust is None else self._trust.level.value,
+            "autopilot": ("unknown" if self._autopilot is None else
+                          f"armed={self._autopilot.armed} offboard={self._autopilot.offboard}"),
             "transitions": len(g.transitions),
             "target_age_s": f"{age:.3f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},

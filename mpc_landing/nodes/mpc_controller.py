@@ -7,9 +7,17 @@ Publishes ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> map) and
 ``mpc/thrust_setpoint`` (Vector3Stamped, z = normalised collective thrust 0..1) with the
 same stamp, and ``mpc/diagnostics``.
 
-Setpoints are published only while armed and while pose, twist and reference are fresh
-(``stale_timeout_s`` by the node clock): a stale input stops the stream so that the PX4
-bridge, and then PX4's own offboard-loss failsafe, take over.
+Setpoints are published only while armed. The MPC runs inside its onboard failsafe layer
+(:class:`mpc_landing.core.flight.safe_controller.SafeController`, ``mpc.failsafe.*``): the
+UAV state is judged every period (stale, frozen, jumped, diverged: see
+:mod:`mpc_landing.core.flight.state_monitor`) and, when it is not trusted, the node flies
+level and descends at a set rate on its own instead of stopping (PX4 would hold the last
+setpoint until COM_OF_LOSS_T); a reference older than ``stale_timeout_s`` means the guidance
+is silent: hold, then descend in place. Only after ``mpc.failsafe.blind_handover_s`` without
+a trusted state does the stream stop, so that PX4's own offboard-loss Land takes over.
+The verdict is published on ``mpc/state_trust`` (std_msgs/String, JSON, latched, on
+change) for the guidance. No exception leaves the timer callback: a solver failure is a
+fallback step, counted in the diagnostics.
 """
 
 from __future__ import annotations
@@ -26,11 +34,12 @@ from geometry_msgs.msg import (
     Vector3Stamped,
 )
 from rclpy.node import Node
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight.config import ConfigError, from_mapping
 from mpc_landing.core.flight.input_guards import InputGuard
 from mpc_landing.core.flight.mpc import MPCSettings, PositionMPC, Status
+from mpc_landing.core.flight.safe_controller import SafeController
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import ParamSpec, StartupError, declare, nested
@@ -45,8 +54,9 @@ _F = _D.failsafe
 #: Node parameters (names relative to the node). Units in each description.
 PARAMS = (
     ParamSpec("rate_hz", 50.0, "control rate [Hz]; must equal 1/mpc.ts_s", 1.0, 1000.0, read_only=True),
-    ParamSpec("stale_timeout_s", 0.1, "max age of pose/twist/reference [s]", 0.005, 5.0,
-              read_only=True),
+    ParamSpec("stale_timeout_s", 0.1, "max age of the reference [s]; older: the guidance is "
+              "silent (hold, then descend in place); the UAV state's age is judged by "
+              "mpc.failsafe.stale_timeout_s", 0.005, 5.0, read_only=True),
     ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
               read_only=True),
     ParamSpec("frame_id", "map", "frame of the attitude setpoint", read_only=True),
@@ -157,6 +167,7 @@ class MpcController(VehicleStateInputs, Node):
         self.params = declare(self, PARAMS)
         self.settings = settings_from_params(self.params)
         self.mpc = PositionMPC(self.settings)
+        self.safe = SafeController(self.mpc)
         self.guard = InputGuard()
         self.frame_id = self.params["frame_id"]
         self._ref_pose = self._ref_twist = None
@@ -165,6 +176,7 @@ class MpcController(VehicleStateInputs, Node):
         self.counts: collections.Counter = collections.Counter()
         self._solve_us: collections.deque = collections.deque(maxlen=500)
         self._last_status = "none"
+        self._trust_text: str | None = None
         qos = pipeline_qos()
         self._subscribe_vehicle_state(qos)
         self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
@@ -174,6 +186,7 @@ class MpcController(VehicleStateInputs, Node):
         self.pub_att = self.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", qos)
         self.pub_thr = self.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "mpc/diagnostics", qos)
+        self.pub_trust = self.create_publisher(String, "mpc/state_trust", latched_qos())
         self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
@@ -203,40 +216,56 @@ class MpcController(VehicleStateInputs, Node):
     def _on_arm(self, msg: Bool) -> None:
         if msg.data != self._armed:
             self.get_logger().info(f"arm request: {msg.data}")
-            self.mpc.reset()
+            self.safe.reset()
         self._armed = bool(msg.data)
 
     # --- the loop ------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
+        try:
+            self._tick()
+        except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
+            self.counts["callback_error"] += 1
+            self.get_logger().error(f"control step failed: {type(exc).__name__}: {exc}",
+                                    throttle_duration_sec=1.0)
+
+    def _tick(self) -> None:
         if not self._armed:
             return
         now = self._now()
         timeout = self.params["stale_timeout_s"]
         fresh = InputGuard.fresh
-        missing = [name for name, t in (
-            ("uav/pose", None if self._pose is None else self._pose.t),
-            ("uav/twist", None if self._twist is None else self._twist.t),
-            ("reference/pose", None if self._ref_pose is None else conv.stamp_to_sec(self._ref_pose.header.stamp)),
-            ("reference/twist", None if self._ref_twist is None else conv.stamp_to_sec(self._ref_twist.header.stamp)),
-        ) if not fresh(t, now, timeout)]
-        if missing:
-            self.counts["skipped_stale"] += 1
-            self.get_logger().warn(f"no setpoint: stale or missing {', '.join(missing)}",
-                                   throttle_duration_sec=1.0)
+        state = None
+        if self._pose is not None and self._twist is not None:
+            # The state is as old as its older half.
+            state = conv.vehicle_state(self._pose, self._twist)
+            if self._twist.t < self._pose.t:
+                state = type(state)(self._twist.t, state.position, state.velocity,
+                                    state.orientation)
+        ref = None
+        if (self._ref_pose is not None and self._ref_twist is not None
+                and fresh(conv.stamp_to_sec(self._ref_pose.header.stamp), now, timeout)
+                and fresh(conv.stamp_to_sec(self._ref_twist.header.stamp), now, timeout)):
+            accel = None
+            if self._ref_accel is not None and fresh(self._ref_accel[0], now, timeout):
+                accel = self._ref_accel[1]
+            ref = conv.reference_from_msgs(self._ref_pose, self._ref_twist, accel)
+        out = self.safe.step(now, state, ref)
+        self._publish_trust(out.trust)
+        if out.action.value != "NOMINAL":
+            self.get_logger().warn(f"{out.action.value}: {out.detail}", throttle_duration_sec=1.0)
+        cmd = out.command
+        if cmd is None:
+            self.counts["no_setpoint"] += 1
             return
-        accel = None
-        if self._ref_accel is not None and fresh(self._ref_accel[0], now, timeout):
-            accel = self._ref_accel[1]
-        ref = conv.reference_from_msgs(self._ref_pose, self._ref_twist, accel)
-        cmd = self.mpc.step(now, conv.vehicle_state(self._pose, self._twist), ref)
         self._last_status = cmd.status.value
         if cmd.status is Status.INVALID_INPUT:
             self.counts["invalid_input"] += 1
             self.get_logger().error(f"no setpoint: {cmd.detail}", throttle_duration_sec=1.0)
             return
-        if cmd.status is Status.FALLBACK_QP_FAILED:
-            self.counts["qp_fallback"] += 1
+        if cmd.status in (Status.FALLBACK_QP_FAILED, Status.FALLBACK_SOLVER_ERROR):
+            self.counts["qp_fallback" if cmd.status is Status.FALLBACK_QP_FAILED
+                        else "solver_error"] += 1
             self.get_logger().warn(f"QP failed ({cmd.detail}), bounded fallback sent",
                                    throttle_duration_sec=1.0)
         self._solve_us.append(cmd.step_time_s * 1e6)
@@ -246,14 +275,37 @@ class MpcController(VehicleStateInputs, Node):
         self.pub_thr.publish(thr)
         self.counts["published"] += 1
 
+    def _publish_trust(self, trust) -> None:
+        """``mpc/state_trust`` when the level or the reason changed."""
+        key = f"{trust.level.value}|{trust.reason}"
+        if key != self._trust_text:
+            self._trust_text = key
+            self.pub_trust.publish(conv.trust_to_msg(trust))
+            text = f"UAV state {trust.level.value}" + (f": {trust.reason}" if trust.reason else "")
+            if trust.trusted:
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warn(text)
+
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus(name="mpc_controller: mpc", hardware_id="mpc_landing")
-        bad = self.counts["qp_fallback"] + self.counts["invalid_input"]
-        st.level = DiagnosticStatus.OK if not bad else DiagnosticStatus.WARN
-        st.message = f"last status {self._last_status}"
+        bad = (self.counts["qp_fallback"] + self.counts["invalid_input"]
+               + self.counts["solver_error"] + self.counts["callback_error"])
+        trust = self.safe.monitor.verdict
+        failsafe = self.safe.action.value not in ("NOMINAL",)
+        st.level = (DiagnosticStatus.ERROR if failsafe or not trust.trusted else
+                    DiagnosticStatus.WARN if bad else DiagnosticStatus.OK)
+        st.message = (f"last status {self._last_status}, {self.safe.action.value}, UAV state "
+                      f"{trust.level.value}" + (f" ({trust.reason})" if trust.reason else ""))
         times = np.array(self._solve_us) if self._solve_us else np.zeros(1)
         values = {
             "armed": self._armed,
+            "action": self.safe.action.value,
+            "trust": trust.level.value,
+            "trust_reason": trust.reason,
+            **{f"monitor.{k}": v for k, v in sorted(self.safe.monitor.counts.items())},
+            **{f"action.{k}": v for k, v in sorted(self.safe.counts.items())},
+            **{f"mpc_fallback.{k}": v for k, v in sorted(self.mpc.fallbacks.items())},
             "step_us_median": f"{np.median(times):.1f}",
             "step_us_max": f"{times.max():.1f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},

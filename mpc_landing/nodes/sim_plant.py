@@ -53,7 +53,11 @@ Timing modes (``mode``)
 
 Inputs (``link``)
 
-- ``topics`` (default): the setpoint topics and ``guidance/arm`` above.
+- ``topics`` (default): the setpoint topics and ``guidance/arm`` above. The plant's autopilot
+  emulates PX4's offboard-loss failsafe (:class:`mpc_landing.core.sim.autopilot.OffboardFailsafe`):
+  no setpoint for 1 s while armed -> AUTO.LAND (a level 0.5 m/s descent, disarm after its
+  land detection), setpoints streaming again for 1 s -> OFFBOARD; while it flies alone the
+  plant steps in real time.
 - ``mavlink``: none of those topics is subscribed. The node owns a PX4-like MAVLink endpoint
   (:class:`mpc_landing.core.flight.offboard.Px4Peer`) listening on UDP ``mavlink_listen_port``
   (14580, as PX4 SITL) and sending to ``mavlink_send_port`` (14540, where px4_bridge's
@@ -186,7 +190,9 @@ class SimPlant(Node):
             raise StartupError("parameter 'mavlink_send_port': must differ from "
                                "'mavlink_listen_port'")
         self.scenario = self._load_scenario(p["scenario"], p["seed"])
-        self.sim = Simulator(self.scenario)
+        # Topic mode: the plant's autopilot emulates PX4's offboard-loss failsafe (the
+        # MAVLink mode has the peer's own).
+        self.sim = Simulator(self.scenario, offboard_failsafe=self.link == "topics")
         self.frame_id = p["frame_id"]
         self.mocap_frame_id = p["mocap_frame_id"]
         self.step_ns = _ns(p["step_s"])
@@ -352,6 +358,12 @@ class SimPlant(Node):
                 # The peer flies on its own (AUTO.LAND): nobody streams, so step in real time.
                 self._step("autopilot")
                 return
+        elif (self.sim.autopilot_flies_alone(self.step_ns * 1e-9)
+              and self._wall() - self._last_step_wall >= self.step_ns * 1e-9):
+            # Topic mode, nobody streams while armed: the emulated offboard-loss failsafe
+            # runs in real time (as PX4 would), not at the watchdog's pace.
+            self._step("autopilot")
+            return
         reason = self.pacer.due(self._wall())
         if reason is not None:
             self._step(reason)

@@ -284,6 +284,17 @@ class Simulator:
         if disarm:
             self._armed = False
 
+    @property
+    def armed(self) -> bool:
+        """Motors armed, as applied at the plant (after the link delay)."""
+        return bool(self._armed)
+
+    def autopilot_flies_alone(self, step_s: float) -> bool:
+        """The emulated autopilot is armed and nobody has streamed a setpoint for two
+        steps of ``step_s`` [s]: its failsafe flies (or is about to), not the companion."""
+        ap = self.autopilot
+        return ap is not None and self._armed and ap.setpoint_age(self._t) > 2.0 * step_s
+
     def autopilot_state(self) -> AutopilotState:
         """What the autopilot reports now (armed as applied, mode); no physics truth."""
         mode = self.autopilot.mode if self.autopilot is not None else OFFBOARD
