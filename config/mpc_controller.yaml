@@ -52,7 +52,7 @@ mpc_controller:
         descent_speed: 0.4        # [m/s] failsafe descent rate
         brake_accel: 2.0          # [m/s^2] horizontal braking of the failsafe descent (~12 deg)
         brake_time_s: 0.7         # [s] time constant of that braking
-        blind_handover_s: 10.0    # [s] without a trusted state: stop setpoints, PX4's Land takes over
+        blind_handover_s: 2.0     # [s] without a trusted state: stop setpoints, PX4's Land takes over
         reference_hold_s: 2.0     # [s] guidance silent, state trusted: hold, then descend in place
         descent_lead_m: 0.3       # [m] failsafe height command lead (as guidance.descent_lead)
         land_thrust_ratio: 0.6    # [-] own land detection: thrust at or below this x hover is low

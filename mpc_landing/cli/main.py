@@ -63,6 +63,22 @@ def build_parser() -> argparse.ArgumentParser:
                    "named <scenario>@<speed>)")
     e.add_argument("--json", help="write the summary and every mission to this JSON file")
 
+    f = sub.add_parser("faults", help="the fault-injection matrix on the default mission "
+                       "(ROS-free, deterministic), with a table",
+                       description="Fly the default mission once per injected fault (NaN, "
+                       "frozen, stale, jumps, offsets, bad stamps, platform loss, node restarts, "
+                       "offboard loss, QP exceptions, CPU starvation, a lagging vehicle) and "
+                       "judge each on the simulator's truth: setpoints finite and in range, "
+                       "motors off only within 5 cm of the pad or the floor, never beyond the "
+                       "arena + 0.5 m, a named safe end with its reason. Exit code 0 if every "
+                       "fault ended safely.")
+    f.add_argument("--fault", action="append", help="run only faults whose name contains "
+                   "this (repeatable)")
+    f.add_argument("--scenario", default="default", help="scenario (default: default)")
+    f.add_argument("--seed", type=int, help="override the scenario's seed")
+    f.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
+    f.add_argument("--json", help="write every result to this JSON file")
+
     c = sub.add_parser("compare", help="the paper's section VI-A: MPC vs PID vs LQR on a "
                        "waypoint sequence in the simulator, with a table and a plot",
                        description="Fly the waypoint sequence in the full simulator with the MPC "
@@ -142,6 +158,7 @@ _HANDLERS = {
     "mission": ("cli.missions", "mission_main"),
     "eval": ("cli.missions", "eval_main"),
     "compare": ("cli.missions", "compare_main"),
+    "faults": ("cli.missions", "faults_main"),
     "run": ("cli.orchestrate", "cli_main"),
     "bench": ("cli.bench", "cli_main"),
     "record": ("nodes.recorder", "run_cli"),

@@ -1,4 +1,4 @@
-"""``mpc-landing mission|eval|compare``: the ROS-free evaluations behind the CLI."""
+"""``mpc-landing mission|eval|compare|faults``: the ROS-free evaluations behind the CLI."""
 
 from __future__ import annotations
 
@@ -97,3 +97,26 @@ def compare_main(args) -> int:
         plot_compare(traces, res, args.plot)
         print(f"plot: {args.plot}")
     return 0
+
+
+def faults_main(args) -> int:
+    from tqdm import tqdm
+
+    from mpc_landing.core.evaluation.faults import FAULTS, format_table, run_matrix
+
+    faults = [f for f in FAULTS if not args.fault or any(k in f.name for k in args.fault)]
+    if not faults:
+        print(f"mpc-landing faults: error: no fault matches {args.fault}", file=sys.stderr)
+        return 2
+    jobs = args.jobs or os.cpu_count() or 1
+    with tqdm(total=len(faults), desc="faults", unit="fault") as bar:
+        results = run_matrix(faults, args.scenario, args.seed, jobs=jobs,
+                             progress=lambda r: bar.update(1))
+    print(format_table(results))
+    unsafe = [r.fault for r in results if not r.safe]
+    print(f"{len(results) - len(unsafe)}/{len(results)} faults ended safely"
+          + (f"; NOT safe: {', '.join(unsafe)}" if unsafe else ""))
+    if args.json:
+        _write_json(args.json, {"scenario": args.scenario, "seed": args.seed,
+                                "faults": [r.to_json() for r in results]})
+    return 0 if not unsafe else 1

@@ -51,6 +51,7 @@ FAULTS = (
     Fault("stale 0.3 s", "drop", "mocap_uav", 0.5, 0.3, mode="TRACKING"),
     Fault("stale 3 s", "drop", "mocap_uav", 0.5, 3.0, mode="TRACKING"),
     Fault("stale 3 s in landing", "drop", "mocap_uav", 1.1, 3.0, mode="LANDING"),
+    Fault("uav mocap lost for good", "drop", "mocap_uav", 0.5, INF, mode="TRACKING"),
     Fault("jump 0.3 m for 0.1 s", "jump", "mocap_uav", 0.5, 0.1, (0.3, 0.0, 0.0),
           mode="TRACKING"),
     Fault("jump 5 cm for 0.5 s", "jump", "mocap_uav", 0.5, 0.5, (0.05, 0.0, 0.0),
@@ -167,6 +168,19 @@ def run_fault(fault: Fault | None, scenario: str = "default", seed: int | None =
     return judge(fault.name if fault is not None else "none", runner, watch)
 
 
+def surface_velocity(sim, truth, dt: float = 0.01):
+    """Velocity of the pad's top surface under the UAV [m/s; map]: the centre's plus the
+    turn (yaw rate by a central difference of the heading) at the UAV's offset."""
+    a, b = sim.trajectory.state(truth.t - dt), sim.trajectory.state(truth.t + dt)
+    yaw_rate = math.remainder(b.yaw - a.yaw, 2.0 * math.pi) / (2.0 * dt)
+    dx = float(truth.uav.position[0] - truth.platform.position[0])
+    dy = float(truth.uav.position[1] - truth.platform.position[1])
+    v = truth.platform.velocity.copy()
+    v[0] -= yaw_rate * dy
+    v[1] += yaw_rate * dx
+    return v
+
+
 def judge(name: str, runner: MissionRunner, watch: Watch) -> FaultResult:
     """The checks of the module docstring on a finished run."""
     sim, g = runner.sim, runner.guidance
@@ -184,8 +198,11 @@ def judge(name: str, runner: MissionRunner, watch: Watch) -> FaultResult:
                         f"tilt {bad[0].tilt_deg} deg)")
     if watch.max_excursion_m > ARENA_MARGIN_M:
         problems.append(f"left the arena by {watch.max_excursion_m:.2f} m")
-    # At rest on its surface: relative to the pad when on it (the pad carries it).
-    rel = truth.uav.velocity - (truth.platform.velocity if truth.contact == "pad" else 0.0)
+    # At rest on its surface: relative to the pad's surface under it when on the pad (the
+    # pad carries it, and turns at the ends of its path).
+    rel = truth.uav.velocity.copy()
+    if truth.contact == "pad":
+        rel = rel - surface_velocity(sim, truth)
     speed = math.sqrt(sum(float(v) ** 2 for v in rel))
     at_rest = truth.contact is not None and speed < 0.1
     sp = truth.setpoint
@@ -206,7 +223,7 @@ def judge(name: str, runner: MissionRunner, watch: Watch) -> FaultResult:
     surface = truth.contact or "air"
     if mode is Mode.LANDED and truth.contact == "pad":
         outcome = "landed on the pad"
-    elif ap_landed and not g.end_reason:
+    elif ap_landed and (not g.end_reason or "autopilot" in g.end_reason):
         outcome = f"autopilot Land, on the {surface}"
     else:
         outcome = f"{mode.value}, on the {surface}"
@@ -229,13 +246,13 @@ def judge(name: str, runner: MissionRunner, watch: Watch) -> FaultResult:
 
 def format_table(results) -> str:
     """The matrix as a text table (``mpc-landing faults``)."""
-    head = (f"{'fault':<40} {'outcome':<30} {'max tilt':>8} {'touchdown':>9} {'from pad':>8}  "
+    head = (f"{'fault':<40} {'outcome':<33} {'max tilt':>8} {'touchdown':>9} {'from pad':>8}  "
             f"{'safe':<4}  reason")
     lines = [head, "-" * len(head)]
     for r in results:
         td = "-" if r.touchdown_speed_mps is None else f"{r.touchdown_speed_mps:.2f}m/s"
         why = r.reason if r.safe else "; ".join(r.problems)
-        lines.append(f"{r.fault:<40} {r.outcome:<30} {r.max_tilt_deg:>7.1f}° {td:>9} "
+        lines.append(f"{r.fault:<40} {r.outcome:<33} {r.max_tilt_deg:>7.1f}° {td:>9} "
                      f"{r.pad_distance_m:>7.2f}m  {'yes' if r.safe else 'NO':<4}  {why}")
     return "\n".join(lines)
 

@@ -24,6 +24,9 @@ from __future__ import annotations
 import enum
 import math
 
+#: Time comparisons tolerate this much float rounding [s] (ticks of 0.02 s add up inexactly).
+EPS_S = 1e-9
+
 
 class LandStage(enum.IntEnum):
     """The detector's stages, in order."""
@@ -125,13 +128,13 @@ class LandDetector:
             return self.stage
         if self._low_since is None:
             self._low_since = t
-        if t - self._low_since < self.maybe_landed_time:
+        if t - self._low_since < self.maybe_landed_time - EPS_S:
             self.stage = LandStage.GROUND_CONTACT
             self.why_not = f"thrust low for {t - self._low_since:.2f}/{self.maybe_landed_time:g} s"
             return self.stage
         if self._maybe_since is None:
             self._maybe_since = t
-        if t - self._maybe_since < self.landed_time:
+        if t - self._maybe_since < self.landed_time - EPS_S:
             self.stage = LandStage.MAYBE_LANDED
             self.why_not = f"maybe landed for {t - self._maybe_since:.2f}/{self.landed_time:g} s"
             return self.stage

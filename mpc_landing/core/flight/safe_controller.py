@@ -65,6 +65,10 @@ DESCENT_KI = 1.0
 #: Vertical acceleration bounds of the descent law [m/s^2].
 DESCENT_AZ_MIN, DESCENT_AZ_MAX = -5.0, 2.0
 
+#: Blind, the thrust may exceed the modelled hover only to brake a descent faster than the
+#: set rate, by this vertical acceleration at most [m/s^2].
+BLIND_BRAKE_AZ = 1.5
+
 #: Vertical standstill this long while descending means ground contact: ramp the thrust
 #: down [s], at this rate [m/s^2 per s].
 CONTACT_RAMP_AFTER_S = 0.3
@@ -314,6 +318,12 @@ class SafeController:
         dz = (min(max(self._dz, -DISTURBANCE_Z_MAX), DISTURBANCE_Z_MAX)
               if kind is Action.BLIND_DESCENT else 0.0)
         ratio = (g + az - dz) / g
+        if kind is Action.BLIND_DESCENT:
+            # Open loop the model's error cannot be corrected: never more than what the
+            # model says hovers (so a thrust error can slow the descent but never climb),
+            # except to brake a descent faster than the set rate, by BLIND_BRAKE_AZ at most.
+            extra = BLIND_BRAKE_AZ if vz < -fs.descent_speed - 0.05 else 0.0
+            ratio = min(ratio, (g - dz + extra) / g)
         thrust = min(max(self.hover * ratio / cos_act, 0.5 * self.hover), 1.0)
         yaw = self._yaw if self._yaw is not None else 0.0
         c, s = math.cos(yaw), math.sin(yaw)

@@ -21,10 +21,14 @@ linear drag). Each new sample is judged:
   reaches here is a real fault;
 - diverged: without such a step, the position drifted further from the prediction than
   the innovation gate (``gate_sigmas`` standard deviations of the predicted innovation, at
-  least ``gate_min_m``): the vehicle does not do what it is commanded (a setpoint path
-  much slower than the model, a failing motor, a push) -> VELOCITY_ONLY: the samples are
-  right, but the controller's model of the vehicle is not; the failsafe descent flies on
-  the measured velocity with low gains.
+  least ``gate_min_m``): the vehicle does not do what it is commanded -> VELOCITY_ONLY: the
+  samples are right, but the controller's model of the vehicle is not; the failsafe descent
+  flies on the measured velocity with low gains. The predictor follows the measurements
+  (a tracking filter), so a smooth mismatch mostly shows as steps first (an acceleration
+  error of 25 m/s^2, an impact, trips the step gate within 0.1 s, and the smooth samples
+  off the prediction then give VELOCITY_ONLY); this rule is the net for what passes both,
+  e.g. after a gap. A 1 m/s^2 push or a slow drift of the measurement is absorbed
+  (docs/safety.md, limits).
 
 From NONE the trust comes back only after ``recovery_samples`` consecutive fresh, changing
 samples that agree with the prediction (whose uncertainty has grown over the gap), or —
@@ -90,8 +94,11 @@ class FailsafeSettings:
       this deceleration [m/s^2] [~12 deg of tilt].
     brake_time_s: time constant of that braking [s].
     blind_handover_s: after this long without a trusted state the controller stops its
-      setpoints, so that PX4's own offboard-loss failsafe (Land, with its own estimator and
-      land detector) takes the vehicle down [s] [choice: 3 m of descent at 0.3 m/s].
+      setpoints, so that PX4's own offboard-loss failsafe (Land, with its IMU and baro for
+      the vertical speed and its own land detector) takes the vehicle down [s] [choice: the
+      blind descent only bridges the time PX4 needs (COM_OF_LOSS_T 1 s) with a level,
+      braked attitude; open loop on a model it cannot land by itself: a 1 % thrust error
+      is 0.1 m/s^2].
     reference_hold_s: with the guidance silent (no fresh reference) but the state trusted,
       hold the position this long before descending in place [s].
     descent_lead_m: how far the failsafe height command runs ahead of the vehicle [m]
@@ -120,7 +127,7 @@ class FailsafeSettings:
     descent_speed: float = 0.4
     brake_accel: float = 2.0
     brake_time_s: float = 0.7
-    blind_handover_s: float = 10.0
+    blind_handover_s: float = 2.0
     reference_hold_s: float = 2.0
     descent_lead_m: float = 0.3
     land_thrust_ratio: float = 0.6
@@ -273,8 +280,9 @@ class StateMonitor:
         self._thrust_ratio = 0.0
         self._t = 0.0
         self._lost_t: float | None = None
-        #: The newest sample [VehicleState] seen.
+        #: The newest sample [VehicleState] seen, and the one before it.
         self.last_sample: VehicleState | None = None
+        self._prev_sample: VehicleState | None = None
 
     @property
     def verdict(self) -> StateTrust:
@@ -310,11 +318,14 @@ class StateMonitor:
 
     @property
     def airborne(self) -> bool:
-        """The commanded motion says the vehicle flies (frozen data cannot be right)."""
+        """The vehicle flies, so that a repeated pose is frozen data: the commanded thrust
+        is at least ``airborne_thrust_ratio`` x hover, or the previous sample's velocity
+        (the mocap bridge's, from distinct poses) is above 0.1 m/s. Not the predictor's: on
+        the ground it predicts the fall the ground prevents."""
         if self._thrust_ratio >= self.cfg.airborne_thrust_ratio:
             return True
-        pr = self.predictor
-        return pr is not None and math.sqrt(sum(x * x for x in pr.v)) > 0.1
+        s = self._prev_sample
+        return s is not None and math.sqrt(sum(float(x) ** 2 for x in s.velocity)) > 0.1
 
     def assess(self, t_now: float, state: VehicleState | None) -> StateTrust:
         """The verdict at ``t_now`` [s] given the newest sample ``state`` (None: none yet).
@@ -376,6 +387,7 @@ class StateMonitor:
         if not all(math.isfinite(x) for x in pose):
             return
         self._last_t = float(s.t)
+        self._prev_sample = self.last_sample
         self.last_sample = s
         same = pose == self._last_pose
         self._last_pose = pose

@@ -1,0 +1,165 @@
+"""The state monitor: its predictor against analytic motion, and each verdict rule."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.state_monitor import FailsafeSettings, Predictor, StateMonitor
+from mpc_landing.core.flight.types import Trust, VehicleState
+
+DT = 0.02
+HOVER = 0.5
+LEVEL = frames.quat_from_euler(0.0, 0.0, 0.0)
+
+
+class Flight:
+    """A vehicle that does exactly what it is commanded (constant thrust and attitude),
+    sampled at 50 Hz with seeded noise, and the monitor watching it."""
+
+    def __init__(self, thrust=HOVER, q=LEVEL, noise=0.0015, cfg=None, p0=(0.0, 0.0, 1.0),
+                 v0=(0.0, 0.0, 0.0)):
+        self.cfg = cfg or FailsafeSettings(input_delay_s=0.0)
+        self.mon = StateMonitor(self.cfg, HOVER)
+        self.thrust, self.q = thrust, np.asarray(q, dtype=float)
+        self.rng = np.random.default_rng(4)
+        self.noise = noise
+        self.t = 0.0
+        self.p = np.array(p0, dtype=float)
+        self.v = np.array(v0, dtype=float)
+        bx, by, bz = (2 * (self.q[1] * self.q[3] + self.q[0] * self.q[2]),
+                      2 * (self.q[2] * self.q[3] - self.q[0] * self.q[1]),
+                      1 - 2 * (self.q[1] ** 2 + self.q[2] ** 2))
+        g = 9.81 * thrust / HOVER
+        self.a = np.array([g * bx, g * by, g * bz - 9.81])
+        self.a_h0 = (g * bx, g * by)
+
+    def sample(self, offset=(0.0, 0.0, 0.0), frozen=None):
+        pos = self.p + self.rng.normal(0.0, self.noise, 3) + np.asarray(offset)
+        if frozen is not None:
+            pos = frozen
+        return VehicleState(self.t, pos, self.v.copy(), self.q)
+
+    def step(self, **kw):
+        """Command, judge the sample at t, then move the vehicle to t + DT."""
+        self.mon.command(self.t, self.q, self.thrust)
+        s = kw.pop("state", None) or self.sample(**kw)
+        verdict = self.mon.assess(self.t, s)
+        self.p = self.p + self.v * DT + 0.5 * self.a * DT * DT
+        self.v = self.v + self.a * DT
+        self.t += DT
+        return verdict, s
+
+
+def test_predictor_integrates_the_commanded_acceleration_exactly():
+    """Vertical: thrust 1.1 x hover, level: a = 0.1 g, p = a t^2 / 2 after 1 s."""
+    mon = StateMonitor(FailsafeSettings(input_delay_s=0.0), HOVER)
+    mon.command(0.0, LEVEL, 1.1 * HOVER)
+    pr = Predictor(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    pr.advance(1.0, mon.accel, 1.0, 0.165, 0.0)
+    assert pr.v[2] == pytest.approx(0.981, rel=1e-9)
+    assert pr.p[2] == pytest.approx(0.4905, rel=1e-9)
+    # Horizontal: a 10 deg pitch reaches the vehicle through the first-order lag tau.
+    q = frames.quat_from_euler(0.0, math.radians(10.0), 0.0)
+    mon.command(1.0, q, HOVER / math.cos(math.radians(10.0)))
+    pr = Predictor(1.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    pr.advance(1.0 + 0.165, mon.accel, 1.0, 0.165, 0.0)
+    a_target = 9.81 * math.tan(math.radians(10.0))
+    assert pr.a_h[0] == pytest.approx(a_target * (1 - math.exp(-1.0)), rel=1e-3)
+
+
+def test_noisy_hover_and_a_constant_climb_stay_trusted():
+    for thrust in (HOVER, 1.1 * HOVER):
+        f = Flight(thrust=thrust)
+        for _ in range(500):
+            verdict, _ = f.step()
+            assert verdict.level is Trust.TRUSTED, verdict.reason
+        assert f.mon.max_innovation_sigmas < 4.0
+
+
+def test_frozen_in_flight_is_caught_at_the_first_repeat():
+    f = Flight(v0=(2.0, 0.0, 0.0))
+    for _ in range(50):
+        f.step()
+    _, last = f.step()
+    verdict, _ = f.step(frozen=last.position.copy())
+    assert verdict.level is Trust.NONE and "frozen: 2 bit-identical" in verdict.reason
+    assert f.mon.counts["frozen"] == 1
+
+
+def test_a_vehicle_standing_on_the_ground_may_repeat_its_pose():
+    """Noise-free mocap at rest on the ground (thrust well below hover: pressed down or
+    idle) repeats the pose bit for bit: that is not frozen data."""
+    f = Flight(thrust=0.05, noise=0.0)
+    f.a = np.zeros(3)                       # held by the ground
+    pos = f.p.copy()
+    for _ in range(200):
+        verdict, _ = f.step(frozen=pos)
+        assert verdict.level is Trust.TRUSTED
+
+
+def test_stale_then_recovery_on_the_prediction():
+    f = Flight(v0=(0.5, 0.0, 0.0))
+    for _ in range(50):
+        f.step()
+    # 0.3 s without samples: the verdict is NONE once the newest is older than the timeout.
+    last = None
+    for k in range(15):
+        f.mon.command(f.t, f.q, f.thrust)
+        verdict = f.mon.assess(f.t, last or f.mon.last_sample)
+        f.p, f.v, f.t = f.p + f.v * DT + 0.5 * f.a * DT * DT, f.v + f.a * DT, f.t + DT
+        if k >= 3:
+            assert verdict.level is Trust.NONE and "stale" in verdict.reason
+    # Back, where the commands put it: trusted after recovery_samples smooth samples.
+    levels = [f.step()[0].level for _ in range(f.cfg.recovery_samples)]
+    assert levels[:-1] == [Trust.NONE] * (f.cfg.recovery_samples - 1)
+    assert levels[-1] is Trust.TRUSTED
+
+
+def test_jump_that_stays_is_velocity_only_for_the_rest_of_the_flight():
+    f = Flight(v0=(0.3, 0.0, 0.0))
+    for _ in range(50):
+        f.step()
+    verdict, _ = f.step(offset=(0.5, 0.0, 0.0))
+    assert verdict.level is Trust.NONE and "jump" in verdict.reason
+    for _ in range(f.cfg.recovery_samples):
+        verdict, _ = f.step(offset=(0.5, 0.0, 0.0))
+    assert verdict.level is Trust.VELOCITY_ONLY and "jumped and stays" in verdict.reason
+    # Even if the offset goes away again: the position is not trusted before a landing.
+    for _ in range(3 * f.cfg.recovery_samples):
+        verdict, _ = f.step()
+    assert verdict.level is Trust.VELOCITY_ONLY and f.mon.position_lost
+
+
+def test_small_jump_within_the_mocap_bridge_speed_limit_is_caught():
+    """5 cm in one 20 ms sample (2.5 m/s implied: the bridge lets it through)."""
+    f = Flight()
+    for _ in range(50):
+        f.step()
+    verdict, _ = f.step(offset=(0.05, 0.0, 0.0))
+    assert verdict.level is Trust.NONE and "stepped 0.05" in verdict.reason
+
+
+def test_a_vehicle_that_does_not_follow_its_commands_is_not_trusted():
+    """Commanded hover, but thrown sideways at 25 m/s^2 (an impact): within 0.1 s the move
+    per sample leaves the prediction's by more than the step gate (NONE); the smooth
+    samples off the prediction then give VELOCITY_ONLY, never TRUSTED again. A 1 m/s^2 push
+    is absorbed by the tracking filter (the MPC's disturbance observer handles it)."""
+    f = Flight()
+    f.a = np.array([25.0, 0.0, 0.0])
+    levels = [f.step()[0].level for _ in range(30)]
+    first = levels.index(Trust.NONE)
+    assert first < 5 and Trust.VELOCITY_ONLY in levels
+    assert Trust.TRUSTED not in levels[first:] and f.mon.position_lost
+    push = Flight()
+    push.a = np.array([1.0, 0.0, 0.0])
+    assert all(push.step()[0].level is Trust.TRUSTED for _ in range(250))
+
+
+def test_settings_are_checked_by_name():
+    with pytest.raises(ConfigError, match="frozen_samples"):
+        FailsafeSettings(frozen_samples=1)
+    with pytest.raises(ConfigError, match="idle_thrust"):
+        FailsafeSettings(idle_thrust=0.5)
