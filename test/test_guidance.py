@@ -14,7 +14,16 @@ from mpc_landing.core.flight.config import ConfigError, from_mapping
 from mpc_landing.core.flight.guidance import Guidance, clip_to_geofence
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.patrol import Spiral
-from mpc_landing.core.flight.types import Mode, PoseSample, Reference, TargetEstimate, TwistSample
+from mpc_landing.core.flight.types import (
+    AutopilotState,
+    Mode,
+    PoseSample,
+    Reference,
+    StateTrust,
+    TargetEstimate,
+    Trust,
+    TwistSample,
+)
 
 DT = 0.02
 TAN30 = math.tan(math.radians(30.0))
@@ -42,7 +51,11 @@ class World:
         self.follow = True
         self.pressed = False
         self.armed_last = False
-        self.g.start(start)
+        self.thrust = None             # override of the thrust the World reports
+        self.trust = None              # the controller's verdict (StateTrust) to pass
+        self.autopilot = None          # the autopilot's report (AutopilotState) to pass
+        if start is not None:
+            self.g.start(start)
         self.out = None
         self.outs = []
         self._seen = None
@@ -61,9 +74,13 @@ class World:
         # The controller's thrust as the land detector reads it: hover in the air, the
         # controller's floor (half hover) while the gear is pressed onto a surface.
         thrust = (0.25 if self.pressed else 0.5) if self.armed_last else None
+        if self.thrust is not None:
+            thrust = self.thrust
         self.out = self.g.update(self.t, PoseSample(self.t, self.p.copy()),
                                  TwistSample(self.t, self.v.copy()), self.estimate(),
-                                 thrust=thrust)
+                                 thrust=thrust, trust=self.trust, autopilot=self.autopilot)
+        assert self.out.armed or not self.armed_last or self.g.finished, \
+            "motors off without the end of the mission"
         self.armed_last = self.out.armed
         self.outs.append(self.out)
         t_next = self.t + DT
@@ -667,3 +684,153 @@ def test_alternating_spiral_reverses_its_sense_at_each_bounce():
     assert spins.count(-1.0) > 50 and spins.count(1.0) > 50
     fixed = Spiral(0.6, 0.5, 0.0, 1.0, 5.0)
     assert all(np.diff([fixed.step(0.02) and fixed.theta for _ in range(400)]) > 0)
+
+
+# --- safety: failsafe modes, restart, geofence, land detection ---------------------------
+
+def test_controller_verdict_switches_to_failsafe_and_never_back_to_landing():
+    w = landing_world()
+    w.run_for(0.3)
+    w.trust = StateTrust(w.t, Trust.NONE, "frozen: 2 bit-identical poses while flying")
+    w.follow = False                         # the controller flies its own descent
+    w.step()
+    tr = w.g.transitions[-1]
+    assert tr.to_mode == Mode.FAILSAFE_DESCEND and "NONE: frozen" in tr.reason
+    assert w.out.armed
+    # Blind: nothing trusted can confirm a landing, whatever the state says.
+    w.pressed = True
+    w.run_for(3.0)
+    assert w.g.mode == Mode.FAILSAFE_DESCEND and w.out.armed
+    w.trust = StateTrust(w.t, Trust.TRUSTED, "consistent again after 3.1 s")
+    w.follow = True
+    w.step()
+    assert w.g.mode == Mode.FAILSAFE_HOLD and "trusted again" in w.g.transitions[-1].reason
+    w.run_until(lambda w: w.g.finished, t_max=w.t + 30.0)
+    assert Mode.LANDING not in w.modes()[w.modes().index(Mode.FAILSAFE_DESCEND):]
+    assert w.g.mode == Mode.FAILSAFE_HOLD and not w.out.armed and "landed" in w.g.end_reason
+
+
+def test_velocity_only_lands_without_position_and_stays_untrusted():
+    cfg = GuidanceConfig()
+    w = landing_world(cfg)
+    w.trust = StateTrust(w.t, Trust.VELOCITY_ONLY, "position jumped 0.50 m and stays there")
+    w.step()
+    assert w.g.mode == Mode.FAILSAFE_DESCEND and w.g.position_lost
+    # Trusted again later (a restarted controller): the position stays lost this flight.
+    w.trust = StateTrust(w.t, Trust.TRUSTED, "")
+    w.run_for(0.5)
+    assert w.g.mode == Mode.FAILSAFE_DESCEND
+    # On the ground at a thrust no vehicle hovers at: landed after the unknown-surface time.
+    w.trust = StateTrust(w.t, Trust.VELOCITY_ONLY, "position jumped 0.50 m and stays there")
+    w.follow = False
+    w.p[2], w.v[:] = cfg.ground_z + cfg.gear_height, 0.0
+    w.thrust = 0.5                                    # hovering thrust: no landing
+    w.run_for(3.0)
+    assert w.out.armed
+    w.thrust = 0.25                                   # (in contact already: the timers run)
+    n = int(round((cfg.unknown_surface_time + cfg.landed_time) / DT))
+    w.run_for((n - 2) * DT)
+    assert w.out.armed                                # not before its stages
+    w.run_for(4 * DT)
+    assert not w.out.armed and "landed without position" in w.g.end_reason
+
+
+def test_lagging_descent_in_abort_is_not_ground_contact():
+    """Issue 7: ABORT's 'stalled' rule (commanded down, not moving) switched the motors off
+    1.8 m up. The vehicle now lags for 5 s at hover thrust in mid-air: motors stay on."""
+    cfg = GuidanceConfig(patrol_timeout=3.0)
+    w = World(cfg, visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.ABORT), t_max=20.0)
+    w.run_for(cfg.abort_hold_time + 0.5)
+    w.follow = False                                   # the vehicle does not descend
+    w.v = np.zeros(3)
+    z = w.p[2]
+    w.run_for(5.0)
+    assert w.p[2] == z > 0.5 and w.out.armed and w.g.mode == Mode.ABORT
+    assert w.p[2] - w.out.reference.position[2] == pytest.approx(cfg.descent_lead)
+
+
+@pytest.mark.parametrize("evidence,expect", [
+    ("autopilot", "the autopilot reports armed"),
+    ("thrust", "the controller is streaming setpoints"),
+    ("motion", "gear 1.15 m above the floor, vz -0.40 m/s"),
+])
+def test_guidance_started_in_flight_joins_and_never_disarms(evidence, expect):
+    cfg = GuidanceConfig()
+    w = World(cfg, start=None)
+    w.p = np.array([1.0, 0.5, 1.2])
+    w.v = np.array([0.0, 0.0, -0.4]) if evidence == "motion" else np.zeros(3)
+    if evidence == "autopilot":
+        w.autopilot = AutopilotState(0.0, armed=True)
+    elif evidence == "thrust":
+        w.thrust = 0.5
+    w.g.start(0.0)                                     # autostart: must not take off again
+    out = w.step()
+    assert out.mode == Mode.FAILSAFE_HOLD and out.armed
+    assert w.g.transitions[0].reason.startswith(f"joined in flight: {expect}")
+    np.testing.assert_allclose(out.reference.position[:2], [1.0, 0.5])
+    w.thrust = None
+    w.follow = True
+    w.run_until(lambda w: w.g.finished, t_max=30.0)    # armed every tick (World asserts)
+    assert w.p[2] - cfg.gear_height < 0.21              # on the pad (0.2 m) or the floor
+
+
+def test_guidance_started_on_a_disarmed_vehicle_stays_idle():
+    """On the pad, 0.25 m above the floor, the autopilot says disarmed: no join, no arm."""
+    w = World(start=None)
+    w.p = np.array([0.0, 0.0, 0.25])
+    w.autopilot = AutopilotState(0.0, armed=False)
+    w.run_for(1.0)
+    assert w.g.mode == Mode.IDLE and not w.out.armed and not w.g.transitions
+
+
+def test_autopilot_leaving_offboard_ends_the_landing_and_its_disarm_ends_the_mission():
+    w = landing_world()
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=True)
+    w.run_for(0.2)
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=False)
+    w.step()
+    assert w.g.mode == Mode.FAILSAFE_HOLD and "left OFFBOARD" in w.g.transitions[-1].reason
+    w.autopilot = AutopilotState(w.t, armed=False, offboard=False)
+    w.step()
+    assert w.g.finished and "the autopilot disarmed" in w.g.end_reason
+
+
+def test_implausible_depth_is_a_failsafe_descent():
+    cfg = GuidanceConfig()
+    w = World(cfg, visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.PATROL))
+    w.follow = False
+    w.p[2] = cfg.ground_z + cfg.gear_height - cfg.implausible_depth - 0.05
+    w.step()
+    assert w.g.mode == Mode.FAILSAFE_DESCEND and "implausible" in w.g.transitions[-1].reason
+
+
+def test_geofence_acts_on_the_stopping_point_before_the_breach():
+    cfg = GuidanceConfig(patrol_timeout=300.0)
+    w = World(cfg, visible=lambda t, u, p: False)
+    w.run_until(in_mode(Mode.PATROL))
+    w.follow = False
+    hi = cfg.geofence_max[0] + cfg.geofence_breach_margin
+    w.p = np.array([2.5, 0.0, 1.0])
+    w.v = np.array([4.0, 0.0, 0.0])                    # stops at 2.5 + 1.0 + 2.67 > 4.5
+    w.step()
+    assert w.g.mode == Mode.ABORT and "stopping point" in w.g.transitions[-1].reason
+    assert w.p[0] < hi                                 # before the breach, not after
+    np.testing.assert_allclose(w.out.reference.position[:2], [2.5, 0.0])
+
+
+def test_reference_speed_towards_the_fence_stops_inside_it():
+    cfg = GuidanceConfig()
+    g = Guidance(cfg)
+    a, tr = cfg.geofence_brake_accel, cfg.geofence_reaction_time
+    for x in (3.0, 4.0, 4.4):
+        d = cfg.geofence_max[0] + cfg.geofence_breach_margin - x
+        v = g._speed_towards(d)
+        assert v * tr + v * v / (2 * a) == pytest.approx(d)      # stops exactly at the box
+    g.mode = Mode.PATROL
+    ref = g._limit(Reference(0.0, np.array([3.5, 0.0, 1.0]), np.array([2.0, 0.5, 0.0])),
+                   np.array([3.5, 0.0, 1.0]))
+    assert ref.velocity[0] == pytest.approx(g._speed_towards(1.0))
+    assert ref.velocity[0] < 2.0
+    assert ref.velocity[1] == 0.5                      # along the face: unbounded

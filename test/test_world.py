@@ -368,3 +368,45 @@ def test_constant_disturbance_accelerates_the_uav():
                              disturbance={"accel": [0.5, 0.0, 0.0]}))
     sim.advance(1.0)
     assert sim.truth().uav.velocity[0] == pytest.approx(0.5, rel=1e-3)
+
+
+def test_offboard_failsafe_lands_without_setpoints_and_restores_offboard():
+    """PX4.md: no setpoint for COM_OF_LOSS_T (1 s) -> AUTO.LAND (a level descent, disarm
+    after its land detection); setpoints streaming again -> OFFBOARD about 1 s later."""
+    from mpc_landing.core.sim.autopilot import AUTO_LAND, OFFBOARD
+    from mpc_landing.core.sim.px4_peer import AUTO_LAND_SPEED
+
+    def hover_sp(t):
+        return AttitudeThrustSetpoint(t, frames.quat_from_euler(0.0, 0.0, 0.0), 0.5)
+
+    sim = Simulator(scenario(uav={"start": "air", "start_position": [0.0, 0.0, 2.0]}),
+                    offboard_failsafe=True)
+    sim.set_armed(True, 0.0)
+    t = 0.0
+    for _ in range(50):                              # 1 s of setpoints
+        sim.send_setpoint(t, hover_sp(t))
+        sim.advance(0.02)
+        t += 0.02
+    assert sim.truth().autopilot_mode == OFFBOARD
+    sim.advance(0.9)                                 # 0.9 s + link delay: still OFFBOARD
+    assert sim.truth().autopilot_mode == OFFBOARD
+    sim.advance(0.2)
+    tr = sim.truth()
+    assert tr.autopilot_mode == AUTO_LAND and "offboard lost" in tr.autopilot_events[-1][1]
+    sim.advance(1.5)
+    assert sim.truth().uav.velocity[2] == pytest.approx(-AUTO_LAND_SPEED, abs=0.1)
+    # Setpoints back: OFFBOARD after RESTORE_T of streaming, the companion flies again.
+    t = sim.t
+    for _ in range(60):
+        sim.send_setpoint(t, hover_sp(t))
+        sim.advance(0.02)
+        t += 0.02
+    tr = sim.truth()
+    assert tr.autopilot_mode == OFFBOARD and "OFFBOARD restored" in tr.autopilot_events[-1][1]
+    assert tr.armed and tr.contact is None
+    # Lost again for good: lands and disarms on its own.
+    sim.advance(8.0)
+    tr = sim.truth()
+    assert not tr.armed and tr.contact is not None       # at rest (the pad is under it here)
+    assert tr.autopilot_events[-1][1] == "AUTO.LAND: landed, disarmed"
+    assert tr.first_touchdown.relative_speed < AUTO_LAND_SPEED + 0.15
