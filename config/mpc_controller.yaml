@@ -7,7 +7,7 @@
 mpc_controller:
   ros__parameters:
     rate_hz: 50.0                 # [Hz] control rate (read-only)
-    stale_timeout_s: 0.1          # [s] pose/twist/reference older than this -> no setpoint
+    stale_timeout_s: 0.1          # [s] reference older than this: guidance silent (hold, then descend in place)
     diagnostics_period_s: 1.0     # [s]
     frame_id: map                 # frame of the published attitude
     mpc:
@@ -37,7 +37,7 @@ mpc_controller:
         r_measurement: 1.0e-4     # [-] measurement variance
       failsafe:                   # onboard failsafe layer (core/flight/state_monitor.py, docs/safety.md)
         enabled: true             # false: no monitor, no failsafe actions (old behaviour)
-        stale_timeout_s: 0.05     # [s] UAV state older: not trusted (one missing 50 Hz sample tolerated)
+        stale_timeout_s: 0.1      # [s] UAV state older: not trusted (the nodes' stale_timeout_s)
         frozen_samples: 2         # [-] bit-identical poses in a row while flying = frozen stream
         airborne_thrust_ratio: 0.8  # [-] thrust/hover at or above which a repeated pose is frozen data
         accel_noise: 3.0          # [m/s^2] std of the commanded-acceleration error in the predictor

@@ -31,7 +31,7 @@ mpc_controller:
         enabled: false            # the paper has no disturbance estimate
       failsafe:                   # onboard failsafe layer (core/flight/state_monitor.py, docs/safety.md)
         enabled: true             # false: no monitor, no failsafe actions (old behaviour)
-        stale_timeout_s: 0.05     # [s] UAV state older: not trusted (one missing 50 Hz sample tolerated)
+        stale_timeout_s: 0.1      # [s] UAV state older: not trusted (the nodes' stale_timeout_s)
         frozen_samples: 2         # [-] bit-identical poses in a row while flying = frozen stream
         airborne_thrust_ratio: 0.8  # [-] thrust/hover at or above which a repeated pose is frozen data
         accel_noise: 3.0          # [m/s^2] std of the commanded-acceleration error in the predictor

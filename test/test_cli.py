@@ -8,7 +8,7 @@ import pytest
 
 from mpc_landing.cli.main import build_parser, main
 
-SUBCOMMANDS = ("mpc-demo", "mission", "eval", "compare", "bench")
+SUBCOMMANDS = ("mpc-demo", "mission", "eval", "compare", "bench", "faults")
 
 
 @pytest.mark.parametrize("sub", SUBCOMMANDS)
@@ -57,3 +57,17 @@ def test_bad_scenario_is_a_clear_error(tmp_path):
                          text=True, timeout=60)
     assert out.returncode == 2
     assert "speed" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_faults_json_and_table(tmp_path, capsys):
+    path = tmp_path / "f.json"
+    assert main(["faults", "--fault", "QP raises 2 s", "--jobs", "1", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    (r,) = data["faults"]
+    for key in ("fault", "outcome", "max_tilt_deg", "touchdown_speed_mps", "pad_distance_m",
+                "reason", "safe", "problems", "transitions"):
+        assert key in r
+    assert r["safe"] is True and r["outcome"] == "landed on the pad"
+    out = capsys.readouterr().out
+    assert "QP raises 2 s" in out and "1/1 faults ended safely" in out
+    assert main(["faults", "--fault", "no such fault"]) == 2

@@ -98,7 +98,9 @@ class Rig:
 
 
 def test_autostart_takes_off_arms_and_climbs_toward_z_track():
-    with private_context(_args()) as ctx:
+    # The helper feeds on the wall clock between spins: under load a gap over 0.1 s would be
+    # a (correct) failsafe, not what this test is about.
+    with private_context(_args("-p", "stale_timeout_s:=0.5")) as ctx:
         rig = Rig(ctx)
         try:
             z_track, vz = rig.node.cfg.z_track, rig.node.cfg.vz_track

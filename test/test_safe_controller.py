@@ -73,7 +73,8 @@ def test_state_lost_while_tilted_brakes_level_then_hands_over_to_the_autopilot()
     fs = loop.safe.failsafe
     blind = [(t, co, tr) for t, co, tr in loop.outs if co.action is Action.BLIND_DESCENT]
     t_cut = loop.outs[50][0]
-    assert blind and blind[0][0] - t_cut <= 0.06 + 1e-9      # stale after 0.05 s, next period
+    # Stale after stale_timeout_s (0.1 s: the newest sample is then 0.12 s old), that period.
+    assert blind and blind[0][0] - t_cut <= fs.stale_timeout_s + 0.02 + 1e-9
     brake = math.degrees(math.atan2(fs.brake_accel, 9.81))
     for t, co, tr in blind:
         assert tilt_deg(co.command.orientation) <= brake + 0.01

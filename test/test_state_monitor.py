@@ -110,8 +110,10 @@ def test_stale_then_recovery_on_the_prediction():
         f.mon.command(f.t, f.q, f.thrust)
         verdict = f.mon.assess(f.t, last or f.mon.last_sample)
         f.p, f.v, f.t = f.p + f.v * DT + 0.5 * f.a * DT * DT, f.v + f.a * DT, f.t + DT
-        if k >= 3:
+        if 0.02 * (k + 1) > f.cfg.stale_timeout_s + 1e-9:
             assert verdict.level is Trust.NONE and "stale" in verdict.reason
+        else:
+            assert verdict.level is Trust.TRUSTED
     # Back, where the commands put it: trusted after recovery_samples smooth samples.
     levels = [f.step()[0].level for _ in range(f.cfg.recovery_samples)]
     assert levels[:-1] == [Trust.NONE] * (f.cfg.recovery_samples - 1)

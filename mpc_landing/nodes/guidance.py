@@ -88,6 +88,9 @@ PARAMS = (
               "reference", 0.005, 5.0),
     ParamSpec("target_timeout_s", 0.1, "max age of the target estimate [s]; older: not "
               "detected", 0.005, 5.0),
+    ParamSpec("sim_wait_ticks", 5, "on sim time (lockstep) a stale UAV state first means the "
+              "graph has not caught up: skip up to this many ticks before FAILSAFE_DESCEND "
+              "[-]; 0 = never wait", 0, 100, read_only=True),
     ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
               read_only=True),
 ) + specs_from_dataclass(GuidanceConfig, "guidance")
@@ -118,6 +121,8 @@ class GuidanceNode(VehicleStateInputs, Node):
         self._thrust: tuple[float, float] | None = None  # (stamp [s], commanded thrust)
         self._trust = None                               # latest mpc/state_trust verdict
         self._autopilot = None                           # latest px4/state, or None
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._waited = 0                                 # lockstep ticks waited (stale)
         self.counts: collections.Counter = collections.Counter()
 
         qos, latched = pipeline_qos(), latched_qos()
@@ -271,6 +276,13 @@ class GuidanceNode(VehicleStateInputs, Node):
             return
         stale = [name for name, s in (("uav/pose", self._pose), ("uav/twist", self._twist))
                  if not fresh(s.t, now, timeout)]
+        if stale and self._sim_time and self._waited < self.params["sim_wait_ticks"]:
+            # Lockstep: the mocap pipeline has not caught up with sim time yet.
+            self._waited += 1
+            self.counts["lockstep_wait"] += 1
+            return
+        if not stale:
+            self._waited = 0
         if stale:
             # Never a reference from stale state; in flight the core goes FAILSAFE_DESCEND.
             self.counts["skipped_stale"] += 1

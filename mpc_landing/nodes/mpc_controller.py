@@ -59,6 +59,10 @@ PARAMS = (
               "mpc.failsafe.stale_timeout_s", 0.005, 5.0, read_only=True),
     ParamSpec("diagnostics_period_s", 1.0, "diagnostics publishing period [s]", 0.1, 60.0,
               read_only=True),
+    ParamSpec("sim_wait_ticks", 5, "on sim time (lockstep) a stale UAV state first means the "
+              "graph has not caught up: skip up to this many ticks (no setpoint: the plant "
+              "waits for its watchdog) before the failsafe flies [-]; 0 = never wait", 0, 100,
+              read_only=True),
     ParamSpec("frame_id", "map", "frame of the attitude setpoint", read_only=True),
     ParamSpec("mpc.name", _D.name, "configuration label"),
     ParamSpec("mpc.model", _D.model, "prediction model: paper | attitude_lag", read_only=True),
@@ -177,6 +181,8 @@ class MpcController(VehicleStateInputs, Node):
         self._solve_us: collections.deque = collections.deque(maxlen=500)
         self._last_status = "none"
         self._trust_text: str | None = None
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._waited = 0
         qos = pipeline_qos()
         self._subscribe_vehicle_state(qos)
         self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
@@ -237,11 +243,14 @@ class MpcController(VehicleStateInputs, Node):
         fresh = InputGuard.fresh
         state = None
         if self._pose is not None and self._twist is not None:
-            # The state is as old as its older half.
-            state = conv.vehicle_state(self._pose, self._twist)
-            if self._twist.t < self._pose.t:
-                state = type(state)(self._twist.t, state.position, state.velocity,
-                                    state.orientation)
+            # The pose's stamp (a sample is judged once, by it); a twist that stopped
+            # while the pose goes on counts as no state at all.
+            if self._pose.t - self._twist.t <= self.settings.failsafe.stale_timeout_s:
+                state = conv.vehicle_state(self._pose, self._twist)
+            else:
+                self.counts["twist_stale"] += 1
+        if state is not None and self._lockstep_wait(now - state.t):
+            return
         ref = None
         if (self._ref_pose is not None and self._ref_twist is not None
                 and fresh(conv.stamp_to_sec(self._ref_pose.header.stamp), now, timeout)
@@ -274,6 +283,19 @@ class MpcController(VehicleStateInputs, Node):
         self.pub_att.publish(att)
         self.pub_thr.publish(thr)
         self.counts["published"] += 1
+
+    def _lockstep_wait(self, age: float) -> bool:
+        """On sim time, the lockstep plant steps on each setpoint: a controller that answers
+        from a stale state lets sim time outrun the mocap pipeline, one that waits gives it
+        the plant's watchdog period to catch up (the pacing lockstep relies on). True: skip
+        this tick. In real time (no sim time) never: the failsafe acts at once."""
+        if (age <= self.settings.failsafe.stale_timeout_s or not self._sim_time
+                or self._waited >= self.params["sim_wait_ticks"]):
+            self._waited = 0 if age <= self.settings.failsafe.stale_timeout_s else self._waited
+            return False
+        self._waited += 1
+        self.counts["lockstep_wait"] += 1
+        return True
 
     def _publish_trust(self, trust) -> None:
         """``mpc/state_trust`` when the level or the reason changed."""

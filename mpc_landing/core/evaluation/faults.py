@@ -77,6 +77,8 @@ FAULTS = (
     Fault("offboard link lost for good", "drop", "setpoints", 0.5, INF, mode="TRACKING"),
     Fault("QP raises 2 s", "raise", "qp", 0.5, 2.0, mode="TRACKING"),
     Fault("QP raises for good", "raise", "qp", 0.5, INF, mode="TRACKING"),
+    Fault("CPU starvation: setpoints 0.05 s late", "delay", "setpoints", 0.0, INF, 0.05,
+          mode="LANDING"),
     Fault("CPU starvation: setpoints 0.15 s late", "delay", "setpoints", 0.0, INF, 0.15,
           mode="LANDING"),
     Fault("CPU starvation: controller at 1/3 rate", "starve", "controller", 0.5, 5.0, 3.0,

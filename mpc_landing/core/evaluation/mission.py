@@ -313,18 +313,14 @@ class MissionRunner:
             # The autopilot's report: once this guidance flies (or when it starts late).
             ap = (self.sim.autopilot_state()
                   if g.mode is not Mode.IDLE or self._restarted_guidance else None)
-            out = g.update(t, self._uav, self._twist, self._target(est), thrust=thrust,
-                           trust=trust, autopilot=ap)
+            out = g.update(t, self._uav, self._twist, est, thrust=thrust, trust=trust,
+                           autopilot=ap)
             self._ref, self._ref_t = out.reference, t
         if out.armed != self._armed:
             self.sim.set_armed(out.armed, t)
             self._armed = out.armed
             self.safe.reset()                  # the controller node resets on arm changes
         return out
-
-    @staticmethod
-    def _target(est):
-        return est
 
     # --- the controller node -------------------------------------------------------------
 

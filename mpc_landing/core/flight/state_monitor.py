@@ -64,8 +64,9 @@ class FailsafeSettings:
 
     enabled: run the state monitor and the failsafe actions [-]; false = the old
       behaviour (no setpoint from stale inputs, none of the checks below).
-    stale_timeout_s: the UAV state older than this is stale [s] [2.5 periods at 50 Hz: one
-      missing sample is tolerated, the second is not].
+    stale_timeout_s: the UAV state older than this is stale [s] [the nodes' stale_timeout_s:
+      in the lockstep graph across processes the newest pose is up to 0.06 s old at a
+      controller tick; a frozen stream is caught at its first repeat, independently].
     frozen_samples: this many consecutive bit-identical poses in flight mean a frozen
       stream [-] [2: one exact repeat; mocap noise never repeats a pose in flight].
     airborne_thrust_ratio: commanded thrust / hover thrust at or above which the vehicle
@@ -112,7 +113,7 @@ class FailsafeSettings:
     """
 
     enabled: bool = True
-    stale_timeout_s: float = 0.05
+    stale_timeout_s: float = 0.1
     frozen_samples: int = 2
     airborne_thrust_ratio: float = 0.8
     accel_noise: float = 3.0
