@@ -38,7 +38,8 @@ detected, so the core falls back to its own prediction and loss handling.
 Parameters: ``rate_hz`` (50, read-only), ``frame_id`` ("map"), ``autostart`` (true:
 ``Guidance.start`` at the first tick with a fresh UAV pose; false: wait for
 ``guidance/start``), ``stale_timeout_s`` (0.1 s), ``target_timeout_s`` (0.1 s),
-``diagnostics_period_s`` (1.0 s), and ``guidance.*``, the core's ``GuidanceConfig``
+``sim_wait_ticks`` (5: on sim time, ticks to wait on a stale UAV state before
+FAILSAFE_DESCEND, the lockstep pacing), ``diagnostics_period_s`` (1.0 s), and ``guidance.*``, the core's ``GuidanceConfig``
 (read-only; documented in ``core/flight/guidance.py`` and ``config/guidance.yaml``).
 
 Safety: a rejected input (non-finite, zero quaternion, time going back, future stamp) is

@@ -15,7 +15,9 @@ level and descends at a set rate on its own instead of stopping (PX4 would hold 
 setpoint until COM_OF_LOSS_T); a reference older than ``stale_timeout_s`` means the guidance
 is silent: hold, then descend in place. Only after ``mpc.failsafe.blind_handover_s`` without
 a trusted state does the stream stop, so that PX4's own offboard-loss Land takes over.
-The verdict is published on ``mpc/state_trust`` (std_msgs/String, JSON, latched, on
+On sim time (lockstep) a stale state first means the pipeline has not caught up with the
+plant: up to ``sim_wait_ticks`` ticks pass without a setpoint (the plant waits for its
+watchdog) before the failsafe flies. The verdict is published on ``mpc/state_trust`` (std_msgs/String, JSON, latched, on
 change) for the guidance. No exception leaves the timer callback: a solver failure is a
 fallback step, counted in the diagnostics.
 """
