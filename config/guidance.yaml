@@ -10,6 +10,7 @@
     autostart: true                 # take off at the first tick with a fresh UAV pose; false: wait for the guidance/start service
     stale_timeout_s: 0.1            # [s] max age of uav/pose and uav/twist; older: no reference is published; in [0.005, 5]; live (ros2 param set)
     target_timeout_s: 0.1           # [s] max age of the target estimate; older: not detected; in [0.005, 5]; live (ros2 param set)
+    sim_wait_ticks: 5               # [-] on sim time (lockstep) a stale UAV state first means the graph has not caught up: skip up to this many ticks before FAILSAFE_DESCEND; 0 = never wait; in [0, 100]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     guidance:
       # The paper's z_track is not printed. 2 m: the camera footprint (35 deg cone) on the pad is
@@ -58,7 +59,14 @@
       touchdown_height: 0.02        # [m] gear height above the pad top counted as contact [choice]; in (0, 0.3]
       touchdown_vz: 0.15            # [m/s] relative vertical speed counted as stopped [choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame]; in (0, 1]
       touchdown_radius: 0.25        # [m] horizontal error allowed at touchdown [choice: pad radius]; in (0, 2]
-      touchdown_ticks: 5            # [-] consecutive contact updates before motors off [choice]; in [1, 500]
+      touchdown_ticks: 5            # [-] consecutive contact updates for the land detector's first stage (ground contact) [choice]; in [1, 500]
+      touchdown_vxy: 0.5            # [m/s] relative horizontal speed counted as stopped [PX4 LNDMC_XY_VEL_MAX = 1.5 in world frame; relative to the pad here]; in (0, 3]
+      land_thrust_max: 0.4          # [-] commanded thrust (0..1) at or below which a vehicle in contact rests on the surface (land detector stage 2, maybe landed) [0.8 x hover 0.5: in free air it would sink at 2 m/s^2; PX4 uses MPC_MANTHR_MIN + 0.01]; in (0, 1]
+      maybe_landed_time: 0.1        # [s] contact with low thrust held this long -> maybe landed [PX4 MAYBE_LAND_DETECTOR_TRIGGER_TIME 0.25 s; shorter on a moving pad]; in [0, 10]
+      landed_time: 0.1              # [s] maybe landed held this long -> landed, motors off [PX4 LAND_DETECTOR_TRIGGER_TIME 0.3 s; shorter on a moving pad]; in [0, 10]
+      unknown_surface_speed: 0.1    # [m/s] vertical standstill speed for a contact on a surface of unknown height (position untrusted, or neither floor nor pad) [choice]; in (0, 1]
+      unknown_surface_thrust_max: 0.3  # [-] commanded thrust (0..1) at or below which a standing vehicle of unknown height rests on something [0.6 x hover]; in (0, 1]
+      unknown_surface_time: 1.0     # [s] that standstill at that thrust held this long -> maybe landed [choice: several times what a free vehicle needs to move]; in [0, 10]
       touchdown_push: 0.1           # [m] how far below contact the height command goes, so the controller presses the gear onto the pad [choice]; in [0, 0.5]
       search_timeout: 5.0           # [s] time searching around the predicted platform before the spiral restarts [PX4 PLD_BTOUT = 5]; in (0, 600]
       search_radius: 0.5            # [m] radius of the search spiral around the prediction [choice]; in (0, 10]
@@ -72,5 +80,10 @@
       geofence_min: [-4.0, -4.0, -0.2]  # [m; map] (x, y, z) low corner of the arena box, below geofence_max on every axis [arena]; 3 values; each in [-1000, 1000]
       geofence_max: [4.0, 4.0, 3.0]  # [m; map] (x, y, z) high corner of the arena box [arena]; 3 values; each in [-1000, 1000]
       geofence_breach_margin: 0.5   # [m] UAV outside the box by more than this -> ABORT [choice]; in [0, 10]
+      geofence_brake_accel: 3.0     # [m/s^2] deceleration assumed for the stopping point [less than half of g tan 35 deg, the tilt limit]; in (0, 20]
+      geofence_reaction_time: 0.25  # [s] time before the braking starts [the MPC's input delay and attitude lag, 0.08 + 0.165 s]; in [0, 10]
       reference_speed_max: 2.0      # [m/s] bound on the horizontal reference speed [choice]; in (0, 5]
-      pose_timeout: 0.2             # [s] UAV pose older than this -> the last reference is held and no switch happens [safety: stale input]; in (0, 5]
+      pose_timeout: 0.2             # [s] UAV pose older than this -> FAILSAFE_DESCEND (the controller flies level and descends on its own) [safety: stale input]; in (0, 5]
+      implausible_depth: 0.15       # [m] the gear measured this far below the floor (or the pad top while over the pad) means the position is wrong -> FAILSAFE_DESCEND [choice]; in (0, 2]
+      join_height: 0.15             # [m] a guidance that starts (or restarts) with the gear this far above the floor, moving vertically faster than join_speed, joins the flight in FAILSAFE_HOLD instead of starting IDLE (the autopilot's armed state and fresh controller setpoints, when known, decide first) [choice]; in (0, 5]
+      join_speed: 0.2               # [m/s] the vertical speed of the join_height rule [choice]; in (0, 5]

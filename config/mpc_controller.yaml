@@ -9,8 +9,9 @@
 /**/mpc_controller:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] control rate; must equal 1/mpc.ts_s; in [1, 1000]
-    stale_timeout_s: 0.1            # [s] pose, twist or reference older than this -> no setpoint; in [0.005, 5]
+    stale_timeout_s: 0.1            # [s] reference older than this: the guidance is silent (hold, then descend in place); the UAV state's age is judged by mpc.failsafe.stale_timeout_s; in [0.005, 5]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
+    sim_wait_ticks: 5               # [-] on sim time (lockstep) a stale UAV state first means the graph has not caught up: skip up to this many ticks before the failsafe; 0 = never wait; in [0, 100]
     frame_id: map                   # frame of the attitude setpoint (REP-103 map, Z up)
     mpc:
       name: default                 # configuration label (reports, logs)
@@ -45,3 +46,27 @@
         q_state: 1.0e-06            # [-] process noise of the physical states (variance per step); in (0, 1]
         q_disturbance: 0.0001       # [-] random walk of the disturbances (variance per step; bigger = faster); in (0, 1]
         r_measurement: 0.0001       # [-] measurement noise of position, velocity and attitude (variance); in (0, 1]
+      failsafe:
+        enabled: true               # run the state monitor and the failsafe actions; false = the old behaviour (no setpoint from stale inputs, none of the checks below)
+        stale_timeout_s: 0.1        # [s] the UAV state older than this is stale [the nodes' stale_timeout_s: in the lockstep graph across processes the newest pose is up to 0.06 s old at a controller tick; a frozen stream is caught at its first repeat, independently]; in [0.005, 5]
+        frozen_samples: 2           # [-] this many consecutive bit-identical poses in flight mean a frozen stream [2: one exact repeat; mocap noise never repeats a pose in flight]; in [2, 1000]
+        airborne_thrust_ratio: 0.8  # [-] commanded thrust / hover thrust at or above which the vehicle is flying, so that a repeated pose is frozen data [on the ground, before take-off and pressed onto the pad, the controller commands less]; in (0, 2]
+        accel_noise: 3.0            # [m/s^2] standard deviation of the error of the commanded acceleration (lag, thrust scale, drag, wind) in the predictor [measured on the eval missions, see docs/safety.md]; in (0, 50]
+        position_noise_m: 0.003     # [m] standard deviation of the position measurement [mocap 1.5 mm plus the pipeline's rounding, with margin]; in (0, 1]
+        gate_sigmas: 8.0            # [-] innovation gate in standard deviations of the predicted innovation; in [1, 100]
+        gate_min_m: 0.03            # [m] the gate never below this; in [0, 10]
+        step_gate_m: 0.02           # [m] a sample-to-sample move this much beyond the predicted one is a jump [2 cm in 20 ms: a 1 m/s velocity step; noise and model error give < 3 mm]; in [0.001, 10]
+        recovery_samples: 10        # [-] consecutive consistent samples before the trust comes back; in [1, 10000]
+        input_delay_s: 0.08         # [s] command path delay (link + attitude-loop dead time) of the predictor [as mpc.input_delay_s]; in [0, 1]
+        tau_attitude_s: 0.165       # [s] roll/pitch lag of the vehicle in the predictor [as mpc.tau_attitude_s]; in [0.005, 5]
+        drag_per_s: 0.37            # [1/s] horizontal linear drag of the vehicle in the predictor and the blind descent [AR.Drone 2.0 frame in the sim: 0.2 N s/m / 0.538 kg = 0.37; identify on the vehicle]; in [0, 10]
+        descent_speed: 0.4          # [m/s] the failsafe descent rate [PX4 Land without position: MPC_LAND_SPEED 0.7; gentler here]; in [0.05, 3]
+        brake_accel: 2.0            # [m/s^2] the blind descent brakes the last trusted horizontal velocity with at most this deceleration [~12 deg of tilt]; in [0.1, 10]
+        brake_time_s: 0.7           # [s] time constant of that braking ; in [0.05, 10]
+        blind_handover_s: 2.0       # [s] after this long without a trusted state the controller stops its setpoints, so that PX4's own offboard-loss failsafe (Land, with its IMU and baro for the vertical speed and its own land detector) takes the vehicle down [choice: the blind descent only bridges the time PX4 needs (COM_OF_LOSS_T 1 s) with a level, braked attitude; open loop on a model it cannot land by itself: a 1 % thrust error is 0.1 m/s^2]; in [0.1, 600]
+        reference_hold_s: 2.0       # [s] with the guidance silent (no fresh reference) but the state trusted, hold the position this long before descending in place; in [0, 600]
+        descent_lead_m: 0.3         # [m] how far the failsafe height command runs ahead of the vehicle [as guidance.descent_lead]; in [0.01, 5]
+        land_thrust_ratio: 0.6      # [-] the controller's own land detection (descending in place without the guidance): commanded thrust at or below this x hover counts as low; in [0.05, 1]
+        land_time_s: 1.0            # [s] low thrust and vertical standstill held this long before ground idle; in [0, 60]
+        land_speed_max: 0.1         # [m/s] vertical 'standstill' below this speed; in [0.001, 5]
+        idle_thrust: 0.05           # [0..1] thrust after the controller's own confirmed landing [PX4's land detector wants <= MPC_MANTHR_MIN + 0.01 = 0.09]; in [0, 0.2]

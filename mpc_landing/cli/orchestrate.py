@@ -69,7 +69,7 @@ def profile_params(profile: str, mavlink_ports: tuple[int, int] | None = None) -
                           f"mavlink_send_port:={send}"),
             "px4_bridge": (f"url:=udpin:127.0.0.1:{send}", "target_system:=1",
                            "target_component:=1")}
-END_MODES = ("LANDED", "ABORT")
+END_MODES = ("LANDED", "ABORT", "FAILSAFE_HOLD", "FAILSAFE_DESCEND")
 #: After a mission end handed to the autopilot: wait this long for PX4 to disarm [s; wall].
 AUTOPILOT_WAIT_S = 60.0
 

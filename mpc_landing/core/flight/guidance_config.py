@@ -107,8 +107,31 @@ class GuidanceConfig:
                                 "[choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame]", "(0, 1]")
     touchdown_radius: float = param(0.25, "m", "horizontal error allowed at touchdown [choice: "
                                     "pad radius]", "(0, 2]")
-    touchdown_ticks: int = param(5, "-", "consecutive contact updates before motors off "
-                                 "[choice]", "[1, 500]")
+    touchdown_ticks: int = param(5, "-", "consecutive contact updates for the land "
+                                 "detector's first stage (ground contact) [choice]", "[1, 500]")
+    touchdown_vxy: float = param(0.5, "m/s", "relative horizontal speed counted as stopped "
+                                 "[PX4 LNDMC_XY_VEL_MAX = 1.5 in world frame; relative to the "
+                                 "pad here]", "(0, 3]")
+    land_thrust_max: float = param(0.4, "-", "commanded thrust (0..1) at or below which a "
+                                   "vehicle in contact rests on the surface (land detector "
+                                   "stage 2, maybe landed) [0.8 x hover 0.5: in free air it "
+                                   "would sink at 2 m/s^2; PX4 uses MPC_MANTHR_MIN + 0.01]",
+                                   "(0, 1]")
+    maybe_landed_time: float = param(0.1, "s", "contact with low thrust held this long -> maybe "
+                                     "landed [PX4 MAYBE_LAND_DETECTOR_TRIGGER_TIME 0.25 s; "
+                                     "shorter on a moving pad]", "[0, 10]")
+    landed_time: float = param(0.1, "s", "maybe landed held this long -> landed, motors off "
+                               "[PX4 LAND_DETECTOR_TRIGGER_TIME 0.3 s; shorter on a moving pad]",
+                               "[0, 10]")
+    unknown_surface_speed: float = param(0.1, "m/s", "vertical standstill speed for a contact "
+                                         "on a surface of unknown height (position untrusted, "
+                                         "or neither floor nor pad) [choice]", "(0, 1]")
+    unknown_surface_thrust_max: float = param(0.3, "-", "commanded thrust (0..1) at or below "
+                                              "which a standing vehicle of unknown height "
+                                              "rests on something [0.6 x hover]", "(0, 1]")
+    unknown_surface_time: float = param(1.0, "s", "that standstill at that thrust held this "
+                                        "long -> maybe landed [choice: several times what a "
+                                        "free vehicle needs to move]", "[0, 10]")
     touchdown_push: float = param(0.1, "m", "how far below contact the height command goes, so "
                                   "the controller presses the gear onto the pad [choice]",
                                   "[0, 0.5]")
@@ -138,10 +161,28 @@ class GuidanceConfig:
                                             sizes=3)
     geofence_breach_margin: float = param(0.5, "m", "UAV outside the box by more than this -> "
                                           "ABORT [choice]", "[0, 10]")
+    geofence_brake_accel: float = param(3.0, "m/s^2", "deceleration assumed for the stopping "
+                                        "point [less than half of g tan 35 deg, the tilt "
+                                        "limit]", "(0, 20]")
+    geofence_reaction_time: float = param(0.25, "s", "time before the braking starts [the "
+                                          "MPC's input delay and attitude lag, 0.08 + 0.165 s]",
+                                          "[0, 10]")
     reference_speed_max: float = param(2.0, "m/s", "bound on the horizontal reference speed "
                                        "[choice]", "(0, 5]")
-    pose_timeout: float = param(0.2, "s", "UAV pose older than this -> the last reference is "
-                                "held and no switch happens [safety: stale input]", "(0, 5]")
+    pose_timeout: float = param(0.2, "s", "UAV pose older than this -> FAILSAFE_DESCEND (the "
+                                "controller flies level and descends on its own) [safety: "
+                                "stale input]", "(0, 5]")
+    # --- failsafe and restart
+    implausible_depth: float = param(0.15, "m", "the gear measured this far below the floor (or "
+                                     "the pad top while over the pad) means the position is "
+                                     "wrong -> FAILSAFE_DESCEND [choice]", "(0, 2]")
+    join_height: float = param(0.15, "m", "a guidance that starts (or restarts) with the gear "
+                               "this far above the floor, moving vertically faster than "
+                               "join_speed, joins the flight in FAILSAFE_HOLD instead of "
+                               "starting IDLE (the autopilot's armed state and fresh controller "
+                               "setpoints, when known, decide first) [choice]", "(0, 5]")
+    join_speed: float = param(0.2, "m/s", "the vertical speed of the join_height rule "
+                              "[choice]", "(0, 5]")
 
     def __post_init__(self) -> None:
         validate(self)

@@ -80,6 +80,9 @@ class GuidanceParams:
                                    "reference is published", "[0.005, 5]", read_only=False)
     target_timeout_s: float = param(0.1, "s", "max age of the target estimate; older: not "
                                     "detected", "[0.005, 5]", read_only=False)
+    sim_wait_ticks: int = param(5, "-", "on sim time (lockstep) a stale UAV state first means "
+                                "the graph has not caught up: skip up to this many ticks "
+                                "before FAILSAFE_DESCEND; 0 = never wait", "[0, 100]")
     diagnostics_period_s: float = _diagnostics_period()
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
 
@@ -92,9 +95,13 @@ class MpcControllerParams:
     """``mpc_controller``: the 50 Hz MPC position loop."""
 
     rate_hz: float = param(50.0, "Hz", "control rate; must equal 1/mpc.ts_s", "[1, 1000]")
-    stale_timeout_s: float = param(0.1, "s", "pose, twist or reference older than this -> no "
-                                   "setpoint", "[0.005, 5]")
+    stale_timeout_s: float = param(0.1, "s", "reference older than this: the guidance is "
+                                   "silent (hold, then descend in place); the UAV state's age is "
+                                   "judged by mpc.failsafe.stale_timeout_s", "[0.005, 5]")
     diagnostics_period_s: float = _diagnostics_period()
+    sim_wait_ticks: int = param(5, "-", "on sim time (lockstep) a stale UAV state first means "
+                                "the graph has not caught up: skip up to this many ticks "
+                                "before the failsafe; 0 = never wait", "[0, 100]")
     frame_id: str = _frame_id("the attitude setpoint")
     mpc: MPCSettings = field(default_factory=MPCSettings)
 
