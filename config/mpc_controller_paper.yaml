@@ -54,7 +54,7 @@
         position_noise_m: 0.003     # [m] standard deviation of the position measurement [mocap 1.5 mm plus the pipeline's rounding, with margin]; in (0, 1]
         gate_sigmas: 8.0            # [-] innovation gate in standard deviations of the predicted innovation; in [1, 100]
         gate_min_m: 0.03            # [m] the gate never below this; in [0, 10]
-        step_gate_m: 0.02           # [m] a sample-to-sample move this much beyond the predicted one is a jump [2 cm in 20 ms: a 1 m/s velocity step; noise and model error give < 3 mm]; in [0.001, 10]
+        step_gate_m: 0.02           # [m] a sample-to-sample move this much beyond the predicted one is a jump, per 20 ms of sample interval [2 cm in 20 ms: a 1 m/s velocity step; noise and model error give < 3 mm]; in [0.001, 10]
         recovery_samples: 10        # [-] consecutive consistent samples before the trust comes back; in [1, 10000]
         input_delay_s: 0.08         # [s] command path delay (link + attitude-loop dead time) of the predictor [as mpc.input_delay_s]; in [0, 1]
         tau_attitude_s: 0.165       # [s] roll/pitch lag of the vehicle in the predictor [as mpc.tau_attitude_s]; in [0.005, 5]

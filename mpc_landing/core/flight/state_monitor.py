@@ -90,8 +90,9 @@ class FailsafeSettings:
                                          "innovation", "[1, 100]")
     gate_min_m: float = param(0.03, "m", "the gate never below this", "[0, 10]")
     step_gate_m: float = param(0.02, "m", "a sample-to-sample move this much beyond the predicted "
-                                          "one is a jump [2 cm in 20 ms: a 1 m/s velocity step; "
-                                          "noise and model error give < 3 mm]", "[0.001, 10]")
+                                          "one is a jump, per 20 ms of sample interval [2 cm in 20 "
+                                          "ms: a 1 m/s velocity step; noise and model error give < "
+                                          "3 mm]", "[0.001, 10]")
     recovery_samples: int = param(10, "-", "consecutive consistent samples before the trust comes "
                                            "back", "[1, 10000]")
     input_delay_s: float = param(0.08, "s", "command path delay (link + attitude-loop dead time) "
@@ -134,6 +135,10 @@ class FailsafeSettings:
 
     def __post_init__(self):
         validate(self)
+
+
+#: The pipeline period the step gate is written for [s] (uav/pose at 50 Hz).
+STEP_PERIOD_S = 0.02
 
 
 def thrust_direction(q) -> tuple[float, float, float]:
@@ -248,6 +253,7 @@ class StateMonitor:
         self._last_t: float | None = None
         self._last_pose: tuple | None = None
         self._prev_pos: tuple | None = None
+        self._prev_t: float | None = None
         self._same = 0
         self._cmd_t: list[float] = []
         self._cmd: list[tuple] = []       # (thrust acceleration (3,), vertical disturbance)
@@ -369,13 +375,13 @@ class StateMonitor:
         pr = self.predictor
         if pr is None:
             self.predictor = Predictor(s.t, pos, s.velocity)
-            self._prev_pos = pos
+            self._prev_pos, self._prev_t = pos, float(s.t)
             self._set(s.t, Trust.TRUSTED, "")
             return
         before = list(pr.p)
         self._advance(pr, s.t)
-        prev = self._prev_pos
-        self._prev_pos = pos
+        prev, prev_t = self._prev_pos, self._prev_t
+        self._prev_pos, self._prev_t = pos, float(s.t)
         if self._same >= cfg.frozen_samples and self.airborne:
             if self.level is not Trust.NONE:
                 self.counts["frozen"] += 1
@@ -390,12 +396,17 @@ class StateMonitor:
             if prev is not None:
                 step = math.sqrt(sum((pos[i] - prev[i] - (pr.p[i] - before[i])) ** 2
                                      for i in range(3)))
-            self.max_step_m = max(self.max_step_m, step) if step <= cfg.step_gate_m \
+            # The gate is per pipeline period: a sample interval n periods long (a sample
+            # skipped on a loaded machine, the lockstep graph across processes) gets n times
+            # the gate, since the prediction error grows with the interval.
+            periods = 1.0 if prev_t is None else max(1.0, (float(s.t) - prev_t) / STEP_PERIOD_S)
+            step_gate = cfg.step_gate_m * periods
+            self.max_step_m = max(self.max_step_m, step) if step <= step_gate \
                 else self.max_step_m
-            if step > cfg.step_gate_m:
+            if step > step_gate:
                 self.counts["jump"] += 1
                 self._lose(s.t, f"jump: the position stepped {step:.3f} m beyond the predicted "
-                                f"move in one sample (gate {cfg.step_gate_m:g} m)")
+                                f"move in one sample (gate {step_gate:.3g} m)")
                 self._recent.clear()
                 self._recent.append((float(s.t), pos))
                 return
