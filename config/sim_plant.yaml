@@ -17,7 +17,7 @@
     mocap_frame_id: mocap           # frame_id of the mocap poses (the mocap system's own frame; = map unless the scenario's mocap is Y-up)
     truth_rate_hz: 50.0             # [Hz of sim time] rate of the sim/ ground-truth topics (evaluation only), at most once per step; in [0.1, 1000]
     max_setpoint_age_s: 0.1         # [s] a setpoint stamped this long before the plant's sim time is stale and rejected (5 control periods); in [0.001, 10]
-    diagnostics_period_s: 1.0       # [s, wall] period of sim_plant/diagnostics; in [0.1, 60]
+    diagnostics_period_s: 1.0       # [s, wall] period of its /diagnostics status; in [0.1, 60]
     link: topics                    # where the setpoints come from: topics (mpc/* setpoints + guidance/arm) or mavlink (a PX4-like MAVLink peer on UDP loopback that px4_bridge connects to); one of topics, mavlink
     mavlink_listen_port: 14580      # [-] mavlink: UDP port the peer listens on (PX4 SITL instance 0: 14580); in [1, 65535]
     mavlink_send_port: 14540        # [-] mavlink: UDP port the peer sends to (the companion's udpin; PX4 SITL: 14540), not mavlink_listen_port; in [1, 65535]

@@ -12,7 +12,7 @@ import pytest
 import rclpy
 import yaml
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import SIM_TIME, SimClock, private_context
@@ -63,7 +63,7 @@ class Rig:
         h.create_subscription(PoseStamped, "uav/pose", self.poses.append, qos)
         h.create_subscription(TwistStamped, "uav/twist", self.twists.append, qos)
         h.create_subscription(PoseStamped, "platform/pose", self.platform.append, qos)
-        h.create_subscription(DiagnosticArray, "mocap_bridge/diagnostics", self.diag.append, qos)
+        h.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, qos)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
         self.ex.add_node(h)
@@ -152,7 +152,7 @@ def test_nan_sample_is_rejected_counted_and_reported():
             assert math.isnan(rig.sent_uav[-1].pose.position.x)
             rig.uav = good                                       # exactly one NaN sample
             n_diag = len(rig.diag)
-            rig.run(0.5)
+            rig.run(0.7)
             proc = rig.node.uav_proc
             assert proc.rejected["non_finite"] == 1 and proc.rejected_total == 1
             assert proc.accepted == len(rig.sent_uav) - 1
@@ -162,6 +162,20 @@ def test_nan_sample_is_rejected_counted_and_reported():
                       for kv in st.values}
             assert len(rig.diag) > n_diag
             assert report["rejected.non_finite"] == "1" and report["rejected_total"] == "1"
+            # On /diagnostics: WARN in the report that saw the rejection, OK in the next ones.
+            uav = [st for msg in rig.diag[n_diag:] for st in msg.status
+                   if st.name == "mocap_bridge: uav"]
+            assert all(st.hardware_id == "mpc_landing" for st in uav)
+            levels = [(st.level, {kv.key: kv.value for kv in st.values}["rejected_total"])
+                      for st in uav]
+            first = next(i for i, (_, n) in enumerate(levels) if n == "1")
+            assert levels[first][0] == DiagnosticStatus.WARN
+            assert len(levels) > first + 1
+            assert all(lv == DiagnosticStatus.OK for lv, _ in levels[first + 1:])
+            # The platform never came: WARN (not tracked) in every report.
+            pad = [st for msg in rig.diag for st in msg.status
+                   if st.name == "mocap_bridge: platform"]
+            assert pad and all(st.level == DiagnosticStatus.WARN for st in pad)
         finally:
             rig.close()
 

@@ -87,7 +87,7 @@ class Rig:
         h.create_subscription(PoseStamped, "mocap/uav/pose", self.mocap_uav.append, qos)
         h.create_subscription(PoseStamped, "mocap/platform/pose", self.mocap_pad.append, qos)
         h.create_subscription(PoseStamped, "sim/uav/pose", self.truth.append, qos)
-        h.create_subscription(DiagnosticArray, "sim_plant/diagnostics", self.diag.append, qos)
+        h.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, qos)
         h.create_subscription(String, "sim/touchdown", lambda m: self.touchdowns.append(
             json.loads(m.data)), latched_qos())
         self.node = SimPlant(context=ctx)

@@ -70,7 +70,7 @@ class _Probe:
         from geometry_msgs.msg import Vector3Stamped
         from std_msgs.msg import String
 
-        from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+        from mpc_landing.nodes.qos import diagnostics_qos, latched_qos, pipeline_qos
 
         self._rclpy = rclpy
         self.ctx = rclpy.Context()
@@ -81,8 +81,8 @@ class _Probe:
         self.node.create_subscription(Vector3Stamped, "mpc/thrust_setpoint",
                                       lambda _m: self.setpoint_times.append(time.monotonic()),
                                       pipeline_qos())
-        for topic in ("mpc/diagnostics", "guidance/diagnostics"):
-            self.node.create_subscription(DiagnosticArray, topic, self._on_diag, pipeline_qos())
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
+                                      diagnostics_qos())
         from rclpy.executors import SingleThreadedExecutor
 
         self.ex = SingleThreadedExecutor(context=self.ctx)
@@ -102,6 +102,8 @@ class _Probe:
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:
+            if not st.name.startswith(("mpc_controller:", "guidance:")):
+                continue
             for kv in st.values:
                 if kv.key.startswith("count."):
                     self.diag[f"{st.name}:{kv.key}"] = kv.value

@@ -18,7 +18,7 @@ Topics (names relative):
 | pub | ``guidance/mode`` | std_msgs/String | latched | IDLE, TAKEOFF, PATROL, TRACKING, LANDING, LANDED, ABORT; on change |
 | pub | ``guidance/arm`` | std_msgs/Bool | latched | motors on/off; on change |
 | pub | ``guidance/status`` | std_msgs/String | latched | the core's reason text of the tick; on change |
-| pub | ``guidance/diagnostics`` | diagnostic_msgs/DiagnosticArray | pipeline | counts, rejected inputs by reason |
+| pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray | diagnostics | "guidance: state machine": counts, rejected inputs by reason |
 | srv | ``guidance/start`` | std_srvs/Trigger | | take-off request when ``autostart`` is false |
 
 The three references share the stamp of the tick (node clock). The core's ``yaw = None``
@@ -49,7 +49,6 @@ import collections
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
@@ -58,14 +57,20 @@ from std_srvs.srv import Trigger
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.guidance import Guidance
+from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
 from mpc_landing.core.flight.input_guards import InputGuard
 from mpc_landing.core.flight.node_params import GuidanceParams
+from mpc_landing.core.flight.pairing import StampPairer
 from mpc_landing.core.flight.types import Mode, TargetEstimate
 from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
+
+#: The target estimate's parts: target/pose, target/twist, target/accel (one stamp).
+TARGET_PARTS = ("pose", "twist", "accel")
 
 
 class GuidanceNode(VehicleStateInputs, Node):
@@ -82,7 +87,8 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.frame_id = self.params["frame_id"]
         # Target: pose, twist and accel of the last few stamps (they may be taken from
         # their queues interleaved), and the newest set complete under one stamp.
-        self._parts: dict[tuple[int, int], list] = {}
+        # The target estimate's parts, joined by equal stamp (a set never half-used).
+        self._target_parts = StampPairer(TARGET_PARTS, max_pending=10)
         self._tdetected = False
         self._t_meas: float | None = None
         self._target_set: tuple[PoseStamped, TwistStamped, AccelStamped, bool] | None = None
@@ -106,7 +112,8 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.pub_mode = self.create_publisher(String, "guidance/mode", latched)
         self.pub_arm = self.create_publisher(Bool, "guidance/arm", latched)
         self.pub_status = self.create_publisher(String, "guidance/status", latched)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "guidance/diagnostics", qos)
+        self.diag = DiagnosticsPublisher(self)
+        self._health = Health()
         self.create_service(Trigger, "guidance/start", self._on_start)
         # The timeouts are live (`ros2 param set`); the descriptors have checked the range.
         self.add_post_set_parameters_callback(self._on_params_set)
@@ -130,15 +137,15 @@ class GuidanceNode(VehicleStateInputs, Node):
 
     def _on_target_pose(self, msg: PoseStamped) -> None:
         if self.guard.accept("target_pose", conv.pose_from_msg(msg), self._now()):
-            self._add_target_part(0, msg)
+            self._add_target_part("pose", msg)
 
     def _on_target_twist(self, msg: TwistStamped) -> None:
         if self.guard.accept("target_twist", conv.twist_from_msg(msg), self._now()):
-            self._add_target_part(1, msg)
+            self._add_target_part("twist", msg)
 
     def _on_target_accel(self, msg: AccelStamped) -> None:
         if np.all(np.isfinite(conv.accel_from_msg(msg))):
-            self._add_target_part(2, msg)
+            self._add_target_part("accel", msg)
         else:
             self.guard.rejected["target_accel.non_finite"] += 1
 
@@ -152,22 +159,12 @@ class GuidanceNode(VehicleStateInputs, Node):
     def _on_detected(self, msg: Bool) -> None:
         self._tdetected = bool(msg.data)
 
-    def _add_target_part(self, index: int, msg) -> None:
-        """File pose (0), twist (1) or accel (2) under its stamp; once a stamp has all
-        three and is the newest so far, it becomes the current estimate."""
-        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        current = self._target_set
-        if current is not None and key <= (current[0].header.stamp.sec,
-                                           current[0].header.stamp.nanosec):
-            return
-        parts = self._parts.setdefault(key, [None, None, None])
-        parts[index] = msg
-        if all(m is not None for m in parts):
-            self._target_set = (*parts, self._tdetected)
-            self._parts = {k: v for k, v in self._parts.items() if k > key}
-        elif len(self._parts) > 10:
-            # A part that never came (dropped message): forget the oldest stamp.
-            del self._parts[min(self._parts)]
+    def _add_target_part(self, part: str, msg) -> None:
+        """File pose, twist or accel under its stamp; once a stamp has all three and is
+        the newest so far, it becomes the current estimate (older parts are dropped)."""
+        done = self._target_parts.offer(part, conv.stamp_to_ns(msg.header.stamp), msg)
+        if done is not None:
+            self._target_set = (*done[1:], self._tdetected)
 
     def _target(self, now: float) -> TargetEstimate:
         if self._target_set is None:
@@ -258,12 +255,15 @@ class GuidanceNode(VehicleStateInputs, Node):
             self.pub_status.publish(String(data=status))
 
     def _publish_diagnostics(self) -> None:
-        st = DiagnosticStatus(name="guidance: state machine", hardware_id="mpc_landing")
         g = self.guidance
-        bad = self.counts["skipped_stale"] + self.counts["update_error"]
-        st.level = (DiagnosticStatus.ERROR if g.mode is Mode.ABORT else
-                    DiagnosticStatus.WARN if bad else DiagnosticStatus.OK)
-        st.message = f"{g.mode.value}: {self._status}"
+        # ERROR: aborted, or armed with no UAV state to guide from; WARN: ticks skipped as
+        # stale, update errors, a stale target or rejected inputs since the last report.
+        no_uav = g.armed and (self._pose is None or self._twist is None)
+        level, grown = self._health.level(
+            {**pick(self.counts, ("skipped_stale", "update_error", "target_stale")),
+             **prefixed("rejected", self.guard.rejected)},
+            failed=g.mode is Mode.ABORT or no_uav)
+        message = f"{g.mode.value}: {self._status}" + since_note(grown)
         age = math.inf if self._t_meas is None else self._now() - self._t_meas
         values = {
             "mode": g.mode.value,
@@ -274,11 +274,10 @@ class GuidanceNode(VehicleStateInputs, Node):
             "target_age_s": f"{age:.3f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
+            "target_sets": self._target_parts.paired,
+            **prefixed("target_parts_discarded", self._target_parts.discarded),
         }
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.diag.publish([Report("state machine", level, message, values)])
 
 
 def main(args=None) -> int:

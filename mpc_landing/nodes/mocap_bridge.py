@@ -12,7 +12,7 @@ Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
 | pub | ``uav/pose`` | geometry_msgs/PoseStamped | ``frame_id`` (``map``, Z-up), body FLU; 50 Hz, stamp = the mocap sample's |
 | pub | ``uav/twist`` | geometry_msgs/TwistStamped | linear velocity [m/s; map] (filtered difference), angular 0; same stamp |
 | pub | ``platform/pose`` | geometry_msgs/PoseStamped | pad centre [m; map], 50 Hz *only while the camera cone sees it* |
-| pub | ``mocap_bridge/diagnostics`` | diagnostic_msgs/DiagnosticArray | per body: accepted, outputs, rejections by reason; camera: detections and why not |
+| pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray, "mocap_bridge: uav|platform|camera" | per body: accepted, outputs, rejections by reason; camera: detections and why not |
 
 Parameters (:class:`core.flight.node_params.MocapBridgeParams`; ``mocap.*`` and
 ``camera.*`` are the core's ``MocapConfig`` and ``CameraConfig``, read-only; units and ranges
@@ -32,15 +32,16 @@ from __future__ import annotations
 import collections
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 
+from mpc_landing.core.flight.health import Health, Level, Report, prefixed
 from mpc_landing.core.flight.mocap import CameraModel, MocapProcessor
 from mpc_landing.core.flight.node_params import MocapBridgeParams
 from mpc_landing.core.flight.types import PoseSample
 from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import pipeline_qos, sensor_qos
 from mpc_landing.nodes.runtime import run_node
@@ -67,7 +68,6 @@ class MocapBridge(Node):
         #: Camera verdicts on platform outputs: 'detected' or the core's reason for not.
         self.camera_counts: collections.Counter = collections.Counter()
         self._last_view = "no platform output yet"     # the newest camera verdict
-        self._reported = {"uav": 0, "platform": 0}     # rejections at the last diagnostics
 
         mocap_qos = sensor_qos() if p["mocap_best_effort"] else pipeline_qos()
         qos = pipeline_qos()
@@ -82,7 +82,8 @@ class MocapBridge(Node):
         self.pub_pose = self.create_publisher(PoseStamped, "uav/pose", qos)
         self.pub_twist = self.create_publisher(TwistStamped, "uav/twist", qos)
         self.pub_platform = self.create_publisher(PoseStamped, "platform/pose", qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "mocap_bridge/diagnostics", qos)
+        self.diag = DiagnosticsPublisher(self)
+        self._health = {"uav": Health(), "platform": Health()}
         self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
             f"mocap bodies '{p['uav_body']}' (UAV), '{p['platform_body']}' (platform) -> "
@@ -129,36 +130,27 @@ class MocapBridge(Node):
         self._last_view = "platform in view"
         self.pub_platform.publish(conv.pose_to_msg(out.pose, self.frame_id))
 
-    def _body_status(self, proc: MocapProcessor, body: str, now: float) -> DiagnosticStatus:
-        st = DiagnosticStatus(name=f"mocap_bridge: {proc.name}", hardware_id=body)
+    def _body_status(self, proc: MocapProcessor, body: str, now: float) -> Report:
         stale = proc.is_stale(now)
-        fresh_rejections = proc.rejected_total > self._reported[proc.name]
-        self._reported[proc.name] = proc.rejected_total
         # WARN while the body is not tracked or samples were rejected since the last report.
-        st.level = DiagnosticStatus.WARN if stale or fresh_rejections else DiagnosticStatus.OK
+        level, grown = self._health[proc.name].level(prefixed("rejected", proc.rejected),
+                                                     degraded=stale)
         last = proc.last_reason
-        st.message = ("no sample within max_age" if stale else "tracking") + (
+        message = ("no sample within max_age" if stale else "tracking") + (
             f"; last rejection: {last}" if last else "")
-        values = {"accepted": proc.accepted, "outputs": proc.outputs,
+        values = {"body": body, "accepted": proc.accepted, "outputs": proc.outputs,
                   "rejected_total": proc.rejected_total,
                   **{f"rejected.{k}": v for k, v in proc.rejected.items()}}
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        return st
+        return Report(proc.name, level, message, values)
 
     def _publish_diagnostics(self) -> None:
         now = self._now()
         p = self.params
         statuses = [self._body_status(self.uav_proc, p["uav_body"], now),
                     self._body_status(self.pad_proc, p["platform_body"], now)]
-        cam = DiagnosticStatus(name="mocap_bridge: camera", hardware_id="camera",
-                               level=DiagnosticStatus.OK)
-        cam.message = self._last_view
-        cam.values = [KeyValue(key=f"count.{k}", value=str(v))
-                      for k, v in sorted(self.camera_counts.items())]
-        statuses.append(cam)
-        msg = DiagnosticArray(status=statuses)
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        statuses.append(Report("camera", Level.OK, self._last_view,
+                               prefixed("count", self.camera_counts)))
+        self.diag.publish(statuses)
 
 
 def main(args=None) -> int:

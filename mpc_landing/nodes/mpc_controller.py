@@ -5,7 +5,7 @@ Subscribes ``uav/pose``, ``uav/twist`` (the vehicle, ``map``), ``guidance/refere
 ``guidance/reference/accel`` (feed-forward for the horizon preview) and ``guidance/arm``.
 Publishes ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> map) and
 ``mpc/thrust_setpoint`` (Vector3Stamped, z = normalised collective thrust 0..1) with the
-same stamp, and ``mpc/diagnostics``. Parameters:
+same stamp, and its status on ``/diagnostics`` ("mpc_controller: mpc"). Parameters:
 :class:`core.flight.node_params.MpcControllerParams` (node level) and ``mpc.*``, the core's
 ``MPCSettings`` (read-only); units and ranges in ``docs/parameters.md``.
 
@@ -19,7 +19,6 @@ from __future__ import annotations
 import collections
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
     AccelStamped,
     PoseStamped,
@@ -30,11 +29,13 @@ from geometry_msgs.msg import (
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
+from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
 from mpc_landing.core.flight.input_guards import InputGuard
 from mpc_landing.core.flight.mpc import PositionMPC, Status
 from mpc_landing.core.flight.node_params import MpcControllerParams
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint
 from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -59,6 +60,7 @@ class MpcController(VehicleStateInputs, Node):
         self.counts: collections.Counter = collections.Counter()
         self._solve_us: collections.deque = collections.deque(maxlen=500)
         self._last_status = "none"
+        self._published_at_report = 0
         qos = pipeline_qos()
         self._subscribe_vehicle_state(qos)
         self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
@@ -67,7 +69,8 @@ class MpcController(VehicleStateInputs, Node):
         self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
         self.pub_att = self.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", qos)
         self.pub_thr = self.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "mpc/diagnostics", qos)
+        self.diag = DiagnosticsPublisher(self)
+        self._health = Health()
         self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
@@ -141,10 +144,18 @@ class MpcController(VehicleStateInputs, Node):
         self.counts["published"] += 1
 
     def _publish_diagnostics(self) -> None:
-        st = DiagnosticStatus(name="mpc_controller: mpc", hardware_id="mpc_landing")
-        bad = self.counts["qp_fallback"] + self.counts["invalid_input"]
-        st.level = DiagnosticStatus.OK if not bad else DiagnosticStatus.WARN
-        st.message = f"last status {self._last_status}"
+        # ERROR: armed and nothing to control from (an input never came, or every tick
+        # since the last report was skipped); WARN: skips, fallbacks, rejections since then.
+        never = any(x is None for x in (self._pose, self._twist, self._ref_pose,
+                                        self._ref_twist))
+        published = self.counts["published"]
+        idle = published == self._published_at_report
+        self._published_at_report = published
+        level, grown = self._health.level(
+            {**pick(self.counts, ("skipped_stale", "qp_fallback", "invalid_input")),
+             **prefixed("rejected", self.guard.rejected)},
+            failed=self._armed and (never or idle))
+        message = f"last status {self._last_status}" + since_note(grown)
         times = np.array(self._solve_us) if self._solve_us else np.zeros(1)
         values = {
             "armed": self._armed,
@@ -153,10 +164,7 @@ class MpcController(VehicleStateInputs, Node):
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
         }
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.diag.publish([Report("mpc", level, message, values)])
 
 
 def main(args=None) -> int:

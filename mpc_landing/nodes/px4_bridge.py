@@ -11,7 +11,7 @@ Topics and services (names relative; design in ``docs/px4_link.md``):
 | sub | ``uav/pose`` | PoseStamped | pipeline | diagnostics only (its age) |
 | pub | ``px4/state`` | std_msgs/String | latched, on change | JSON of :class:`offboard.Px4Status`: known, armed, mode, landed_state, authority, left_offboard, joined_in_flight, phase, failsafe |
 | pub | ``px4/battery`` | sensor_msgs/BatteryState | latched, on every SYS_STATUS / BATTERY_STATUS | voltage [V], current [A], percentage [0..1] |
-| pub | ``px4_bridge/diagnostics`` | DiagnosticArray | pipeline | link, lock, ignored messages by reason, session counts |
+| pub | ``/diagnostics`` | DiagnosticArray, "px4_bridge: link" | diagnostics | link, lock, ignored messages by reason, session counts |
 | srv | ``px4_bridge/kill`` | std_srvs/Trigger | | forced disarm (param2 21196), a motor kill, until PX4 reports disarmed |
 
 Sends SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.flight.frames`),
@@ -34,7 +34,6 @@ from __future__ import annotations
 import collections
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -42,11 +41,13 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
+from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
 from mpc_landing.core.flight.node_params import Px4BridgeParams
 from mpc_landing.core.flight.offboard import OffboardSession, load_signing_key
 from mpc_landing.core.flight.pairing import SetpointPairer
 from mpc_landing.io.mavlink import MavlinkSender, open_link, setup_link_signing
 from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -107,7 +108,8 @@ class Px4Bridge(Node):
         self.create_service(Trigger, "px4_bridge/kill", self._on_kill)
         self.pub_state = self.create_publisher(String, "px4/state", latched_qos())
         self.pub_battery = self.create_publisher(BatteryState, "px4/battery", latched_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, "px4_bridge/diagnostics", qos)
+        self.diag = DiagnosticsPublisher(self)
+        self._health = Health()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat, clock=steady)
@@ -213,15 +215,20 @@ class Px4Bridge(Node):
 
     def _publish_diagnostics(self) -> None:
         now = self._now()
-        st = DiagnosticStatus(name="px4_bridge: link", hardware_id=self.params["url"])
         status = self.session.status(now)
-        st.level = (DiagnosticStatus.ERROR if status.failsafe or status.left_offboard else
-                    DiagnosticStatus.OK if status.known else DiagnosticStatus.WARN)
-        st.message = (f"{status.mode}, phase {status.phase}"
-                      + (f", failsafe {status.failsafe}" if status.failsafe else "")
-                      + (", PX4 left OFFBOARD" if status.left_offboard else ""))
+        # ERROR: PX4 in failsafe or out of OFFBOARD; WARN: no PX4 heartbeat yet, or halves
+        # discarded / foreign or bad messages since the last report.
+        level, grown = self._health.level(
+            {**prefixed("discarded_halves", self.pairer.discarded),
+             **prefixed("link", pick(self.link.counts,
+                                     ("bad_data", "foreign_address", "foreign_system")))},
+            failed=bool(status.failsafe or status.left_offboard), degraded=not status.known)
+        message = (f"{status.mode}, phase {status.phase}"
+                   + (f", failsafe {status.failsafe}" if status.failsafe else "")
+                   + (", PX4 left OFFBOARD" if status.left_offboard else "") + since_note(grown))
         addr = self.link.autopilot_address
         values = {
+            "url": self.params["url"],
             "px4_heartbeat": status.known,
             "armed": status.armed,
             "landed_state": status.landed_state,
@@ -237,10 +244,7 @@ class Px4Bridge(Node):
             **{f"session.{k}": v for k, v in sorted(self.session.counts.items())},
             **{f"discarded_halves.{k}": v for k, v in sorted(self.pairer.discarded.items())},
         }
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.diag.publish([Report("link", level, message, values)])
 
     def destroy_node(self):
         try:

@@ -19,7 +19,7 @@ Topics (names relative, so a namespace holds a whole vehicle; ``/clock`` is glob
 - pub ``sim/touchdown`` (std_msgs/String, latched): one JSON object per touchdown
   (:func:`conversions.touchdown_to_msg`: index, t, surface, position, relative velocity
   and speed, offset from the pad centre in ``map`` and in the pad frame, tilt).
-- pub ``sim_plant/diagnostics`` (DiagnosticArray): steps by reason, setpoints received /
+- pub ``/diagnostics`` (DiagnosticArray, "sim_plant: plant"): steps by reason, setpoints received /
   applied / rejected by reason, halves discarded, link drops, real-time factor.
 - sub ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> ``frame_id``) and
   ``mpc/thrust_setpoint`` (Vector3Stamped, ``z`` = collective thrust 0..1).
@@ -93,7 +93,6 @@ from __future__ import annotations
 
 import collections
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
@@ -103,6 +102,7 @@ from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.health import Health, Report, prefixed, since_note
 from mpc_landing.core.flight.offboard import PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, decode_custom_mode
 from mpc_landing.core.flight.pairing import SetpointPairer
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample, TwistSample
@@ -112,6 +112,7 @@ from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.core.sim.sim_plant_params import SimPlantParams
 from mpc_landing.core.sim.simulator import Simulator
 from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -175,7 +176,8 @@ class SimPlant(Node):
         self.pub_pad_pose = self.create_publisher(PoseStamped, "sim/platform/pose", qos)
         self.pub_pad_twist = self.create_publisher(TwistStamped, "sim/platform/twist", qos)
         self.pub_touchdown = self.create_publisher(String, "sim/touchdown", latched_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, "sim_plant/diagnostics", qos)
+        self.diag = DiagnosticsPublisher(self)
+        self._health = Health()
         self.peer: Px4Peer | None = None
         if self.link == "topics":
             self.create_subscription(QuaternionStamped, "mpc/attitude_setpoint",
@@ -412,10 +414,10 @@ class SimPlant(Node):
         truth = self.sim.truth()
         wall = self._wall() - self._wall0
         sim_s = self.pacer.t_ns * 1e-9
-        st = DiagnosticStatus(name="sim_plant: plant", hardware_id="mpc_landing")
-        bad = sum(self.rejected.values()) + sum(self.pairer.discarded.values())
-        st.level = DiagnosticStatus.OK if not bad else DiagnosticStatus.WARN
-        st.message = f"{self.mode}, sim time {sim_s:.2f} s"
+        # WARN: setpoints rejected or halves discarded since the last report.
+        level, grown = self._health.level({**prefixed("rejected", self.rejected),
+                                           **prefixed("half_discarded", self.pairer.discarded)})
+        message = f"{self.mode}, sim time {sim_s:.2f} s" + since_note(grown)
         values = {
             "scenario": self.scenario.name,
             "seed": self.scenario.seed,
@@ -435,10 +437,7 @@ class SimPlant(Node):
         if self.peer is not None:
             values.update({"mavlink.mode": self.peer.mode, "mavlink.armed": self.peer.armed,
                            **{f"mavlink.rx.{k}": v for k, v in sorted(self.peer.counts.items())}})
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self._stamp(self.pacer.t_ns)
-        self.pub_diag.publish(msg)
+        self.diag.publish([Report("plant", level, message, values)], self._stamp(self.pacer.t_ns))
 
 
     def destroy_node(self):

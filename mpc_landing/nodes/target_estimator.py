@@ -15,7 +15,7 @@ Topics (names relative):
 | pub | ``target/accel`` | geometry_msgs/AccelStamped | estimated acceleration [m/s^2; ``frame_id``] (zero for ``cv``/``paper``); an addition to DESIGN §2: the guidance's acceleration feed-forward |
 | pub | ``target/last_measurement`` | sensor_msgs/TimeReference | ``time_ref`` = stamp of the last accepted measurement; an addition to DESIGN §2: carries the estimate's age |
 | pub | ``target/detected`` | std_msgs/Bool | false once no measurement for ``estimator.lost_timeout`` |
-| pub | ``target_estimator/diagnostics`` | diagnostic_msgs/DiagnosticArray | accepted, gated, out-of-order, rejected inputs by reason |
+| pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray, "target_estimator: estimator" | accepted, gated, out-of-order, rejected inputs by reason |
 
 The target topics are published together every tick (``rate_hz``; ``last_measurement``
 from the first measurement on); the stamped ones carry one stamp, the estimate time t =
@@ -44,17 +44,18 @@ from __future__ import annotations
 
 import collections
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
 from mpc_landing.core.flight.estimator import TargetEstimator
+from mpc_landing.core.flight.health import Health, Report, prefixed, since_note
 from mpc_landing.core.flight.input_guards import InputGuard
 from mpc_landing.core.flight.node_params import TargetEstimatorParams
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 from mpc_landing.nodes import conversions as conv
+from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -84,7 +85,8 @@ class TargetEstimatorNode(Node):
         self.pub_accel = self.create_publisher(AccelStamped, "target/accel", qos)
         self.pub_last = self.create_publisher(TimeReference, "target/last_measurement", qos)
         self.pub_detected = self.create_publisher(Bool, "target/detected", qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "target_estimator/diagnostics", qos)
+        self.diag = DiagnosticsPublisher(self)
+        self._health = Health()
         self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         extra = f", model {self.cfg.model}" if self.cfg.method == "kalman" else ""
@@ -141,14 +143,17 @@ class TargetEstimatorNode(Node):
         self.counts["published"] += 1
 
     def _publish_diagnostics(self) -> None:
-        st = DiagnosticStatus(name="target_estimator: estimator", hardware_id="mpc_landing")
         est = self._last
         detected = est is not None and est.detected
-        st.level = DiagnosticStatus.OK if detected else DiagnosticStatus.WARN
-        st.message = ("tracking" if detected else
-                      "no measurement yet" if est is None or est.age == float("inf") else
-                      f"lost, last measurement {est.age:.2f} s ago")
         e = self.estimator
+        # WARN while the platform is not tracked or measurements were gated / rejected since
+        # the last report (a lost target is guidance's business, not a failure here).
+        level, grown = self._health.level(
+            {"rejected_gate": e.rejected_gate, "rejected_stale": e.rejected_stale,
+             **prefixed("rejected", self.guard.rejected)}, degraded=not detected)
+        message = ("tracking" if detected else
+                      "no measurement yet" if est is None or est.age == float("inf") else
+                      f"lost, last measurement {est.age:.2f} s ago") + since_note(grown)
         values = {
             "detected": detected,
             "accepted": e.accepted,
@@ -159,10 +164,7 @@ class TargetEstimatorNode(Node):
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
         }
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        self.diag.publish([Report("estimator", level, message, values)])
 
 
 def main(args=None) -> int:

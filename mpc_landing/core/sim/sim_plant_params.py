@@ -43,7 +43,7 @@ class SimPlantParams:
     max_setpoint_age_s: float = param(0.1, "s", "a setpoint stamped this long before the "
                                       "plant's sim time is stale and rejected (5 control "
                                       "periods)", "[0.001, 10]")
-    diagnostics_period_s: float = param(1.0, "s, wall", "period of sim_plant/diagnostics",
+    diagnostics_period_s: float = param(1.0, "s, wall", "period of its /diagnostics status",
                                         "[0.1, 60]")
     link: str = param("topics", "", "where the setpoints come from: topics (mpc/* setpoints + "
                       "guidance/arm) or mavlink (a PX4-like MAVLink peer on UDP loopback that "
