@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, InvalidSetpoint
 from mpc_landing.core.sim.contact import ContactModel
 from mpc_landing.core.sim.platform_paths import (
     CircleTrajectory,
@@ -286,9 +286,9 @@ def test_link_jitter_keeps_order_and_dropout_counts():
 
 def test_send_setpoint_rejects_non_finite():
     sim = Simulator(scenario())
-    with pytest.raises(ValueError, match="sp.orientation"):
+    with pytest.raises(ValueError, match="orientation"):
         sim.send_setpoint(0.0, AttitudeThrustSetpoint(0.0, np.array([1.0, np.inf, 0, 0]), 0.5))
-    with pytest.raises(ValueError, match="sp.thrust"):
+    with pytest.raises(ValueError, match="thrust"):
         sim.send_setpoint(0.0, AttitudeThrustSetpoint(0.0, LEVEL, math.nan))
     with pytest.raises(ValueError, match="dt"):
         sim.advance(-0.1)
@@ -368,3 +368,18 @@ def test_constant_disturbance_accelerates_the_uav():
                              disturbance={"accel": [0.5, 0.0, 0.0]}))
     sim.advance(1.0)
     assert sim.truth().uav.velocity[0] == pytest.approx(0.5, rel=1e-3)
+
+
+def test_refused_setpoints_name_the_field_by_type_not_by_message():
+    sim = Simulator(scenario())
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    cases = [((math.nan, AttitudeThrustSetpoint(0.0, q, 0.5)), "t"),
+             ((0.0, "not a setpoint"), "type"),
+             ((0.0, AttitudeThrustSetpoint(0.0, np.zeros(4), 0.5)), "orientation"),
+             ((0.0, AttitudeThrustSetpoint(0.0, q * math.nan, 0.5)), "orientation"),
+             ((0.0, AttitudeThrustSetpoint(0.0, q, math.inf)), "thrust")]
+    for args, field in cases:
+        with pytest.raises(InvalidSetpoint) as info:
+            sim.send_setpoint(*args)
+        assert info.value.field == field and isinstance(info.value, ValueError)
+    sim.send_setpoint(0.0, AttitudeThrustSetpoint(0.0, q, 0.5))        # a good one passes

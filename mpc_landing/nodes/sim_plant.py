@@ -105,7 +105,12 @@ from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.health import Health, Report, prefixed, since_note
 from mpc_landing.core.flight.offboard import PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, decode_custom_mode
 from mpc_landing.core.flight.pairing import SetpointPairer
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample, TwistSample
+from mpc_landing.core.flight.types import (
+    AttitudeThrustSetpoint,
+    InvalidSetpoint,
+    PoseSample,
+    TwistSample,
+)
 from mpc_landing.core.sim.lockstep import LockstepPacer
 from mpc_landing.core.sim.px4_peer import AutoLand, Px4Peer
 from mpc_landing.core.sim.scenarios import load_scenario
@@ -291,8 +296,8 @@ class SimPlant(Node):
             # simulated link adds its own delay from there.
             self.sim.send_setpoint(self.sim.t, AttitudeThrustSetpoint(sim_ns * 1e-9, sp.orientation,
                                                                       sp.thrust))
-        except ValueError as exc:
-            return "invalid_" + str(exc).split(":")[0].removeprefix("sp.")
+        except InvalidSetpoint as exc:
+            return f"invalid_{exc.field}"
         return ""
 
     # --- stepping --------------------------------------------------------------------------
@@ -340,10 +345,15 @@ class SimPlant(Node):
             self.counts["setpoints_received"] += 1
             try:
                 q = frames.quat_ned_frd_to_map_flu(frames.quat_normalize(peer.setpoint[1]))
-                self.sim.send_setpoint(t, AttitudeThrustSetpoint(t, q, float(peer.setpoint[2])))
-                self.counts["setpoints_applied"] += 1
-            except ValueError as exc:
-                self.rejected["invalid_" + str(exc).split(":")[0].removeprefix("sp.")] += 1
+            except ValueError:                  # a zero or non-finite quaternion
+                self.rejected["invalid_orientation"] += 1
+            else:
+                try:
+                    self.sim.send_setpoint(t, AttitudeThrustSetpoint(t, q,
+                                                                     float(peer.setpoint[2])))
+                    self.counts["setpoints_applied"] += 1
+                except InvalidSetpoint as exc:
+                    self.rejected[f"invalid_{exc.field}"] += 1
         if peer.armed != self._peer_armed:
             self._peer_armed = peer.armed
             self.get_logger().info(f"MAVLink peer {'armed' if peer.armed else 'disarmed'}")

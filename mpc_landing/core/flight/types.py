@@ -86,6 +86,15 @@ class AttitudeThrustSetpoint:
     thrust: float
 
 
+class InvalidSetpoint(ValueError):
+    """A setpoint refused by its receiver; ``field`` names what was wrong ("t", "type",
+    "orientation", "thrust"), so callers count refusals by it, not by the message text."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
 class Mode(str, enum.Enum):
     """Guidance phases (``guidance/mode``): the paper's four plus the safety ends."""
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, InvalidSetpoint, PoseSample
 from mpc_landing.core.sim.contact import ContactModel, TouchdownEvent
 from mpc_landing.core.sim.platform_paths import (
     Q_MAP_YUP_TUPLE,
@@ -182,11 +182,13 @@ class Simulator:
         return self._t
 
     def send_setpoint(self, t: float, sp: AttitudeThrustSetpoint) -> None:
-        """Send a setpoint at time ``t`` [s] over the link; ValueError if it is not finite."""
+        """Send a setpoint at time ``t`` [s] over the link; :class:`InvalidSetpoint` (a
+        ValueError naming the field) if it is not finite."""
         if not math.isfinite(t):
-            raise ValueError(f"t: non-finite send time {t!r}")
+            raise InvalidSetpoint("t", f"non-finite send time {t!r}")
         if not isinstance(sp, AttitudeThrustSetpoint):
-            raise ValueError(f"sp: expected AttitudeThrustSetpoint, got {type(sp).__name__}")
+            raise InvalidSetpoint("type", f"expected AttitudeThrustSetpoint, got "
+                                          f"{type(sp).__name__}")
         q = np.asarray(sp.orientation, dtype=float).reshape(-1)
         ok = q.shape == (4,)
         if ok:
@@ -194,10 +196,10 @@ class Simulator:
             ok = (math.isfinite(w) and math.isfinite(x) and math.isfinite(y)
                   and math.isfinite(z) and math.sqrt(w * w + x * x + y * y + z * z) >= 1e-9)
         if not ok:
-            raise ValueError(f"sp.orientation: expected 4 finite values, not all zero, "
-                             f"got {q.tolist()}")
+            raise InvalidSetpoint("orientation", f"expected 4 finite values, not all zero, "
+                                                 f"got {q.tolist()}")
         if not math.isfinite(float(sp.thrust)):
-            raise ValueError(f"sp.thrust: non-finite value {sp.thrust!r}")
+            raise InvalidSetpoint("thrust", f"non-finite value {sp.thrust!r}")
         self._sent += 1
         link = self.scenario.link
         if link.dropout_prob > 0.0 and self._rng_link.random() < link.dropout_prob:
