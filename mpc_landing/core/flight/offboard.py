@@ -32,35 +32,51 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+# MAVLink constants (common.xml) from pymavlink's generated dialect (~40 ms to import; the
+# MAVLink adapter and the PX4-like peer import it anyway). Re-exported under these names.
+from pymavlink.dialects.v20.common import (  # noqa: F401 (re-exported)
+    ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+    ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
+    ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+    MAV_AUTOPILOT_PX4,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_LANDED_STATE_IN_AIR,
+    MAV_LANDED_STATE_LANDING,
+    MAV_LANDED_STATE_ON_GROUND,
+    MAV_LANDED_STATE_TAKEOFF,
+    MAV_LANDED_STATE_UNDEFINED,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_STATE_ACTIVE,
+    MAV_STATE_STANDBY,
+    MAV_TYPE_GCS,
+    MAV_TYPE_ONBOARD_CONTROLLER,
+    MAV_TYPE_QUADROTOR,
+)
+
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.schema import param, validate
 
-# MAVLink constants (common.xml), as numbers so this module needs no dialect at import.
-MAV_TYPE_QUADROTOR = 2
-MAV_TYPE_GCS = 6
-MAV_TYPE_ONBOARD_CONTROLLER = 18
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_STATE_STANDBY = 3
-MAV_STATE_ACTIVE = 4
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_DENIED = 2
-#: MAV_LANDED_STATE (EXTENDED_SYS_STATE.landed_state).
-MAV_LANDED_STATE_UNDEFINED = 0
-MAV_LANDED_STATE_ON_GROUND = 1
-MAV_LANDED_STATE_IN_AIR = 2
-MAV_LANDED_STATE_TAKEOFF = 3
-MAV_LANDED_STATE_LANDING = 4
-LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
-#: param2 of COMPONENT_ARM_DISARM that forces a disarm in flight (a motor kill).
-FORCE_DISARM_MAGIC = 21196.0
+#: MAV_LANDED_STATE (EXTENDED_SYS_STATE.landed_state) -> short name.
+LANDED_STATE_NAMES = {MAV_LANDED_STATE_UNDEFINED: "UNDEFINED",
+                      MAV_LANDED_STATE_ON_GROUND: "ON_GROUND", MAV_LANDED_STATE_IN_AIR: "IN_AIR",
+                      MAV_LANDED_STATE_TAKEOFF: "TAKEOFF", MAV_LANDED_STATE_LANDING: "LANDING"}
 #: type_mask of SET_ATTITUDE_TARGET: ignore the three body rates (attitude + thrust).
-TYPE_MASK_ATTITUDE_THRUST = 7
+TYPE_MASK_ATTITUDE_THRUST = (ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                             | ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                             | ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
 
-# PX4 custom modes (src/modules/commander/px4_custom_mode.h).
+# PX4-specific values (not in common.xml), kept here with their PX4 source; test_offboard_constants
+# checks them against pymavlink's mavutil copies where it has them.
+#: param2 of COMPONENT_ARM_DISARM that forces a disarm in flight (a motor kill): PX4
+#: src/modules/commander/Commander.cpp (``param2 == 21196``), also in MAVLink's
+#: MAV_CMD_COMPONENT_ARM_DISARM description.
+FORCE_DISARM_MAGIC = 21196.0
+# PX4 custom modes: src/modules/commander/px4_custom_mode.h (PX4_CUSTOM_MAIN_MODE_*,
+# PX4_CUSTOM_SUB_MODE_AUTO_*).
 PX4_MAIN_POSCTL = 3
 PX4_MAIN_AUTO = 4
 PX4_MAIN_OFFBOARD = 6
