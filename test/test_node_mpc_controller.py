@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import SIM_TIME, SimClock, private_context, spin_until
@@ -22,7 +23,7 @@ from mpc_landing.core.flight.types import PoseSample, Reference, TwistSample, Ve
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.mpc_controller import MpcController
 from mpc_landing.nodes.params import StartupError
-from mpc_landing.nodes.qos import latched_qos, pipeline_qos
+from mpc_landing.nodes.qos import diagnostics_qos, latched_qos, pipeline_qos
 
 PARAMS = str(config_dir() / "mpc_controller.yaml")
 POS, REF = np.array([0.2, -0.1, 0.8]), np.array([0.5, 0.3, 1.0])
@@ -163,3 +164,32 @@ def test_ros2_run_executable_refuses_bad_params(tmp_path):
                           text=True, timeout=60)
     assert proc.returncode == 2
     assert "mpc.w_y[2]" in proc.stderr + proc.stdout
+
+
+def test_diagnostics_levels_on_the_global_topic():
+    """OK while it controls; ERROR when armed and every tick since the last report was
+    skipped; WARN for the report that saw skips among published ticks; OK again after."""
+    with private_context(["--ros-args", "--params-file", PARAMS,
+                          "-p", "diagnostics_period_s:=0.2"]) as ctx:
+        rig = Rig(ctx)
+        diag = []
+        rig.helper.create_subscription(DiagnosticArray, "/diagnostics", diag.append,
+                                       diagnostics_qos())
+        try:
+            def levels():
+                return [st.level for m in diag for st in m.status
+                        if st.name == "mpc_controller: mpc"]
+            rig.pub_arm.publish(Bool(data=True))
+            rig.run(0.6)
+            assert levels() and levels()[-1] == DiagnosticStatus.OK
+            assert all(st.hardware_id == "mpc_landing" for m in diag for st in m.status)
+            n = len(levels())
+            rig.send_pose = False
+            rig.run(0.6)                      # stale after 0.1 s: >= 2 reports all skipped
+            assert DiagnosticStatus.ERROR in levels()[n:]
+            assert levels()[-1] == DiagnosticStatus.ERROR
+            rig.send_pose = True
+            rig.run(0.6)
+            assert levels()[-1] == DiagnosticStatus.OK
+        finally:
+            rig.close()
