@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, InvalidSetpoint
 from mpc_landing.core.sim.contact import ContactModel
 from mpc_landing.core.sim.platform_paths import (
     CircleTrajectory,
@@ -286,9 +286,9 @@ def test_link_jitter_keeps_order_and_dropout_counts():
 
 def test_send_setpoint_rejects_non_finite():
     sim = Simulator(scenario())
-    with pytest.raises(ValueError, match="sp.orientation"):
+    with pytest.raises(ValueError, match="orientation"):
         sim.send_setpoint(0.0, AttitudeThrustSetpoint(0.0, np.array([1.0, np.inf, 0, 0]), 0.5))
-    with pytest.raises(ValueError, match="sp.thrust"):
+    with pytest.raises(ValueError, match="thrust"):
         sim.send_setpoint(0.0, AttitudeThrustSetpoint(0.0, LEVEL, math.nan))
     with pytest.raises(ValueError, match="dt"):
         sim.advance(-0.1)
@@ -410,3 +410,18 @@ def test_offboard_failsafe_lands_without_setpoints_and_restores_offboard():
     assert not tr.armed and tr.contact is not None       # at rest (the pad is under it here)
     assert tr.autopilot_events[-1][1] == "AUTO.LAND: landed, disarmed"
     assert tr.first_touchdown.relative_speed < AUTO_LAND_SPEED + 0.15
+
+
+def test_refused_setpoints_name_the_field_by_type_not_by_message():
+    sim = Simulator(scenario())
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    cases = [((math.nan, AttitudeThrustSetpoint(0.0, q, 0.5)), "t"),
+             ((0.0, "not a setpoint"), "type"),
+             ((0.0, AttitudeThrustSetpoint(0.0, np.zeros(4), 0.5)), "orientation"),
+             ((0.0, AttitudeThrustSetpoint(0.0, q * math.nan, 0.5)), "orientation"),
+             ((0.0, AttitudeThrustSetpoint(0.0, q, math.inf)), "thrust")]
+    for args, field in cases:
+        with pytest.raises(InvalidSetpoint) as info:
+            sim.send_setpoint(*args)
+        assert info.value.field == field and isinstance(info.value, ValueError)
+    sim.send_setpoint(0.0, AttitudeThrustSetpoint(0.0, q, 0.5))        # a good one passes
