@@ -190,6 +190,9 @@ def test_diagnostics_levels_on_the_global_topic():
     with private_context(["--ros-args", "--params-file", PARAMS,
                           "-p", "diagnostics_period_s:=0.2"]) as ctx:
         rig = Rig(ctx)
+        # Hovering where it is, with mocap noise: a noise-free repeated pose in flight is a
+        # frozen stream for the state monitor (an untrusted state is ERROR too).
+        rig.ref, rig.noise = POS, 2e-4
         diag = []
         rig.helper.create_subscription(DiagnosticArray, "/diagnostics", diag.append,
                                        diagnostics_qos())
