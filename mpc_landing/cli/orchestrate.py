@@ -21,7 +21,7 @@ when a node other than px4_bridge or sim_plant dies while PX4 is armed. After a
 LANDED with PX4 still armed (sim_mavlink: the bridge's low thrust, PX4's land detector,
 then its disarm) it waits for that disarm the same way.
 
-Profiles (DESIGN §6): ``sim`` — sim_plant in lockstep with all nodes on sim time.
+Profiles (docs/design.md, "Starting it"): ``sim`` — sim_plant in lockstep with all nodes on sim time.
 ``sim_mavlink`` — sim_plant in lockstep with ``link:=mavlink`` (its PX4-like MAVLink peer on
 UDP 14580 -> 14540 by default, PX4 SITL's ports; ``mavlink_ports`` picks others, e.g. to run
 beside a PX4 SITL or a second graph; the plant is the clock source, not on sim time) and

@@ -1,4 +1,4 @@
-"""QoS profiles of the graph, in one place (DESIGN §2).
+"""QoS profiles of the graph, in one place (docs/design.md, "Topics").
 
 The 50 Hz pipeline is reliable, keep-last, shallow; mode and arm are reliable, transient
 local, depth 1 (latched), so a node started late still learns the current mode. A reliable

@@ -12,8 +12,8 @@ Topics (names relative):
 | sub | ``platform/pose`` | geometry_msgs/PoseStamped | pad centre [m; map], only while the camera sees it |
 | pub | ``target/pose`` | geometry_msgs/PoseStamped | estimated pad position [m; ``frame_id``] at the tick, orientation identity |
 | pub | ``target/twist`` | geometry_msgs/TwistStamped | estimated velocity [m/s; ``frame_id``], angular 0 |
-| pub | ``target/accel`` | geometry_msgs/AccelStamped | estimated acceleration [m/s^2; ``frame_id``] (zero for ``cv``/``paper``); an addition to DESIGN §2: the guidance's acceleration feed-forward |
-| pub | ``target/last_measurement`` | sensor_msgs/TimeReference | ``time_ref`` = stamp of the last accepted measurement; an addition to DESIGN §2: carries the estimate's age |
+| pub | ``target/accel`` | geometry_msgs/AccelStamped | estimated acceleration [m/s^2; ``frame_id``] (zero for ``cv``/``paper``); an addition to docs/design.md, "Topics": the guidance's acceleration feed-forward |
+| pub | ``target/last_measurement`` | sensor_msgs/TimeReference | ``time_ref`` = stamp of the last accepted measurement; an addition to docs/design.md, "Topics": carries the estimate's age |
 | pub | ``target/detected`` | std_msgs/Bool | false once no measurement for ``estimator.lost_timeout`` |
 | pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray, "target_estimator: estimator" | accepted, gated, out-of-order, rejected inputs by reason |
 

@@ -2,7 +2,7 @@
 
 Frames: everything in ``map``; the simulator's truth is read only by :func:`evaluate`.
 
-One component per future node, each exchanging exactly what its topics carry (DESIGN §2):
+One component per future node, each exchanging exactly what its topics carry (docs/design.md, "Topics"):
 
 - mocap_bridge: :class:`MocapProcessor` per body (``uav/pose``, ``uav/twist``) and the
   :class:`CameraModel` (``platform/pose`` only while the pad is in view);

@@ -4,7 +4,7 @@ Frames touched: ``map`` only. Measurements are the pad centre's top surface [m; 
 published on ``platform/pose`` (only while the camera sees the pad); estimates are
 positions [m; map], velocities [m/s; map] and accelerations [m/s^2; map].
 
-Two methods (DESIGN §4, "Target velocity"):
+Two methods (docs/design.md, "The paper", "Target velocity"):
 
 - ``paper``: the paper's §IV, tracking mode: the measured position is passed through and
   its velocity is the finite difference of the measurements through a second-order

@@ -8,7 +8,7 @@ velocity here, ``vz``, is [m/s; map, up positive].
 - :class:`OffboardSession`: what the bridge sends at each 50 Hz tick, with explicit time.
   It never arms or switches mode without an arm request; requests OFFBOARD only after 1 s
   of streaming and arms only once PX4 reports OFFBOARD (the arm result is the proof that
-  PX4 receives the setpoints, see /work/shared/PX4.md). On stale setpoints in flight it
+  PX4 receives the setpoints, see docs/px4_facts.md). On stale setpoints in flight it
   streams its own level failsafe setpoint for ``failsafe_stream_s``, then stops, so PX4's
   COM_OF_LOSS_T failsafe takes over with a level attitude rather than the last tilt. It
   disarms only after the companion's touchdown confirmation (the arm request going false

@@ -1,4 +1,4 @@
-"""The data that crosses the node boundaries (DESIGN §2), as small frozen dataclasses.
+"""The data that crosses the node boundaries (docs/design.md, "Topics"), as small frozen dataclasses.
 
 Each type mirrors one topic so that the ROS-free runner and the node graph exchange exactly
 the same information. All positions and velocities are in ``map`` (Z-up), orientations are

@@ -3,7 +3,7 @@
 Frames: attitudes (w, x, y, z) FLU -> ``map``; vertical speed [m/s; map, up]; time [s] on
 the clock of the caller (sim time in the simulator).
 
-What PX4 does (/work/shared/PX4.md, "Failsafes"): no setpoint for COM_OF_LOSS_T (1 s) ->
+What PX4 does (docs/px4_facts.md, "Failsafes"): no setpoint for COM_OF_LOSS_T (1 s) ->
 the offboard-loss action, without position Land; when the setpoints stream again, the
 failsafe framework restores OFFBOARD (seen about 1 s later). The descent and its land
 detection are :class:`px4_peer.AutoLand`'s, the same as the MAVLink peer's, so the

@@ -50,7 +50,7 @@ DISARM_LAND_S = 2.0
 #: resumed [s] (seen in SIH: AUTO.LAND -> OFFBOARD about 1 s after streaming restarted).
 RESTORE_DELAY_S = 1.0
 #: Stream periods [s]: HEARTBEAT 1 Hz, EXTENDED_SYS_STATE and SYS_STATUS 5 Hz, BATTERY_STATUS
-#: 1 Hz (what PX4 streams to an onboard link, /work/shared/PX4.md).
+#: 1 Hz (what PX4 streams to an onboard link, docs/px4_facts.md).
 HEARTBEAT_PERIOD_S, STATE_PERIOD_S, BATTERY_PERIOD_S = 1.0, 0.2, 1.0
 #: A 4S battery: full and empty voltages [V] and the hover endurance [s] (remaining falls
 #: linearly with armed time; only for the state topics, the plant does not sag).
@@ -91,7 +91,7 @@ class Px4Peer:
       ``Failsafe::checkModeFallback``) whose action is removed when its condition clears
       (``failsafe/framework.cpp``, ``FailsafeBase::removeAction``, WhenConditionClears), so
       once setpoints stream again PX4 is back in OFFBOARD, here after ``restore_delay_s`` of
-      regained signal (about 1 s in SIH, /work/shared/PX4.md), unless the user took over
+      regained signal (about 1 s in SIH, docs/px4_facts.md), unless the user took over
       (:meth:`user_takeover`, an RC mode switch, changes the intended mode).
     - Landed state (EXTENDED_SYS_STATE): ON_GROUND while disarmed and, once armed, until
       the vehicle lifts off (ground contact lost, or thrust above LAND_THRUST_MAX when the

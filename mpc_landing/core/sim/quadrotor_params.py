@@ -27,7 +27,7 @@ class QuadrotorParams:
     Rigid body and motors
     ---------------------
     mass : [kg] 0.538, the paper's AR.Drone 2.0 frame with a PX4 board (the m of eq. (17),
-        DESIGN section 4).
+        docs/design.md, "The paper").
     gravity : [m/s^2] 9.81, the paper's g.
     inertia : (Ixx, Iyy, Izz) [kg m^2; FLU] (2.237568e-3, 2.985236e-3, 4.80374e-3):
         AR.Drone 2.0 identified values reported by Q. Li, "Grey-box system identification
