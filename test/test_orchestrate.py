@@ -218,3 +218,31 @@ def test_mission_end_rules(mode, armed, px4, want):
     else:
         code, why, handed = end
         assert code == want[0] and want[1] in why and handed == want[2]
+
+
+def test_composed_command_gives_each_override_to_its_own_node(tmp_path):
+    cmd = orchestrate.composed_command(
+        list(orchestrate.COMPOSED), True, "/veh1",
+        {"mocap_bridge": ["camera.half_angle_deg:=35.0"], "guidance": [], "sim_plant": ["x:=1"]},
+        str(tmp_path))
+    assert cmd[:3] == [sys.executable, "-m", "mpc_landing.nodes.onboard"]
+    assert "--px4-bridge" not in cmd and cmd[-2:] == ["-r", "__ns:=/veh1"]
+    files = [cmd[i + 1] for i, tok in enumerate(cmd) if tok == "--params-file"]
+    assert [pathlib.Path(f).stem for f in files[:4]] == list(orchestrate.COMPOSED)
+    data = yaml.safe_load(pathlib.Path(files[4]).read_text())
+    # only the composed nodes' non-empty overrides, nested, under /** keys
+    assert data == {"/**/mocap_bridge": {"ros__parameters": {"camera": {"half_angle_deg": 35.0}}}}
+    with pytest.raises(ValueError, match="name:=value"):
+        orchestrate.overrides_file({"guidance": ["z_track"]}, str(tmp_path))
+
+
+def test_run_composed_lands_with_one_onboard_process():
+    """`mpc-landing run --composed`: sim_plant and one `onboard` process (the four flight
+    nodes); the scenario's camera reaches mocap_bridge only; both exit 0."""
+    exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
+    out = subprocess.run([str(exe), "run", "--composed", "--time-limit", "300"],
+                         capture_output=True, text=True, timeout=600)   # hang guard only
+    log = out.stdout + out.stderr
+    assert out.returncode == 0, log[-3000:]
+    assert "camera cone 35 deg" in log and "LANDING -> LANDED" in log
+    assert "exit codes: sim_plant=0, onboard=0" in log

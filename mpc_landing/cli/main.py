@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
     r.add_argument("--record", help="also record the run to this bag folder (rosbag2 + MCAP)")
     r.add_argument("--time-limit", type=float, default=300.0, help="wall-time limit [s]")
+    r.add_argument("--composed", action="store_true", help="the flight nodes (and px4_bridge) "
+                   "in one `onboard` process on the EventsExecutor, the recommended onboard "
+                   "deployment (default: one process per node, for debugging)")
+    r.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: sim_plant waits for each setpoint, every node on sim time "
+                   "(deterministic); realtime: sim_plant steps on the wall clock, every node on "
+                   "the system clock, as on hardware")
     r.add_argument("--mavlink-listen-port", type=_udp_port, default=14580,
                    help="sim_mavlink: UDP port the plant's PX4-like peer listens on (default "
                    "14580, PX4 SITL's; pick another to run beside a PX4 SITL)")

@@ -119,6 +119,58 @@ def node_command(node: str, sim_time: bool, namespace: str = "", extra_params=()
     return cmd
 
 
+#: The flight nodes ``onboard`` composes (node_classes of ``mpc_landing.nodes.onboard``).
+COMPOSED = ("mocap_bridge", "target_estimator", "guidance", "mpc_controller")
+TIMINGS = ("lockstep", "realtime")
+
+
+def overrides_file(per_node: dict[str, list[str]], directory: str) -> str:
+    """A params file with one ``/**/<node>`` block per node of ``per_node`` ("name:=value"
+    overrides, dotted names nested), so each override reaches only its own node of a
+    composed process (a global ``-p`` would be refused by the nodes that lack it)."""
+    import yaml
+
+    data = {}
+    for node, items in per_node.items():
+        block: dict = {}
+        for item in items:
+            name, sep, value = item.partition(":=")
+            if not sep:
+                raise ValueError(f"override {item!r}: expected name:=value")
+            *path, leaf = name.split(".")
+            d = block
+            for part in path:
+                d = d.setdefault(part, {})
+            d[leaf] = yaml.safe_load(value)
+        data[f"/**/{node}"] = {"ros__parameters": block}
+    path = os.path.join(directory, "composed_overrides.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump(data, f, sort_keys=False)
+    return path
+
+
+def composed_command(nodes: list[str], sim_time: bool, namespace: str,
+                     per_node: dict[str, list[str]], directory: str) -> list:
+    """``onboard`` running ``nodes`` (COMPOSED, plus px4_bridge) with their shipped params
+    files and their overrides, as ``ros2 run mpc_landing onboard`` would."""
+    cmd = [sys.executable, "-m", "mpc_landing.nodes.onboard"]
+    if "px4_bridge" in nodes:
+        cmd.append("--px4-bridge")
+    cmd.append("--ros-args")
+    for node in nodes:
+        params = config_dir() / f"{node}.yaml"
+        check_params_file(params, node, namespace)
+        cmd += ["--params-file", str(params)]
+    wanted = {n: v for n, v in per_node.items() if v and n in nodes}
+    if wanted:
+        cmd += ["--params-file", overrides_file(wanted, directory)]
+    if sim_time:
+        cmd += ["-p", "use_sim_time:=true"]
+    if namespace:
+        cmd += ["-r", f"__ns:={namespace}"]
+    return cmd
+
+
 def _pump(name: str, stream, out) -> None:
     """Copy a child's output line by line with a ``[name]`` prefix."""
     for line in iter(stream.readline, ""):
@@ -129,9 +181,14 @@ def _pump(name: str, stream, out) -> None:
 
 def start(profile: str, namespace: str = "", record: str | None = None,
           overrides: dict | None = None,
-          mavlink_ports: tuple[int, int] | None = None) -> list[NodeProcess]:
+          mavlink_ports: tuple[int, int] | None = None, composed: bool = False,
+          timing: str = "lockstep") -> list[NodeProcess]:
     """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...];
-    ``mavlink_ports`` see :func:`profile_params`."""
+    ``mavlink_ports`` see :func:`profile_params`. ``composed``: the flight nodes in one
+    ``onboard`` process; ``timing`` ``realtime``: sim_plant steps on the wall clock without
+    ``/clock`` and every node runs on the system clock, as on hardware."""
+    if timing not in TIMINGS:
+        raise ValueError(f"timing '{timing}' is not one of {', '.join(TIMINGS)}")
     if profile in PLANNED_PROFILES:
         why = "needs a shutdown that lands and disarms first"
         raise ValueError(f"profile '{profile}' is not available yet: it {why}; "
@@ -147,12 +204,27 @@ def start(profile: str, namespace: str = "", record: str | None = None,
         nodes.append(("recorder", True))
     cmds = []
     fixed = profile_params(profile, mavlink_ports)
-    for node, sim_time in nodes:          # every command first: a bad file starts nothing
+    if timing == "realtime":
+        nodes = [(n, False) for n, _ in nodes]
+    per_node = {}
+    for node, _ in nodes:
         extra = list(fixed.get(node, ()))
         extra += list((overrides or {}).get(node, ()))
         if node == "recorder":
             extra.append(f"out:={record}")
-        cmds.append((node, node_command(node, sim_time, namespace, extra)))
+        if node == "sim_plant" and timing == "realtime":
+            extra += ["mode:=realtime", "publish_clock:=false"]
+        per_node[node] = extra
+    inside = [n for n, _ in nodes if n in COMPOSED + ("px4_bridge",)] if composed else []
+    for node, sim_time in nodes:          # every command first: a bad file starts nothing
+        if node in inside:
+            if node == inside[0]:
+                import tempfile
+
+                cmds.append(("onboard", composed_command(
+                    inside, sim_time, namespace, per_node, tempfile.mkdtemp(prefix="run_"))))
+            continue
+        cmds.append((node, node_command(node, sim_time, namespace, per_node[node])))
     try:
         for node, cmd in cmds:
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -292,12 +364,13 @@ def mission_end(mode: str | None, armed: bool | None,
 
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
         record: str | None = None, overrides: dict | None = None,
-        mavlink_ports: tuple[int, int] | None = None) -> int:
+        mavlink_ports: tuple[int, int] | None = None, composed: bool = False,
+        timing: str = "lockstep") -> int:
     """Run the graph until mission end, a node's death, Ctrl-C or ``time_limit_s`` of wall
     time. Returns 0 when the mission ended in LANDED, 130 on Ctrl-C, 1 otherwise."""
     from rclpy.executors import ExternalShutdownException
 
-    nodes = start(profile, namespace, record, overrides, mavlink_ports)
+    nodes = start(profile, namespace, record, overrides, mavlink_ports, composed, timing)
     monitor = None
     outcome, why = 1, "time limit"
     reported_failsafe = ""
@@ -369,7 +442,7 @@ def cli_main(args) -> int:
         return 2
     try:
         return run(args.profile, args.namespace, args.time_limit, args.record, overrides,
-                   ports)
+                   ports, args.composed, args.timing)
     except KeyboardInterrupt:        # while the nodes were being started (they are stopped)
         print("[orchestrator] interrupted while starting the graph", flush=True)
         return 130
