@@ -81,6 +81,11 @@ class _Probe:
         self.node.create_subscription(Vector3Stamped, "mpc/thrust_setpoint",
                                       lambda _m: self.setpoint_times.append(time.monotonic()),
                                       pipeline_qos())
+        from sensor_msgs.msg import TimeReference
+
+        self.latency: list[tuple[float, float]] = []    # (compute, end-to-end) [s]
+        self.node.create_subscription(TimeReference, "mpc/setpoint_origin", self._on_origin,
+                                      pipeline_qos())
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
                                       diagnostics_qos())
         from rclpy.executors import SingleThreadedExecutor
@@ -95,6 +100,14 @@ class _Probe:
     def _spin(self):
         while not self._stop:
             self.ex.spin_once(timeout_sec=0.05)
+
+    def _on_origin(self, msg) -> None:
+        """Latency of a setpoint from the mocap sample it used: to its publication (its
+        stamp) and to its arrival here; stamps on the system clock (realtime, no /clock)."""
+        ref = msg.time_ref.sec + 1e-9 * msg.time_ref.nanosec
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        self.latency.append((stamp - ref, now - ref))
 
     def _on_mode(self, msg) -> None:
         self.mode = msg.data
@@ -204,8 +217,22 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
         "setpoint_jitter_p99_ms": round(float(np.nanpercentile(np.abs(periods - 0.02), 99))
                                         * 1e3, 2),
         "setpoint_gap_max_ms": round(float(np.nanmax(periods)) * 1e3, 1),
+        "latency_ms": _latency_stats(probe.latency),
         "diagnostics": dict(probe.diag),
     }
+
+
+def _latency_stats(pairs) -> dict:
+    """p50/p99/max [ms] of (sample -> setpoint published, sample -> setpoint received)."""
+    if not pairs:
+        return {}
+    a = np.array(pairs) * 1e3
+    out = {}
+    for i, name in enumerate(("published", "received")):
+        out[name] = {"p50": round(float(np.percentile(a[:, i], 50)), 2),
+                     "p99": round(float(np.percentile(a[:, i], 99)), 2),
+                     "max": round(float(a[:, i].max()), 2)}
+    return out
 
 
 def ros_free_cpu(scenario: str = "default") -> dict:
@@ -246,6 +273,12 @@ def print_table(res: dict) -> None:
               f"{r['onboard_cpu_vs_ros_free']!s:>10} {r['setpoint_rate_hz']:>6.1f}Hz "
               f"{r['setpoint_jitter_p99_ms']:>8.2f}ms {r['setpoint_gap_max_ms']:>6.1f}ms "
               f"{r['first_setpoint_s']!s:>6}s")
+        lat = r.get("latency_ms") or {}
+        if lat:
+            pub, rec = lat["published"], lat["received"]
+            print(f"    latency mocap sample -> setpoint published p50/p99/max "
+                  f"{pub['p50']:.1f}/{pub['p99']:.1f}/{pub['max']:.1f} ms, received "
+                  f"{rec['p50']:.1f}/{rec['p99']:.1f}/{rec['max']:.1f} ms")
         for label, n in r["nodes"].items():
             print(f"    {label:<18} {n['cpu_percent']:>6.1f} % core   RSS {n['rss_mb']:>6.1f} MB "
                   f"(peak {n['peak_rss_mb']:.1f})")

@@ -5,7 +5,10 @@ Subscribes ``uav/pose``, ``uav/twist`` (the vehicle, ``map``), ``guidance/refere
 ``guidance/reference/accel`` (feed-forward for the horizon preview) and ``guidance/arm``.
 Publishes ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> map) and
 ``mpc/thrust_setpoint`` (Vector3Stamped, z = normalised collective thrust 0..1) with the
-same stamp, and its status on ``/diagnostics`` ("mpc_controller: mpc"). Parameters:
+same stamp, ``mpc/setpoint_origin`` (sensor_msgs/TimeReference: header = the setpoint's,
+``time_ref`` = the stamp of the uav/pose, i.e. the mocap sample, it was computed from; the
+latency is measured from it by ``mpc-landing bench graph``), and its status on
+``/diagnostics`` ("mpc_controller: mpc"). Parameters:
 :class:`core.flight.node_params.MpcControllerParams` (node level) and ``mpc.*``, the core's
 ``MPCSettings`` (read-only); units and ranges in ``docs/parameters.md``.
 
@@ -37,6 +40,7 @@ from geometry_msgs.msg import (
     Vector3Stamped,
 )
 from rclpy.node import Node
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
@@ -85,6 +89,9 @@ class MpcController(VehicleStateInputs, Node):
         self.pub_att = self.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", qos)
         self.pub_thr = self.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", qos)
         self.pub_trust = self.create_publisher(String, "mpc/state_trust", latched_qos())
+        # Which mocap sample each setpoint was computed from: the latency is measured end to
+        # end from the sample's stamp (mocap_bridge keeps it on uav/pose), not inferred.
+        self.pub_origin = self.create_publisher(TimeReference, "mpc/setpoint_origin", qos)
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
         self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
@@ -176,6 +183,10 @@ class MpcController(VehicleStateInputs, Node):
                                          self.frame_id)
         self.pub_att.publish(att)
         self.pub_thr.publish(thr)
+        if state is not None:
+            origin = TimeReference(time_ref=conv.sec_to_stamp(state.t), source="uav/pose")
+            origin.header = att.header
+            self.pub_origin.publish(origin)
         self.counts["published"] += 1
 
     def _lockstep_wait(self, age: float) -> bool:
