@@ -240,7 +240,6 @@ def test_disarm_stops_the_motors_in_real_time_mode_and_touchdown_is_reported(tmp
     z0 = 0.5
     args = _params(tmp_path, scenario=_hover_scenario(tmp_path, z0), mode="realtime")
     with private_context(args) as ctx:
-        wall0 = time.monotonic()                     # before the plant and its step timer
         rig = Rig(ctx)
         try:
             settle(rig.ex, lambda: rig.sim_s() >= 0.3, "0.3 s of sim time")
@@ -257,10 +256,12 @@ def test_disarm_stops_the_motors_in_real_time_mode_and_touchdown_is_reported(tmp
             assert td["index"] == 1 and td["surface"] == "ground"
             assert td["relative_velocity"][2] < -0.5 and td["t"] <= rig.sim_s()
             assert td["position"][2] == pytest.approx(truth.uav.position[2], abs=0.01)
-            # Real time: a steady timer steps it, step_s per period, so sim time never runs
-            # ahead of the wall clock (on a busy machine it falls behind: not asserted).
+            # Real time: only the steady-clock timer (period step_s) steps it, exactly one
+            # step_s per firing, so sim time cannot run ahead of the wall clock (on a busy
+            # machine it falls behind; speed is the bench's, not asserted here).
             assert set(rig.node.pacer.steps) == {"timer"}
-            assert rig.sim_s() <= time.monotonic() - wall0 + 0.02
+            step_s = rig.node.params["step_s"]
+            assert rig.sim_s() == pytest.approx(rig.node.pacer.steps["timer"] * step_s)
         finally:
             rig.close()
 

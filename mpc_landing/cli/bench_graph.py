@@ -23,16 +23,13 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 import tempfile
 import threading
 import time
 
 import numpy as np
-import yaml
 
-from mpc_landing.cli.orchestrate import node_command, sim_overrides
-from mpc_landing.core.flight.config import config_dir
+from mpc_landing.cli.orchestrate import COMPOSED, composed_command, node_command, sim_overrides
 
 #: Configurations: name -> (composed?, executor).
 CONFIGS = {
@@ -40,7 +37,7 @@ CONFIGS = {
     "composed/single": (True, "single"),
     "composed/events": (True, "events"),
 }
-FLIGHT = ("mocap_bridge", "target_estimator", "guidance", "mpc_controller")
+FLIGHT = COMPOSED          # the onboard flight nodes, as `onboard` composes them
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -138,22 +135,11 @@ def _commands(composed: bool, executor: str | None, scenario: str) -> list[tuple
         for node in FLIGHT:
             cmds.append((node, node_command(node, False, extra_params=over.get(node, ()))))
         return cmds
-    cmd = [sys.executable, "-m", "mpc_landing.nodes.onboard", "--executor", executor,
-           "--ros-args"]
-    for node in FLIGHT:
-        cmd += ["--params-file", str(config_dir() / f"{node}.yaml")]
-    # The scenario's camera: only mocap_bridge declares those parameters (a global -p would
-    # be refused by the other nodes), so they go in a params file block of its own.
-    camera = {k: _yaml_value(v) for k, v in (p.split(":=", 1) for p in over["mocap_bridge"])}
-    path = os.path.join(tempfile.mkdtemp(prefix="bench_graph_"), "camera.yaml")
-    with open(path, "w") as f:
-        yaml.safe_dump({"mocap_bridge": {"ros__parameters": camera}}, f)
-    cmds.append(("onboard", cmd + ["--params-file", path]))
+    # The scenario's camera reaches mocap_bridge alone, in a /** params-file block.
+    cmds.append(("onboard", composed_command(list(FLIGHT), False, "", over,
+                                             tempfile.mkdtemp(prefix="bench_graph_"),
+                                             executor)))
     return cmds
-
-
-def _yaml_value(text: str):
-    return yaml.safe_load(text)
 
 
 def fly(name: str, composed: bool, executor: str | None, scenario: str = "default",

@@ -150,12 +150,16 @@ def overrides_file(per_node: dict[str, list[str]], directory: str) -> str:
 
 
 def composed_command(nodes: list[str], sim_time: bool, namespace: str,
-                     per_node: dict[str, list[str]], directory: str) -> list:
+                     per_node: dict[str, list[str]], directory: str,
+                     executor: str | None = None) -> list:
     """``onboard`` running ``nodes`` (COMPOSED, plus px4_bridge) with their shipped params
-    files and their overrides, as ``ros2 run mpc_landing onboard`` would."""
+    files and their overrides, as ``ros2 run mpc_landing onboard`` would; ``executor``
+    ``events`` | ``single`` (None: onboard's default)."""
     cmd = [sys.executable, "-m", "mpc_landing.nodes.onboard"]
     if "px4_bridge" in nodes:
         cmd.append("--px4-bridge")
+    if executor is not None:
+        cmd += ["--executor", executor]
     cmd.append("--ros-args")
     for node in nodes:
         params = config_dir() / f"{node}.yaml"

@@ -26,21 +26,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpc_landing.core.evaluation.baselines import _accel_to_input, _Base, _heading_vectors
+from mpc_landing.core.evaluation.baselines import (
+    BaselineSettings,
+    _accel_to_input,
+    _Base,
+    _heading_vectors,
+)
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import check_positive, check_range
 
 
 @dataclass(frozen=True)
-class BacksteppingSettings:
+class BacksteppingSettings(BaselineSettings):
     """Gains per axis group (xy, z) [1/s]; tau_attitude_s the modelled inner-loop lag [s]."""
 
     name: str = "backstepping"
-    ts_s: float = 0.02
-    mass_kg: float = 0.538
-    gravity: float = 9.81
-    hover_thrust: float = 0.5
-    tilt_max_deg: float = 35.0
     tau_attitude_s: float = 0.165   #: [s] as the MPC's flight default assumes
     k1_xy: float = 2.5
     k2_xy: float = 3.0
@@ -52,13 +52,12 @@ class BacksteppingSettings:
     integral_zone_m: float = 0.3    #: [m] integrate only while |e1| is below this
 
     def __post_init__(self):
-        for f in ("ts_s", "mass_kg", "gravity", "tau_attitude_s", "k1_xy", "k2_xy", "k3_xy",
+        self.check_common()
+        for f in ("tau_attitude_s", "k1_xy", "k2_xy", "k3_xy",
                   "k1_z", "k2_z", "integral_max", "integral_zone_m"):
             check_positive(f, getattr(self, f))
         check_range("tau_attitude_s", self.tau_attitude_s, 0.0, 1.0, lo_open=True)
         check_range("ki", self.ki, 0.0, 10.0)
-        check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
-        check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
 
 
 class BacksteppingController(_Base):

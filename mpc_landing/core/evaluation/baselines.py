@@ -108,15 +108,29 @@ class _Base:
 
 
 @dataclass(frozen=True)
-class PIDSettings:
-    """PX4-style cascade gains (PX4 parameter names in brackets); units in brackets."""
+class BaselineSettings:
+    """What every baseline shares with the MPC: period [s], mass [kg], gravity [m/s^2],
+    hover thrust [0..1] and the tilt bound [deg]; :meth:`check_common` validates them."""
 
-    name: str = "pid"
+    name: str = "baseline"
     ts_s: float = 0.02
     mass_kg: float = 0.538
     gravity: float = 9.81
     hover_thrust: float = 0.5
     tilt_max_deg: float = 35.0
+
+    def check_common(self) -> None:
+        for f in ("ts_s", "mass_kg", "gravity"):
+            check_positive(f, getattr(self, f))
+        check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
+        check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
+
+
+@dataclass(frozen=True)
+class PIDSettings(BaselineSettings):
+    """PX4-style cascade gains (PX4 parameter names in brackets); units in brackets."""
+
+    name: str = "pid"
     kp_xy: float = 0.95      #: [1/s] MPC_XY_P
     kp_z: float = 1.0        #: [1/s] MPC_Z_P
     kv_xy: float = 1.8       #: [1/s] MPC_XY_VEL_P_ACC
@@ -130,13 +144,12 @@ class PIDSettings:
     d_cutoff_hz: float = 5.0   #: [Hz] low-pass on the velocity derivative (MPC_VELD_LP)
 
     def __post_init__(self):
-        for f in ("ts_s", "mass_kg", "gravity", "kp_xy", "kp_z", "kv_xy", "kv_z", "vel_max_xy",
+        self.check_common()
+        for f in ("kp_xy", "kp_z", "kv_xy", "kv_z", "vel_max_xy",
                   "vel_max_z", "integral_max", "d_cutoff_hz"):
             check_positive(f, getattr(self, f))
         for f in ("ki_xy", "kd_xy", "ki_z"):
             check_range(f, getattr(self, f), 0.0, None)
-        check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
-        check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
 
 
 class PIDController(_Base):
@@ -170,17 +183,12 @@ class PIDController(_Base):
 
 
 @dataclass(frozen=True)
-class LQRSettings:
+class LQRSettings(BaselineSettings):
     """Discrete LQR on the MPC's prediction model. q: weights of [x y z vx vy vz] (the MPC's
     W_y, squared in the cost); r: weights of [u, phi, theta] (squared); model and tau as in
     :class:`mpc.MPCSettings`."""
 
     name: str = "lqr"
-    ts_s: float = 0.02
-    mass_kg: float = 0.538
-    gravity: float = 9.81
-    hover_thrust: float = 0.5
-    tilt_max_deg: float = 35.0
     model: str = "attitude_lag"
     tau_attitude_s: float = 0.13
     q: tuple = (8.0, 8.0, 6.0, 2.0, 2.0, 2.0)
@@ -191,14 +199,12 @@ class LQRSettings:
     def __post_init__(self):
         if self.model not in ("paper", "attitude_lag"):
             raise ConfigError(f"model: {self.model!r} is not one of paper, attitude_lag")
-        for f in ("ts_s", "mass_kg", "gravity", "tau_attitude_s"):
-            check_positive(f, getattr(self, f))
+        self.check_common()
+        check_positive("tau_attitude_s", self.tau_attitude_s)
         for i, w in enumerate(check_vector("q", self.q, 6)):
             check_range(f"q[{i}]", w, 0.0, None)
         for i, w in enumerate(check_vector("r", self.r, 3)):
             check_range(f"r[{i}]", w, 0.0, None, lo_open=True)
-        check_range("hover_thrust", self.hover_thrust, 0.05, 0.95)
-        check_range("tilt_max_deg", self.tilt_max_deg, 1.0, 89.0)
         check_range("q_integral", self.q_integral, 0.0, None)
         check_positive("integral_max", self.integral_max)
 
