@@ -150,7 +150,11 @@ class MpcController(VehicleStateInputs, Node):
                 state = conv.vehicle_state(self._pose, self._twist)
             else:
                 self.counts["twist_stale"] += 1
-        if state is not None and self._lockstep_wait(now - state.t):
+        # On sim time a silent guidance is first a graph that has not caught up either: the
+        # reference's age counts for the lockstep wait as the state's does.
+        ref_age = (now - conv.stamp_to_sec(self._ref_pose.header.stamp)
+                   if self._ref_pose is not None else 0.0)
+        if state is not None and self._lockstep_wait(max(now - state.t, ref_age)):
             return
         ref = None
         if (self._ref_pose is not None and self._ref_twist is not None
