@@ -14,8 +14,10 @@ test asserts.
 from __future__ import annotations
 
 import contextlib
+import re
 import socket
 import time
+import warnings
 
 import rclpy
 from rclpy.clock import ClockType
@@ -184,3 +186,20 @@ class SimClock:
                 return True
             self.step(dt_s, before)
         return until() if until is not None else True
+
+
+def assert_clean_exits(log: str, nodes, summary: str | None = None) -> None:
+    """Every node in the orchestrator's "exit codes:" line exited 0. The one tolerated
+    exception is 3 with the teardown watchdog's line in the log (``runtime.TeardownWatchdog``:
+    the mission was over and the node's DDS teardown hung, a known Fast DDS deadlock): a
+    warning naming it, never a pass in silence. Any other code fails."""
+    line = summary if summary is not None else [ln for ln in log.splitlines()
+                                                if "exit codes:" in ln][-1]
+    codes = dict(re.findall(r"(\w+)=(-?\d+)", line.split("exit codes:", 1)[1]))
+    for node in nodes:
+        assert node in codes, f"{node} missing from {line!r}"
+        if codes[node] == "3" and f"[{node}] teardown hung:" in log:
+            hung = [ln for ln in log.splitlines() if f"[{node}] teardown hung:" in ln][0]
+            warnings.warn(f"{hung} (known Fast DDS teardown deadlock; stacks in the log)")
+            continue
+        assert codes[node] == "0", f"{node} exited {codes[node]}: {line}"

@@ -4,10 +4,14 @@ for a ``go`` file (at most 20 s), so the signal lands exactly in that phase.
 
 kinds: ``busy`` (a 1 kHz timer publishing and a subscription, the RCLError race),
 ``slow_init`` (SIGINT during construction), ``slow_destroy`` (SIGINT during destroy_node,
-which then publishes: it needs a valid context).
+which then publishes: it needs a valid context), ``hung_destroy`` (destroy_node never
+returns, the interpreter lock free: the teardown watchdog's exit 3), ``gil_destroy``
+(destroy_node stuck in one C call that holds the interpreter lock: faulthandler's
+backstop, exit 1).
 """
 
 import pathlib
+import re
 import sys
 import time
 
@@ -31,6 +35,7 @@ def wait_go(name: str = "go") -> None:
 
 class Probe(Node):
     NODE_NAME = "sigint_probe"
+    TEARDOWN_LIMIT_S = 1.0
 
     def __init__(self):
         if KIND == "slow_init":
@@ -48,6 +53,12 @@ class Probe(Node):
         self.pub.publish(Int32(data=self.n))   # RCLError if the context went away under us
 
     def destroy_node(self):
+        if KIND == "hung_destroy":
+            mark("in_destroy")
+            time.sleep(120.0)
+        if KIND == "gil_destroy":
+            mark("in_destroy")
+            re.match(r"(a|aa)+$", "a" * 80 + "b")   # exponential backtracking, lock held
         if KIND == "slow_destroy":
             mark("in_destroy")
             wait_go()

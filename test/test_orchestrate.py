@@ -6,7 +6,7 @@ import sys
 
 import pytest
 import yaml
-from ros_helpers import free_udp_port
+from ros_helpers import assert_clean_exits, free_udp_port
 
 from mpc_landing.cli import orchestrate
 
@@ -24,9 +24,8 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
     assert "guidance: z_track 2 m" in log
     assert "[guidance]" in log and "LANDING -> LANDED" in log
     assert "mission ended: LANDED, motors off" in log
-    for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
-                 "recorder"):
-        assert f"{node}=0" in log                # every node exited cleanly
+    assert_clean_exits(log, ("sim_plant", "mocap_bridge", "target_estimator", "guidance",
+                             "mpc_controller", "recorder"))
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     assert counts["/veh1/guidance/mode"] >= 5 and counts["/veh1/mpc/attitude_setpoint"] > 300
@@ -53,9 +52,8 @@ def test_sim_mavlink_profile_lands_through_px4_bridge():
     assert "MAVLink peer: land detector: landed" in log and "command disarm" in log
     assert "PX4 disarmed in OFFBOARD (landed state ON_GROUND)" in log
     assert "disarmed (forced)" not in log
-    for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
-                 "px4_bridge"):
-        assert f"{node}=0" in log                # every node exited cleanly
+    assert_clean_exits(log, ("sim_plant", "mocap_bridge", "target_estimator", "guidance",
+                             "mpc_controller", "px4_bridge"))
 
 
 def test_unfinished_profiles_refuse_to_start():
@@ -245,4 +243,4 @@ def test_run_composed_lands_with_one_onboard_process():
     log = out.stdout + out.stderr
     assert out.returncode == 0, log[-3000:]
     assert "camera cone 35 deg" in log and "LANDING -> LANDED" in log
-    assert "exit codes: sim_plant=0, onboard=0" in log
+    assert_clean_exits(log, ("sim_plant", "onboard"))

@@ -18,7 +18,7 @@ import pytest
 import rclpy
 from mcap.reader import make_reader
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import private_context
+from ros_helpers import assert_clean_exits, private_context
 from std_msgs.msg import Bool, Int32, String
 
 from mpc_landing.io import bag
@@ -96,6 +96,44 @@ def test_sigterm_is_a_clean_shutdown_too(tmp_path):
     p.send_signal(signal.SIGTERM)
     out, _ = p.communicate(timeout=60)
     assert p.returncode == 0 and (tmp_path / "destroyed").exists(), out
+
+
+def test_a_teardown_that_hangs_ends_the_process_with_3_and_names_the_stage(tmp_path):
+    """A node whose destroy_node never returns (as a Fast DDS teardown deadlock does) must not
+    wait for a SIGKILL: after its TEARDOWN_LIMIT_S (1 s in the probe) the watchdog prints
+    the stage and every thread's stack and exits 3."""
+    p = _probe("hung_destroy", tmp_path)
+    _wait_for(lambda: (tmp_path / "spinning").exists(), "spinning")
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 3, out
+    assert "teardown hung: destroy_node(sigint_probe) did not return within 1 s" in out
+    assert "sigint_probe.py" in out and "in destroy_node" in out   # the stack of the hang
+    assert not (tmp_path / "destroyed").exists()
+
+
+def test_a_teardown_stuck_holding_the_interpreter_lock_is_ended_by_the_backstop(tmp_path):
+    """The watchdog thread cannot run while one C call holds the lock; faulthandler's C-level
+    timer still ends the process (exit 1) with the stack."""
+    p = _probe("gil_destroy", tmp_path)
+    _wait_for(lambda: (tmp_path / "spinning").exists(), "spinning")
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 1, out
+    assert "Timeout (0:00:03)!" in out and "in destroy_node" in out
+
+
+def test_sigusr1_prints_the_stacks_and_the_node_keeps_running(tmp_path):
+    p = _probe("busy", tmp_path)
+    _wait_for(lambda: (tmp_path / "spinning").exists(), "spinning")
+    p.send_signal(signal.SIGUSR1)
+    time.sleep(0.5)
+    assert p.poll() is None                       # a stack dump, not a stop
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 0, out
+    assert "Current thread" in out or "Thread 0x" in out
+    assert "in spin" in out                       # the main thread was in the spin loop
 
 
 # --- the recorder --------------------------------------------------------------------------------
@@ -332,12 +370,25 @@ def test_ctrl_c_in_run_record_stops_every_node_with_0_and_keeps_the_bag(tmp_path
     assert p.returncode == 130, log[-3000:]
     assert "[orchestrator] interrupted; exit codes: " in log
     summary = [ln for ln in lines if "exit codes:" in ln][-1]
-    for node in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller",
-                 "recorder"):
-        assert f"{node}=0" in summary, summary
+    assert_clean_exits(log, ("sim_plant", "mocap_bridge", "target_estimator", "guidance",
+                             "mpc_controller", "recorder"), summary)
     md, _ = _check_bag(out)
     # guidance/mode is latched with depth 1: a recorder that discovers it after a switch
     # gets the current mode only (seen: 1 when it joined after TAKEOFF -> PATROL), so at
     # least the mode of the moment is in the bag; the flight itself is the setpoints.
     assert md.topic("/guidance/mode").message_count >= 1
     assert md.topic("/mpc/attitude_setpoint").message_count > 100
+
+
+def test_assert_clean_exits_tolerates_only_a_reported_teardown_hang():
+    log = "[guidance] teardown hung: rclpy shutdown did not return within 4 s; exiting 3.\n"
+    line = "[orchestrator] mission ended; exit codes: sim_plant=0, guidance=3"
+    with pytest.warns(UserWarning, match="guidance.*teardown hung"):
+        assert_clean_exits(log + line, ("sim_plant", "guidance"))
+    for bad in ("guidance=-9", "guidance=1", "guidance=130"):
+        with pytest.raises(AssertionError, match="guidance exited"):
+            assert_clean_exits(log + line.replace("guidance=3", bad), ("sim_plant", "guidance"))
+    with pytest.raises(AssertionError, match="guidance exited 3"):   # 3 without the report
+        assert_clean_exits(line, ("sim_plant", "guidance"))
+    with pytest.raises(AssertionError, match="px4_bridge missing"):
+        assert_clean_exits(line, ("px4_bridge",))

@@ -45,6 +45,10 @@ import time
 from mpc_landing.core.flight.config import config_dir, load_yaml
 from mpc_landing.core.flight.offboard import Px4Status
 
+#: ``nodes.runtime.DUMP_SIGNAL`` (not imported: this module must not pull rclpy in): a node
+#: prints every thread's stack on it.
+DUMP_SIGNAL = signal.SIGUSR1
+
 #: Profile -> nodes in start order, and whether they run on sim time.
 PROFILES = {
     "sim": (("sim_plant", False), ("mocap_bridge", True), ("target_estimator", True),
@@ -76,11 +80,14 @@ AUTOPILOT_WAIT_S = 60.0
 
 @dataclasses.dataclass
 class NodeProcess:
-    """One started node: name, the Popen handle and the command it runs."""
+    """One started node: name, the Popen handle and the command it runs. ``dumps_stacks``:
+    the process prints its threads' stacks on ``runtime.DUMP_SIGNAL`` (every node of the
+    package does; a foreign program such as PX4 must not get that signal)."""
 
     name: str
     proc: subprocess.Popen
     cmd: list
+    dumps_stacks: bool = True
 
 
 def _key_matches(key: str, node: str, namespace: str) -> bool:
@@ -255,6 +262,12 @@ def stop(nodes: list[NodeProcess], grace_s: float = 5.0) -> dict[str, int]:
                 try:
                     n.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
+                    print(f"{n.name} still running {grace_s:g} s after "
+                          f"{'SIGINT' if sig == signal.SIGTERM else 'SIGTERM'}: sending "
+                          f"{signal.Signals(sig).name}", flush=True)
+                    if sig == signal.SIGTERM and n.dumps_stacks:
+                        n.proc.send_signal(DUMP_SIGNAL)   # where it hangs, into its log
+                        time.sleep(0.2)
                     n.proc.send_signal(sig)
                     break
                 except KeyboardInterrupt:

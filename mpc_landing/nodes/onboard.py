@@ -28,14 +28,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.utilities import remove_ros_args
 
 from mpc_landing.nodes.guidance import GuidanceNode
 from mpc_landing.nodes.mocap_bridge import MocapBridge
 from mpc_landing.nodes.mpc_controller import MpcController
-from mpc_landing.nodes.params import StartupError
+from mpc_landing.nodes.runtime import run_graph
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
 
 #: The flight nodes, in start order (producers first).
@@ -89,32 +88,17 @@ def parse_args(argv) -> argparse.Namespace:
 
 
 def main(args=None) -> int:
+    """Exit codes as for every node (:func:`runtime.run_graph`): 0 after SIGINT/SIGTERM at
+    any moment, 2 on bad parameters or arguments, 130 forced, 3 teardown hung."""
     argv = sys.argv if args is None else list(args)
     own = remove_ros_args(args=argv)
-    opts = parse_args(own[1:] if args is None else own)   # sys.argv[0] is the program
-    rclpy.init(args=argv)
-    nodes, executor = [], None
     try:
-        nodes = compose(node_classes(opts.px4_bridge))
-        executor = make_executor(opts.executor)
-        for n in nodes:
-            executor.add_node(n)
-        # spin_once in a loop, not spin(): the EventsExecutor's spin() of rclpy 7.1 does not
-        # return when SIGINT shuts the context down; this loop ends within 0.1 s.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except StartupError as exc:
-        rclpy.logging.get_logger("onboard").fatal(str(exc))
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        opts = parse_args(own[1:] if args is None else own)   # sys.argv[0] is the program
+    except SystemExit as exc:                 # argparse printed the reason
+        return int(exc.code or 0)
+    classes = node_classes(opts.px4_bridge)
+    return run_graph("onboard", lambda: compose(classes),
+                     lambda context: make_executor(opts.executor, context), argv)
 
 
 if __name__ == "__main__":

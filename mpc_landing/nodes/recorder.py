@@ -100,6 +100,8 @@ class Recorder(Node):
     """Raw subscriptions -> :class:`mpc_landing.io.bag.BagWriter`."""
 
     NODE_NAME = "recorder"
+    #: Closing a long bag (summary, metadata.yaml) may take seconds on a slow disk [s].
+    TEARDOWN_LIMIT_S = 30.0
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)

@@ -19,12 +19,28 @@ first ends the process after a clean shutdown, further ones while it cleans up a
 and the ``FORCE_AFTER``-th raises KeyboardInterrupt (cleanup cut short). A signal during
 interpreter start-up, before ``run_node`` runs, is Python's default KeyboardInterrupt
 (nothing is open yet).
+
+Teardown is bounded. Fast DDS can deadlock while a participant is destroyed (timer
+unregistration against discovery, eProsima/Fast-DDS#6502 and #6193; seen here once in CI: a
+node stayed inside its teardown through SIGINT and SIGTERM until SIGKILL). A blocked C call
+runs no Python signal handler, so once the spin loop has ended a :class:`TeardownWatchdog`
+gives destruction and ``rclpy`` shutdown ``TEARDOWN_LIMIT_S``: past it the process prints
+one line naming the stage that hung and every thread's stack, and exits
+``EXIT_TEARDOWN_HUNG`` (3) on its own instead of waiting for a SIGKILL; a C-level
+:mod:`faulthandler` timer a little later is the backstop when the hung call holds the
+interpreter lock (exit 1, stacks printed). SIGUSR1 prints every thread's stack at any
+moment (the orchestrator sends it to a node that outlives the SIGINT grace, before SIGTERM),
+so a hang anywhere shows where it is.
 """
 
 from __future__ import annotations
 
+import faulthandler
+import os
 import signal
 import sys
+import threading
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -104,6 +120,13 @@ SPIN_STEP_S = 0.1
 #: The signal that forces the exit (KeyboardInterrupt) while cleaning up [-].
 FORCE_AFTER = 3
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Longest a node's destruction plus rclpy's shutdown may take once spinning ended [s; wall]:
+#: below the orchestrator's SIGTERM grace (5 s), far above a normal teardown (< 0.2 s).
+TEARDOWN_LIMIT_S = 4.0
+#: The exit code of a process whose teardown hung past ``TEARDOWN_LIMIT_S`` [-].
+EXIT_TEARDOWN_HUNG = 3
+#: Extra time before the C-level backstop ends a process the watchdog thread could not [s].
+_BACKSTOP_EXTRA_S = 2.0
 
 
 class ShutdownRequest:
@@ -146,21 +169,99 @@ class ShutdownRequest:
             executor.spin_once(timeout_sec=SPIN_STEP_S)
 
 
+class TeardownWatchdog:
+    """Ends the process if teardown hangs: ``stage(name)`` names what runs now, ``done()``
+    disarms. Started by ``start()``; a daemon thread plus a faulthandler backstop."""
+
+    def __init__(self, node_name: str, limit_s: float = TEARDOWN_LIMIT_S, stream=None):
+        self.node_name = node_name
+        self.limit_s = float(limit_s)
+        self.stage_name = "teardown"
+        self._done = threading.Event()
+        self._stream = sys.stderr if stream is None else stream
+        self._thread: threading.Thread | None = None
+        self._backstop = False
+
+    def start(self) -> "TeardownWatchdog":
+        self._started = time.monotonic()
+        self._thread = threading.Thread(target=self._watch, name="teardown-watchdog",
+                                        daemon=True)
+        self._thread.start()
+        try:
+            faulthandler.dump_traceback_later(self.limit_s + _BACKSTOP_EXTRA_S, exit=True,
+                                              file=self._stream)
+            self._backstop = True
+        except (ValueError, OSError, AttributeError):   # no usable stderr (a test's capture)
+            self._backstop = False
+        return self
+
+    def stage(self, name: str) -> None:
+        self.stage_name = name
+
+    def done(self) -> None:
+        self._done.set()
+        if self._backstop:
+            faulthandler.cancel_dump_traceback_later()
+            self._backstop = False
+
+    def _watch(self) -> None:
+        if self._done.wait(self.limit_s):
+            return
+        try:
+            self._stream.write(f"[{self.node_name}] teardown hung: {self.stage_name} did not "
+                               f"return within {self.limit_s:g} s; exiting "
+                               f"{EXIT_TEARDOWN_HUNG}. Stacks:\n")
+            self._stream.flush()
+            faulthandler.dump_traceback(file=self._stream, all_threads=True)
+            self._stream.flush()
+        finally:
+            os._exit(EXIT_TEARDOWN_HUNG)
+
+
+#: The signal that prints every thread's stack to stderr (C-level: works while blocked).
+DUMP_SIGNAL = signal.SIGUSR1
+
+
+def dump_stacks_on_signal() -> bool:
+    """Print every thread's stack on ``DUMP_SIGNAL``; False if this process cannot."""
+    try:
+        faulthandler.register(DUMP_SIGNAL, file=sys.stderr, all_threads=True)
+        return True
+    except (ValueError, OSError, AttributeError, RuntimeError):
+        return False
+
+
 def run_node(node_cls, args=None) -> int:
     """The Jazzy main for any of the package's nodes; returns the process exit code:
     0 after a shutdown request (SIGINT/SIGTERM) or the context ending, 2 on bad parameters
-    or a refused command line, 130 when repeated signals cut the cleanup short."""
+    or a refused command line, 130 when repeated signals cut the cleanup short, 3
+    (``EXIT_TEARDOWN_HUNG``) when the teardown hung."""
     name = getattr(node_cls, "NODE_NAME", node_cls.__name__)
+    return run_graph(name, lambda: [node_cls()],
+                     lambda context: SingleThreadedExecutor(context=context), args,
+                     teardown_limit_s=getattr(node_cls, "TEARDOWN_LIMIT_S", TEARDOWN_LIMIT_S))
+
+
+def run_graph(name: str, build, make_executor, args=None,
+              teardown_limit_s: float = TEARDOWN_LIMIT_S) -> int:
+    """:func:`run_node` for one or several nodes on one executor (the composed process):
+    ``build()`` returns the nodes (constructed after ``rclpy.init``; it destroys what it
+    built if it raises), ``make_executor(context)`` the executor. Same exit codes. A node
+    class may set ``TEARDOWN_LIMIT_S`` (the recorder does: closing a long bag takes time)."""
     stop = ShutdownRequest().install()
-    node = None
+    dumping = dump_stacks_on_signal()
+    nodes: list = []
+    executor = None
+    watchdog = TeardownWatchdog(name, teardown_limit_s)
     try:
         if not init(name, args):
             return 2
         try:
             if not stop.requested:           # not asked to stop while rclpy started
-                node = node_cls()
-                executor = SingleThreadedExecutor(context=node.context)
-                executor.add_node(node)
+                nodes = list(build())
+                executor = make_executor(nodes[0].context)
+                for n in nodes:
+                    executor.add_node(n)
                 stop.spin(executor)
         except StartupError as exc:
             # Bad parameters: refuse to start, naming the parameter.
@@ -169,13 +270,23 @@ def run_node(node_cls, args=None) -> int:
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
+            watchdog.start()
             try:
-                if node is not None:
-                    node.destroy_node()
+                if executor is not None:
+                    watchdog.stage("executor shutdown")
+                    executor.shutdown()
+                for n in nodes:
+                    watchdog.stage(f"destroy_node({n.get_name()})")
+                    n.destroy_node()
             finally:
+                watchdog.stage("rclpy shutdown")
                 rclpy.try_shutdown()
+                watchdog.done()
     except KeyboardInterrupt:
         return 130                           # forced: cleanup cut short by repeated signals
     finally:
+        watchdog.done()
+        if dumping:
+            faulthandler.unregister(DUMP_SIGNAL)
         stop.restore()
     return 0
