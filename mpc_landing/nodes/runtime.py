@@ -21,8 +21,9 @@ interpreter start-up, before ``run_node`` runs, is Python's default KeyboardInte
 (nothing is open yet).
 
 Teardown is bounded. Fast DDS can deadlock while a participant is destroyed (timer
-unregistration against discovery, eProsima/Fast-DDS#6502 and #6193; seen here once in CI: a
-node stayed inside its teardown through SIGINT and SIGTERM until SIGKILL). A blocked C call
+unregistration against discovery, eProsima/Fast-DDS#6502 and #6193). Seen here once in CI:
+target_estimator outlived SIGINT and SIGTERM until the SIGKILL, where it hung unrecorded;
+the stacks below now record it. A blocked C call
 runs no Python signal handler, so once the spin loop has ended a :class:`TeardownWatchdog`
 gives destruction and ``rclpy`` shutdown ``TEARDOWN_LIMIT_S``: past it the process prints
 one line naming the stage that hung and every thread's stack, and exits
