@@ -78,10 +78,11 @@ def recorded(tmp_path_factory):
                     sent["/guidance/arm"].append((clock.t_ns, flag))
                     pub_arm.publish(flag)
                 spin_ready(ex)
-            assert rec.writer.message_count == N_POSE + N_ARM
             assert not rec.counts["dropped_before_clock"]
             subscribed = rec.subscribed
             md = rec.close()
+            assert md.message_count == N_POSE + N_ARM     # the writer thread wrote them all
+            assert sum(rec.dropped.values()) == 0
         finally:
             ex.shutdown()
             rec.destroy_node()
@@ -95,6 +96,55 @@ def _read_mcap(path):
         header, summary = reader.get_header(), reader.get_summary()
         messages = list(reader.iter_decoded_messages())
     return header, summary, messages
+
+
+def test_recorder_writes_off_the_callback_and_counts_a_full_queue(tmp_path):
+    """The callback only enqueues: with the writer thread stuck in a write (a stalled disk)
+    the executor keeps taking messages; what exceeds queue_size is dropped and counted, and
+    the rest is in the bag once the disk comes back."""
+    import threading
+
+    out = tmp_path / "stalled"
+    n_sent, queue_size = 30, 10
+    with private_context() as ctx:
+        rec = Recorder(context=ctx, parameter_overrides=SIM_TIME + [
+            Parameter("out", value=str(out)), Parameter("topics", value=["uav/pose"]),
+            Parameter("queue_size", value=queue_size), Parameter("flush_period_s", value=0.0),
+            Parameter("discovery_period_s", value=0.05)])
+        disk = threading.Event()
+        real_write = rec.writer.write
+
+        def stalled_write(*a, **k):
+            disk.wait(60.0)
+            return real_write(*a, **k)
+
+        rec.writer.write = stalled_write
+        helper = rclpy.create_node("bag_test_stall_pub", context=ctx)
+        pub = helper.create_publisher(PoseStamped, "uav/pose", pipeline_qos())
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(rec)
+        ex.add_node(helper)
+        try:
+            assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+            clock = SimClock(ex, helper, [rec])
+            for k in range(n_sent):
+                clock.step(POSE_DT_S)
+                pub.publish(_pose(k))
+                spin_ready(ex)
+            assert spin_until(ex, lambda: rec.counts["dropped_queue_full"]
+                              + len(rec._queue) + 1 >= n_sent)
+            dropped = rec.counts["dropped_queue_full"]
+            disk.set()
+            md = rec.close()
+        finally:
+            ex.shutdown()
+            rec.destroy_node()
+            helper.destroy_node()
+    # One message in the stalled write plus a full queue went to the bag; the rest counted.
+    assert md.message_count + dropped == n_sent
+    assert md.message_count in (queue_size, queue_size + 1)
+    assert rec.dropped["dropped_queue_full"] == dropped and rec.dropped["write_failed"] == 0
+    assert md.topic("/uav/pose").message_count == md.message_count
 
 
 # --- (a) the MCAP file -------------------------------------------------------------------

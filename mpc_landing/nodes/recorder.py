@@ -16,11 +16,17 @@ a shutdown request, so :meth:`Recorder.close` runs while the context is still va
 finishes the MCAP (summary, rosbag2 metadata record) and ``metadata.yaml``; close itself needs
 no ROS call (the publishers' offered QoS are cached at every discovery), so even a topic that
 never had a message is listed with its publishers' QoS. The open chunk is written out every
-``flush_period_s``, so even a SIGKILL loses at most that much. Dropped messages are counted
-and reported at close (log, ``mpc-landing record``'s summary, and the MCAP metadata record
-``mpc_landing.recorder``): before the first /clock (sim time), lost between the publisher and
-the recorder (gaps in the publication sequence number of a topic with one publisher: a full
-subscription queue, a lossy link), failed writes, and messages after close.
+``flush_period_s``, so even a SIGKILL loses at most that much.
+
+Writing is off the callback thread: a subscription callback only stamps the message and puts
+it in a bounded queue (``queue_size``); one writer thread serialises every MCAP access
+(messages, new topics, flushes), so a slow disk or a chunk being compressed never delays the
+executor and the subscriptions' queues (``depth``, 1 s at 100 Hz by default) do not
+overflow. Dropped messages are counted and reported at close (log, ``mpc-landing record``'s
+summary, and the MCAP metadata record ``mpc_landing.recorder``): before the first /clock (sim
+time), lost between the publisher and the recorder (gaps in the publication sequence number
+of a topic with one publisher: a full subscription queue, a lossy link), a full writer queue,
+failed writes, and messages after close.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import collections
 import functools
 import importlib
 import sys
+import threading
 import time
 
 import rclpy
@@ -127,6 +134,15 @@ class Recorder(Node):
         self._offered: dict[str, list[bag.QosProfile]] = {}   # topic: publishers' QoS (cache)
         self._seq: dict[str, int] = {}                          # topic: last publication seq
         self._closed_metadata: bag.BagMetadata | None = None
+        # The writer thread's queue: ("msg", topic, data, log_ns, pub_ns, seq, offers) or
+        # ("flush",); guarded by _cv. offers: the publishers' QoS when the topic is new.
+        self._queue: collections.deque = collections.deque()
+        self._cv = threading.Condition()
+        self._stopping = False
+        self._writer_thread = threading.Thread(target=self._write_loop, daemon=True,
+                                               name="recorder-writer")
+        self._writer_thread.start()
+        self._announced: set[str] = set()       # topics whose first message went to the queue
         self._discover()
         # Steady time: with use_sim_time, discovery must run before the first /clock.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -194,7 +210,8 @@ class Recorder(Node):
     # --- messages ------------------------------------------------------------------------
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        if self.writer.closed:
+        """The callback: stamp and enqueue; the writer thread does the I/O."""
+        if self._stopping or self.writer.closed:
             self.counts["dropped_after_close"] += 1
             return
         self._count_gap(topic, info.get("publication_sequence_number"))
@@ -205,17 +222,57 @@ class Recorder(Node):
             self.get_logger().warn("sim time not started: dropping messages",
                                    throttle_duration_sec=5.0)
             return
+        offers = None
+        if topic not in self._announced:
+            offers = self._offers(topic)        # a graph query: here, not in the thread
+            self._announced.add(topic)
+        # As rosbag2: publish time = the publisher's source timestamp when rmw gives one.
+        item = ("msg", topic, data, now_ns, info.get("source_timestamp") or now_ns,
+                info.get("publication_sequence_number") or 0, offers)
+        with self._cv:
+            if len(self._queue) >= self.params["queue_size"]:
+                self.counts["dropped_queue_full"] += 1
+                self.get_logger().error("writer queue full: dropping messages",
+                                        throttle_duration_sec=1.0)
+                if offers is not None:
+                    self._announced.discard(topic)
+                return
+            self._queue.append(item)
+            self._cv.notify()
+
+    def _write_loop(self) -> None:
+        """The writer thread: every MCAP access while recording, in queue order."""
+        while True:
+            with self._cv:
+                while not self._queue and not self._stopping:
+                    self._cv.wait()
+                if not self._queue:              # stopping and drained
+                    return
+                item = self._queue.popleft()
+            if item[0] == "flush":
+                self._flush_now()
+            else:
+                self._write(*item[1:])
+
+    def _write(self, topic, data, log_ns, pub_ns, seq, offers) -> None:
         try:
             if not self.writer.has_topic(topic):
-                self.writer.add_topic(topic, self._subs[topic][0], self._offers(topic),
+                self.writer.add_topic(topic, self._subs[topic][0],
+                                      offers if offers is not None else
+                                      self._offered.get(topic, []),
                                       self._type_hash.get(topic, ""))
-            # As rosbag2: publish time = the publisher's source timestamp when rmw gives one.
-            self.writer.write(topic, data, now_ns, info.get("source_timestamp") or now_ns,
-                              info.get("publication_sequence_number") or 0)
+            self.writer.write(topic, data, log_ns, pub_ns, seq)
             self.counts["recorded"] += 1
-        except (bag.BagError, OSError, ValueError) as exc:
+        except (bag.BagError, OSError, ValueError, KeyError) as exc:
             self.counts["write_failed"] += 1
             self.get_logger().error(f"{topic}: not recorded: {exc}", throttle_duration_sec=1.0)
+
+    def _stop_writer(self) -> None:
+        """Let the thread write out what is queued, then end it."""
+        with self._cv:
+            self._stopping = True
+            self._cv.notify()
+        self._writer_thread.join()
 
     def _count_gap(self, topic: str, seq) -> None:
         """Messages lost before the recorder took them: a jump in the publication sequence
@@ -228,6 +285,13 @@ class Recorder(Node):
             self.counts["dropped_in_transport"] += int(seq) - last - 1
 
     def _flush(self) -> None:
+        """The flush timer: the writer thread flushes, after what is queued before it."""
+        with self._cv:
+            if not self._stopping:
+                self._queue.append(("flush",))
+                self._cv.notify()
+
+    def _flush_now(self) -> None:
         try:
             self.writer.flush()
         except (bag.BagError, OSError) as exc:
@@ -238,7 +302,8 @@ class Recorder(Node):
     def dropped(self) -> dict[str, int]:
         """Dropped messages by reason (zeros included)."""
         return {k: int(self.counts[k]) for k in ("dropped_before_clock", "dropped_in_transport",
-                                                 "write_failed", "dropped_after_close")}
+                                                 "dropped_queue_full", "write_failed",
+                                                 "dropped_after_close")}
 
     # --- shutdown ------------------------------------------------------------------------
 
@@ -254,6 +319,7 @@ class Recorder(Node):
         ``mpc_landing.recorder``."""
         if self._closed_metadata is not None:
             return self._closed_metadata
+        self._stop_writer()                     # everything queued is in the MCAP now
         try:
             alive = self.context.ok()
         except Exception:

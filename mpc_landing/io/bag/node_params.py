@@ -28,6 +28,10 @@ class RecorderParams:
     depth: int = param(100, "messages", "history depth of each recording subscription",
                        "[1, 100000]")
     compression: str = param("none", "", "MCAP chunk compression", choices=COMPRESSIONS)
+    queue_size: int = param(10000, "messages", "messages waiting for the writer thread (the "
+                            "callbacks only enqueue; the thread writes the MCAP); beyond it "
+                            "messages are dropped and counted (dropped_queue_full)",
+                            "[10, 10000000]")
     flush_period_s: float = param(1.0, "s, steady", "write the open MCAP chunk out this often, "
                                   "so a killed recorder loses at most this much; 0 = only full "
                                   "chunks", "[0, 3600]")
