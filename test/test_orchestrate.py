@@ -1,6 +1,7 @@
 """`mpc-landing run`: the graph as separate processes, recorded, stopped at mission end."""
 
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -24,6 +25,8 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
     assert "guidance: z_track 2 m" in log
     assert "[guidance]" in log and "LANDING -> LANDED" in log
     assert "mission ended: LANDED, motors off" in log
+    assert re.search(r"touchdown on the pad: error \d+\.\d cm, relative speed 0\.\d\d m/s "
+                     r"\(sim truth\)", log)
     assert_clean_exits(log, ("sim_plant", "mocap_bridge", "target_estimator", "guidance",
                              "mpc_controller", "recorder"))
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -244,3 +247,19 @@ def test_run_composed_lands_with_one_onboard_process():
     assert out.returncode == 0, log[-3000:]
     assert "camera cone 35 deg" in log and "LANDING -> LANDED" in log
     assert_clean_exits(log, ("sim_plant", "onboard"))
+
+
+def test_touchdown_summary_from_the_event_or_the_poses():
+    event = {"index": 1, "surface": "pad", "horizontal_offset": [0.03, 0.04],
+             "relative_speed": 0.161}
+    assert orchestrate.touchdown_summary(event, None) == (
+        "touchdown on the pad: error 5.0 cm, relative speed 0.16 m/s (sim truth)")
+    # Without the plant: UAV at 0.5 m/s in x and -0.3 in z, the pad at 0.3 m/s in x.
+    uav = [(t * 0.02, 0.5 * t * 0.02, 0.0, 1.0 - 0.3 * t * 0.02) for t in range(20)]
+    pad = [(t * 0.02, 0.1 + 0.3 * t * 0.02, 0.0, 0.2) for t in range(20)]
+    line = orchestrate.touchdown_summary(None, (uav, pad))
+    # At the last sample: x 0.19 vs 0.214 (2.4 cm); relative velocity (0.2, 0, -0.3).
+    assert line == ("touchdown (poses at LANDED): error 2.4 cm, relative speed 0.36 m/s "
+                    "(mocap, not truth)")
+    assert orchestrate.touchdown_summary(None, None) is None
+    assert orchestrate.touchdown_summary(None, (uav[:1], pad)) is None

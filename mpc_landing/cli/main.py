@@ -164,6 +164,15 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Duration, start and end, messages and type per topic, from "
                        "metadata.yaml, checked against the MCAP summary.")
     i.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    pb = sub.add_parser("plot", help="the mission figure from a recorded bag (sim, SITL or "
+                        "hardware), with the touchdown error and relative speed",
+                        description="Positions of UAV, platform and reference, tilt, modes and "
+                        "a top-down view with the touchdown marked, from any bag recorded by "
+                        "the graph (truth topics used when the bag has them).")
+    pb.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    pb.add_argument("-o", "--out", help="PNG to write (default: BAG.png)")
+    pb.add_argument("--namespace", default=None, help="the graph's namespace (default: the "
+                    "one of the bag's guidance/mode)")
     pa = sub.add_parser("params", help="every node parameter with unit and range: print a "
                         "node's complete params file, or regenerate/check the shipped ones",
                         description="Params files and docs/parameters.md from the parameter "
@@ -204,6 +213,7 @@ _HANDLERS = {
     "replay": ("nodes.replayer", "run_cli"),
     "bag-info": ("io.bag", "info_main"),
     "params": ("cli.params", "cli_main"),
+    "plot": ("cli.plot_bag", "cli_main"),
 }
 
 

@@ -34,7 +34,9 @@ built yet, so asking for it fails with a message saying so rather than starting 
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import math
 import os
 import signal
 import subprocess
@@ -305,11 +307,46 @@ class _ModeMonitor:
         self.node.create_subscription(String, "guidance/mode", self._on_mode, latched_qos())
         self.node.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
         self.node.create_subscription(String, "px4/state", self._on_px4, latched_qos())
+        # The touchdown: the plant's event (simulation), else the poses when LANDED came.
+        from geometry_msgs.msg import PoseStamped
+
+        from mpc_landing.nodes.qos import pipeline_qos
+
+        self.touchdown: dict | None = None
+        self.landed_poses: tuple | None = None       # (uav, pad) histories at LANDED
+        self._poses = {"uav": collections.deque(maxlen=50), "pad": collections.deque(maxlen=50)}
+        self.node.create_subscription(String, "sim/touchdown", self._on_touchdown,
+                                      latched_qos())
+        self.node.create_subscription(PoseStamped, "uav/pose",
+                                      lambda m: self._on_pose("uav", m), pipeline_qos())
+        self.node.create_subscription(PoseStamped, "platform/pose",
+                                      lambda m: self._on_pose("pad", m), pipeline_qos())
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
     def _on_mode(self, msg) -> None:
         self.mode = msg.data
+        if msg.data == "LANDED" and self.landed_poses is None:
+            self.landed_poses = (list(self._poses["uav"]), list(self._poses["pad"]))
+
+    def _on_touchdown(self, msg) -> None:
+        import json
+
+        try:
+            event = json.loads(msg.data)
+        except ValueError as exc:
+            print(f"[orchestrator] sim/touchdown not understood: {exc}", flush=True)
+            return
+        if self.touchdown is None or event.get("index", 0) < self.touchdown.get("index", 0):
+            self.touchdown = event
+
+    def _on_pose(self, which: str, msg) -> None:
+        p, st = msg.pose.position, msg.header.stamp
+        self._poses[which].append((st.sec + st.nanosec * 1e-9, p.x, p.y, p.z))
+
+    def touchdown_line(self) -> str | None:
+        """The touchdown error and relative speed, or None when there was none."""
+        return touchdown_summary(self.touchdown, self.landed_poses)
 
     def _on_arm(self, msg) -> None:
         self.armed = msg.data
@@ -424,6 +461,10 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     finally:
         try:
             if monitor is not None:
+                monitor.spin_once(0.0)           # a touchdown event still queued
+                line = monitor.touchdown_line()
+                if line:
+                    print(f"[orchestrator] {line}", flush=True)
                 monitor.close()
         except KeyboardInterrupt:
             pass
@@ -431,6 +472,34 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     print(f"[orchestrator] {why}; exit codes: "
           + ", ".join(f"{k}={v}" for k, v in codes.items()), flush=True)
     return outcome
+
+
+def touchdown_summary(event: dict | None, landed_poses: tuple | None) -> str | None:
+    """``touchdown on the pad: error 3.5 cm, relative speed 0.16 m/s (sim truth)`` from the
+    plant's first touchdown event; without one (SITL, hardware) from the last poses of the
+    UAV and the platform when guidance switched to LANDED (finite differences over the last
+    ~0.2 s: mocap-grade). None when neither is known."""
+    if event is not None:
+        off = event.get("horizontal_offset", [float("nan")] * 2)
+        return (f"touchdown on the {event.get('surface', '?')}: error "
+                f"{100 * math.hypot(off[0], off[1]):.1f} cm, relative speed "
+                f"{float(event.get('relative_speed', float('nan'))):.2f} m/s (sim truth)")
+    if not landed_poses or len(landed_poses[0]) < 2 or len(landed_poses[1]) < 2:
+        return None
+    uav, pad = landed_poses
+
+    def velocity(hist):
+        t1 = hist[-1][0]
+        old = next((h for h in reversed(hist) if t1 - h[0] >= 0.2), hist[0])
+        dt = t1 - old[0]
+        return [(a - b) / dt for a, b in zip(hist[-1][1:], old[1:])] if dt > 0 else None
+
+    vu, vp = velocity(uav), velocity(pad)
+    err = math.hypot(uav[-1][1] - pad[-1][1], uav[-1][2] - pad[-1][2])
+    speed = ("n/a" if vu is None or vp is None else
+             f"{math.dist(vu, vp):.2f} m/s")
+    return (f"touchdown (poses at LANDED): error {100 * err:.1f} cm, relative speed {speed} "
+            f"(mocap, not truth)")
 
 
 def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) -> str:
