@@ -69,4 +69,8 @@ class Probe(Node):
 
 
 if __name__ == "__main__":
-    raise SystemExit(run_node(Probe, sys.argv[:1]))
+    # argv: kind, dir[, executor]; the probe's own two are not node arguments.
+    extra = ["--executor", sys.argv[3]] if len(sys.argv) > 3 else []
+    if extra:
+        print(f"executor {sys.argv[3]}", flush=True)
+    raise SystemExit(run_node(Probe, sys.argv[:1] + extra))

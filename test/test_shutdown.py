@@ -392,3 +392,27 @@ def test_assert_clean_exits_tolerates_only_a_reported_teardown_hang():
         assert_clean_exits(line, ("sim_plant", "guidance"))
     with pytest.raises(AssertionError, match="px4_bridge missing"):
         assert_clean_exits(line, ("px4_bridge",))
+
+
+def test_a_node_refuses_unknown_arguments_and_a_bad_executor():
+    """Nothing silently ignored: a node's own arguments are --executor only."""
+    for argv, msg in ((["--executor", "multi"], "--executor 'multi': expected one of"),
+                      (["--rate", "50"], "unknown argument '--rate'")):
+        out = subprocess.run([sys.executable, "-m", "mpc_landing.nodes.guidance", *argv,
+                              "--ros-args", "-r", "__ns:=/argcheck"],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 2, out.stderr
+        assert msg in out.stderr
+
+
+@pytest.mark.parametrize("kind", ["events", "single"])
+def test_sigint_exits_0_on_either_executor(tmp_path, kind):
+    env = dict(os.environ, PYTHONPATH=str(HERE.parent) + os.pathsep + str(HERE))
+    p = subprocess.Popen([sys.executable, str(HERE / "sigint_probe.py"), "busy", str(tmp_path),
+                          kind], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=env)
+    _wait_for(lambda: (tmp_path / "spinning").exists() or p.poll() is not None, "spinning")
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 0 and (tmp_path / "destroyed").exists(), out
+    assert f"executor {kind}" in out

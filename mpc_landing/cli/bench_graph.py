@@ -33,7 +33,8 @@ from mpc_landing.cli.orchestrate import COMPOSED, composed_command, node_command
 
 #: Configurations: name -> (composed?, executor).
 CONFIGS = {
-    "processes": (False, None),
+    "processes/single": (False, "single"),
+    "processes/events": (False, "events"),
     "composed/single": (True, "single"),
     "composed/events": (True, "events"),
 }
@@ -133,7 +134,8 @@ def _commands(composed: bool, executor: str | None, scenario: str) -> list[tuple
     cmds = [("sim_plant", plant)]
     if not composed:
         for node in FLIGHT:
-            cmds.append((node, node_command(node, False, extra_params=over.get(node, ()))))
+            cmds.append((node, node_command(node, False, extra_params=over.get(node, ()),
+                                            executor=executor)))
         return cmds
     # The scenario's camera reaches mocap_bridge alone, in a /** params-file block.
     cmds.append(("onboard", composed_command(list(FLIGHT), False, "", over,

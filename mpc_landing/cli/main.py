@@ -115,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--composed", action="store_true", help="the flight nodes (and px4_bridge) "
                    "in one `onboard` process on the EventsExecutor, the recommended onboard "
                    "deployment (default: one process per node, for debugging)")
+    r.add_argument("--executor", choices=("events", "single"), default=None,
+                   help="the executor every node process spins on (default: events, rclpy's "
+                   "EventsExecutor; single: the SingleThreadedExecutor)")
     r.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep: sim_plant waits for each setpoint, every node on sim time "
                    "(deterministic); realtime: sim_plant steps on the wall clock, every node on "
@@ -132,9 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "and QP timings; mission: sim-seconds per wall-second of the ROS-free "
                    "runner; graph: the onboard nodes in real time against sim_plant, CPU and "
                    "memory per node, setpoint rate and jitter, as processes and composed")
-    b.add_argument("--config", action="append", choices=("processes", "composed/single",
-                   "composed/events"), help="graph: which deployments to fly (repeatable; "
-                   "default all three)")
+    b.add_argument("--config", action="append", choices=("processes/single",
+                   "processes/events", "composed/single", "composed/events"),
+                   help="graph: which deployments to fly (repeatable; default all four)")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
     b.add_argument("--json", help="write the figures to this JSON file")
 

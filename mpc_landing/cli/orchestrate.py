@@ -111,10 +111,15 @@ def check_params_file(path, node: str, namespace: str = "") -> None:
                          f"{keys}); key it '/**/{node}' so it applies under any namespace")
 
 
-def node_command(node: str, sim_time: bool, namespace: str = "", extra_params=()) -> list:
+def node_command(node: str, sim_time: bool, namespace: str = "", extra_params=(),
+                 executor: str | None = None) -> list:
     """The command line that runs ``node`` with its shipped params file (if it has one);
-    ValueError if that file would not reach the node under ``namespace``."""
-    cmd = [sys.executable, "-m", f"mpc_landing.nodes.{node}", "--ros-args"]
+    ValueError if that file would not reach the node under ``namespace``. ``executor``:
+    ``events`` | ``single`` (None: the node's default, events)."""
+    cmd = [sys.executable, "-m", f"mpc_landing.nodes.{node}"]
+    if executor is not None:
+        cmd += ["--executor", executor]
+    cmd.append("--ros-args")
     params = config_dir() / f"{node}.yaml"
     if params.exists():
         check_params_file(params, node, namespace)
@@ -195,7 +200,7 @@ def _pump(name: str, stream, out) -> None:
 def start(profile: str, namespace: str = "", record: str | None = None,
           overrides: dict | None = None,
           mavlink_ports: tuple[int, int] | None = None, composed: bool = False,
-          timing: str = "lockstep") -> list[NodeProcess]:
+          timing: str = "lockstep", executor: str | None = None) -> list[NodeProcess]:
     """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...];
     ``mavlink_ports`` see :func:`profile_params`. ``composed``: the flight nodes in one
     ``onboard`` process; ``timing`` ``realtime``: sim_plant steps on the wall clock without
@@ -235,9 +240,12 @@ def start(profile: str, namespace: str = "", record: str | None = None,
                 import tempfile
 
                 cmds.append(("onboard", composed_command(
-                    inside, sim_time, namespace, per_node, tempfile.mkdtemp(prefix="run_"))))
+                    inside, sim_time, namespace, per_node, tempfile.mkdtemp(prefix="run_"),
+                    executor)))
             continue
-        cmds.append((node, node_command(node, sim_time, namespace, per_node[node])))
+        # The recorder keeps its own executor (raw subscriptions: SingleThreadedExecutor).
+        cmds.append((node, node_command(node, sim_time, namespace, per_node[node],
+                                        None if node == "recorder" else executor)))
     try:
         for node, cmd in cmds:
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -419,12 +427,13 @@ def mission_end(mode: str | None, armed: bool | None,
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
         record: str | None = None, overrides: dict | None = None,
         mavlink_ports: tuple[int, int] | None = None, composed: bool = False,
-        timing: str = "lockstep") -> int:
+        timing: str = "lockstep", executor: str | None = None) -> int:
     """Run the graph until mission end, a node's death, Ctrl-C or ``time_limit_s`` of wall
     time. Returns 0 when the mission ended in LANDED, 130 on Ctrl-C, 1 otherwise."""
     from rclpy.executors import ExternalShutdownException
 
-    nodes = start(profile, namespace, record, overrides, mavlink_ports, composed, timing)
+    nodes = start(profile, namespace, record, overrides, mavlink_ports, composed, timing,
+                  executor)
     monitor = None
     outcome, why = 1, "time limit"
     reported_failsafe = ""
@@ -528,7 +537,7 @@ def cli_main(args) -> int:
         return 2
     try:
         return run(args.profile, args.namespace, args.time_limit, args.record, overrides,
-                   ports, args.composed, args.timing)
+                   ports, args.composed, args.timing, getattr(args, "executor", None))
     except KeyboardInterrupt:        # while the nodes were being started (they are stopped)
         print("[orchestrator] interrupted while starting the graph", flush=True)
         return 130

@@ -28,29 +28,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.utilities import remove_ros_args
 
 from mpc_landing.nodes.guidance import GuidanceNode
 from mpc_landing.nodes.mocap_bridge import MocapBridge
 from mpc_landing.nodes.mpc_controller import MpcController
-from mpc_landing.nodes.runtime import run_graph
+from mpc_landing.nodes.runtime import EXECUTORS, make_executor, run_graph
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
 
 #: The flight nodes, in start order (producers first).
 FLIGHT_NODES = (MocapBridge, TargetEstimatorNode, GuidanceNode, MpcController)
-EXECUTORS = ("events", "single")
-
-
-def make_executor(kind: str, context=None):
-    """The executor by name (see the module docstring)."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context)
-    if kind == "single":
-        return SingleThreadedExecutor(context=context)
-    raise ValueError(f"executor: {kind!r} is not one of {', '.join(EXECUTORS)}")
 
 
 def node_classes(px4_bridge: bool) -> tuple:

@@ -109,6 +109,8 @@ class Recorder(Node):
     NODE_NAME = "recorder"
     #: Closing a long bag (summary, metadata.yaml) may take seconds on a slow disk [s].
     TEARDOWN_LIMIT_S = 30.0
+    #: rclpy 7.1's EventsExecutor cannot take raw (serialized) messages: SystemError.
+    DEFAULT_EXECUTOR = "single"
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)

@@ -232,14 +232,68 @@ def dump_stacks_on_signal() -> bool:
         return False
 
 
+#: The executors a node process can spin on (``--executor``; ``events`` the default).
+EXECUTORS = ("events", "single")
+
+
+def make_executor(kind: str, context=None):
+    """``events``: rclpy's ``EventsExecutor`` (``rclpy.experimental``; the middleware's
+    events wake the callbacks, no wait set rebuilt per spin: about half the CPU of the
+    ``SingleThreadedExecutor`` here, ``mpc-landing bench graph`` compares them); ``single``:
+    the ``SingleThreadedExecutor``, for comparison or should the experimental one misbehave."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor: {kind!r} is not one of {', '.join(EXECUTORS)}")
+
+
+def executor_option(argv, default: str = "events") -> str:
+    """The ``--executor KIND`` of a node's own (non-ROS) arguments, ``default`` when absent;
+    StartupError naming any other argument (nothing is silently ignored)."""
+    own, inside = [], False
+    for tok in list(argv)[1:]:       # not rclpy's remove_ros_args: it parses the params
+        if tok == "--ros-args":      # files (a traceback for a bad one; check_ros_args
+            inside = True            # names it in one line)
+        elif tok == "--" and inside:
+            inside = False
+        elif not inside:
+            own.append(tok)
+    kind = default
+    rest = iter(own)
+    for tok in rest:
+        if tok == "--executor" or tok.startswith("--executor="):
+            kind = tok.split("=", 1)[1] if "=" in tok else next(rest, "")
+            if kind not in EXECUTORS:
+                raise StartupError(f"--executor {kind!r}: expected one of {', '.join(EXECUTORS)}")
+        else:
+            raise StartupError(f"unknown argument {tok!r} (node arguments: --executor "
+                               f"{'|'.join(EXECUTORS)}; ROS arguments go after --ros-args)")
+    return kind
+
+
 def run_node(node_cls, args=None) -> int:
     """The Jazzy main for any of the package's nodes; returns the process exit code:
     0 after a shutdown request (SIGINT/SIGTERM) or the context ending, 2 on bad parameters
     or a refused command line, 130 when repeated signals cut the cleanup short, 3
-    (``EXIT_TEARDOWN_HUNG``) when the teardown hung."""
+    (``EXIT_TEARDOWN_HUNG``) when the teardown hung. ``--executor events|single`` before
+    ``--ros-args`` picks the executor (:func:`make_executor`); a node class may set
+    ``DEFAULT_EXECUTOR`` (the recorder does: rclpy 7.1's EventsExecutor fails on raw
+    subscriptions, "SystemError: null argument to internal routine")."""
     name = getattr(node_cls, "NODE_NAME", node_cls.__name__)
+    argv = sys.argv if args is None else list(args)
+    try:
+        kind = executor_option(argv, getattr(node_cls, "DEFAULT_EXECUTOR", "events"))
+        if kind == "events" and getattr(node_cls, "DEFAULT_EXECUTOR", "events") != "events":
+            raise StartupError(f"--executor events: {name} cannot run on it (see "
+                               f"DEFAULT_EXECUTOR); use --executor single")
+    except StartupError as exc:
+        _fatal(name, str(exc))
+        return 2
     return run_graph(name, lambda: [node_cls()],
-                     lambda context: SingleThreadedExecutor(context=context), args,
+                     lambda context: make_executor(kind, context), argv,
                      teardown_limit_s=getattr(node_cls, "TEARDOWN_LIMIT_S", TEARDOWN_LIMIT_S))
 
 
