@@ -24,8 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
 
 from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
 from mpc_landing.core.flight.schema import param, validate
@@ -126,6 +124,10 @@ class TargetEstimator:
         self._v = np.zeros(3)
         # kalman
         n = 3 * self._order
+        # Imported here: filterpy pulls in scipy.stats (~1.4 s, tens of MB), which the nodes
+        # that only read the estimator's settings (node_params) must not pay for.
+        from filterpy.kalman import KalmanFilter
+
         self._kf = KalmanFilter(dim_x=n, dim_z=3)
         self._kf.H = np.hstack([np.eye(3), np.zeros((3, n - 3))])
         self._kf.R = np.eye(3) * self.cfg.measurement_noise ** 2
@@ -229,6 +231,8 @@ class TargetEstimator:
         """
         if self._q_cache is not None and self._q_cache[0] == dt:
             return self._q_cache[1]
+        from filterpy.common import Q_continuous_white_noise
+
         q = Q_continuous_white_noise(self._order, dt, self.cfg.process_noise, block_size=3,
                                      order_by_dim=False)
         self._q_cache = (dt, q)
