@@ -189,3 +189,67 @@ def test_config_validation_names_the_key():
         from_mapping(EstimatorConfig, {"process_noise": -1.0})
     with pytest.raises(ConfigError, match="cutof_hz"):
         from_mapping(EstimatorConfig, {"cutof_hz": 2.0})
+
+
+# --- the coordinated-turn model ------------------------------------------------------------
+
+from mpc_landing.core.flight import estimator as est_mod  # noqa: E402
+
+
+@pytest.mark.parametrize("w", [0.8, -1.3, 1e-9, 0.0])
+def test_ct_jacobian_matches_finite_differences(w):
+    x = np.array([0.3, -1.2, 0.25, 0.9, -0.4, 0.05, w])
+    dt = 0.04
+    f = est_mod.ct_jacobian(x, dt)
+    num = np.zeros((7, 7))
+    for j in range(7):
+        h = np.zeros(7)
+        h[j] = 1e-6
+        num[:, j] = (est_mod.ct_propagate(x + h, dt) - est_mod.ct_propagate(x - h, dt)) / 2e-6
+    assert np.allclose(f, num, atol=1e-6)
+
+
+def test_ct_propagation_stays_on_the_circle():
+    r, speed = 1.5, 1.0
+    w = speed / r
+    x = np.array([r, 0.0, 0.2, 0.0, speed, 0.0, w])       # on a circle about the origin
+    for _ in range(100):
+        x = est_mod.ct_propagate(x, 0.05)
+    assert math.hypot(x[0], x[1]) == pytest.approx(r, abs=1e-9)
+    assert math.hypot(x[3], x[4]) == pytest.approx(speed, abs=1e-12)
+    assert math.atan2(x[1], x[0]) == pytest.approx(math.remainder(w * 5.0, 2 * math.pi), abs=1e-9)
+
+
+def _track_circle(model, seconds=8.0, r=1.5, speed=1.0, noise=0.005, seed=3):
+    """Velocity and acceleration errors (rms over the last half) on a noisy 50 Hz circle."""
+    rng = np.random.default_rng(seed)
+    cfg = est_mod.EstimatorConfig(model=model, process_noise=0.02 if model != "ca" else 0.5)
+    f = est_mod.TargetEstimator(cfg)
+    w = speed / r
+    ev, ea, ws = [], [], []
+    for k in range(int(seconds * 50)):
+        t = k * 0.02
+        p = np.array([r * math.cos(w * t), r * math.sin(w * t), 0.2])
+        v = np.array([-speed * math.sin(w * t), speed * math.cos(w * t), 0.0])
+        a = -w * w * np.array([p[0], p[1], 0.0])
+        e = f.update(t, PoseSample(t, p + rng.normal(0.0, noise, 3), np.array([1.0, 0, 0, 0])))
+        if t > seconds / 2:
+            ev.append(np.linalg.norm(e.velocity - v))
+            ea.append(np.linalg.norm(e.acceleration - a))
+            if model == "ct":
+                ws.append(f._kf.x[6, 0])
+    return math.sqrt(np.mean(np.square(ev))), math.sqrt(np.mean(np.square(ea))), ws
+
+
+def test_ct_follows_a_turning_platform_better_than_cv_and_ca():
+    """A 1 m/s circle of 1.5 m radius (0.67 rad/s), 5 mm noise at 50 Hz: the turn model
+    estimates the turn rate within 3 % and is at least as good as both linear models on
+    velocity (measured: 0.041 m/s rms against cv 0.071, ca 0.042) and better than ca on the
+    centripetal acceleration (0.09 m/s^2 against 0.22; cv has none: 0.67)."""
+    v_ct, a_ct, ws = _track_circle("ct")
+    v_cv, a_cv, _ = _track_circle("cv")
+    v_ca, a_ca, _ = _track_circle("ca")
+    assert np.mean(ws) == pytest.approx(1.0 / 1.5, rel=0.03)
+    assert v_ct < 0.6 * v_cv and v_ct <= v_ca
+    assert a_ct < 0.5 * a_ca and a_cv == pytest.approx(1.0 / 1.5, rel=0.01)
+    assert v_ct < 0.05 and a_ct < 0.12

@@ -11,7 +11,11 @@ Two methods (docs/design.md, "The paper", "Target velocity"):
   low-pass filter (:class:`filters.FilteredDifferentiator`);
 - ``kalman``: a filterpy ``KalmanFilter`` with a constant-velocity (``cv``) or
   constant-acceleration (``ca``) model on each axis, continuous white-noise process
-  noise, Mahalanobis gating of outliers and prediction through gaps.
+  noise, Mahalanobis gating of outliers and prediction through gaps; or ``ct``, a
+  coordinated-turn model (an extended Kalman filter on the same filterpy object: state
+  [x, y, z, vx, vy, vz, omega], the horizontal velocity turning at the turn rate omega
+  [rad/s], z constant-velocity), whose prediction follows the arc a turning robot drives
+  and whose acceleration is the centripetal one (-omega vy, omega vx, 0).
 
 Both report ``detected = False`` once no measurement was accepted for ``lost_timeout``.
 The filter state lives at the stamp of the last measurement; every output is extrapolated
@@ -33,6 +37,9 @@ METHOD_PAPER = "paper"
 METHOD_KALMAN = "kalman"
 MODEL_CV = "cv"
 MODEL_CA = "ca"
+MODEL_CT = "ct"
+#: Below this turn angle per prediction the coordinated-turn model uses its Taylor series [rad].
+_SERIES_BELOW = 1e-4
 
 
 @dataclass(frozen=True)
@@ -55,7 +62,9 @@ class EstimatorConfig:
     max_gap: float = param(0.5, "s", "[paper] a measurement gap longer than this restarts the "
                            "differentiator", "(0, 10]")
     model: str = param(MODEL_CV, "", "[kalman] 'cv' constant velocity or 'ca' constant "
-                       "acceleration, per axis", choices=(MODEL_CV, MODEL_CA))
+                       "acceleration, per axis; 'ct' coordinated turn (horizontal velocity "
+                       "turning at an estimated rate, for platforms that steer)",
+                       choices=(MODEL_CV, MODEL_CA, MODEL_CT))
     process_noise: float = param(0.02, "m^2/s^3 (cv), m^2/s^5 (ca)", "[kalman] spectral "
                                  "density of the white acceleration (cv) or jerk (ca) driving "
                                  "each axis; 0.02 (cv): with 5 mm camera noise at 50 Hz the "
@@ -79,8 +88,60 @@ class EstimatorConfig:
     initial_acceleration_std: float = param(1.0, "m/s^2", "[kalman, ca] prior standard "
                                             "deviation of the acceleration", "(0, 20]")
 
+    turn_rate_noise: float = param(0.5, "rad^2/s^3", "[kalman, ct] spectral density of the "
+                                   "white noise driving the turn rate; 0.5: a ground robot "
+                                   "that changes its turn rate by ~1 rad/s within a second "
+                                   "is followed in a few tenths of a second", "(0, 100]")
+    initial_turn_rate_std: float = param(0.5, "rad/s", "[kalman, ct] prior standard "
+                                         "deviation of the turn rate", "(0, 10]")
+
     def __post_init__(self) -> None:
         validate(self)
+
+
+def ct_propagate(x: np.ndarray, dt: float) -> np.ndarray:
+    """The coordinated-turn motion over ``dt`` [s] of x = [x, y, z, vx, vy, vz, omega]
+    [m; m/s; rad/s; map]: the horizontal velocity turns by omega dt, the position follows
+    the arc, z moves at vz. Below ``|omega dt| < _SERIES_BELOW`` the closed form is replaced
+    by its Taylor series (the closed form divides by omega)."""
+    px, py, pz, vx, vy, vz, w = (float(v) for v in x)
+    th = w * dt
+    if abs(th) < _SERIES_BELOW:
+        a, b = th * dt / 2.0, th * th * dt / 6.0            # (1-c)/w and dt - s/w, series
+        cc, ss = 1.0 - th * th / 2.0, th
+        return np.array([px + (dt - b) * vx - a * vy, py + a * vx + (dt - b) * vy,
+                         pz + vz * dt, cc * vx - ss * vy, ss * vx + cc * vy, vz, w])
+    s, c = math.sin(th), math.cos(th)
+    return np.array([px + (s * vx - (1.0 - c) * vy) / w, py + ((1.0 - c) * vx + s * vy) / w,
+                     pz + vz * dt, c * vx - s * vy, s * vx + c * vy, vz, w])
+
+
+def ct_jacobian(x: np.ndarray, dt: float) -> np.ndarray:
+    """d ct_propagate / dx at ``x`` (7 x 7), analytic (its series below ``_SERIES_BELOW``)."""
+    vx, vy, w = float(x[3]), float(x[4]), float(x[6])
+    f = np.eye(7)
+    f[2, 5] = dt
+    th = w * dt
+    if abs(th) < _SERIES_BELOW:
+        t2, t3 = dt * dt, dt * dt * dt
+        f[0, 3], f[0, 4] = dt - w * w * t3 / 6.0, -w * t2 / 2.0
+        f[1, 3], f[1, 4] = w * t2 / 2.0, dt - w * w * t3 / 6.0
+        f[3, 3], f[3, 4] = 1.0 - th * th / 2.0, -th
+        f[4, 3], f[4, 4] = th, 1.0 - th * th / 2.0
+        f[0, 6] = -vy * t2 / 2.0 - vx * w * t3 / 3.0
+        f[1, 6] = vx * t2 / 2.0 - vy * w * t3 / 3.0
+        f[3, 6] = -vy * dt - vx * w * t2
+        f[4, 6] = vx * dt - vy * w * t2
+        return f
+    s, c = math.sin(th), math.cos(th)
+    f[0, 3], f[0, 4] = s / w, -(1.0 - c) / w
+    f[1, 3], f[1, 4] = (1.0 - c) / w, s / w
+    f[3, 3], f[3, 4], f[4, 3], f[4, 4] = c, -s, s, c
+    f[0, 6] = (dt * (c * vx - s * vy)) / w - (s * vx - (1.0 - c) * vy) / (w * w)
+    f[1, 6] = (dt * (s * vx + c * vy)) / w - ((1.0 - c) * vx + s * vy) / (w * w)
+    f[3, 6] = -dt * (s * vx + c * vy)
+    f[4, 6] = dt * (c * vx - s * vy)
+    return f
 
 
 def extrapolate(est: TargetEstimate, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +168,8 @@ class TargetEstimator:
 
     def __init__(self, cfg: EstimatorConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else EstimatorConfig()
-        self._order = 3 if self.cfg.model == MODEL_CA else 2  # states per axis
+        self._ct = self.cfg.model == MODEL_CT
+        self._order = 3 if self.cfg.model == MODEL_CA else 2  # states per axis (cv, ca)
         self._q_cache: tuple[float, np.ndarray] | None = None
         self.accepted = 0
         self.rejected_gate = 0
@@ -123,7 +185,7 @@ class TargetEstimator:
         self._p = np.zeros(3)
         self._v = np.zeros(3)
         # kalman
-        n = 3 * self._order
+        n = 7 if self._ct else 3 * self._order
         # Imported here: filterpy pulls in scipy.stats (~1.4 s, tens of MB), which the nodes
         # that only read the estimator's settings (node_params) must not pay for.
         from filterpy.kalman import KalmanFilter
@@ -192,7 +254,8 @@ class TargetEstimator:
 
     @property
     def covariance(self) -> np.ndarray:
-        """[kalman] State covariance at the last measurement (state order p, v[, a] x 3)."""
+        """[kalman] State covariance at the last measurement (state order p, v[, a] x 3; ct:
+        x, y, z, vx, vy, vz, omega)."""
         return self._kf.P.copy()
 
     # --- internals ------------------------------------------------------------------------
@@ -201,6 +264,10 @@ class TargetEstimator:
         dt = t - self._t_meas
         if self.cfg.method == METHOD_PAPER:
             return self._p + self._v * dt, self._v.copy(), np.zeros(3)
+        if self._ct:
+            x = ct_propagate(self._kf.x.reshape(-1), dt)
+            w = x[6]
+            return x[0:3].copy(), x[3:6].copy(), np.array([-w * x[4], w * x[3], 0.0])
         x = (self._transition(dt) @ self._kf.x).reshape(-1)
         p, v = x[0:3], x[3:6]
         a = x[6:9] if self._order == 3 else np.zeros(3)
@@ -265,10 +332,16 @@ class TargetEstimator:
             return
         dt = tm - self._t_meas
         kf = self._kf
-        kf.F = self._transition(dt)
-        kf.Q = self._process_noise(dt)
         x_prior, p_prior = kf.x.copy(), kf.P.copy()
-        kf.predict()
+        if self._ct:
+            # The EKF prediction: the nonlinear mean, the covariance through the Jacobian.
+            f = ct_jacobian(kf.x.reshape(-1), dt)
+            kf.x = ct_propagate(kf.x.reshape(-1), dt).reshape(-1, 1)
+            kf.P = f @ kf.P @ f.T + self._ct_process_noise(dt)
+        else:
+            kf.F = self._transition(dt)
+            kf.Q = self._process_noise(dt)
+            kf.predict()
         innov = z.reshape(3, 1) - kf.H @ kf.x
         s = kf.H @ kf.P @ kf.H.T + kf.R
         d = math.sqrt(float((innov.T @ np.linalg.solve(s, innov)).item()))
@@ -286,7 +359,23 @@ class TargetEstimator:
         kf.update(z.reshape(3, 1))
         self._accept(tm)
 
+    def _ct_process_noise(self, dt: float) -> np.ndarray:
+        """[ct] White acceleration on each axis's (p, v) (the cv model's Q, spectral density
+        ``process_noise``) and a random walk of the turn rate (``turn_rate_noise``)."""
+        q = np.zeros((7, 7))
+        q[:6, :6] = self._process_noise(dt)
+        q[6, 6] = self.cfg.turn_rate_noise * dt
+        return q
+
     def _init_kalman(self, z: np.ndarray) -> None:
+        if self._ct:
+            self._kf.x = np.concatenate([z, np.zeros(4)]).reshape(-1, 1)
+            self._kf.P = np.diag([self.cfg.measurement_noise ** 2] * 3
+                                 + [self.cfg.initial_velocity_std ** 2] * 3
+                                 + [self.cfg.initial_turn_rate_std ** 2])
+            self._gated_in_row = 0
+            self.resets += 1
+            return
         n = 3 * self._order
         x = np.zeros((n, 1))
         x[0:3, 0] = z
