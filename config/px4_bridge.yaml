@@ -20,7 +20,16 @@
     source_system: 1                # [-] own system id: the autopilot's, as an onboard computer; in [1, 255]
     source_component: 191           # [-] own component id (191: onboard computer); in [1, 255]
     rate_hz: 50.0                   # [Hz] setpoint streaming and session tick rate; in [5, 500]
+    receive_rate_hz: 250.0          # [Hz] how often the link is read (PX4's TIMESYNC is answered on receipt: PX4 uses only round trips under 10 ms); in [50, 2000]
     heartbeat_period_s: 1.0         # [s] own HEARTBEAT period; in [0.1, 5]
     signing_key_file: ""            # MAVLink 2 signing key file (32 raw bytes or 64 hex digits); empty: no signing. When set, every frame sent is signed and unsigned frames are refused (PX4 needs the same key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)
     signing_link_id: 0              # [-] MAVLink 2 signing link id of this link; in [0, 255]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
+    odometry:
+      enabled: true                 # forward uav/pose (+ uav/twist) to PX4 as ODOMETRY so EKF2 fuses the mocap (EKF2_EV_CTRL); false: PX4 has its own position source
+      rate_hz: 50.0                 # [Hz] at most this many ODOMETRY per second, each new pose once (uav/pose comes at 50 Hz; EKF2 wants >= 30 Hz); in [30, 250]
+      position_std_m: 0.005         # [m] standard deviation of the mocap position in pose_covariance (EKF2 takes max(this, EKF2_EVP_NOISE)); in (0, 10]
+      attitude_std_rad: 0.02        # [rad] standard deviation of the mocap roll, pitch and yaw in pose_covariance (EKF2_EVA_NOISE is the floor); in (0, 3]
+      velocity_std_mps: 0.05        # [m/s] standard deviation of the uav/twist velocity in velocity_covariance (EKF2_EVV_NOISE is the floor); in (0, 10]
+      use_px4_noise: false          # send NaN as the first covariance element, so EKF2 uses its own EKF2_EVP_NOISE / EKF2_EVA_NOISE / EKF2_EVV_NOISE instead of the values above
+      send_velocity: true           # send uav/twist's velocity (in body FRD) when it has the pose's stamp; else the velocity is NaN (unknown); EKF2 fuses it only with EKF2_EV_CTRL bit 2 (15)

@@ -9,7 +9,7 @@ naming the parameter."""
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import (
     SIM_TIME,
@@ -25,7 +25,7 @@ from std_srvs.srv import Trigger
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.offboard import Px4Status
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint
+from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample, TwistSample
 from mpc_landing.core.sim.px4_peer import Px4Peer
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import StartupError
@@ -43,10 +43,13 @@ def test_bridge_gets_peer_to_offboard_and_armed():
     with private_context(args) as ctx:
         node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
         tick = take_over_timer(node, node._on_tick)     # the 50 Hz steady tick
+        take_over_timer(node, node._on_receive)         # the link is read at the tick only
         helper = rclpy.create_node("test_helper", context=ctx)
         pub_att = helper.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", pipeline_qos())
         pub_thr = helper.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", pipeline_qos())
         pub_arm = helper.create_publisher(Bool, "guidance/arm", latched_qos())
+        pub_pose = helper.create_publisher(PoseStamped, "uav/pose", pipeline_qos())
+        pub_twist = helper.create_publisher(TwistStamped, "uav/twist", pipeline_qos())
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(helper)
@@ -108,6 +111,22 @@ def test_bridge_gets_peer_to_offboard_and_armed():
             assert step_until(lambda: batteries, 3.0)
             assert 14.0 <= batteries[-1].voltage <= 16.8 and batteries[-1].percentage <= 1.0
             assert peer.counts["COMMAND_LONG"] and not any("forced" in e for _, e in peer.events)
+            # Mocap into PX4: uav/pose + uav/twist of one stamp -> one ODOMETRY (NED/FRD,
+            # VISION, the stamp in us); PX4's TIMESYNC requests were answered.
+            pose_t = clock.t
+            pose = PoseSample(pose_t, np.array([1.0, 2.0, 3.0]), q)
+            pub_pose.publish(conv.pose_to_msg(pose, "map"))
+            pub_twist.publish(conv.twist_to_msg(TwistSample(pose_t, np.array([0.0, 0.0, -0.5]),
+                                                            np.zeros(3)), "map"))
+            assert step_until(lambda: peer.odometry is not None, 1.0)
+            odo = peer.odometry[1]
+            assert odo.time_usec == round(pose_t * 1e6)
+            assert (odo.x, odo.y, odo.z) == pytest.approx((2.0, 1.0, -3.0))
+            assert np.allclose(odo.q, frames.quat_map_flu_to_ned_frd(q), atol=1e-6)
+            assert (odo.frame_id, odo.child_frame_id, odo.estimator_type) == (1, 12, 2)
+            v_frd = frames.rotmat_from_quat(np.array(odo.q)).T @ np.array([0.0, 0.0, 0.5])
+            assert np.allclose([odo.vx, odo.vy, odo.vz], v_frd, atol=1e-6)
+            assert node.link.counts["timesync_answered"] > 0
             # The explicit kill: a forced disarm in flight.
             assert kill.wait_for_service(timeout_sec=10.0)      # discovery: a hang guard only
             fut = kill.call_async(Trigger.Request())

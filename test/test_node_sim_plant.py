@@ -300,6 +300,7 @@ def test_mavlink_mode_flies_through_px4_bridge_and_auto_lands_on_offboard_loss(t
             Parameter("url", value=f"udpin:127.0.0.1:{send}")])
         rig.ex.add_node(bridge)
         bridge_tick = take_over_timer(bridge, bridge._on_tick)
+        take_over_timer(bridge, bridge._on_receive)      # the link is read at the tick only
         peer, node = rig.node.peer, rig.node
         wall = DrivenWall(node)
         streaming = [True]

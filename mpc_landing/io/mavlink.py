@@ -30,6 +30,7 @@ import math
 import socket
 import time
 
+from mpc_landing.core.flight.external_vision import OdometryFields, timesync_reply
 from mpc_landing.core.flight.offboard import (
     FORCE_DISARM_MAGIC,
     MAV_AUTOPILOT_PX4,
@@ -235,9 +236,15 @@ class MavlinkSender:
             mav_cmd, p = command_long_params(tick.command)
             mav.command_long_send(self.target_system, self.target_component, mav_cmd, 0, *p)
 
+    def send_odometry(self, fields: OdometryFields) -> None:
+        """One ODOMETRY (mocap as external vision for EKF2), to the locked autopilot."""
+        self.link.mav.odometry_send(*fields.send_args())
+        self.counts["tx.ODOMETRY"] += 1
+
     def receive(self, session: OffboardSession, now: float, max_messages: int = 200) -> int:
         """Feed PX4's HEARTBEAT, COMMAND_ACK, EXTENDED_SYS_STATE, SYS_STATUS and
-        BATTERY_STATUS (non-blocking) into ``session``; returns the messages read."""
+        BATTERY_STATUS (non-blocking) into ``session``, and answer PX4's TIMESYNC at once
+        with ``now`` [s, the clock of the ODOMETRY stamps]; returns the messages read."""
         msgs = self.link.recv(max_messages)
         for msg, addr in msgs:
             self._dispatch(session, now, msg, addr)
@@ -282,6 +289,11 @@ class MavlinkSender:
                 self.counts["ack_for_another"] += 1
                 return
             session.command_ack(now, msg.command, msg.result)
+        elif kind == "TIMESYNC":
+            reply = timesync_reply(msg.tc1, msg.ts1, int(round(now * 1e9)))
+            if reply is not None:
+                self.link.mav.timesync_send(*reply)
+                self.counts["timesync_answered"] += 1
         elif kind == "EXTENDED_SYS_STATE":
             session.px4_landed_state(now, msg.landed_state)
         elif kind == "SYS_STATUS":

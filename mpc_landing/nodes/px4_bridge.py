@@ -7,14 +7,18 @@ Topics and services (names relative; design in ``docs/px4_link.md``):
 |---|---|---|---|---|
 | sub | ``mpc/attitude_setpoint`` + ``mpc/thrust_setpoint`` | QuaternionStamped, Vector3Stamped | pipeline | paired by equal stamp; attitude FLU -> ``map`` |
 | sub | ``guidance/arm`` | std_msgs/Bool | latched | True: OFFBOARD + arm; True -> False: touchdown confirmed |
-| sub | ``uav/twist`` | TwistStamped | pipeline | vertical velocity [m/s; map] for the failsafe setpoint's descent |
-| sub | ``uav/pose`` | PoseStamped | pipeline | diagnostics only (its age) |
+| sub | ``uav/twist`` | TwistStamped | pipeline | vertical velocity [m/s; map] for the failsafe setpoint's descent; the ODOMETRY velocity |
+| sub | ``uav/pose`` | PoseStamped | pipeline | forwarded to PX4 as ODOMETRY (``odometry.*``), and its age in the diagnostics |
 | pub | ``px4/state`` | std_msgs/String | latched, on change | JSON of :class:`offboard.Px4Status`: known, armed, mode, landed_state, authority, left_offboard, joined_in_flight, phase, failsafe |
 | pub | ``px4/battery`` | sensor_msgs/BatteryState | latched, on every SYS_STATUS / BATTERY_STATUS | voltage [V], current [A], percentage [0..1] |
 | pub | ``/diagnostics`` | DiagnosticArray, "px4_bridge: link" | diagnostics | link, lock, ignored messages by reason, session counts |
 | srv | ``px4_bridge/kill`` | std_srvs/Trigger | | forced disarm (param2 21196), a motor kill, until PX4 reports disarmed |
 
-Sends SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.flight.frames`),
+Sends ODOMETRY of every new ``uav/pose`` (LOCAL_NED / BODY_FRD, estimator VISION, the
+covariance of ``odometry.*``; :mod:`mpc_landing.core.flight.external_vision`) so EKF2 fuses
+the mocap, answers PX4's TIMESYNC on receipt (the link is read at ``receive_rate_hz``) so
+PX4 maps the ODOMETRY stamps onto its clock, and sends
+SET_ATTITUDE_TARGET (FRD -> NED, converted in :mod:`mpc_landing.core.flight.frames`),
 the mode and arm commands the session decides, and a 1 Hz HEARTBEAT as
 MAV_TYPE_ONBOARD_CONTROLLER. It never arms or switches mode on its own initiative, only on
 an arm request; on stale setpoints in flight it streams a level failsafe setpoint for
@@ -41,6 +45,7 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
+from mpc_landing.core.flight.external_vision import VisionForwarder
 from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
 from mpc_landing.core.flight.node_params import Px4BridgeParams
 from mpc_landing.core.flight.offboard import OffboardSession, load_signing_key
@@ -94,6 +99,7 @@ class Px4Bridge(Node):
         self.link = MavlinkSender(self.mav_link, p["target_system"], p["target_component"])
         self.counts: collections.Counter = collections.Counter()
         self.pairer = SetpointPairer(max_pending=_PAIR_DEPTH)
+        self.vision = VisionForwarder(root.odometry)
         self._pose_t: float | None = None
         self._state_text = ""
         self._phase = "idle"
@@ -112,6 +118,7 @@ class Px4Bridge(Node):
         self._health = Health()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
+        self.create_timer(1.0 / p["receive_rate_hz"], self._on_receive, clock=steady)
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat, clock=steady)
         self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
         self.get_logger().info(f"MAVLink {url}: target {p['target_system']}/"
@@ -154,21 +161,39 @@ class Px4Bridge(Node):
         return response
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        self._pose_t = conv.stamp_to_sec(msg.header.stamp)
+        pose = conv.pose_from_msg(msg)
+        self._pose_t = pose.t
+        self._send_odometry(self.vision.pose(pose.t, pose.position, pose.orientation))
 
     def _on_twist(self, msg: TwistStamped) -> None:
-        self.session.vertical_velocity(conv.stamp_to_sec(msg.header.stamp),
-                                       float(msg.twist.linear.z))
+        twist = conv.twist_from_msg(msg)
+        self.session.vertical_velocity(twist.t, float(twist.linear[2]))
+        self._send_odometry(self.vision.twist(twist.t, twist.linear))
+
+    def _send_odometry(self, messages) -> None:
+        for fields in messages:
+            try:
+                self.link.send_odometry(fields)
+            except OSError as exc:
+                self.counts["send_errors"] += 1
+                self.get_logger().warn(f"MAVLink send (ODOMETRY): {exc}",
+                                       throttle_duration_sec=1.0)
 
     # --- the loop ------------------------------------------------------------------------
 
-    def _on_tick(self) -> None:
-        now = self._now()
+    def _receive(self, now: float) -> None:
         try:
             self.link.receive(self.session, now)
         except OSError as exc:
             self.counts["receive_errors"] += 1
             self.get_logger().warn(f"MAVLink receive: {exc}", throttle_duration_sec=1.0)
+
+    def _on_receive(self) -> None:
+        self._receive(self._now())
+
+    def _on_tick(self) -> None:
+        now = self._now()
+        self._receive(now)
         tick = self.session.tick(now)
         self._phase = tick.phase
         try:
@@ -243,6 +268,7 @@ class Px4Bridge(Node):
             **{f"link.{k}": v for k, v in sorted(self.link.counts.items())},
             **{f"session.{k}": v for k, v in sorted(self.session.counts.items())},
             **{f"discarded_halves.{k}": v for k, v in sorted(self.pairer.discarded.items())},
+            **{f"odometry.{k}": v for k, v in sorted(self.vision.counts.items())},
         }
         self.diag.publish([Report("link", level, message, values)])
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.estimator import EstimatorConfig
+from mpc_landing.core.flight.external_vision import OdometrySettings
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
 from mpc_landing.core.flight.mpc import MPCSettings
@@ -133,6 +134,9 @@ class Px4BridgeParams(SessionSettings):
     source_component: int = param(191, "-", "own component id (191: onboard computer)",
                                   "[1, 255]")
     rate_hz: float = param(50.0, "Hz", "setpoint streaming and session tick rate", "[5, 500]")
+    receive_rate_hz: float = param(250.0, "Hz", "how often the link is read (PX4's TIMESYNC "
+                                   "is answered on receipt: PX4 uses only round trips under "
+                                   "10 ms)", "[50, 2000]")
     heartbeat_period_s: float = param(1.0, "s", "own HEARTBEAT period", "[0.1, 5]")
     signing_key_file: str = param("", "", "MAVLink 2 signing key file (32 raw bytes or 64 hex "
                                   "digits); empty: no signing. When set, every frame sent is "
@@ -140,6 +144,7 @@ class Px4BridgeParams(SessionSettings):
                                   "key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)")
     signing_link_id: int = param(0, "-", "MAVLink 2 signing link id of this link", "[0, 255]")
     diagnostics_period_s: float = _diagnostics_period()
+    odometry: OdometrySettings = field(default_factory=OdometrySettings)
 
     def __post_init__(self) -> None:
         validate(self)

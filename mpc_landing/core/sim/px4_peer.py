@@ -52,6 +52,10 @@ RESTORE_DELAY_S = 1.0
 #: Stream periods [s]: HEARTBEAT 1 Hz, EXTENDED_SYS_STATE and SYS_STATUS 5 Hz, BATTERY_STATUS
 #: 1 Hz (what PX4 streams to an onboard link, docs/px4_facts.md).
 HEARTBEAT_PERIOD_S, STATE_PERIOD_S, BATTERY_PERIOD_S = 1.0, 0.2, 1.0
+#: PX4 sends TIMESYNC requests at 10 Hz on an onboard link [s]
+#: (src/modules/mavlink/mavlink_main.cpp, the timesync stream); it uses only round trips
+#: under 10 ms (src/lib/timesync/Timesync.hpp, MAX_RTT_SAMPLE).
+TIMESYNC_PERIOD_S, TIMESYNC_MAX_RTT_S = 0.1, 0.010
 #: A 4S battery: full and empty voltages [V] and the hover endurance [s] (remaining falls
 #: linearly with armed time; only for the state topics, the plant does not sag).
 BATTERY_FULL_V, BATTERY_EMPTY_V, BATTERY_ENDURANCE_S = 16.8, 14.0, 900.0
@@ -136,7 +140,12 @@ class Px4Peer:
         self._low_thrust_since: float | None = None
         self._last_thrust: float | None = None
         self._armed_t: float | None = None
-        self._next = {"hb": None, "state": None, "battery": None}
+        self._next = {"hb": None, "state": None, "battery": None, "timesync": None}
+        #: TIMESYNC round trips answered by the companion: (now [s], rtt [s], offset [s] =
+        #: companion clock - own clock), those under TIMESYNC_MAX_RTT_S only, as PX4.
+        self.timesync: list[tuple[float, float, float]] = []
+        #: The newest ODOMETRY received: (now [s], the pymavlink message).
+        self.odometry: tuple[float, object] | None = None
         self._v1 = signing_key is None  # MAVLink 1 until the peer speaks 2, as PX4 does
         self.events: list[tuple[float, str]] = []
         self.counts: collections.Counter = collections.Counter()
@@ -210,6 +219,8 @@ class Px4Peer:
             volts, amps, pct = self._battery(now)
             self._send(m.MAVLink_sys_status_message(0, 0, 0, 0, int(volts * 1000),
                                                     int(amps * 100), pct, 0, 0, 0, 0, 0, 0))
+        if self._due("timesync", now, TIMESYNC_PERIOD_S):
+            self._send(m.MAVLink_timesync_message(0, int(round(now * 1e9))))
         if self._due("battery", now, BATTERY_PERIOD_S):
             volts, amps, pct = self._battery(now)
             cells = [int(volts * 1000 / BATTERY_CELLS)] * BATTERY_CELLS
@@ -331,6 +342,17 @@ class Px4Peer:
                 self._low_thrust_since = None
         elif kind == "COMMAND_LONG" and self._targets_me(msg):
             self._command(msg, now)
+        elif kind == "ODOMETRY":
+            self.odometry = (now, msg)
+        elif kind == "TIMESYNC" and msg.tc1 != 0:
+            # A reply to our request (PX4's MavlinkTimesync::handle_message, tc1 > 0).
+            now_ns = int(round(now * 1e9))
+            rtt = (now_ns - int(msg.ts1)) * 1e-9
+            if 0.0 <= rtt <= TIMESYNC_MAX_RTT_S:
+                offset = (int(msg.tc1) - (int(msg.ts1) + now_ns) / 2.0) * 1e-9
+                self.timesync.append((now, rtt, offset))
+            else:
+                self.counts["timesync_high_rtt"] += 1
 
     def _ack(self, msg, result: int) -> None:
         self._send(self._mavlink.MAVLink_command_ack_message(
