@@ -269,3 +269,57 @@ def test_auto_land_descends_then_declares_the_landing_after_contact():
     assert al.command(1.0 + px4_peer.LAND_DETECT_S, 0.3, 0.0, True, 0.5)[2]
     al.command(2.0, 0.3, 0.0, False, 0.5)                          # a bounce restarts it
     assert not al.command(2.1 + px4_peer.LAND_DETECT_S - 0.01, 0.3, 0.0, True, 0.5)[2]
+
+
+def test_loopback_a_gcs_mode_command_during_the_failsafe_is_a_user_takeover(loop):
+    """PX4's failsafe framework (``FailsafeBase::getSelectedAction``): a change of the
+    intended mode while the fallback is active is a user takeover; OFFBOARD never comes back
+    by itself, and the bridge keeps reporting that PX4 left OFFBOARD."""
+    from pymavlink.dialects.v20 import common as mavlink2
+    loop.arm()
+    loop.run(4.0)                                 # stale: failsafe stream, then the loss
+    assert loop.peer.mode == "AUTO.LAND"
+    gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        gcs = mavlink2.MAVLink(px4_peer._UdpFile(gcs_sock, ("127.0.0.1", loop.px4_port)),
+                               srcSystem=255, srcComponent=190)
+        gcs.command_long_send(1, 1, pl.MAV_CMD_DO_SET_MODE, 0, 1, pl.PX4_MAIN_POSCTL,
+                              0, 0, 0, 0, 0)
+        loop.run(0.1)
+        assert loop.peer.mode == "POSCTL"
+        loop.run(3.0, q=LEVEL, thrust=0.55)       # setpoints stream again: no restore
+        assert loop.peer.mode == "POSCTL"
+        assert not any("OFFBOARD restored" in e for _, e in loop.peer.events)
+        st = loop.s.status(loop.t)
+        assert st.left_offboard and st.mode == "POSCTL" and st.authority == "px4"
+        assert loop.s.counts["offboard_restored"] == 0
+    finally:
+        gcs_sock.close()
+
+
+def test_sim_autopilot_restores_offboard_unless_the_user_took_over():
+    from mpc_landing.core.sim.autopilot import AUTO_LAND, OFFBOARD, OffboardFailsafe
+
+    def fly(fs, t0, t1, stream):
+        t = t0
+        while t < t1 - 1e-9:
+            if stream:
+                fs.setpoint(t)
+            fs.update(t, True, 0.0, 0.0, False, 0.5)
+            t += 0.02
+        return t
+
+    fs = OffboardFailsafe()
+    t = fly(fs, 0.0, 1.0, True)
+    t = fly(fs, t, 2.5, False)
+    assert fs.mode == AUTO_LAND
+    t_resume = t
+    t = fly(fs, t, t + 1.5, True)
+    t_back = [te for te, e in fs.events if "OFFBOARD restored" in e][0]
+    assert fs.mode == OFFBOARD and 1.0 - 1e-9 <= t_back - t_resume <= 1.0 + 0.02 + 1e-9
+    t = fly(fs, t, t + 1.5, False)
+    assert fs.mode == AUTO_LAND
+    fs.user_takeover(t, "POSCTL")
+    fly(fs, t, t + 3.0, True)
+    assert fs.mode == AUTO_LAND and fs.user_mode == "POSCTL"
+    assert sum("OFFBOARD restored" in e for _, e in fs.events) == 1

@@ -42,11 +42,23 @@ class OffboardFailsafe:
         self.of_loss_t = float(of_loss_t)
         self.restore_t = float(restore_t)
         self.mode = OFFBOARD
+        #: The user's intended mode (PX4's user_intended_mode): the restore brings it back.
+        self.user_mode = OFFBOARD
         self.events: list[tuple[float, str]] = []
         self._last: float | None = None
         self._stream_since: float | None = None
         self._armed = False
         self._autoland = AutoLand()
+
+    def user_takeover(self, t: float, mode: str) -> None:
+        """The user switched to ``mode`` (an RC mode switch, a GCS's mode command) at ``t``
+        [s]: PX4's intended mode is no longer OFFBOARD, so it is never restored (the
+        failsafe framework's user takeover, ``commander/failsafe/framework.cpp``
+        ``FailsafeBase::getSelectedAction``). The sim flies AUTO.LAND for any mode but
+        OFFBOARD (it has no other mode)."""
+        self.mode = AUTO_LAND if mode != OFFBOARD else OFFBOARD
+        self.user_mode = mode
+        self.events.append((t, f"user takeover: {mode}"))
 
     def setpoint(self, t: float) -> None:
         """A setpoint reached the autopilot at ``t`` [s]."""
@@ -71,7 +83,7 @@ class OffboardFailsafe:
             # Arming counts as the start of the stream (PX4 arms in OFFBOARD only with it,
             # after the companion asked for OFFBOARD).
             self._last = self._stream_since = t
-            self.mode = OFFBOARD
+            self.mode = self.user_mode = OFFBOARD
         self._armed = armed
         if not armed:
             return None, False
@@ -83,7 +95,8 @@ class OffboardFailsafe:
                                        f"setpoint): AUTO.LAND"))
             else:
                 return None, False
-        if (t - self._last <= STREAM_GAP_S and self._stream_since is not None
+        if (self.user_mode == OFFBOARD and t - self._last <= STREAM_GAP_S
+                and self._stream_since is not None
                 and t - self._stream_since >= self.restore_t):
             self.mode = OFFBOARD
             self.events.append((t, "setpoints back: OFFBOARD restored"))

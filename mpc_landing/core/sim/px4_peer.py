@@ -92,11 +92,19 @@ class Px4Peer:
       ``HealthAndArmingChecks/checks/offboardCheck.cpp``) while armed in OFFBOARD: AUTO.LAND
       (COM_OBL_RC_ACT without RC and position, seen in SITL). The user's intended mode stays
       OFFBOARD: the loss is a *mode fallback* (``commander/failsafe/failsafe.cpp``,
-      ``Failsafe::checkModeFallback``) whose action is removed when its condition clears
+      ``Failsafe::checkModeFallback``: recomputed at every update from
+      ``offboard_control_signal_lost`` while the user's intended mode needs the offboard
+      signal) whose action is removed when its condition clears
       (``failsafe/framework.cpp``, ``FailsafeBase::removeAction``, WhenConditionClears), so
       once setpoints stream again PX4 is back in OFFBOARD, here after ``restore_delay_s`` of
-      regained signal (about 1 s in SIH, docs/px4_facts.md), unless the user took over
-      (:meth:`user_takeover`, an RC mode switch, changes the intended mode).
+      regained signal (about 1 s in SIH, docs/px4_facts.md), unless the user took over: in
+      ``FailsafeBase::update`` a change of the user's intended mode while a failsafe action
+      is active (``want_user_takeover_mode_switch`` in ``getSelectedAction``: any mode
+      command, a GCS's DO_SET_MODE or an RC mode switch) or RC stick movement
+      (``rc_sticks_takeover_request``, intended mode POSCTL) is a *user takeover*; the
+      fallback no longer decides and the new intended mode stays (:meth:`user_takeover`,
+      or a DO_SET_MODE to another mode here). Read in UM-iRaL/PX4-Autopilot-2026 (PX4 main
+      of 2026-03-02, commit 02e73e3b6f48).
     - Landed state (EXTENDED_SYS_STATE): ON_GROUND while disarmed and, once armed, until
       the vehicle lifts off (ground contact lost, or thrust above LAND_THRUST_MAX when the
       simulator says nothing about contact); ON_GROUND again after LAND_DETECTOR_S at
