@@ -19,7 +19,8 @@
       max_age: 0.1                  # [s] a sample older than this when it arrives is stale; in (0, 5]
       future_tolerance: 0.05        # [s] a stamp may lead the receiver's clock by this much (clock skew); in [0, 1]
       quat_norm_tolerance: 0.05     # [-] | |q| - 1 | above this is rejected; within it q is normalised; in (0, 0.5]
-      frozen_count: 20              # [-] this many consecutive bit-identical poses mean tracking is lost (Motive repeats the last pose); from then on the repeats are rejected; 0 disables the check (e.g. a noise-free simulation); in [0, 10000]
+      frozen_count: 20              # [-] this many consecutive bit-identical poses of a body that was moving when they began mean tracking is lost (Motive repeats the last pose); from then on the repeats are rejected; 0 disables the check. A body at rest may repeat its pose (noise-free or quantised mocap): see frozen_min_speed; in [0, 10000]
+      frozen_min_speed: 0.05        # [m/s] identical repeats count as frozen only when the body's filtered speed was above this at the last change of pose (tracking lost in motion); a vehicle standing still is bit-identical sample to sample and is published. A frozen stream of a slow vehicle is the controller's state monitor's to catch (it knows the commanded motion). With a frame counter (push(frame=)) a frame that does not advance is frozen at once, at any speed; in [0, 10]
       jump_reacquire_count: 25      # [-] after this many consecutive jump rejections the body is taken to have really moved (re-labelled, or a long occlusion) and the track restarts; in [1, 10000]
       velocity_max_dt: 0.2          # [s] a gap longer than this restarts the velocity filter; in (0, 5]
       y_up: false                   # the mocap frame is Y-up (Motive) and is converted to map Z-up

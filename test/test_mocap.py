@@ -139,14 +139,46 @@ def test_rejects_stale_and_future_samples():
     assert proc.is_stale(1.2) and not proc.is_stale(1.08)
 
 
-def test_rejects_frozen_pose_after_n_repeats():
+def test_rejects_frozen_pose_after_n_repeats_of_a_moving_body():
     proc = MocapProcessor(MocapConfig(frozen_count=5))
-    results = [good(proc, 0.01 * k) for k in range(9)]  # 1 original + 8 identical repeats
+    for k in range(20):                                  # 0.5 m/s along x, 100 Hz
+        assert good(proc, 0.01 * k, p=(0.005 * k, 0.0, 1.0)).accepted
+    frozen = (0.005 * 19, 0.0, 1.0)
+    results = [good(proc, 0.2 + 0.01 * k, p=frozen) for k in range(8)]  # 8 identical repeats
     accepted = [r.accepted for r in results]
-    assert accepted == [True] * 5 + [False] * 4
-    assert {r.reason for r in results[5:]} == {REJECT_FROZEN}
+    assert accepted == [True] * 4 + [False] * 4
+    assert {r.reason for r in results[4:]} == {REJECT_FROZEN}
     assert proc.rejected[REJECT_FROZEN] == 4
-    assert good(proc, 0.1, p=(0.001, 0.0, 1.0)).accepted  # tracking is back
+    assert good(proc, 0.3, p=(0.15, 0.0, 1.0)).accepted  # tracking is back
+
+
+def test_a_body_at_rest_repeats_its_pose_and_is_published():
+    """Noise-free or quantised mocap of a vehicle standing on the ground is bit-identical
+    sample to sample (issue 8: uav/pose was never published, take-off impossible)."""
+    proc = MocapProcessor()                              # frozen_count 20
+    outs = [good(proc, 0.01 * k, p=(0.3, -0.2, 0.0)) for k in range(500)]   # 5 s at rest
+    assert all(r.accepted for r in outs) and proc.rejected[REJECT_FROZEN] == 0
+    assert sum(r.output is not None for r in outs) == 250                   # 50 Hz out
+    assert np.allclose(outs[-2].output.twist.linear, 0.0)
+    # Quantised to 0.1 mm: a slow creep (< frozen_min_speed) with repeats is at rest too.
+    proc = MocapProcessor()
+    for k in range(300):
+        z = round(0.00001 * k, 4)                        # 1 mm/s, quantised
+        assert good(proc, 0.01 * k, p=(0.0, 0.0, z)).accepted
+
+
+def test_frame_counter_decides_frozen_when_the_source_has_one():
+    proc = MocapProcessor()
+    p = np.array([0.0, 0.0, 0.0])
+    # Identical poses with advancing frames: at rest, accepted (even after motion).
+    for k in range(50):
+        assert proc.push(0.01 * k, p + [0.01 * k, 0, 0], Q_ID, frame=k).accepted
+    for k in range(50, 80):
+        assert proc.push(0.01 * k, p + [0.49, 0, 0], Q_ID, frame=k).accepted
+    # A frame that does not advance is frozen at once, whatever the pose.
+    res = proc.push(0.80, p + [0.5, 0, 0], Q_ID, frame=79)
+    assert not res.accepted and res.reason == REJECT_FROZEN and "frame counter" in res.detail
+    assert proc.push(0.81, p + [0.5, 0, 0], Q_ID, frame=81).accepted
 
 
 def test_frozen_check_can_be_disabled():

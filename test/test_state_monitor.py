@@ -100,6 +100,44 @@ def test_a_vehicle_standing_on_the_ground_may_repeat_its_pose():
         assert verdict.level is Trust.TRUSTED
 
 
+def test_noise_free_take_off_from_rest_publishes_until_the_thrust_should_have_lifted_it():
+    """Issue 8: a vehicle standing still repeats its pose exactly while its motors spool up
+    (thrust past 0.8 x hover on the ground). Not frozen until the thrust above hover should
+    have lifted it frozen_rise_m (5 mm); then a stream that still repeats is frozen."""
+    f = Flight(thrust=0.05, noise=0.0, p0=(0.0, 0.0, 0.0))
+    f.a = np.zeros(3)                       # held by the ground
+    pos = f.p.copy()
+    for k in range(100):                    # spool-up: 0.05 -> 1.0 x hover, in 2 s
+        f.thrust = HOVER * min(1.0, 0.1 + 0.01 * k)
+        verdict, _ = f.step(frozen=pos)
+        assert verdict.level is Trust.TRUSTED, (k, verdict.reason)
+    # Take-off thrust (1.1 x hover: 0.981 m/s^2 up) but the stream still repeats the pose:
+    # 5 mm after sqrt(2 * 0.005 / 0.981) = 0.10 s.
+    f.thrust = 1.1 * HOVER
+    t_up = f.t
+    while f.t < t_up + 0.5:
+        verdict, _ = f.step(frozen=pos)
+        if verdict.level is Trust.NONE:
+            break
+    assert verdict.level is Trust.NONE and "frozen" in verdict.reason
+    assert 0.08 <= f.t - t_up <= 0.16
+
+
+def test_frozen_in_a_slow_hover_after_take_off_is_caught():
+    """Once the vehicle has moved since the arming, a repeated pose at hover thrust is
+    frozen at the first repeat, even when it barely moves (< 0.1 m/s)."""
+    f = Flight(p0=(0.0, 0.0, 0.0), v0=(0.0, 0.0, 0.3))    # climbing out
+    for _ in range(25):
+        f.step()
+    f.v = np.array([0.02, 0.0, 0.0])
+    f.a = np.zeros(3)
+    for _ in range(25):                                     # a slow, noisy hover
+        verdict, last = f.step()
+        assert verdict.level is Trust.TRUSTED, verdict.reason
+    verdict, _ = f.step(frozen=last.position.copy())
+    assert verdict.level is Trust.NONE and "frozen" in verdict.reason
+
+
 def test_stale_then_recovery_on_the_prediction():
     f = Flight(v0=(0.5, 0.0, 0.0))
     for _ in range(50):

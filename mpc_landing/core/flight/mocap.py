@@ -35,7 +35,8 @@ REJECT_BAD_QUATERNION = "bad_quaternion"  # zero or non-unit quaternion beyond t
 REJECT_TIME_BACKWARDS = "time_backwards"  # stamp not after the last accepted one
 REJECT_STALE = "stale"                    # older than max_age when it arrives
 REJECT_FUTURE = "future_stamp"            # stamped later than the receiver's clock allows
-REJECT_FROZEN = "frozen"                  # identical pose repeated: tracking lost
+REJECT_FROZEN = "frozen"                  # identical pose repeated in motion, or the
+                                          # system's frame counter did not advance
 REJECT_JUMP = "jump"                      # implied speed above max_speed
 REJECT_REASONS = (REJECT_NON_FINITE, REJECT_BAD_QUATERNION, REJECT_TIME_BACKWARDS,
                   REJECT_STALE, REJECT_FUTURE, REJECT_FROZEN, REJECT_JUMP)
@@ -63,10 +64,21 @@ class MocapConfig:
                                     "much (clock skew)", "[0, 1]")
     quat_norm_tolerance: float = param(0.05, "-", "| |q| - 1 | above this is rejected; within "
                                        "it q is normalised", "(0, 0.5]")
-    frozen_count: int = param(20, "-", "this many consecutive bit-identical poses mean "
-                              "tracking is lost (Motive repeats the last pose); from then on "
-                              "the repeats are rejected; 0 disables the check (e.g. a "
-                              "noise-free simulation)", "[0, 10000]")
+    frozen_count: int = param(20, "-", "this many consecutive bit-identical poses of a body "
+                              "that was moving when they began mean tracking is lost (Motive "
+                              "repeats the last pose); from then on the repeats are rejected; "
+                              "0 disables the check. A body at rest may repeat its pose "
+                              "(noise-free or quantised mocap): see frozen_min_speed",
+                              "[0, 10000]")
+    frozen_min_speed: float = param(0.05, "m/s", "identical repeats count as frozen only when "
+                                    "the body's filtered speed was above this at the last "
+                                    "change of pose (tracking lost in motion); a vehicle "
+                                    "standing still is bit-identical sample to sample and is "
+                                    "published. A frozen stream of a slow vehicle is the "
+                                    "controller's state monitor's to catch (it knows the "
+                                    "commanded motion). With a frame counter (push(frame=)) "
+                                    "a frame that does not advance is frozen at once, at any "
+                                    "speed", "[0, 10]")
     jump_reacquire_count: int = param(25, "-", "after this many consecutive jump rejections "
                                       "the body is taken to have really moved (re-labelled, "
                                       "or a long occlusion) and the track restarts",
@@ -136,6 +148,8 @@ class MocapProcessor:
         self._last_pos = self._last_quat = None  # floats of self._last (position, orientation)
         self._vel = [0.0, 0.0, 0.0]              # filtered velocity [m/s; map]
         self._repeat = 0
+        self._moving_at_change = False       # speed > frozen_min_speed at the last change
+        self._last_frame: int | None = None
         self._jumps_in_row = 0
         self._next_tick: float | None = None
 
@@ -160,6 +174,8 @@ class MocapProcessor:
         self._last_pos = self._last_quat = None
         self._vel = [0.0, 0.0, 0.0]
         self._repeat = 0
+        self._moving_at_change = False
+        self._last_frame = None
         self._jumps_in_row = 0
         self._next_tick = None
 
@@ -168,7 +184,8 @@ class MocapProcessor:
         self.last_reason = reason
         return PushResult(False, reason, f"{self.name}: {detail}")
 
-    def push(self, t: float, position, orientation, t_now: float | None = None) -> PushResult:
+    def push(self, t: float, position, orientation, t_now: float | None = None,
+             frame: int | None = None) -> PushResult:
         """Offer one mocap sample; returns whether it was accepted and any output due.
 
         Parameters
@@ -182,6 +199,10 @@ class MocapProcessor:
         t_now
             Receiver clock [s] for the stale/future checks; None skips them (replay of a
             bag whose stamps are not on the current clock).
+        frame
+            The mocap system's frame counter, when the source gives one (NatNet, Vicon,
+            mocap4r2's frame_number): then a frame not after the last accepted one is
+            frozen data at once, and identical poses of advancing frames are a body at rest.
         """
         # The checks run on Python floats: one call per mocap sample (100-240 Hz per body)
         # and numpy's per-call overhead on 3- and 4-vectors would dominate.
@@ -224,12 +245,18 @@ class MocapProcessor:
         if last is not None and t <= last.t:
             return self._reject(REJECT_TIME_BACKWARDS,
                                 f"stamp {t!r} is not after the last accepted {last.t!r}")
-        if last is not None and self.cfg.frozen_count > 0:
+        if frame is not None:
+            if self._last_frame is not None and int(frame) <= self._last_frame:
+                return self._reject(REJECT_FROZEN, f"frame counter {int(frame)} did not "
+                                                   f"advance (last {self._last_frame})")
+        elif last is not None and self.cfg.frozen_count > 0:
             if pos == self._last_pos and quat == self._last_quat:
                 self._repeat += 1
-                if self._repeat >= self.cfg.frozen_count:
-                    return self._reject(REJECT_FROZEN, f"pose repeated {self._repeat} times: "
-                                                       f"tracking lost")
+                # Only a body that was moving when its pose stopped changing is frozen data:
+                # at rest noise-free or quantised mocap repeats the pose exactly.
+                if self._repeat >= self.cfg.frozen_count and self._moving_at_change:
+                    return self._reject(REJECT_FROZEN, f"pose repeated {self._repeat} times "
+                                                       f"after moving: tracking lost")
             else:
                 self._repeat = 0
         if last is not None:
@@ -246,6 +273,13 @@ class MocapProcessor:
                 last = None
             else:
                 self._jumps_in_row = 0
+        if self._repeat == 0:
+            # The speed when the pose last changed (before this sample's difference).
+            vx, vy, vz = self._vel
+            self._moving_at_change = (vx * vx + vy * vy + vz * vz
+                                      > self.cfg.frozen_min_speed ** 2)
+        if frame is not None:
+            self._last_frame = int(frame)
         self._vel = self._diff._update(t, pos)
         sample = PoseSample(t, np.array(pos), np.array(quat))
         self._last = sample

@@ -12,9 +12,13 @@ linear drag). Each new sample is judged:
 
 - stale: the newest sample is older than ``stale_timeout_s`` -> NONE;
 - frozen: ``frozen_samples`` consecutive bit-identical poses while the vehicle is flying
-  (commanded thrust at least ``airborne_thrust_ratio`` x hover, or a predicted speed above
-  0.1 m/s) -> NONE at once. A vehicle standing on the ground (thrust below that) may
-  repeat its pose; mocap noise never repeats one in flight;
+  -> NONE at once. Flying: the previous sample moved faster than 0.1 m/s, or the vehicle
+  has moved since the arming and the commanded thrust is at least
+  ``airborne_thrust_ratio`` x hover; before it has moved (standing on the ground, where
+  noise-free or quantised mocap repeats the pose exactly, whatever the thrust while it
+  spools up) only once the commanded thrust above hover should have lifted it
+  ``frozen_rise_m`` since the pose last changed (the commanded motion). Mocap noise never
+  repeats a pose in flight;
 - jumped: the position moved from the previous sample by more than ``step_gate_m`` beyond
   what the prediction moved it (a velocity step no vehicle makes in one period) -> NONE.
   The mocap bridge already drops single-sample ghosts (its ``max_speed``), so a step that
@@ -75,10 +79,19 @@ class FailsafeSettings:
                                         "a frozen stream [2: one exact repeat; mocap noise never "
                                         "repeats a pose in flight]", "[2, 1000]")
     airborne_thrust_ratio: float = param(0.8, "-", "commanded thrust / hover thrust at or above "
-                                                   "which the vehicle is flying, so that a "
-                                                   "repeated pose is frozen data [on the ground, "
-                                                   "before take-off and pressed onto the pad, the "
-                                                   "controller commands less]", "(0, 2]")
+                                                   "which a vehicle that has flown since the "
+                                                   "arming is flying, so that a repeated pose is "
+                                                   "frozen data [pressed onto the pad or the "
+                                                   "floor after touchdown the controller "
+                                                   "commands less]", "(0, 2]")
+    frozen_rise_m: float = param(0.005, "m", "before the vehicle has moved since the arming "
+                                             "(standing on the ground: noise-free or quantised "
+                                             "mocap repeats its pose exactly) repeated poses "
+                                             "are frozen data only once the commanded thrust "
+                                             "above hover should have lifted it this far since "
+                                             "the pose last changed [5 mm: 0.1 s at 1.1 x "
+                                             "hover; mocap quantisation is 0.1 mm]",
+                                 "(0, 1]")
     accel_noise: float = param(3.0, "m/s^2", "standard deviation of the error of the commanded "
                                              "acceleration (lag, thrust scale, drag, wind) in the "
                                              "predictor [measured on the eval missions, see "
@@ -251,10 +264,15 @@ class StateMonitor:
         self._recent: collections.deque = collections.deque(maxlen=1000)
         self._recovery = 0
         self._last_t: float | None = None
+        self._last_t_any: float | None = None
         self._last_pose: tuple | None = None
         self._prev_pos: tuple | None = None
         self._prev_t: float | None = None
         self._same = 0
+        self._has_moved = False           # moved since the reset (arming): has flown
+        self._first_z: float | None = None
+        self._rise_v = 0.0                # commanded rise since the pose last changed [m/s]
+        self._rise = 0.0                  # ... and its distance [m]
         self._cmd_t: list[float] = []
         self._cmd: list[tuple] = []       # (thrust acceleration (3,), vertical disturbance)
         self._thrust_ratio = 0.0
@@ -298,14 +316,18 @@ class StateMonitor:
 
     @property
     def airborne(self) -> bool:
-        """The vehicle flies, so that a repeated pose is frozen data: the commanded thrust
-        is at least ``airborne_thrust_ratio`` x hover, or the previous sample's velocity
-        (the mocap bridge's, from distinct poses) is above 0.1 m/s. Not the predictor's: on
-        the ground it predicts the fall the ground prevents."""
-        if self._thrust_ratio >= self.cfg.airborne_thrust_ratio:
-            return True
+        """The vehicle flies, so that a repeated pose is frozen data: the previous sample's
+        velocity (the mocap bridge's, from distinct poses) is above 0.1 m/s; or it has moved
+        since the arming and the commanded thrust is at least ``airborne_thrust_ratio`` x
+        hover; or, not moved yet (on the ground), the commanded thrust above hover should
+        have lifted it ``frozen_rise_m`` since the pose last changed. Not the predictor's
+        position: on the ground it predicts the fall the ground prevents."""
         s = self._prev_sample
-        return s is not None and math.sqrt(sum(float(x) ** 2 for x in s.velocity)) > 0.1
+        if s is not None and math.sqrt(sum(float(x) ** 2 for x in s.velocity)) > 0.1:
+            return True
+        if self._has_moved:
+            return self._thrust_ratio >= self.cfg.airborne_thrust_ratio
+        return self._rise > self.cfg.frozen_rise_m
 
     def assess(self, t_now: float, state: VehicleState | None) -> StateTrust:
         """The verdict at ``t_now`` [s] given the newest sample ``state`` (None: none yet).
@@ -370,8 +392,26 @@ class StateMonitor:
         self._prev_sample = self.last_sample
         self.last_sample = s
         same = pose == self._last_pose
+        prev_t_any = self._last_t_any
+        self._last_t_any = float(s.t)
         self._last_pose = pose
         self._same = self._same + 1 if same else 1
+        if self._first_z is None:
+            self._first_z = pos[2]
+        if (not self._has_moved and (abs(pos[2] - self._first_z) > 0.05
+                                     or math.sqrt(sum(float(x) ** 2 for x in s.velocity)) > 0.1)):
+            self._has_moved = True
+        if not same or prev_t_any is None:
+            self._rise_v = self._rise = 0.0
+        else:
+            # The rise the commanded thrust above hover should have made since the pose
+            # last changed (vertical thrust acceleration minus gravity, lifting only; not
+            # the observer's disturbance, which may wind up on the ground).
+            dt = float(s.t) - prev_t_any
+            (_, _, fz), _ = self.accel(float(s.t))
+            a = max(fz - self.gravity, 0.0)
+            self._rise += self._rise_v * dt + 0.5 * a * dt * dt
+            self._rise_v += a * dt
         pr = self.predictor
         if pr is None:
             self.predictor = Predictor(s.t, pos, s.velocity)
