@@ -4,15 +4,16 @@
 # --write` rewrites them); notes above a key are kept.
 /**/px4_bridge:
   ros__parameters:
-    stale_timeout_s: 0.1            # [s] max setpoint age that is still streamed; in [0.005, 1]
+    stale_timeout_s: 0.1            # [s] setpoints are streamed while the newest arrived at most this long ago (node clock; 0.1 s = 5 periods at 50 Hz) and is not older than the measured latency allows (input_guards.Freshness); the same for uav/twist; in [0.005, 1]
+    max_latency_s: 0.25             # [s] a setpoint (or uav/twist) older than this when it arrived is stale although it just came (a backlog); the measured pipeline latency is ~30 ms (README); 0 = judge by the stamp alone (sim time); in [0, 2]
     stream_before_mode_s: 1.0       # [s] streaming time before OFFBOARD is requested (PX4 needs a setpoint stream first); in [0.5, 10]
     retry_period_s: 0.5             # [s] period of command retries; in [0.05, 10]
     low_thrust: 0.05                # [-] normalised thrust (0..1) commanded after the touchdown confirmation, at most 0.09 so that PX4's land detector sees a landing; in [0, 0.09]
     low_thrust_before_disarm_s: 1.0  # [s] low thrust time before the first disarm command; in [0.1, 10]
     disarm_timeout_s: 5.0           # [s] PX4 not disarmed this long after the touchdown confirmation: stop streaming (PX4's own failsafe lands and disarms); in [0.5, 60]
     state_timeout_s: 3.0            # [s] PX4 state older than this (no HEARTBEAT / EXTENDED_SYS_STATE) is unknown; in [1, 30]
-    hover_thrust: 0.5               # [-] normalised thrust (0..1) of the bridge's level failsafe setpoint without a vertical velocity (PX4 does not apply MPC_THR_HOVER to attitude setpoints); in [0.05, 0.95]
-    failsafe_stream_s: 2.0          # [s] stale setpoints in flight: stream the level failsafe setpoint this long, then stop and let PX4's offboard-loss failsafe act; 0 = stop at once; in [0, 30]
+    hover_thrust: 0.5               # [-] normalised hover thrust (0..1) the bridge's level failsafe setpoint starts from; in flight it is learnt from the controller's setpoints (thrust x cos tilt, ~2 s mean, within 0.6..1.4 x this value). PX4 does not apply MPC_THR_HOVER to attitude setpoints; in [0.05, 0.95]
+    failsafe_stream_s: 2.0          # [s] stale setpoints in flight: stream the level failsafe setpoint this long (its last 0.5 s at most at hover), then stop and let PX4's offboard-loss failsafe act on that level setpoint; never stops at once: PX4 would hold the last, possibly tilted, setpoint; in [0.5, 30]
     failsafe_descent_mps: 0.3       # [m/s] descent rate the failsafe setpoint holds while a fresh vertical velocity is known; in [0, 2]
     url: "udpin:127.0.0.1:14540"    # pymavlink connection: udpin:|udpout:|udp:|tcp:host:port or a serial device /dev/<tty>[,baud]; PX4 SITL instance 0 sends its offboard link to udpin:127.0.0.1:14540
     target_system: 1                # [-] PX4's system id MAV_SYS_ID (SITL: instance + 1); in [1, 255]

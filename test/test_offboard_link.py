@@ -118,7 +118,9 @@ def test_loopback_offboard_arm_then_the_bridge_failsafe_then_px4_offboard_loss(l
     sp = loop.peer.setpoint
     level_q = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(0.0, 0.0, 0.3))
     assert loop.peer.mode == "OFFBOARD" and np.allclose(sp[1], level_q, atol=1e-6)
-    assert sp[2] == pytest.approx(0.5, abs=1e-6)  # hover_thrust, no uav/twist here
+    # The hover thrust learnt from the setpoints flown (0.55 x cos tilt), no uav/twist here.
+    assert sp[2] == pytest.approx(loop.s.hover_estimate, abs=1e-6)
+    assert 0.5 < loop.s.hover_estimate < 0.55
     loop.run(2.5)                                 # the bound, then PX4's COM_OF_LOSS_T
     assert loop.peer.mode == "AUTO.LAND" and loop.peer.armed
     t_loss = [te for te, e in loop.peer.events if "offboard lost" in e][0]

@@ -247,10 +247,12 @@ def test_stale_setpoints_in_flight_stream_a_level_failsafe_then_hand_over_to_px4
     assert level and all(k.send_setpoint for _, k in level)
     assert level[0][0] > last_sp + 0.1 - 1e-6 and level[-1][0] <= last_sp + 0.1 + 2.0 + 1e-6
     assert len(level) >= 99                       # 2 s at 50 Hz
+    hover = s.hover_estimate                      # learnt from the 0.6 x cos(tilt) setpoints
+    assert 0.5 < hover < 0.6 * math.cos(0.3) * math.cos(0.2)
     for _, k in level:
         roll, pitch, yaw = frames.euler_from_quat(k.q_map_flu)
         assert abs(roll) < 1e-12 and abs(pitch) < 1e-12 and abs(yaw - 0.8) < 1e-9
-        assert k.thrust == 0.5                    # hover_thrust: no vertical velocity known
+        assert k.thrust == hover                  # no vertical velocity known: level hover
     before = [k for tt, k in ticks if tt < last_sp + 0.1 - 1e-6]
     assert all(k.send_setpoint and k.thrust == 0.6 for k in before)   # the last one, fresh
     after = [k for tt, k in ticks if tt > last_sp + 2.1 + 1e-6]
@@ -262,13 +264,66 @@ def test_stale_setpoints_in_flight_stream_a_level_failsafe_then_hand_over_to_px4
 
 def test_failsafe_setpoint_holds_a_descent_with_a_fresh_vertical_velocity():
     s, px4, t = flying_session(failsafe_descent_mps=0.3, hover_thrust=0.5)
-    for vz, want in ((-0.3, 0.5), (0.0, 0.5 * (1 + 0.3 * -0.3)), (-0.8, 0.5 * (1 + 0.3 * 0.5)),
-                     (3.0, 0.25), (-5.0, 0.6)):
+    h = s.hover_estimate
+    for vz, want in ((-0.3, h), (0.0, h * (1 + 0.3 * -0.3)), (-0.8, h * (1 + 0.3 * 0.5)),
+                     (3.0, 0.5 * h), (-5.0, 1.2 * h)):
         s.vertical_velocity(t + 0.2, vz)
         k = s.tick(t + 0.2)
         assert k.phase == "failsafe_level" and k.thrust == pytest.approx(want, abs=1e-12)
-    assert s.tick(t + 0.5).thrust == 0.5          # vz 0.3 s old: stale -> hover
+    assert s.tick(t + 0.5).thrust == h            # vz 0.3 s old: stale -> hover
+    # The last 0.5 s before the handover: never above hover (PX4 then holds it 1 s).
+    s.vertical_velocity(t + 1.5, -5.0)
+    assert s.tick(t + 1.5).thrust == pytest.approx(1.2 * h)      # braking a fast descent
+    s.vertical_velocity(t + 1.85, -5.0)
+    k = s.tick(t + 1.85)
+    assert k.phase == "failsafe_level" and k.thrust == pytest.approx(h)
     assert ob.failsafe_thrust(0.5, None, 0.3) == 0.5
+
+
+def test_failsafe_hover_thrust_is_learnt_from_the_setpoints_in_flight():
+    """A vehicle that hovers at 0.35 with hover_thrust left at 0.5: the failsafe must not
+    stream (and hand PX4) a climb thrust; it hovers at what the controller flew."""
+    s, px4, t = flying_session(hover_thrust=0.5)
+    level = frames.quat_from_euler(0.0, 0.0, 0.8)
+    run(s, px4, t, t + 10.0, sp=level, thrust=0.35)          # 5 time constants
+    assert s.hover_estimate == pytest.approx(0.35, abs=0.005)
+    k = s.tick(t + 10.0 + 0.2)
+    assert k.phase == "failsafe_level" and k.thrust == pytest.approx(s.hover_estimate)
+    # Bounded: a setpoint stream far from the parameter (0.1) stops at 0.6 x 0.5.
+    run(s, px4, t + 11.0, t + 30.0, sp=level, thrust=0.1)
+    assert s.hover_estimate == pytest.approx(0.3)
+    # Before arming (ground, no OFFBOARD) nothing is learnt.
+    s2 = OffboardSession()
+    s2.setpoint(0.0, level, 0.1)
+    assert s2.hover_estimate == 0.5
+
+
+def test_setpoint_freshness_is_judged_at_arrival_with_the_measured_latency():
+    """Issue 8: 0.1 s from the stamp at every hop is too tight in real time. Setpoints that
+    arrive every period 0.15 s after their stamp (a loaded pipeline) are fresh; a gap of
+    more than stale_timeout_s in the arrivals is stale; a sample delayed far beyond the
+    usual latency is stale although it just arrived."""
+    s, px4, t = flying_session()
+    t += 0.2                                      # the flying session's last stamp + 0.22 s
+    for k in range(100):                          # 2 s: latency 0.15 s, arriving at 50 Hz
+        now = t + k * DT
+        s.setpoint(now - 0.15, TILT, 0.6, now=now)
+        px4.feed(s, now)
+        tick = s.tick(now)
+        assert tick.phase == "offboard_armed" and tick.thrust == 0.6, (k, tick.phase)
+    assert s.setpoint_latency_s == pytest.approx(0.15, abs=0.01)     # measured, reported
+    last = t + 99 * DT
+    assert s.fresh(last + 0.099) and not s.fresh(last + 0.101)   # 0.1 s since the arrival
+    now = t + 2.0
+    # A stall, then the next sample 0.65 s late (a backlog): stale although it just came.
+    s.setpoint(now - 0.15, TILT, 0.6, now=now + 0.5)
+    assert not s.fresh(now + 0.5)
+    px4.feed(s, now + 0.5)
+    assert s.tick(now + 0.5).phase == "failsafe_level"
+    # Without an arrival time (the ROS-free runner) the rule is the stamp's, as before.
+    s3 = OffboardSession()
+    s3.setpoint(1.0, TILT, 0.6)
+    assert s3.fresh(1.0999) and not s3.fresh(1.1001)
 
 
 def test_fresh_setpoints_end_the_failsafe():
@@ -343,6 +398,7 @@ def test_battery_and_landed_state_go_stale():
 
 
 @pytest.mark.parametrize("field,value", [("hover_thrust", 1.2), ("failsafe_stream_s", -1.0),
+                                         ("failsafe_stream_s", 0.0),
                                          ("failsafe_descent_mps", math.nan), ("low_thrust", 0.2),
                                          ("stale_timeout_s", 0.0)])
 def test_bad_settings_name_the_field(field, value):

@@ -36,6 +36,7 @@ Parameters (:data:`PARAMS`, shipped in ``config/px4_bridge.yaml``, all read-only
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
@@ -83,7 +84,12 @@ class Px4Bridge(Node):
         self.params, root = declare(self, Px4BridgeParams)
         p = self.params
         url = root.url
-        self.session = OffboardSession(root.session())
+        settings = root.session()
+        if self.get_parameter("use_sim_time").value:
+            # On sim time the lockstep plant waits for the pipeline: its latency in sim time
+            # is the graph not having caught up, judged by the stamp as before.
+            settings = dataclasses.replace(settings, max_latency_s=0.0)
+        self.session = OffboardSession(settings)
         key = None
         if p["signing_key_file"]:
             try:
@@ -137,7 +143,7 @@ class Px4Bridge(Node):
             return
         try:
             sp = conv.setpoint_from_msgs(pair[1], pair[2])
-            self.session.setpoint(sp.t, sp.orientation, sp.thrust)
+            self.session.setpoint(sp.t, sp.orientation, sp.thrust, now=self._now())
             self.counts["setpoints_paired"] += 1
         except ValueError as exc:
             self.counts["setpoints_rejected"] += 1
@@ -167,7 +173,7 @@ class Px4Bridge(Node):
 
     def _on_twist(self, msg: TwistStamped) -> None:
         twist = conv.twist_from_msg(msg)
-        self.session.vertical_velocity(twist.t, float(twist.linear[2]))
+        self.session.vertical_velocity(twist.t, float(twist.linear[2]), now=self._now())
         self._send_odometry(self.vision.twist(twist.t, twist.linear))
 
     def _send_odometry(self, messages) -> None:
@@ -260,6 +266,10 @@ class Px4Bridge(Node):
             "authority": status.authority,
             "joined_in_flight": status.joined_in_flight,
             "setpoint_fresh": self.session.fresh(now),
+            "setpoint_age_s": f"{min(self.session.setpoint_age(now), 999.0):.3f}",
+            "setpoint_latency_s": ("none" if self.session.setpoint_latency_s is None
+                                   else f"{self.session.setpoint_latency_s:.3f}"),
+            "failsafe_hover_thrust": f"{self.session.hover_estimate:.3f}",
             "autopilot_address": "none" if addr is None else f"{addr[0]}:{addr[1]}",
             "signing_refused": getattr(self.mav_link, "signing_refused", "signing off"),
             "unsent_before_lock": self.mav_link.unsent,

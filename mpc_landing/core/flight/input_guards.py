@@ -74,3 +74,68 @@ class InputGuard:
     def fresh(sample_t: float | None, now: float, timeout_s: float) -> bool:
         """True if a sample stamped ``sample_t`` is at most ``timeout_s`` old at ``now``."""
         return sample_t is not None and now - sample_t <= timeout_s
+
+
+#: The stamp-to-arrival latency a stream may have on top of the arrival timeout [s] unless a
+#: node says otherwise. Measured: mocap sample -> setpoint received by another process
+#: p99 30 ms (README, bench graph); a loaded 2-core companion (issue 8) delays hops by tens
+#: of milliseconds more. 0.25 s is about 8 x the measured pipeline, far below the 1 s
+#: after which PX4 itself gives up (COM_OF_LOSS_T).
+MAX_LATENCY_S = 0.25
+
+#: Weight of a new latency in the running estimate reported in diagnostics [-] (about the
+#: last 20 samples, 0.4 s at 50 Hz).
+LATENCY_GAIN = 0.05
+
+
+class Freshness:
+    """Staleness of one input stream judged at its *arrival* on the receiver's clock.
+
+    Each hop asks whether its own input still comes, not how old the mocap sample behind it
+    is (issue 8: 0.1 s from the mocap stamp at every hop, in real time, made every stage
+    stale in turn): the newest sample must have *arrived* within ``timeout_s`` [s] (the
+    stream's period times the missed periods tolerated, plus jitter: 0.1 s at 50 Hz tolerates
+    four missed samples), and it must not have been older than ``max_latency_s`` [s] when it
+    arrived (the pipeline latency measured upstream, with margin: a backlog after a stall,
+    or a clock gone wrong, is stale although it just arrived):
+    ``age = max(now - arrival, now - stamp - max_latency_s)``, fresh while
+    ``age <= timeout_s``. The measured stamp-to-arrival latency is kept for diagnostics
+    (``latency_s`` running mean, ``max_seen_latency_s``). With ``max_latency_s`` = 0 (sim
+    time, where the lockstep plant waits for the pipeline) the rule is the stamp's:
+    ``now - stamp <= timeout_s``.
+
+    Time: ``stamp`` and ``now`` [s] on the node clock (sim time under ``use_sim_time``).
+    """
+
+    def __init__(self, timeout_s: float, max_latency_s: float = MAX_LATENCY_S):
+        if not (timeout_s > 0.0 and max_latency_s >= 0.0):
+            raise ValueError(f"Freshness: timeout_s {timeout_s} must be > 0 and max_latency_s "
+                             f"{max_latency_s} >= 0")
+        self.timeout_s = float(timeout_s)
+        self.max_latency_s = float(max_latency_s)
+        self.stamp: float | None = None        # newest sample's stamp [s]
+        self.arrival: float | None = None      # ... and when it arrived [s]
+        self.latency_s: float | None = None    # running stamp-to-arrival latency [s]
+        self.max_seen_latency_s = 0.0          # largest single latency seen [s]
+
+    def arrived(self, stamp: float, now: float) -> None:
+        """A sample stamped ``stamp`` [s] arrived at ``now`` [s]."""
+        lat = float(now) - float(stamp)
+        self.latency_s = lat if self.latency_s is None else \
+            self.latency_s + LATENCY_GAIN * (lat - self.latency_s)
+        self.max_seen_latency_s = max(self.max_seen_latency_s, lat)
+        self.stamp, self.arrival = float(stamp), float(now)
+
+    def age(self, now: float) -> float:
+        """The effective age of the newest sample at ``now`` [s] (inf before the first)."""
+        if self.arrival is None:
+            return math.inf
+        return max(float(now) - self.arrival, float(now) - self.stamp - self.max_latency_s)
+
+    def fresh(self, now: float) -> bool:
+        """True if a sample arrived and its effective age is at most ``timeout_s``."""
+        return self.age(now) <= self.timeout_s
+
+    def reset(self) -> None:
+        """Forget the stream (not the latency figures)."""
+        self.stamp = self.arrival = None

@@ -8,9 +8,13 @@ velocity here, ``vz``, is [m/s; map, up positive].
 - :class:`OffboardSession`: what the bridge sends at each 50 Hz tick, with explicit time.
   It never arms or switches mode without an arm request; requests OFFBOARD only after 1 s
   of streaming and arms only once PX4 reports OFFBOARD (the arm result is the proof that
-  PX4 receives the setpoints, see docs/px4_facts.md). On stale setpoints in flight it
-  streams its own level failsafe setpoint for ``failsafe_stream_s``, then stops, so PX4's
-  COM_OF_LOSS_T failsafe takes over with a level attitude rather than the last tilt. It
+  PX4 receives the setpoints, see docs/px4_facts.md). Setpoints are stale when the newest
+  *arrived* more than ``stale_timeout_s`` ago or is older than the measured latency allows
+  (:class:`input_guards.Freshness`). On stale setpoints in flight it streams its own level
+  failsafe setpoint (the hover thrust learnt from the controller's setpoints, a descent
+  while ``uav/twist`` is fresh) for ``failsafe_stream_s`` (never less than 0.5 s, the last
+  0.5 s at most at hover), then stops, so PX4's COM_OF_LOSS_T failsafe takes over from a
+  level, non-climbing setpoint rather than the last tilt. It
   disarms only after the companion's touchdown confirmation (the arm request going false
   while this session watched) AND PX4's landed state (EXTENDED_SYS_STATE ON_GROUND); a
   forced disarm only on :meth:`OffboardSession.kill`. A session that first sees PX4 armed
@@ -58,6 +62,7 @@ from pymavlink.dialects.v20.common import (  # noqa: F401 (re-exported)
 )
 
 from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.input_guards import Freshness
 from mpc_landing.core.flight.schema import param, validate
 
 #: MAV_LANDED_STATE (EXTENDED_SYS_STATE.landed_state) -> short name.
@@ -92,6 +97,15 @@ LANDED_REPORT_MAX_AGE_S = 1.0
 #: [1/(m/s)], and its bounds relative to hover (never a free fall, never a climb-out).
 FAILSAFE_VZ_GAIN = 0.3
 FAILSAFE_THRUST_RANGE = (0.5, 1.2)
+#: The failsafe's hover thrust is learnt from the controller's setpoints in flight: the
+#: vertical component thrust * cos(tilt), a running mean with this weight per setpoint
+#: [-] (about 2 s at 50 Hz), kept within HOVER_ESTIMATE_RANGE x ``hover_thrust`` (the
+#: parameter may be another vehicle's: a 0.5 on a vehicle that hovers at 0.35 climbs).
+HOVER_ESTIMATE_GAIN = 0.01
+HOVER_ESTIMATE_RANGE = (0.6, 1.4)
+#: The last stretch of the failsafe stream before the handover [s]: the thrust is at most
+#: the hover estimate, so the setpoint PX4 then holds for COM_OF_LOSS_T never climbs.
+HANDOVER_SETTLE_S = 0.5
 
 
 def custom_mode(main: int, sub: int = 0) -> int:
@@ -221,8 +235,15 @@ class SessionSettings:
     """The offboard session's timing and failsafe stream (``px4_bridge`` node parameters of
     the same names); each field declared with its unit and range (:func:`schema.param`)."""
 
-    stale_timeout_s: float = param(0.1, "s", "max setpoint age that is still streamed",
+    stale_timeout_s: float = param(0.1, "s", "setpoints are streamed while the newest arrived "
+                                   "at most this long ago (node clock; 0.1 s = 5 periods at 50 "
+                                   "Hz) and is not older than the measured latency allows "
+                                   "(input_guards.Freshness); the same for uav/twist",
                                    "[0.005, 1]")
+    max_latency_s: float = param(0.25, "s", "a setpoint (or uav/twist) older than this when "
+                                 "it arrived is stale although it just came (a backlog); the "
+                                 "measured pipeline latency is ~30 ms (README); 0 = judge by "
+                                 "the stamp alone (sim time)", "[0, 2]")
     stream_before_mode_s: float = param(1.0, "s", "streaming time before OFFBOARD is requested "
                                         "(PX4 needs a setpoint stream first)", "[0.5, 10]")
     retry_period_s: float = param(0.5, "s", "period of command retries", "[0.05, 10]")
@@ -236,12 +257,17 @@ class SessionSettings:
                                     "and disarms)", "[0.5, 60]")
     state_timeout_s: float = param(3.0, "s", "PX4 state older than this (no HEARTBEAT / "
                                    "EXTENDED_SYS_STATE) is unknown", "[1, 30]")
-    hover_thrust: float = param(0.5, "-", "normalised thrust (0..1) of the bridge's level "
-                                "failsafe setpoint without a vertical velocity (PX4 does not "
-                                "apply MPC_THR_HOVER to attitude setpoints)", "[0.05, 0.95]")
+    hover_thrust: float = param(0.5, "-", "normalised hover thrust (0..1) the bridge's level "
+                                "failsafe setpoint starts from; in flight it is learnt from "
+                                "the controller's setpoints (thrust x cos tilt, ~2 s mean, "
+                                "within 0.6..1.4 x this value). PX4 does not apply "
+                                "MPC_THR_HOVER to attitude setpoints", "[0.05, 0.95]")
     failsafe_stream_s: float = param(2.0, "s", "stale setpoints in flight: stream the level "
-                                     "failsafe setpoint this long, then stop and let PX4's "
-                                     "offboard-loss failsafe act; 0 = stop at once", "[0, 30]")
+                                     "failsafe setpoint this long (its last 0.5 s at most at "
+                                     "hover), then stop and let PX4's offboard-loss failsafe "
+                                     "act on that level setpoint; never stops at once: PX4 "
+                                     "would hold the last, possibly tilted, setpoint",
+                                     "[0.5, 30]")
     failsafe_descent_mps: float = param(0.3, "m/s", "descent rate the failsafe setpoint holds "
                                         "while a fresh vertical velocity is known", "[0, 2]")
 
@@ -276,6 +302,10 @@ class OffboardSession:
         self.settings = settings or SessionSettings()
         self._sp: tuple[float, np.ndarray, float] | None = None
         self._vz: tuple[float, float] | None = None            # (t, vz [m/s; map])
+        st = self.settings
+        self._sp_fresh = Freshness(st.stale_timeout_s, st.max_latency_s)   # by arrival
+        self._vz_fresh = Freshness(st.stale_timeout_s, st.max_latency_s)
+        self._hover = st.hover_thrust     # hover thrust learnt from the setpoints [0..1]
         self._arm_request = False
         self._kill = False
         self._stream_since: float | None = None
@@ -298,8 +328,9 @@ class OffboardSession:
 
     # --- inputs --------------------------------------------------------------------------
 
-    def setpoint(self, t: float, q_map_flu, thrust: float) -> None:
-        """A paired setpoint stamped ``t`` [s]; ValueError (counted) if not finite."""
+    def setpoint(self, t: float, q_map_flu, thrust: float, now: float | None = None) -> None:
+        """A paired setpoint stamped ``t`` [s] arriving at ``now`` [s] (None: at ``t``);
+        ValueError (counted) if not finite."""
         q = np.asarray(q_map_flu, dtype=float)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or not math.isfinite(float(thrust)):
             self.counts["rejected_setpoint"] += 1
@@ -308,15 +339,35 @@ class OffboardSession:
             self.counts["rejected_setpoint"] += 1
             raise ValueError("setpoint stamp went backwards")
         self._sp = (float(t), frames.quat_normalize(q), float(thrust))
+        arrival = float(t) if now is None else float(now)
+        self._sp_fresh.arrived(float(t), arrival)
+        self._learn_hover(arrival, self._sp[1], float(thrust))
 
-    def vertical_velocity(self, t: float, vz: float) -> None:
+    def _learn_hover(self, now: float, q, thrust: float) -> None:
+        """The hover thrust from a setpoint flown in OFFBOARD in the air: thrust x cos(tilt)
+        (body z's vertical component), a running mean within HOVER_ESTIMATE_RANGE."""
+        if not (self.px4_armed(now) and self.px4_offboard(now)) or self.px4_landed(now):
+            return
+        w, x, y, z = q
+        vertical = float(thrust) * (1.0 - 2.0 * (x * x + y * y))
+        lo, hi = HOVER_ESTIMATE_RANGE
+        h = self._hover + HOVER_ESTIMATE_GAIN * (vertical - self._hover)
+        self._hover = min(max(h, lo * self.settings.hover_thrust), hi * self.settings.hover_thrust)
+
+    @property
+    def hover_estimate(self) -> float:
+        """The hover thrust the failsafe setpoint uses [0..1] (learnt, or the parameter)."""
+        return self._hover
+
+    def vertical_velocity(self, t: float, vz: float, now: float | None = None) -> None:
         """The UAV's vertical velocity ``vz`` [m/s; map, up positive] measured at ``t`` [s]
-        (``uav/twist``): lets the failsafe setpoint hold a descent rate. Non-finite: ignored
-        and counted."""
+        (``uav/twist``), arriving at ``now`` [s] (None: at ``t``): lets the failsafe setpoint
+        hold a descent rate. Non-finite: ignored and counted."""
         if not math.isfinite(float(vz)) or not math.isfinite(float(t)):
             self.counts["rejected_velocity"] += 1
             return
         self._vz = (float(t), float(vz))
+        self._vz_fresh.arrived(float(t), float(t) if now is None else float(now))
 
     def arm_request(self, t: float, armed: bool) -> None:
         """``guidance/arm``: True asks for OFFBOARD + armed. A change from True to False
@@ -417,10 +468,21 @@ class OffboardSession:
         return Authority.COMPANION if self.px4_offboard(now) else Authority.PX4
 
     def fresh(self, now: float) -> bool:
-        return self._sp is not None and 0.0 <= now - self._sp[0] <= self.settings.stale_timeout_s
+        """The newest setpoint arrived within stale_timeout_s and is not older than the
+        measured latency allows (:class:`input_guards.Freshness`)."""
+        return self._sp is not None and self._sp_fresh.fresh(now)
+
+    def setpoint_age(self, now: float) -> float:
+        """Effective age of the newest setpoint [s] (inf before the first)."""
+        return self._sp_fresh.age(now)
+
+    @property
+    def setpoint_latency_s(self) -> float | None:
+        """The running stamp-to-arrival latency of the setpoints [s] (None before one)."""
+        return self._sp_fresh.latency_s
 
     def _fresh_vz(self, now: float) -> float | None:
-        if self._vz is None or not 0.0 <= now - self._vz[0] <= self.settings.stale_timeout_s:
+        if self._vz is None or not self._vz_fresh.fresh(now):
             return None
         return self._vz[1]
 
@@ -593,12 +655,17 @@ class OffboardSession:
             self._stream_since = None
             self._set_failsafe(now, "stale_handover")
             return Tick(*_NOTHING, "stale_px4_has_authority")
-        age = now - self._sp[0]
-        if age <= s.stale_timeout_s + s.failsafe_stream_s:
+        age = self._sp_fresh.age(now)
+        end = s.stale_timeout_s + s.failsafe_stream_s
+        if age <= end:
             self._set_failsafe(now, "stale_level")
             self.counts["failsafe_setpoints"] += 1
             q = frames.quat_from_euler(0.0, 0.0, frames.yaw_from_quat(self._sp[1]))
-            thrust = failsafe_thrust(s.hover_thrust, self._fresh_vz(now), s.failsafe_descent_mps)
+            thrust = failsafe_thrust(self._hover, self._fresh_vz(now), s.failsafe_descent_mps)
+            if age > end - HANDOVER_SETTLE_S:
+                # PX4 holds the last setpoint for COM_OF_LOSS_T after the handover: level,
+                # and never a climb.
+                thrust = min(thrust, self._hover)
             self._note_sent(now)
             return Tick(True, q, thrust, None, "failsafe_level")
         self._stream_since = None
