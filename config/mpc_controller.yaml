@@ -9,7 +9,8 @@
 /**/mpc_controller:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] control rate; must equal 1/mpc.ts_s; in [1, 1000]
-    stale_timeout_s: 0.1            # [s] reference older than this: the guidance is silent (hold, then descend in place); the UAV state's age is judged by mpc.failsafe.stale_timeout_s; in [0.005, 5]
+    stale_timeout_s: 0.1            # [s] reference arrived longer ago than this: the guidance is silent (hold, then descend in place); the UAV state's age since its arrival is judged by mpc.failsafe.stale_timeout_s; in [0.005, 5]
+    max_latency_s: 0.25             # [s] an input older than this when it arrived is stale although it just came (a backlog after a stall); staleness is otherwise judged by the time since the arrival [measured pipeline ~30 ms, README]; ignored on sim time (the stamp rule); in [0, 2]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     sim_wait_ticks: 5               # [-] on sim time (lockstep) a stale UAV state first means the graph has not caught up: skip up to this many ticks before the failsafe; 0 = never wait; in [0, 100]
     frame_id: map                   # frame of the attitude setpoint (REP-103 map, Z up)

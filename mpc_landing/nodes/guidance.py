@@ -43,8 +43,11 @@ the core's ``GuidanceConfig`` (read-only); units and ranges in ``docs/parameters
 and ``config/guidance.yaml``.
 
 Safety: a rejected input (non-finite, zero quaternion, time going back, future stamp) is
-counted and never replaces the last good sample. With the UAV pose or twist older than
-``stale_timeout_s`` no reference is published and, in flight, the core switches to
+counted and never replaces the last good sample. Staleness is judged by *arrival* on the
+node clock (:class:`core.flight.input_guards.Freshness`): with the UAV pose or twist last
+arrived more than ``stale_timeout_s`` ago, or older than ``max_latency_s`` when it arrived
+(on sim time: older than ``stale_timeout_s`` by its stamp), no reference is published and,
+in flight, the core switches to
 FAILSAFE_DESCEND (:meth:`Guidance.state_lost`; the controller flies its own failsafe
 descent); arm stays on. The controller's thrust (fresh within ``stale_timeout_s``) feeds
 the land detector, and with it the controller's latest ``mpc/state_trust`` verdict (a
@@ -69,7 +72,7 @@ from std_srvs.srv import Trigger
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.guidance import Guidance
 from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
-from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.input_guards import Freshness, InputGuard
 from mpc_landing.core.flight.node_params import GuidanceParams
 from mpc_landing.core.flight.pairing import StampPairer
 from mpc_landing.core.flight.types import Mode, TargetEstimate
@@ -115,7 +118,11 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.counts: collections.Counter = collections.Counter()
 
         qos, latched = pipeline_qos(), latched_qos()
-        self._subscribe_vehicle_state(qos)
+        p = self.params
+        self._subscribe_vehicle_state(qos, p["stale_timeout_s"], p["max_latency_s"])
+        lat = self.pose_fresh.max_latency_s        # 0 on sim time
+        self._thrust_fresh = Freshness(p["stale_timeout_s"], lat)
+        self._target_fresh = Freshness(p["target_timeout_s"], lat)
         self.create_subscription(PoseStamped, "target/pose", self._on_target_pose, qos)
         self.create_subscription(TwistStamped, "target/twist", self._on_target_twist, qos)
         self.create_subscription(AccelStamped, "target/accel", self._on_target_accel, qos)
@@ -148,6 +155,9 @@ class GuidanceNode(VehicleStateInputs, Node):
         for param in parameters:
             if param.name in self.params:
                 self.params[param.name] = param.value
+        for fr in (self.pose_fresh, self.twist_fresh, self._thrust_fresh):
+            fr.timeout_s = self.params["stale_timeout_s"]
+        self._target_fresh.timeout_s = self.params["target_timeout_s"]
 
 
     # --- inputs: rejected samples never replace the last good one --------------------
@@ -182,6 +192,7 @@ class GuidanceNode(VehicleStateInputs, Node):
         z = float(msg.vector.z)
         if math.isfinite(z):
             self._thrust = (conv.stamp_to_sec(msg.header.stamp), z)
+            self._thrust_fresh.arrived(self._thrust[0], self._now())
         else:
             self.guard.rejected["thrust_setpoint.non_finite"] += 1
 
@@ -206,13 +217,13 @@ class GuidanceNode(VehicleStateInputs, Node):
         done = self._target_parts.offer(part, conv.stamp_to_ns(msg.header.stamp), msg)
         if done is not None:
             self._target_set = (*done[1:], self._tdetected)
+            self._target_fresh.arrived(conv.stamp_to_sec(msg.header.stamp), self._now())
 
     def _target(self, now: float) -> TargetEstimate:
         if self._target_set is None:
             return TargetEstimate(now, np.zeros(3), detected=False)
         p, tw, a, detected = self._target_set
-        if not InputGuard.fresh(conv.stamp_to_sec(p.header.stamp), now,
-                                self.params["target_timeout_s"]):
+        if not self._target_fresh.fresh(now):
             # The estimator fell silent: its last word says nothing about "now".
             if detected:
                 self.counts["target_stale"] += 1
@@ -248,15 +259,14 @@ class GuidanceNode(VehicleStateInputs, Node):
 
     def _tick(self) -> None:
         now = self._now()
-        timeout = self.params["stale_timeout_s"]
-        fresh = InputGuard.fresh
         if self._pose is None or self._twist is None:
             self.counts["waiting_for_uav"] += 1
             self.get_logger().info("waiting for uav/pose and uav/twist",
                                    throttle_duration_sec=5.0)
             return
-        stale = [name for name, s in (("uav/pose", self._pose), ("uav/twist", self._twist))
-                 if not fresh(s.t, now, timeout)]
+        # Judged by arrival (Freshness): a hop late by the pipeline's latency is not stale.
+        stale = [name for name, fr in (("uav/pose", self.pose_fresh),
+                                       ("uav/twist", self.twist_fresh)) if not fr.fresh(now)]
         if stale and self._sim_time and self._waited < self.params["sim_wait_ticks"]:
             # Lockstep: the mocap pipeline has not caught up with sim time yet.
             self._waited += 1
@@ -277,7 +287,7 @@ class GuidanceNode(VehicleStateInputs, Node):
         if self.params["autostart"] and not self._started:
             self._start(now, "autostart")
         thrust = (self._thrust[1] if self._thrust is not None
-                  and fresh(self._thrust[0], now, timeout) else None)
+                  and self._thrust_fresh.fresh(now) else None)
         # The controller's verdict counts while the controller speaks (its thrust is fresh).
         trust = self._trust if thrust is not None else None
         try:
@@ -351,6 +361,9 @@ class GuidanceNode(VehicleStateInputs, Node):
                           f"armed={self._autopilot.armed} offboard={self._autopilot.offboard}"),
             "transitions": len(g.transitions),
             "target_age_s": f"{age:.3f}",
+            "uav_pose_latency_s": ("none" if self.pose_fresh.latency_s is None
+                                   else f"{self.pose_fresh.latency_s:.3f}"),
+            "uav_pose_max_latency_s": f"{self.pose_fresh.max_seen_latency_s:.3f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
             "target_sets": self._target_parts.paired,

@@ -17,8 +17,12 @@ Setpoints are published only while armed. The MPC runs inside its onboard failsa
 UAV state is judged every period (stale, frozen, jumped, diverged: see
 :mod:`mpc_landing.core.flight.state_monitor`) and, when it is not trusted, the node flies
 level and descends at a set rate on its own instead of stopping (PX4 would hold the last
-setpoint until COM_OF_LOSS_T); a reference older than ``stale_timeout_s`` means the guidance
-is silent: hold, then descend in place. Only after ``mpc.failsafe.blind_handover_s`` without
+setpoint until COM_OF_LOSS_T); a reference that last arrived more than ``stale_timeout_s``
+ago means the guidance is silent: hold, then descend in place. Every input's staleness is
+judged by its arrival on the node clock (:class:`core.flight.input_guards.Freshness`: the
+time since it arrived, and an input older than ``max_latency_s`` when it arrived is stale;
+on sim time by its stamp, as the lockstep pacing needs), not by the mocap stamp at every
+hop. Only after ``mpc.failsafe.blind_handover_s`` without
 a trusted state does the stream stop, so that PX4's own offboard-loss Land takes over.
 On sim time (lockstep) a stale state first means the pipeline has not caught up with the
 plant: up to ``sim_wait_ticks`` ticks pass without a setpoint (the plant waits for its
@@ -44,7 +48,7 @@ from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
-from mpc_landing.core.flight.input_guards import InputGuard
+from mpc_landing.core.flight.input_guards import Freshness, InputGuard
 from mpc_landing.core.flight.mpc import PositionMPC, Status
 from mpc_landing.core.flight.node_params import MpcControllerParams
 from mpc_landing.core.flight.safe_controller import SafeController
@@ -81,7 +85,12 @@ class MpcController(VehicleStateInputs, Node):
         self._waited = 0
         self._published_at_report = 0
         qos = pipeline_qos()
-        self._subscribe_vehicle_state(qos)
+        p = self.params
+        self._subscribe_vehicle_state(qos, self.settings.failsafe.stale_timeout_s,
+                                      p["max_latency_s"])
+        lat = self.pose_fresh.max_latency_s        # 0 on sim time
+        self._ref_fresh = {k: Freshness(p["stale_timeout_s"], lat)
+                           for k in ("pose", "twist", "accel")}
         self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
         self.create_subscription(TwistStamped, "guidance/reference/twist", self._on_ref_twist, qos)
         self.create_subscription(AccelStamped, "guidance/reference/accel", self._on_ref_accel, qos)
@@ -106,17 +115,22 @@ class MpcController(VehicleStateInputs, Node):
 
 
     def _on_ref_pose(self, msg: PoseStamped) -> None:
-        if self.guard.accept("reference_pose", conv.pose_from_msg(msg), self._now()):
+        s, now = conv.pose_from_msg(msg), self._now()
+        if self.guard.accept("reference_pose", s, now):
             self._ref_pose = msg
+            self._ref_fresh["pose"].arrived(s.t, now)
 
     def _on_ref_twist(self, msg: TwistStamped) -> None:
-        if self.guard.accept("reference_twist", conv.twist_from_msg(msg), self._now()):
+        s, now = conv.twist_from_msg(msg), self._now()
+        if self.guard.accept("reference_twist", s, now):
             self._ref_twist = msg
+            self._ref_fresh["twist"].arrived(s.t, now)
 
     def _on_ref_accel(self, msg: AccelStamped) -> None:
         a = conv.accel_from_msg(msg)
         if np.all(np.isfinite(a)):
             self._ref_accel = (conv.stamp_to_sec(msg.header.stamp), a)
+            self._ref_fresh["accel"].arrived(self._ref_accel[0], self._now())
         else:
             self.guard.rejected["reference_accel.non_finite"] += 1
 
@@ -140,8 +154,7 @@ class MpcController(VehicleStateInputs, Node):
         if not self._armed:
             return
         now = self._now()
-        timeout = self.params["stale_timeout_s"]
-        fresh = InputGuard.fresh
+        fresh = {k: fr.fresh(now) for k, fr in self._ref_fresh.items()}
         state = None
         if self._pose is not None and self._twist is not None:
             # The pose's stamp (a sample is judged once, by it); a twist that stopped
@@ -150,21 +163,21 @@ class MpcController(VehicleStateInputs, Node):
                 state = conv.vehicle_state(self._pose, self._twist)
             else:
                 self.counts["twist_stale"] += 1
+        # The UAV state's age by its arrival (Freshness; on sim time by its stamp).
+        state_age = self.pose_fresh.age(now)
         # On sim time a silent guidance is first a graph that has not caught up either: the
         # reference's age counts for the lockstep wait as the state's does.
-        ref_age = (now - conv.stamp_to_sec(self._ref_pose.header.stamp)
-                   if self._ref_pose is not None else 0.0)
-        if state is not None and self._lockstep_wait(max(now - state.t, ref_age)):
+        ref_age = self._ref_fresh["pose"].age(now) if self._ref_pose is not None else 0.0
+        if state is not None and self._lockstep_wait(max(state_age, ref_age)):
             return
         ref = None
         if (self._ref_pose is not None and self._ref_twist is not None
-                and fresh(conv.stamp_to_sec(self._ref_pose.header.stamp), now, timeout)
-                and fresh(conv.stamp_to_sec(self._ref_twist.header.stamp), now, timeout)):
+                and fresh["pose"] and fresh["twist"]):
             accel = None
-            if self._ref_accel is not None and fresh(self._ref_accel[0], now, timeout):
+            if self._ref_accel is not None and fresh["accel"]:
                 accel = self._ref_accel[1]
             ref = conv.reference_from_msgs(self._ref_pose, self._ref_twist, accel)
-        out = self.safe.step(now, state, ref)
+        out = self.safe.step(now, state, ref, state_age_s=state_age if state else None)
         self._publish_trust(out.trust)
         if out.action.value != "NOMINAL":
             self.get_logger().warn(f"{out.action.value}: {out.detail}", throttle_duration_sec=1.0)

@@ -17,6 +17,7 @@ from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.estimator import EstimatorConfig
 from mpc_landing.core.flight.external_vision import OdometrySettings
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.input_guards import MAX_LATENCY_S
 from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
 from mpc_landing.core.flight.mpc import MPCSettings
 from mpc_landing.core.flight.offboard import SessionSettings
@@ -25,6 +26,13 @@ from mpc_landing.core.flight.schema import param, validate
 
 def _diagnostics_period() -> float:
     return param(1.0, "s", "diagnostics publishing period", "[0.1, 60]")
+
+
+def _max_latency() -> float:
+    return param(MAX_LATENCY_S, "s", "an input older than this when it arrived is stale "
+                 "although it just came (a backlog after a stall); staleness is otherwise "
+                 "judged by the time since the arrival [measured pipeline ~30 ms, README]; "
+                 "ignored on sim time (the stamp rule)", "[0, 2]")
 
 
 def _frame_id(what: str) -> str:
@@ -77,10 +85,12 @@ class GuidanceParams:
     frame_id: str = _frame_id("the published reference")
     autostart: bool = param(True, "", "take off at the first tick with a fresh UAV pose; "
                             "false: wait for the guidance/start service")
-    stale_timeout_s: float = param(0.1, "s", "max age of uav/pose and uav/twist; older: no "
+    stale_timeout_s: float = param(0.1, "s", "max time since uav/pose and uav/twist arrived "
+                                   "(node clock; 0.1 s = 5 periods at 50 Hz); older: no "
                                    "reference is published", "[0.005, 5]", read_only=False)
-    target_timeout_s: float = param(0.1, "s", "max age of the target estimate; older: not "
-                                    "detected", "[0.005, 5]", read_only=False)
+    target_timeout_s: float = param(0.1, "s", "max time since the target estimate arrived; "
+                                    "older: not detected", "[0.005, 5]", read_only=False)
+    max_latency_s: float = _max_latency()
     sim_wait_ticks: int = param(5, "-", "on sim time (lockstep) a stale UAV state first means "
                                 "the graph has not caught up: skip up to this many ticks "
                                 "before FAILSAFE_DESCEND; 0 = never wait", "[0, 100]")
@@ -96,9 +106,11 @@ class MpcControllerParams:
     """``mpc_controller``: the 50 Hz MPC position loop."""
 
     rate_hz: float = param(50.0, "Hz", "control rate; must equal 1/mpc.ts_s", "[1, 1000]")
-    stale_timeout_s: float = param(0.1, "s", "reference older than this: the guidance is "
-                                   "silent (hold, then descend in place); the UAV state's age is "
-                                   "judged by mpc.failsafe.stale_timeout_s", "[0.005, 5]")
+    stale_timeout_s: float = param(0.1, "s", "reference arrived longer ago than this: the "
+                                   "guidance is silent (hold, then descend in place); the UAV "
+                                   "state's age since its arrival is judged by "
+                                   "mpc.failsafe.stale_timeout_s", "[0.005, 5]")
+    max_latency_s: float = _max_latency()
     diagnostics_period_s: float = _diagnostics_period()
     sim_wait_ticks: int = param(5, "-", "on sim time (lockstep) a stale UAV state first means "
                                 "the graph has not caught up: skip up to this many ticks "

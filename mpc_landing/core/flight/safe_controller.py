@@ -153,17 +153,21 @@ class SafeController:
 
     # --- the step ----------------------------------------------------------------------
 
-    def step(self, t: float, state: VehicleState | None, ref: Reference | None) -> ControlOutput:
+    def step(self, t: float, state: VehicleState | None, ref: Reference | None,
+             state_age_s: float | None = None) -> ControlOutput:
         """One step at ``t`` [s]: ``state`` the newest UAV sample (None: none yet; its age
-        is judged here), ``ref`` the guidance's reference if fresh, else None."""
+        is judged here: ``state_age_s`` [s] when the caller judges it by arrival, a node's
+        :class:`input_guards.Freshness`; None: ``t - state.t``), ``ref`` the guidance's
+        reference if fresh, else None."""
         fs = self.failsafe
         if not fs.enabled:
-            if state is None or ref is None or t - state.t > fs.stale_timeout_s:
+            age = (t - state.t if state_age_s is None else state_age_s) if state else 0.0
+            if state is None or ref is None or age > fs.stale_timeout_s:
                 return self._out(t, None, StateTrust(t, Trust.TRUSTED), Action.NO_INPUT,
                                  "stale or missing input")
             return self._out(t, self._run(t, state, ref), StateTrust(t, Trust.TRUSTED),
                              Action.NOMINAL)
-        trust = self.monitor.assess(t, state)
+        trust = self.monitor.assess(t, state, age_s=state_age_s)
         level = trust.level
         if level is not Trust.NONE and self._was is Trust.NONE:
             # Back from flying blind: the controller restarts from the measurement with the

@@ -329,9 +329,12 @@ class StateMonitor:
             return self._thrust_ratio >= self.cfg.airborne_thrust_ratio
         return self._rise > self.cfg.frozen_rise_m
 
-    def assess(self, t_now: float, state: VehicleState | None) -> StateTrust:
+    def assess(self, t_now: float, state: VehicleState | None,
+               age_s: float | None = None) -> StateTrust:
         """The verdict at ``t_now`` [s] given the newest sample ``state`` (None: none yet).
-        A sample is judged once, when its stamp is newer than the previous one."""
+        A sample is judged once, when its stamp is newer than the previous one. ``age_s``
+        [s]: the sample's age for the stale rule as the caller judges it (by arrival, a
+        node's :class:`input_guards.Freshness`); None: ``t_now - state.t``."""
         self._t = float(t_now)
         cfg = self.cfg
         if state is None:
@@ -342,7 +345,7 @@ class StateMonitor:
             return self.verdict
         if self._last_t is None or state.t > self._last_t:
             self._ingest(state)
-        age = t_now - float(state.t)
+        age = t_now - float(state.t) if age_s is None else float(age_s)
         if age > cfg.stale_timeout_s:
             if self.level is not Trust.NONE:
                 self.counts["stale"] += 1
