@@ -5,10 +5,12 @@
 # --write` rewrites them); notes above a key are kept.
 /**/mocap_bridge:
   ros__parameters:
-    uav_body: uav                   # mocap rigid-body name of the UAV: mocap/<uav_body>/pose
-    platform_body: platform         # mocap rigid-body name of the landing platform, not uav_body: mocap/<platform_body>/pose
+    uav_body: uav                   # mocap rigid-body name of the UAV (e.g. mocap/<uav_body>/pose, see mocap_source)
+    platform_body: platform         # mocap rigid-body name of the landing platform, not uav_body
+    mocap_source: topics            # the mocap driver's topic layout: 'topics' = mocap/<body>/pose (PoseStamped, sim_plant), 'vrpn_mocap' = /vrpn_mocap/<body>/pose (PoseStamped), 'mocap4r2' = /rigid_bodies (mocap4r2_msgs/RigidBodies, by rigid_body_name, frame_number as the frame counter), 'motion_capture_tracking' = /poses (NamedPoseArray, by name); docs/mocap.md; one of topics, vrpn_mocap, mocap4r2, motion_capture_tracking
+    mocap_topic: ""                 # topic override, '{body}' replaced by the body name for the per-body sources; empty: the source's default
     frame_id: map                   # frame of uav/pose, uav/twist and platform/pose (REP-103 map, Z up)
-    mocap_best_effort: false        # subscribe the mocap topics best effort (for drivers that publish best effort; a reliable subscription would not match them)
+    mocap_best_effort: true         # subscribe the mocap topics best effort: a best-effort subscriber receives from reliable and best-effort publishers, a reliable one only from reliable ones; false: reliable
     detection_seed: 0               # [-] seed of the camera's dropout generator (camera.dropout_probability), so a run is reproducible; in [0, 2147483647]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     mocap:

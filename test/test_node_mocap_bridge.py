@@ -264,3 +264,75 @@ def test_ros2_run_executable_is_installed_and_refuses_bad_params(tmp_path):
                           text=True, timeout=60)
     assert proc.returncode == 2
     assert "camera.max_range" in proc.stderr + proc.stdout
+
+
+def test_mocap_sources_topic_names_and_the_best_effort_default():
+    """The drivers' layouts (core.flight.mocap_sources) and the node's subscriptions: the
+    default subscription is best effort (it receives from reliable publishers too: the
+    100 Hz tests above publish reliable)."""
+    from mpc_landing.core.flight.mocap_sources import mocap_source, topic_for
+    assert topic_for(mocap_source("topics"), "uav") == "mocap/uav/pose"
+    assert topic_for(mocap_source("vrpn_mocap"), "cf1") == "/vrpn_mocap/cf1/pose"
+    assert topic_for(mocap_source("mocap4r2"), "cf1") == "/rigid_bodies"
+    assert topic_for(mocap_source("motion_capture_tracking"), "cf1") == "/poses"
+    assert topic_for(mocap_source("topics"), "cf1", "/optitrack/{body}") == "/optitrack/cf1"
+    with pytest.raises(ValueError, match="vrpn_mocap"):
+        mocap_source("natnet")
+    with private_context(_args("-p", "mocap_source:=vrpn_mocap", "-p", "uav_body:=drone",
+                               "-p", "platform_body:=pad")) as ctx:
+        node = MocapBridge(context=ctx)
+        try:
+            subs = {s.topic_name: s for s in node.subscriptions}
+            assert {"/vrpn_mocap/drone/pose", "/vrpn_mocap/pad/pose"} <= set(subs)
+            from rclpy.qos import ReliabilityPolicy
+            assert subs["/vrpn_mocap/drone/pose"].qos_profile.reliability == \
+                ReliabilityPolicy.BEST_EFFORT
+        finally:
+            node.destroy_node()
+
+
+def test_array_source_without_its_package_refuses_to_start_naming_it():
+    with private_context(_args("-p", "mocap_source:=mocap4r2")) as ctx:
+        with pytest.raises(StartupError, match="mocap4r2_msgs"):
+            MocapBridge(context=ctx)
+
+
+def test_array_source_dispatches_bodies_by_name_with_the_frame_counter(monkeypatch):
+    """mocap4r2's RigidBodies (a stand-in with its fields: the package is not installed
+    here): each body by rigid_body_name, frame_number as the frame counter, so a vehicle at
+    rest (identical poses, advancing frames) is published and a repeated frame is frozen."""
+    import types
+
+    from geometry_msgs.msg import Pose
+    from std_msgs.msg import Header
+
+    fake = types.ModuleType("mocap4r2_msgs.msg")
+    fake.RigidBodies = PoseStamped          # any registered type: the subscription is unused
+    monkeypatch.setitem(sys.modules, "mocap4r2_msgs", types.ModuleType("mocap4r2_msgs"))
+    monkeypatch.setitem(sys.modules, "mocap4r2_msgs.msg", fake)
+    with private_context(_args("-p", "mocap_source:=mocap4r2")) as ctx:
+        node = MocapBridge(context=ctx)
+        out = []
+        node.pub_pose.publish = out.append
+        try:
+            assert node.mocap_topics == ["/rigid_bodies"]
+            now = node._now()
+
+            def msg(k, frame):
+                h = Header()
+                h.stamp = conv.sec_to_stamp(now - 0.05 + 0.01 * k)
+                uav = types.SimpleNamespace(rigid_body_name="uav", pose=Pose())
+                uav.pose.position.z = 0.0              # at rest on the ground: identical
+                uav.pose.orientation.w = 1.0
+                other = types.SimpleNamespace(rigid_body_name="wand", pose=Pose())
+                return types.SimpleNamespace(header=h, frame_number=frame,
+                                             rigidbodies=[other, uav])
+            for k in range(5):
+                node._on_array(msg(k, 100 + k))
+            assert node.uav_proc.accepted == 5 and node.uav_proc.rejected["frozen"] == 0
+            assert len(out) >= 2                        # 50 Hz of the 100 Hz, at rest
+            node._on_array(msg(5, 104))                 # the frame counter did not advance
+            assert node.uav_proc.rejected["frozen"] == 1
+            assert node.counts_missing["platform_body"] == 6
+        finally:
+            node.destroy_node()

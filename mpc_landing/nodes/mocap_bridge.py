@@ -7,8 +7,9 @@ Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
 
 | | topic | type | frame / meaning |
 |---|---|---|---|
-| sub | ``mocap/<uav_body>/pose`` | geometry_msgs/PoseStamped | mocap frame (Y-up if ``mocap.y_up``), any rate (100-240 Hz) |
+| sub | ``mocap/<uav_body>/pose`` (``mocap_source`` ``topics``) | geometry_msgs/PoseStamped | mocap frame (Y-up if ``mocap.y_up``), any rate (100-240 Hz) |
 | sub | ``mocap/<platform_body>/pose`` | geometry_msgs/PoseStamped | same |
+| sub | or ``/vrpn_mocap/<body>/pose``, ``/rigid_bodies`` (mocap4r2), ``/poses`` (motion_capture_tracking) | see :mod:`core.flight.mocap_sources` | the driver's layout, bodies by name; best effort by default |
 | pub | ``uav/pose`` | geometry_msgs/PoseStamped | ``frame_id`` (``map``, Z-up), body FLU; 50 Hz, stamp = the mocap sample's |
 | pub | ``uav/twist`` | geometry_msgs/TwistStamped | linear velocity [m/s; map] (filtered difference), angular 0; same stamp |
 | pub | ``platform/pose`` | geometry_msgs/PoseStamped | pad centre [m; map], 50 Hz *only while the camera cone sees it* |
@@ -17,8 +18,10 @@ Topics (names relative; ``<uav_body>``, ``<platform_body>`` are parameters):
 Parameters (:class:`core.flight.node_params.MocapBridgeParams`; ``mocap.*`` and
 ``camera.*`` are the core's ``MocapConfig`` and ``CameraConfig``, read-only; units and ranges
 in ``docs/parameters.md`` and ``config/mocap_bridge.yaml``). Node level: ``uav_body``,
-``platform_body`` (the mocap rigid-body names), ``frame_id``, ``mocap_best_effort`` (subscribe
-with ``qos.sensor_qos()``), ``detection_seed``, ``diagnostics_period_s``.
+``platform_body`` (the mocap rigid-body names), ``mocap_source`` and ``mocap_topic`` (which
+driver's topics, :mod:`core.flight.mocap_sources`), ``frame_id``, ``mocap_best_effort``
+(default true: ``qos.sensor_qos()``, which receives from best-effort and reliable
+publishers), ``detection_seed``, ``diagnostics_period_s``.
 
 Each mocap sample goes to its body's processor with the node clock as ``t_now`` (stale and
 future stamps). A rejected sample (NaN, bad quaternion, time going back, stale, frozen,
@@ -30,6 +33,7 @@ the newest UAV output with the camera model; without a UAV pose accepted within
 from __future__ import annotations
 
 import collections
+import importlib
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -38,6 +42,7 @@ from rclpy.node import Node
 
 from mpc_landing.core.flight.health import Health, Level, Report, prefixed
 from mpc_landing.core.flight.mocap import CameraModel, MocapProcessor
+from mpc_landing.core.flight.mocap_sources import find_body, mocap_source, topic_for
 from mpc_landing.core.flight.node_params import MocapBridgeParams
 from mpc_landing.core.flight.types import PoseSample
 from mpc_landing.nodes import conversions as conv
@@ -68,17 +73,39 @@ class MocapBridge(Node):
         #: Camera verdicts on platform outputs: 'detected' or the core's reason for not.
         self.camera_counts: collections.Counter = collections.Counter()
         self._last_view = "no platform output yet"     # the newest camera verdict
+        #: Array-source messages without our body (not tracked this frame, a wrong name).
+        self.counts_missing: collections.Counter = collections.Counter()
 
         mocap_qos = sensor_qos() if p["mocap_best_effort"] else pipeline_qos()
         qos = pipeline_qos()
-        for param in ("uav_body", "platform_body"):
-            topic = f"mocap/{p[param]}/pose"
-            callback = self._on_uav if param == "uav_body" else self._on_platform
+        self.source = mocap_source(p["mocap_source"])
+        if self.source.per_body:
+            self.mocap_topics = []
+            for param in ("uav_body", "platform_body"):
+                topic = topic_for(self.source, p[param], p["mocap_topic"])
+                callback = self._on_uav if param == "uav_body" else self._on_platform
+                try:
+                    self.create_subscription(PoseStamped, topic, callback, mocap_qos)
+                except NameValidationException as exc:
+                    raise StartupError(f"parameter '{param}': '{p[param]}' does not give a "
+                                       f"valid topic name {topic!r} ({exc})") from None
+                self.mocap_topics.append(topic)
+        else:
+            src = self.source
             try:
-                self.create_subscription(PoseStamped, topic, callback, mocap_qos)
+                msg_type = getattr(importlib.import_module(src.msg_module), src.msg_type)
+            except (ImportError, AttributeError):
+                raise StartupError(
+                    f"parameter 'mocap_source': '{src.kind}' needs the ROS package "
+                    f"{src.package} ({src.msg_type}), which is not installed: source the "
+                    f"driver's workspace or choose another source") from None
+            topic = topic_for(src, "", p["mocap_topic"])
+            try:
+                self.create_subscription(msg_type, topic, self._on_array, mocap_qos)
             except NameValidationException as exc:
-                raise StartupError(f"parameter '{param}': '{p[param]}' does not give a valid "
-                                   f"topic name {topic!r} ({exc})") from None
+                raise StartupError(f"parameter 'mocap_topic': {topic!r} is not a valid topic "
+                                   f"name ({exc})") from None
+            self.mocap_topics = [topic]
         self.pub_pose = self.create_publisher(PoseStamped, "uav/pose", qos)
         self.pub_twist = self.create_publisher(TwistStamped, "uav/twist", qos)
         self.pub_platform = self.create_publisher(PoseStamped, "platform/pose", qos)
@@ -86,7 +113,9 @@ class MocapBridge(Node):
         self._health = {"uav": Health(), "platform": Health()}
         self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
-            f"mocap bodies '{p['uav_body']}' (UAV), '{p['platform_body']}' (platform) -> "
+            f"mocap ({self.source.kind}: {', '.join(self.mocap_topics)}, "
+            f"{'best effort' if p['mocap_best_effort'] else 'reliable'}) "
+            f"bodies '{p['uav_body']}' (UAV), '{p['platform_body']}' (platform) -> "
             f"{self.mocap_cfg.output_rate_hz:g} Hz in '{self.frame_id}'"
             f"{', Y-up input' if self.mocap_cfg.y_up else ''}; camera cone "
             f"{self.camera_cfg.half_angle_deg:g} deg, range {self.camera_cfg.max_range:g} m")
@@ -94,26 +123,40 @@ class MocapBridge(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _push(self, proc: MocapProcessor, msg: PoseStamped):
+    def _push(self, proc: MocapProcessor, msg: PoseStamped, frame: int | None = None):
         """The processor's 50 Hz output due at this sample, or None (rejected / off grid)."""
         s = conv.pose_from_msg(msg)
-        res = proc.push(s.t, s.position, s.orientation, t_now=self._now())
+        res = proc.push(s.t, s.position, s.orientation, t_now=self._now(), frame=frame)
         if not res.accepted:
             self.get_logger().warn(f"mocap sample rejected ({res.reason}): {res.detail}",
                                    throttle_duration_sec=1.0)
             return None
         return res.output
 
-    def _on_uav(self, msg: PoseStamped) -> None:
-        out = self._push(self.uav_proc, msg)
+    def _on_array(self, msg) -> None:
+        """An array source's message (mocap4r2 RigidBodies, NamedPoseArray): each of our
+        two bodies, by name, as a PoseStamped under the message's stamp (and frame
+        counter, when the source has one)."""
+        src = self.source
+        frame = None if src.frame_field is None else int(getattr(msg, src.frame_field))
+        elements = getattr(msg, src.array_field)
+        for param, handler in (("uav_body", self._on_uav), ("platform_body", self._on_platform)):
+            el = find_body(elements, src.name_field, self.params[param])
+            if el is None:
+                self.counts_missing[param] += 1
+                continue
+            handler(PoseStamped(header=msg.header, pose=el.pose), frame)
+
+    def _on_uav(self, msg: PoseStamped, frame: int | None = None) -> None:
+        out = self._push(self.uav_proc, msg, frame)
         if out is None:
             return
         self._uav = out.pose
         self.pub_pose.publish(conv.pose_to_msg(out.pose, self.frame_id))
         self.pub_twist.publish(conv.twist_to_msg(out.twist, self.frame_id))
 
-    def _on_platform(self, msg: PoseStamped) -> None:
-        out = self._push(self.pad_proc, msg)
+    def _on_platform(self, msg: PoseStamped, frame: int | None = None) -> None:
+        out = self._push(self.pad_proc, msg, frame)
         if out is None:
             return
         # The camera rides on the UAV: without a current UAV pose nothing can be "seen".
@@ -138,7 +181,9 @@ class MocapBridge(Node):
         last = proc.last_reason
         message = ("no sample within max_age" if stale else "tracking") + (
             f"; last rejection: {last}" if last else "")
-        values = {"body": body, "accepted": proc.accepted, "outputs": proc.outputs,
+        values = {"body": body, "source": self.source.kind, "accepted": proc.accepted,
+                  "outputs": proc.outputs,
+                  "not_in_array": self.counts_missing[f"{proc.name}_body"],
                   "rejected_total": proc.rejected_total,
                   **{f"rejected.{k}": v for k, v in proc.rejected.items()}}
         return Report(proc.name, level, message, values)

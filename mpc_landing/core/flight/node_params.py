@@ -19,6 +19,7 @@ from mpc_landing.core.flight.external_vision import OdometrySettings
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
 from mpc_landing.core.flight.input_guards import MAX_LATENCY_S
 from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
+from mpc_landing.core.flight.mocap_sources import SOURCES
 from mpc_landing.core.flight.mpc import MPCSettings
 from mpc_landing.core.flight.offboard import SessionSettings
 from mpc_landing.core.flight.schema import param, validate
@@ -43,13 +44,24 @@ def _frame_id(what: str) -> str:
 class MocapBridgeParams:
     """``mocap_bridge``: mocap processing and the virtual downward camera."""
 
-    uav_body: str = param("uav", "", "mocap rigid-body name of the UAV: mocap/<uav_body>/pose")
+    uav_body: str = param("uav", "", "mocap rigid-body name of the UAV (e.g. "
+                          "mocap/<uav_body>/pose, see mocap_source)")
     platform_body: str = param("platform", "", "mocap rigid-body name of the landing platform, "
-                               "not uav_body: mocap/<platform_body>/pose")
+                               "not uav_body")
+    mocap_source: str = param("topics", "", "the mocap driver's topic layout: 'topics' = "
+                              "mocap/<body>/pose (PoseStamped, sim_plant), 'vrpn_mocap' = "
+                              "/vrpn_mocap/<body>/pose (PoseStamped), 'mocap4r2' = "
+                              "/rigid_bodies (mocap4r2_msgs/RigidBodies, by rigid_body_name, "
+                              "frame_number as the frame counter), 'motion_capture_tracking' "
+                              "= /poses (NamedPoseArray, by name); docs/mocap.md",
+                              choices=SOURCES)
+    mocap_topic: str = param("", "", "topic override, '{body}' replaced by the body name for "
+                             "the per-body sources; empty: the source's default")
     frame_id: str = _frame_id("uav/pose, uav/twist and platform/pose")
-    mocap_best_effort: bool = param(False, "", "subscribe the mocap topics best effort (for "
-                                    "drivers that publish best effort; a reliable subscription "
-                                    "would not match them)")
+    mocap_best_effort: bool = param(True, "", "subscribe the mocap topics best effort: a "
+                                    "best-effort subscriber receives from reliable and "
+                                    "best-effort publishers, a reliable one only from reliable "
+                                    "ones; false: reliable")
     detection_seed: int = param(0, "-", "seed of the camera's dropout generator "
                                 "(camera.dropout_probability), so a run is reproducible",
                                 "[0, 2147483647]")
