@@ -6,7 +6,8 @@
 /**/mpc_controller:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] control rate; must equal 1/mpc.ts_s; in [1, 1000]
-    stale_timeout_s: 0.1            # [s] reference older than this: the guidance is silent (hold, then descend in place); the UAV state's age is judged by mpc.failsafe.stale_timeout_s; in [0.005, 5]
+    stale_timeout_s: 0.1            # [s] reference arrived longer ago than this: the guidance is silent (hold, then descend in place); the UAV state's age since its arrival is judged by mpc.failsafe.stale_timeout_s; in [0.005, 5]
+    max_latency_s: 0.25             # [s] an input older than this when it arrived is stale although it just came (a backlog after a stall); staleness is otherwise judged by the time since the arrival [measured pipeline ~30 ms, README]; ignored on sim time (the stamp rule); in [0, 2]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]
     sim_wait_ticks: 5               # [-] on sim time (lockstep) a stale UAV state first means the graph has not caught up: skip up to this many ticks before the failsafe; 0 = never wait; in [0, 100]
     frame_id: map                   # frame of the attitude setpoint (REP-103 map, Z up)
@@ -49,7 +50,8 @@
         enabled: true               # run the state monitor and the failsafe actions; false = the old behaviour (no setpoint from stale inputs, none of the checks below)
         stale_timeout_s: 0.1        # [s] the UAV state older than this is stale [the nodes' stale_timeout_s: in the lockstep graph across processes the newest pose is up to 0.06 s old at a controller tick; a frozen stream is caught at its first repeat, independently]; in [0.005, 5]
         frozen_samples: 2           # [-] this many consecutive bit-identical poses in flight mean a frozen stream [2: one exact repeat; mocap noise never repeats a pose in flight]; in [2, 1000]
-        airborne_thrust_ratio: 0.8  # [-] commanded thrust / hover thrust at or above which the vehicle is flying, so that a repeated pose is frozen data [on the ground, before take-off and pressed onto the pad, the controller commands less]; in (0, 2]
+        airborne_thrust_ratio: 0.8  # [-] commanded thrust / hover thrust at or above which a vehicle that has flown since the arming is flying, so that a repeated pose is frozen data [pressed onto the pad or the floor after touchdown the controller commands less]; in (0, 2]
+        frozen_rise_m: 0.005        # [m] before the vehicle has moved since the arming (standing on the ground: noise-free or quantised mocap repeats its pose exactly) repeated poses are frozen data only once the commanded thrust above hover should have lifted it this far since the pose last changed [5 mm: 0.1 s at 1.1 x hover; mocap quantisation is 0.1 mm]; in (0, 1]
         accel_noise: 3.0            # [m/s^2] standard deviation of the error of the commanded acceleration (lag, thrust scale, drag, wind) in the predictor [measured on the eval missions, see docs/safety.md]; in (0, 50]
         position_noise_m: 0.003     # [m] standard deviation of the position measurement [mocap 1.5 mm plus the pipeline's rounding, with margin]; in (0, 1]
         gate_sigmas: 8.0            # [-] innovation gate in standard deviations of the predicted innovation; in [1, 100]

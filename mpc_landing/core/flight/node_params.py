@@ -15,8 +15,11 @@ from dataclasses import dataclass, field
 
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.estimator import EstimatorConfig
+from mpc_landing.core.flight.external_vision import OdometrySettings
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.input_guards import MAX_LATENCY_S
 from mpc_landing.core.flight.mocap import CameraConfig, MocapConfig
+from mpc_landing.core.flight.mocap_sources import SOURCES
 from mpc_landing.core.flight.mpc import MPCSettings
 from mpc_landing.core.flight.offboard import SessionSettings
 from mpc_landing.core.flight.schema import param, validate
@@ -24,6 +27,13 @@ from mpc_landing.core.flight.schema import param, validate
 
 def _diagnostics_period() -> float:
     return param(1.0, "s", "diagnostics publishing period", "[0.1, 60]")
+
+
+def _max_latency() -> float:
+    return param(MAX_LATENCY_S, "s", "an input older than this when it arrived is stale "
+                 "although it just came (a backlog after a stall); staleness is otherwise "
+                 "judged by the time since the arrival [measured pipeline ~30 ms, README]; "
+                 "ignored on sim time (the stamp rule)", "[0, 2]")
 
 
 def _frame_id(what: str) -> str:
@@ -34,13 +44,24 @@ def _frame_id(what: str) -> str:
 class MocapBridgeParams:
     """``mocap_bridge``: mocap processing and the virtual downward camera."""
 
-    uav_body: str = param("uav", "", "mocap rigid-body name of the UAV: mocap/<uav_body>/pose")
+    uav_body: str = param("uav", "", "mocap rigid-body name of the UAV (e.g. "
+                          "mocap/<uav_body>/pose, see mocap_source)")
     platform_body: str = param("platform", "", "mocap rigid-body name of the landing platform, "
-                               "not uav_body: mocap/<platform_body>/pose")
+                               "not uav_body")
+    mocap_source: str = param("topics", "", "the mocap driver's topic layout: 'topics' = "
+                              "mocap/<body>/pose (PoseStamped, sim_plant), 'vrpn_mocap' = "
+                              "/vrpn_mocap/<body>/pose (PoseStamped), 'mocap4r2' = "
+                              "/rigid_bodies (mocap4r2_msgs/RigidBodies, by rigid_body_name, "
+                              "frame_number as the frame counter), 'motion_capture_tracking' "
+                              "= /poses (NamedPoseArray, by name); docs/mocap.md",
+                              choices=SOURCES)
+    mocap_topic: str = param("", "", "topic override, '{body}' replaced by the body name for "
+                             "the per-body sources; empty: the source's default")
     frame_id: str = _frame_id("uav/pose, uav/twist and platform/pose")
-    mocap_best_effort: bool = param(False, "", "subscribe the mocap topics best effort (for "
-                                    "drivers that publish best effort; a reliable subscription "
-                                    "would not match them)")
+    mocap_best_effort: bool = param(True, "", "subscribe the mocap topics best effort: a "
+                                    "best-effort subscriber receives from reliable and "
+                                    "best-effort publishers, a reliable one only from reliable "
+                                    "ones; false: reliable")
     detection_seed: int = param(0, "-", "seed of the camera's dropout generator "
                                 "(camera.dropout_probability), so a run is reproducible",
                                 "[0, 2147483647]")
@@ -76,10 +97,12 @@ class GuidanceParams:
     frame_id: str = _frame_id("the published reference")
     autostart: bool = param(True, "", "take off at the first tick with a fresh UAV pose; "
                             "false: wait for the guidance/start service")
-    stale_timeout_s: float = param(0.1, "s", "max age of uav/pose and uav/twist; older: no "
+    stale_timeout_s: float = param(0.1, "s", "max time since uav/pose and uav/twist arrived "
+                                   "(node clock; 0.1 s = 5 periods at 50 Hz); older: no "
                                    "reference is published", "[0.005, 5]", read_only=False)
-    target_timeout_s: float = param(0.1, "s", "max age of the target estimate; older: not "
-                                    "detected", "[0.005, 5]", read_only=False)
+    target_timeout_s: float = param(0.1, "s", "max time since the target estimate arrived; "
+                                    "older: not detected", "[0.005, 5]", read_only=False)
+    max_latency_s: float = _max_latency()
     sim_wait_ticks: int = param(5, "-", "on sim time (lockstep) a stale UAV state first means "
                                 "the graph has not caught up: skip up to this many ticks "
                                 "before FAILSAFE_DESCEND; 0 = never wait", "[0, 100]")
@@ -95,9 +118,11 @@ class MpcControllerParams:
     """``mpc_controller``: the 50 Hz MPC position loop."""
 
     rate_hz: float = param(50.0, "Hz", "control rate; must equal 1/mpc.ts_s", "[1, 1000]")
-    stale_timeout_s: float = param(0.1, "s", "reference older than this: the guidance is "
-                                   "silent (hold, then descend in place); the UAV state's age is "
-                                   "judged by mpc.failsafe.stale_timeout_s", "[0.005, 5]")
+    stale_timeout_s: float = param(0.1, "s", "reference arrived longer ago than this: the "
+                                   "guidance is silent (hold, then descend in place); the UAV "
+                                   "state's age since its arrival is judged by "
+                                   "mpc.failsafe.stale_timeout_s", "[0.005, 5]")
+    max_latency_s: float = _max_latency()
     diagnostics_period_s: float = _diagnostics_period()
     sim_wait_ticks: int = param(5, "-", "on sim time (lockstep) a stale UAV state first means "
                                 "the graph has not caught up: skip up to this many ticks "
@@ -133,6 +158,9 @@ class Px4BridgeParams(SessionSettings):
     source_component: int = param(191, "-", "own component id (191: onboard computer)",
                                   "[1, 255]")
     rate_hz: float = param(50.0, "Hz", "setpoint streaming and session tick rate", "[5, 500]")
+    receive_rate_hz: float = param(250.0, "Hz", "how often the link is read (PX4's TIMESYNC "
+                                   "is answered on receipt: PX4 uses only round trips under "
+                                   "10 ms)", "[50, 2000]")
     heartbeat_period_s: float = param(1.0, "s", "own HEARTBEAT period", "[0.1, 5]")
     signing_key_file: str = param("", "", "MAVLink 2 signing key file (32 raw bytes or 64 hex "
                                   "digits); empty: no signing. When set, every frame sent is "
@@ -140,6 +168,7 @@ class Px4BridgeParams(SessionSettings):
                                   "key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)")
     signing_link_id: int = param(0, "-", "MAVLink 2 signing link id of this link", "[0, 255]")
     diagnostics_period_s: float = _diagnostics_period()
+    odometry: OdometrySettings = field(default_factory=OdometrySettings)
 
     def __post_init__(self) -> None:
         validate(self)
