@@ -104,7 +104,10 @@ def test_graph_lands_on_the_moving_pad(graph_run):
     assert td["relative_speed"] < 0.5
     assert r["counts"]["published"] > 200 and r["counts"].get("invalid_input", 0) == 0
     # Lockstep: from the first setpoint to the disarm, every step was a setpoint's.
-    assert r["steps"]["setpoint"] >= r["counts"]["published"] - 1
+    # (trigger state: a step per mocap sample; a timer step only when none came for 1.5
+    # periods, e.g. before the first sample: those may share a plant step with the next.)
+    assert r["steps"]["setpoint"] >= r["counts"]["published"] - 1 - r["counts"]["steps_timer"]
+    assert r["counts"]["steps_timer"] <= 5 and r["counts"]["steps_state"] >= 600
 
 
 def test_graph_matches_the_ros_free_runner(graph_run):

@@ -7,6 +7,7 @@ machine's speed. Inputs stamped 0.15 s before their arrival (a loaded pipeline; 
 the arrivals is stale; a sample older than max_latency_s when it arrives is stale."""
 
 import numpy as np
+from rclpy.parameter import Parameter
 from ros_helpers import private_context
 
 from mpc_landing.core.flight.types import PoseSample, TwistSample
@@ -62,7 +63,10 @@ def test_guidance_publishes_from_late_but_arriving_inputs_and_stops_on_a_stall()
 
 def test_mpc_controller_trusts_a_late_but_arriving_state_and_reference():
     with private_context() as ctx:
-        node = MpcController(context=ctx)
+        # trigger timer: the test calls _tick itself (the state-triggered steps are
+        # test_node_mpc_controller's).
+        node = MpcController(context=ctx, parameter_overrides=[
+            Parameter("trigger", value="timer")])
         clock = Clock()
         node._now = clock
         node._armed = True

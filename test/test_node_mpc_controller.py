@@ -13,7 +13,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import SIM_TIME, SimClock, private_context, spin_until
+from ros_helpers import SIM_TIME, SimClock, private_context, spin_ready, spin_until
 from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight import frames
@@ -66,15 +66,17 @@ class Rig:
         return self.clock.t
 
     def feed(self, t):
-        """Each step, before the tick at ``t``: state and reference stamped ``t``."""
+        """Each step, before the tick at ``t``: reference and state stamped ``t``, the
+        reference first (the controller steps when the state is complete: trigger state)."""
         q = frames.quat_from_euler(0.0, 0.0, YAW)
+        self.pub_rpose.publish(conv.pose_to_msg(PoseSample(t, self.ref, q), "map"))
+        self.pub_rtwist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
+        spin_ready(self.ex)
         if self.send_pose:
             p = POS + (self._rng.normal(0.0, self.noise, 3) if self._k and self.noise else 0.0)
             self._k += 1
             self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, p, q), "map"))
         self.pub_twist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
-        self.pub_rpose.publish(conv.pose_to_msg(PoseSample(t, self.ref, q), "map"))
-        self.pub_rtwist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
 
     def run(self, seconds, until=None):
         """Step for ``seconds`` [s] of sim time or until ``until()``."""
@@ -212,5 +214,34 @@ def test_diagnostics_levels_on_the_global_topic():
             rig.send_pose = True
             rig.run(0.6)
             assert levels()[-1] == DiagnosticStatus.OK
+        finally:
+            rig.close()
+
+
+def test_state_trigger_steps_once_per_new_state_and_the_timer_covers_a_stall():
+    """trigger state: the setpoint leaves in the callback that completes the state (no tick
+    needed), stamped with it; a repeated stamp or one closer than 0.8 period is not a new
+    step; when states stop, the timer's ticks carry the failsafe."""
+    with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
+        rig = Rig(ctx)
+        try:
+            rig.pub_arm.publish(Bool(data=True))
+            assert rig.run(0.2, until=lambda: len(rig.att) >= 3)
+            n, steps = len(rig.att), dict(rig.node.counts)
+            t = rig.clock.t + DT             # the next sample, before the clock moves: no tick
+            rig.feed(t)
+            assert spin_until(rig.ex, lambda: len(rig.att) == n + 1)
+            origin = rig.att[-1].header.stamp
+            assert conv.stamp_to_sec(origin) == pytest.approx(rig.clock.t, abs=1e-9)
+            assert rig.node.counts["steps_state"] == steps["steps_state"] + 1
+            rig.feed(t + 0.01)                       # 0.5 period later: decimated
+            spin_ready(rig.ex)
+            assert len(rig.att) == n + 1 and rig.node.counts["state_decimated"] >= 1
+            rig.send_pose = False                    # the state stops: the timer steps
+            assert rig.run(2.0, until=lambda: rig.node.safe.action.value == "BLIND_DESCENT")
+            timer0, n2 = rig.node.counts["steps_timer"], len(rig.att)
+            rig.run(0.2)
+            assert rig.node.counts["steps_timer"] - timer0 == 10   # every tick
+            assert len(rig.att) == n2 + 10           # the failsafe streams on the timer
         finally:
             rig.close()

@@ -156,3 +156,70 @@ def test_bad_parameter_refuses_to_start(override, name):
     with private_context(["--ros-args", "-p", url, "-p", override]) as ctx:
         with pytest.raises(StartupError, match=name):
             Px4Bridge(context=ctx)
+
+
+def test_a_setpoint_is_sent_in_its_own_callback_and_the_timer_does_not_repeat_it():
+    """send_on_setpoint: the pair's callback sends the SET_ATTITUDE_TARGET (no timer tick
+    between the controller and PX4); a timer tick within 0.9 period adds nothing; without
+    setpoints the timer ticks again (the failsafe stream)."""
+    px4_port, comp_port = free_udp_port(), free_udp_port()
+    peer = Px4Peer(px4_port, comp_port)
+    args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}"]
+    with private_context(args) as ctx:
+        node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
+        tick = take_over_timer(node, node._on_tick)
+        take_over_timer(node, node._on_receive)
+        helper = rclpy.create_node("test_helper_event", context=ctx)
+        pub_att = helper.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", pipeline_qos())
+        pub_thr = helper.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", pipeline_qos())
+        pub_arm = helper.create_publisher(Bool, "guidance/arm", latched_qos())
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(helper)
+        clock = SimClock(ex, helper, [node])
+        roll = [0.1]
+
+        def setpoint(t):
+            q = frames.quat_from_euler(roll[0], 0.0, 0.5)
+            att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(t, q, 0.6), "map")
+            pub_att.publish(att)
+            pub_thr.publish(thr)
+
+        try:
+            peer.poll(clock.t)
+            pub_arm.publish(Bool(data=True))
+            spin_ready(ex)
+            for _ in range(round(10.0 / DT)):
+                clock.step(DT, before=setpoint)
+                tick()
+                spin_ready(ex)
+                peer.poll(clock.t)
+                if peer.armed and peer.mode == "OFFBOARD":
+                    break
+            assert peer.armed and peer.mode == "OFFBOARD"
+            sent, on_sp = peer.counts["SET_ATTITUDE_TARGET"], node.counts["ticks_on_setpoint"]
+            roll[0] = 0.2
+            clock.step(DT, before=setpoint)          # a new setpoint; no tick() called
+            spin_ready(ex)
+            peer.poll(clock.t)
+            assert node.counts["ticks_on_setpoint"] == on_sp + 1
+            assert peer.counts["SET_ATTITUDE_TARGET"] == sent + 1
+            want = frames.quat_map_flu_to_ned_frd(frames.quat_from_euler(0.2, 0.0, 0.5))
+            assert np.allclose(peer.setpoint[1], want, atol=1e-6)
+            timer_ticks = node.counts["ticks_on_timer"]
+            tick()                                   # same instant: skipped
+            spin_ready(ex)
+            peer.poll(clock.t)
+            assert node.counts["ticks_on_timer"] == timer_ticks
+            assert peer.counts["SET_ATTITUDE_TARGET"] == sent + 1
+            clock.step(DT)                           # no setpoint for a period: the timer
+            tick()
+            spin_ready(ex)
+            peer.poll(clock.t)
+            assert node.counts["ticks_on_timer"] == timer_ticks + 1
+            assert peer.counts["SET_ATTITUDE_TARGET"] == sent + 2
+        finally:
+            ex.shutdown()
+            node.destroy_node()
+            helper.destroy_node()
+            peer.close()

@@ -103,7 +103,11 @@ class MpcController(VehicleStateInputs, Node):
         self.pub_origin = self.create_publisher(TimeReference, "mpc/setpoint_origin", qos)
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
-        self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+        self._period = 1.0 / self.params["rate_hz"]
+        self._event_trigger = self.params["trigger"] == "state"
+        self._last_step_stamp: float | None = None     # stamp of the state last stepped on
+        self._last_event_now: float | None = None      # node clock of the last state step
+        self.create_timer(self._period, self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
             f"MPC '{self.settings.name}': model {self.settings.model}, n_p={self.settings.n_p}, "
@@ -142,8 +146,34 @@ class MpcController(VehicleStateInputs, Node):
 
     # --- the loop ------------------------------------------------------------------------
 
+    def _on_twist(self, msg: TwistStamped) -> None:
+        """The state is complete once the twist of the pose's stamp is in: step at once
+        (``trigger: state``), at most once per 0.8 period of stamps."""
+        super()._on_twist(msg)
+        if not (self._event_trigger and self._armed and self._pose is not None
+                and self._twist is not None and abs(self._pose.t - self._twist.t) < 1e-6):
+            return
+        if (self._last_step_stamp is not None
+                and self._pose.t - self._last_step_stamp < 0.8 * self._period):
+            self.counts["state_decimated"] += 1
+            return
+        self._step("state")
+
     def _on_timer(self) -> None:
+        """``trigger: timer``: every step. ``state``: only when no state-triggered step came
+        for 1.5 periods (a stalled pipeline: the failsafe needs its ticks)."""
+        if self._event_trigger and self._last_event_now is not None:
+            if self._now() - self._last_event_now < 1.5 * self._period:
+                return
+        self._step("timer")
+
+    def _step(self, source: str) -> None:
         try:
+            if source == "state":
+                self._last_event_now = self._now()
+            if self._pose is not None:
+                self._last_step_stamp = self._pose.t
+            self.counts[f"steps_{source}"] += 1
             self._tick()
         except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
             self.counts["callback_error"] += 1

@@ -123,6 +123,7 @@ class Px4Bridge(Node):
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_event_tick: float | None = None     # steady time of a setpoint's tick
         self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
         self.create_timer(1.0 / p["receive_rate_hz"], self._on_receive, clock=steady)
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat, clock=steady)
@@ -148,6 +149,11 @@ class Px4Bridge(Node):
         except ValueError as exc:
             self.counts["setpoints_rejected"] += 1
             self.get_logger().warn(f"setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        if self.params["send_on_setpoint"]:
+            self._tick_now(self._now())              # the setpoint leaves at once
+            self._last_event_tick = self._now()
+            self.counts["ticks_on_setpoint"] += 1
 
     def _on_att(self, msg: QuaternionStamped) -> None:
         self._offer("attitude", msg)
@@ -198,7 +204,16 @@ class Px4Bridge(Node):
         self._receive(self._now())
 
     def _on_tick(self) -> None:
+        """The rate_hz timer: the session's tick, unless a setpoint ticked it within 0.9
+        period (``send_on_setpoint``)."""
         now = self._now()
+        if (self._last_event_tick is not None
+                and now - self._last_event_tick < 0.9 / self.params["rate_hz"]):
+            return
+        self.counts["ticks_on_timer"] += 1
+        self._tick_now(now)
+
+    def _tick_now(self, now: float) -> None:
         self._receive(now)
         tick = self.session.tick(now)
         self._phase = tick.phase

@@ -118,6 +118,13 @@ class MpcControllerParams:
     """``mpc_controller``: the 50 Hz MPC position loop."""
 
     rate_hz: float = param(50.0, "Hz", "control rate; must equal 1/mpc.ts_s", "[1, 1000]")
+    trigger: str = param("state", "", "'state': one control step per new UAV state (the "
+                         "uav/twist completing the uav/pose of the same stamp, stamps at "
+                         "least 0.8/rate_hz apart), so a setpoint leaves as soon as its mocap "
+                         "sample is in, and the rate_hz timer steps only when no state came "
+                         "for 1.5 periods (the failsafe); 'timer': one step per rate_hz tick "
+                         "from the newest state (latency up to a period more)",
+                         choices=("state", "timer"))
     stale_timeout_s: float = param(0.1, "s", "reference arrived longer ago than this: the "
                                    "guidance is silent (hold, then descend in place); the UAV "
                                    "state's age since its arrival is judged by "
@@ -158,6 +165,12 @@ class Px4BridgeParams(SessionSettings):
     source_component: int = param(191, "-", "own component id (191: onboard computer)",
                                   "[1, 255]")
     rate_hz: float = param(50.0, "Hz", "setpoint streaming and session tick rate", "[5, 500]")
+    send_on_setpoint: bool = param(True, "", "tick the session and send in the callback that "
+                                   "completes a setpoint pair, so a setpoint reaches PX4 as "
+                                   "soon as the controller published it; the rate_hz timer then "
+                                   "ticks only when none came for 0.9 period (the failsafe "
+                                   "stream, the disarm); false: send on the timer only (up to "
+                                   "a period more latency)")
     receive_rate_hz: float = param(250.0, "Hz", "how often the link is read (PX4's TIMESYNC "
                                    "is answered on receipt: PX4 uses only round trips under "
                                    "10 ms)", "[50, 2000]")
