@@ -50,6 +50,8 @@ class Probe(Node):
 
     def _tick(self):
         self.n += 1
+        if self.n == 1:
+            mark("ticked")                     # the executor is spinning
         self.pub.publish(Int32(data=self.n))   # RCLError if the context went away under us
 
     def destroy_node(self):

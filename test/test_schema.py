@@ -48,7 +48,9 @@ def test_declaration_carries_range_kind_and_text():
     assert s["speed"].range_text() == "(0, 3]" and s["count"].range_text() == "[1, 10]"
     assert s["xy"].constraint_text() == "0 or 2 values; each in [-1, 1]"
     assert s["mode"].constraint_text() == "one of a, b"
-    assert [e.name for e in walk(MpcControllerParams)][6:8] == ["mpc.name", "mpc.model"]
+    names = [e.name for e in walk(MpcControllerParams)]
+    i = names.index("mpc.name")                   # the nested block flattens in field order
+    assert names[i:i + 2] == ["mpc.name", "mpc.model"] and names[i - 1] == "frame_id"
 
 
 @pytest.mark.parametrize("changes,message", [

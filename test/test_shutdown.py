@@ -125,7 +125,7 @@ def test_a_teardown_stuck_holding_the_interpreter_lock_is_ended_by_the_backstop(
 
 def test_sigusr1_prints_the_stacks_and_the_node_keeps_running(tmp_path):
     p = _probe("busy", tmp_path)
-    _wait_for(lambda: (tmp_path / "spinning").exists(), "spinning")
+    _wait_for(lambda: (tmp_path / "ticked").exists(), "the first timer callback")
     p.send_signal(signal.SIGUSR1)
     time.sleep(0.5)
     assert p.poll() is None                       # a stack dump, not a stop
