@@ -58,7 +58,7 @@ def test_paper_tuning_does_not_land_safely():
 def test_undetectable_platform_ends_in_abort_not_landed():
     sc = load_scenario("default").with_overrides(**{"detection.range_m": 0.1, "time_limit_s": 200.0})
     res, runner = run_mission(sc, "mpc")
-    assert not res.landed and res.failure in ("ground_contact", "abort")
+    assert not res.landed and res.failure == "never_detected"
     assert Mode.ABORT.value in [m for _, m in res.modes]
     assert not runner.sim.truth().armed
 

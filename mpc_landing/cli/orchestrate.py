@@ -330,14 +330,16 @@ class _ModeMonitor:
 def sim_overrides(scenario: str, seed: int | None = None) -> dict:
     """Per-node parameter overrides that make a simulated graph fly ``scenario``: the plant
     loads it, and the mocap_bridge's camera takes its detection model (as the ROS-free
-    runner does, :func:`mission.camera_params`)."""
-    from mpc_landing.core.evaluation.mission import camera_params
+    runner does, :func:`mission.camera_params`), the guidance its arena and camera
+    (:func:`mission.guidance_params`)."""
+    from mpc_landing.core.evaluation.mission import camera_params, guidance_params
     from mpc_landing.core.sim.scenarios import load_scenario
 
     sc = load_scenario(scenario)          # fails here, naming the key, if the file is bad
     plant = [f"scenario:={scenario}"] + ([f"seed:={seed}"] if seed is not None else [])
     return {"sim_plant": plant,
-            "mocap_bridge": [f"{k}:={v}" for k, v in camera_params(sc).items()]}
+            "mocap_bridge": [f"{k}:={v}" for k, v in camera_params(sc).items()],
+            "guidance": [f"{k}:={v}" for k, v in guidance_params(sc).items()]}
 
 
 def mission_end(mode: str | None, armed: bool | None,

@@ -128,12 +128,54 @@ class MissionConfig:
 
 def camera_params(scenario: Scenario) -> dict:
     """The mocap_bridge parameters that make its camera the scenario's (``detection``
-    block: cone, range, dropout); the rest (axis, offset, marker size) stays the vehicle's.
-    A simulated graph passes these to the node; :func:`camera_config` applies the same."""
+    block: cone, axis, range, minimum range, dropout); the rest (offset, marker size) stays
+    the vehicle's. A simulated graph passes these to the node; :func:`camera_config`
+    applies the same."""
     det = scenario.detection
     return {"camera.half_angle_deg": float(det.fov_half_angle_deg),
+            "camera.axis": str(det.axis),
             "camera.max_range": float(det.range_m),
+            "camera.min_range": float(det.min_range_m),
             "camera.dropout_probability": float(det.dropout_prob)}
+
+
+#: The guidance's fence is the arena shrunk by this on each horizontal side [m] (the
+#: fence's breach margin and the vehicle's size must fit between it and the walls).
+ARENA_FENCE_INSET_M = 1.0
+
+#: The patrol spiral's largest radius stays this far inside the fence [m].
+PATROL_FENCE_INSET_M = 0.5
+
+
+def guidance_params(scenario: Scenario) -> dict:
+    """The guidance parameters that make the simulated arena and camera the scenario's:
+    the geofence is the arena (``arena`` block) shrunk by :data:`ARENA_FENCE_INSET_M`
+    (its ceiling as the top), the patrol spiral is centred in it and reaches
+    :data:`PATROL_FENCE_INSET_M` short of the fence; the camera cone, its axis and the pad
+    height are the scenario's. A hardware config sets these itself (guidance.yaml)."""
+    a, det = scenario.arena, scenario.detection
+    hx = max(a.half_x_m - ARENA_FENCE_INSET_M, 0.5)
+    hy = max(a.half_y_m - ARENA_FENCE_INSET_M, 0.5)
+    return {"guidance.geofence_min": [-hx, -hy, -0.2],
+            "guidance.geofence_max": [hx, hy, float(a.ceiling_m)],
+            "guidance.patrol_center": [0.0, 0.0],
+            "guidance.patrol_radius_max": max(min(hx, hy) - PATROL_FENCE_INSET_M, 0.5),
+            "guidance.camera_half_angle_deg": float(det.fov_half_angle_deg),
+            "guidance.camera_axis": str(det.axis),
+            "guidance.pad_top_height": float(scenario.platform.height_m)}
+
+
+def guidance_config(scenario: Scenario, base: GuidanceConfig | None = None) -> GuidanceConfig:
+    """The ROS-free runner's guidance: ``base`` (the guidance node's block) with
+    :func:`guidance_params` applied (validated again)."""
+    base = base or GuidanceConfig()
+    changes = {}
+    for k, v in guidance_params(scenario).items():
+        key = k.split(".", 1)[1]
+        changes[key] = tuple(v) if isinstance(v, list) else v
+    if base.patrol_radius_min > changes["patrol_radius_max"]:
+        changes["patrol_radius_min"] = changes["patrol_radius_max"]
+    return dataclasses.replace(base, **changes)
 
 
 def camera_config(scenario: Scenario, base: CameraConfig | None = None) -> CameraConfig:
@@ -220,7 +262,9 @@ class MissionRunner:
         self.camera = CameraModel(camera_config(scenario, self.config.camera),
                                   rng=self.sim.rng_detection)
         self.estimator = TargetEstimator(self.config.estimator)
-        self.guidance = Guidance(self.config.guidance)
+        #: The guidance's configuration: the node's block with the scenario's arena and camera.
+        self.guidance_config = guidance_config(scenario, self.config.guidance)
+        self.guidance = Guidance(self.guidance_config)
         #: Every guidance core of the run (a restart builds a new one).
         self.guidances = [self.guidance]
         self.faults = FaultInjector(faults)
@@ -310,7 +354,7 @@ class MissionRunner:
         if not inj.alive("guidance", t):
             return None                        # dead: nothing published, arm stays latched
         if inj.restart_due("guidance", t):
-            self.guidance = Guidance(self.config.guidance)
+            self.guidance = Guidance(self.guidance_config)
             self.guidances.append(self.guidance)
             self.guidance.start(t)             # autostart
             self._restarted_guidance = True
@@ -412,17 +456,8 @@ def evaluate(runner: MissionRunner, max_tilt_deg: float, first_detection: float 
     modes = tuple([(0.0, Mode.IDLE.value)] + [(tr.t, tr.to_mode.value) for tr in every])
     transitions = tuple((tr.t, tr.from_mode.value, tr.to_mode.value, tr.reason) for tr in every)
     landed_mode = any(m == Mode.LANDED.value for _, m in modes)
-    failure = ""
-    if max_tilt_deg > TILT_LIMIT_DEG:
-        failure = "tilt_limit"
-    elif td is None:
-        failure = "timeout" if not g.finished else "no_touchdown"
-    elif td.surface != "pad":
-        failure = "ground_contact"
-    elif not landed_mode:
-        failure = "abort" if any(m == Mode.ABORT.value for _, m in modes) else "timeout"
-    elif truth.contact != "pad":
-        failure = "fell_off_pad"
+    failure = failure_cause(max_tilt_deg, td, truth.contact, landed_mode, g.finished,
+                            first_detection, transitions)
     landed = failure == ""
     t_off = g.disarmed_at
     takeoff = next((t for t, m in modes if m == Mode.TAKEOFF.value), None)
@@ -435,6 +470,48 @@ def evaluate(runner: MissionRunner, max_tilt_deg: float, first_detection: float 
         time_to_land_after_detection_s=None if (t_off is None or first_detection is None or not landed)
         else t_off - first_detection,
         max_tilt_deg=max_tilt_deg, modes=modes, transitions=transitions, sim_time_s=truth.t)
+
+
+#: The named causes of a failed run (:func:`failure_cause`), in the order they are judged.
+FAILURE_CAUSES = ("tilt", "never_detected", "search_exhausted", "geofence", "time_limit",
+                  "failsafe", "ground_contact", "off_pad")
+
+
+def failure_cause(max_tilt_deg: float, touchdown, contact, landed_mode: bool, finished: bool,
+                  first_detection: float | None, transitions) -> str:
+    """One named cause for a failed run ('' for a success), from :data:`FAILURE_CAUSES`:
+
+    tilt beyond ``TILT_LIMIT_DEG``; the guidance gave up (ABORT) because the pad was never
+    detected, its search attempts were exhausted, the geofence, or a time-out (patrol,
+    take-off); a failsafe mode ended it; the time limit with no touchdown; a first touchdown
+    on the floor; touchdown on the pad without a landing, or off it after motors off.
+    transitions: (t, from, to, reason) of every guidance.
+    """
+    if max_tilt_deg > TILT_LIMIT_DEG:
+        return "tilt"
+    abort = next((why for _, _, to, why in transitions if to == Mode.ABORT.value), None)
+    if abort is not None and not landed_mode:
+        if first_detection is None:
+            return "never_detected"
+        if "search cap" in abort:
+            return "search_exhausted"
+        if "geofence" in abort:
+            return "geofence"
+        return "time_limit"
+    if not landed_mode and any(to in (Mode.FAILSAFE_HOLD.value, Mode.FAILSAFE_DESCEND.value)
+                               for _, _, to, _ in transitions):
+        return "failsafe"
+    if touchdown is None:
+        if first_detection is None:
+            return "never_detected"
+        return "time_limit"
+    if touchdown.surface != "pad":
+        return "ground_contact"
+    if not landed_mode:
+        return "time_limit"
+    if contact != "pad":
+        return "off_pad"
+    return ""
 
 
 def run_mission(scenario: str | Scenario, controller: str = "mpc", seed: int | None = None,

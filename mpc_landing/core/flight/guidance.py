@@ -67,6 +67,7 @@ only from the ``t`` arguments; ``dt`` is the difference of consecutive update ti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -168,6 +169,23 @@ def _valid_target(target: TargetEstimate) -> bool:
                             _floats(target.acceleration)))
 
 
+def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
+    """Radius [m] of the camera footprint on the pad top seen from height ``z`` [m; map]:
+    (z - ground_z - pad_top_height) tan(half-angle), a body camera giving up
+    ``patrol_tilt_margin_deg`` for its own tilt; 0 when the camera is not above the pad."""
+    h = z - cfg.ground_z - cfg.pad_top_height
+    half = cfg.camera_half_angle_deg - (cfg.patrol_tilt_margin_deg if cfg.camera_axis == "body"
+                                        else 0.0)
+    if h <= 0.0 or half <= 0.0:
+        return 0.0
+    return h * math.tan(math.radians(half))
+
+
+def low_enough_to_finish(g: "Guidance", h_uav: float) -> bool:
+    """Below the final-approach height the descent continues on the prediction."""
+    return h_uav < g.cfg.final_approach_height
+
+
 PATROL_TRANSIT = "transit"
 PATROL_SPIRAL = "spiral"
 PATROL_SEARCH = "search"
@@ -208,11 +226,18 @@ class Guidance:
         self._z_cmd = 0.0
         self._hold_since: float | None = None
         # patrol
+        #: Radius of the camera footprint on the pad top at z_track [m] (patrol_tilt_margin_deg
+        #: given up for a body camera's tilt), and the spiral pitch it gives [m] (None: the
+        #: configured radial speeds decide).
+        self.footprint_radius = footprint_radius(c, c.z_track)
+        self.patrol_pitch = (2.0 * self.footprint_radius * (1.0 - c.patrol_overlap)
+                             if c.patrol_pitch_auto and self.footprint_radius > 0.0 else None)
         self._spiral = Spiral(c.patrol_angular_speed, c.patrol_radial_speed,
                               c.patrol_radius_min, c.patrol_radius_max, c.patrol_speed_max,
-                              c.patrol_alternate)
+                              c.patrol_alternate, pitch=self.patrol_pitch)
         self._search_spiral = Spiral(c.patrol_angular_speed, c.search_radial_speed, 0.0,
-                                     c.search_radius, c.reference_speed_max)
+                                     c.search_radius, c.reference_speed_max,
+                                     pitch=self.patrol_pitch)
         self._phase = PATROL_SPIRAL
         self._center = np.zeros(2)
         self._xy_cmd = np.zeros(2)
@@ -237,6 +262,13 @@ class Guidance:
         self._trust: StateTrust | None = None
         self._autopilot: AutopilotState | None = None
         self._ap_armed_seen = False
+        self._ap_ready_seen = False       # armed and OFFBOARD reported together once
+        self._ap_offboard_lost = False    # OFFBOARD left in flight (until it is back)
+        self._tracked_since: float | None = None   # detected without a gap since [s]
+        self._gate_closed_since: float | None = None
+        #: (t [s], text) of what happened besides mode switches (search count restarted,
+        #: the autopilot back in OFFBOARD...), for the operator and the logs.
+        self.events: list[tuple[float, str]] = []
         #: The position was found wrong this flight: never trusted again before a landing.
         self.position_lost = False
         #: Why the motors went off (or the mission ended), for the operator.
@@ -327,9 +359,13 @@ class Guidance:
             self._detect_in_row += 1
             self._lost_in_row = 0
             self._last_good = target
+            if self._tracked_since is None:
+                self._tracked_since = t
         else:
             self._detect_in_row = 0
             self._lost_in_row += 1
+            self._tracked_since = None
+        self._restart_search_count(t)
 
         stale = max(t - float(uav_pose.t), t - float(uav_twist.t))
         if self.mode is Mode.IDLE:
@@ -379,15 +415,45 @@ class Guidance:
         ap = self._autopilot
         if ap.armed:
             self._ap_armed_seen = True
-        if not self._ap_armed_seen:
+            if ap.offboard:
+                self._ap_ready_seen = True
+        if not self._ap_ready_seen:
             return          # the arm request has not reached the autopilot yet
         if not ap.armed:
             if self.mode not in SAFE_END_MODES:
                 self._switch(t, Mode.FAILSAFE_HOLD, "autopilot disarmed the motors", p)
             self._motors_off(t, "the autopilot disarmed (its own landing, or a kill)")
-        elif not ap.offboard and self.mode not in SAFE_END_MODES:
-            self._switch(t, Mode.FAILSAFE_HOLD, "the autopilot left OFFBOARD (its failsafe or "
-                                                "a pilot): the landing is not resumed", p)
+        elif not ap.offboard:
+            if not self._ap_offboard_lost:
+                self._ap_offboard_lost = True
+                self.events.append((t, "the autopilot left OFFBOARD"))
+            if self.mode not in SAFE_END_MODES:
+                self._switch(t, Mode.FAILSAFE_HOLD, "the autopilot left OFFBOARD (its failsafe "
+                                                    "or a pilot): the landing is not resumed", p)
+        elif self._ap_offboard_lost:
+            # PX4's failsafe framework restores OFFBOARD once the condition clears: the
+            # companion has authority again. Hold where the vehicle is now (the autopilot
+            # flew it meanwhile), then land in place; the landing is not resumed.
+            self._ap_offboard_lost = False
+            self.events.append((t, "the autopilot is back in OFFBOARD: holding here, then "
+                                   "landing in place"))
+            if self.mode in (Mode.ABORT, Mode.FAILSAFE_HOLD):
+                self._abort_xy = np.clip(p[:2], self._lo[:2], self._hi[:2])
+                self._z_cmd = self._hold_z = float(np.clip(p[2], self._lo[2], self._hi[2]))
+                self._abort_since = t
+                self._reset_land()
+
+    def _restart_search_count(self, t: float) -> None:
+        """Tracked without a gap for ``search_reset_time``: the loss episode is over and the
+        search attempts count from zero again (PX4 precland counts attempts per episode)."""
+        c = self.cfg
+        if (c.search_reset_time > 0.0 and self.search_count > 0
+                and self.mode in (Mode.TRACKING, Mode.LANDING)
+                and self._tracked_since is not None
+                and t - self._tracked_since >= c.search_reset_time):
+            self.events.append((t, f"tracked for {c.search_reset_time:g} s: search count "
+                                   f"{self.search_count} -> 0"))
+            self.search_count = 0
 
     def _judge_trust(self, t: float, p: np.ndarray) -> None:
         c = self.cfg
@@ -477,6 +543,7 @@ class Guidance:
             self._h_cmd = float(p[2] - tgt.position[2] - self.cfg.gear_height)
             self._gate_open = False
             self._gate_pass = 0
+            self._gate_closed_since = None
             self._reset_land()
         elif to == Mode.LANDED:
             self._motors_off(t, reason)
@@ -592,8 +659,29 @@ class Guidance:
             if vh > vmax:
                 k = vmax / vh
                 vx, vy = vx * k, vy * k
-        return _clipped(ref.t, _floats(ref.position), [vx, vy, vz], _floats(ref.acceleration),
-                        ref.yaw, self._lo_f, self._hi_f)
+        out = _clipped(ref.t, _floats(ref.position), [vx, vy, vz], _floats(ref.acceleration),
+                       ref.yaw, self._lo_f, self._hi_f)
+        tilt = self._view_tilt(p)
+        return out if tilt is None else dataclasses.replace(out, tilt_max=tilt)
+
+    def _view_tilt(self, p: np.ndarray) -> float | None:
+        """The tilt bound [rad] that keeps the pad inside a body camera's cone with
+        ``view_margin_deg``, in TRACKING and LANDING (None: no bound).
+
+        The line of sight to the pad is atan(e / h) off the vertical (e: horizontal distance
+        to the estimated or predicted pad, h: height above it); a tilt of at most
+        half-angle - margin - atan(e / h) keeps it inside the cone whichever way the vehicle
+        tilts. Never below ``view_tilt_min_deg`` (control authority comes first).
+        """
+        c = self.cfg
+        if (not c.view_tilt_bound or c.camera_axis != "body" or self._last_good is None
+                or self.mode not in (Mode.TRACKING, Mode.LANDING)):
+            return None
+        tp, _, _ = self._target_now(self._t, self._tick_target)
+        h = max(float(p[2] - tp[2]), 1e-3)
+        e = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
+        bound = math.radians(c.camera_half_angle_deg - c.view_margin_deg) - math.atan2(e, h)
+        return max(bound, math.radians(c.view_tilt_min_deg))
 
     # --- modes ----------------------------------------------------------------------------
 
@@ -608,6 +696,18 @@ class Guidance:
 
     def _takeoff(self, t, dt, p, v, target):
         c = self.cfg
+        ap = self._autopilot
+        if ap is not None and not self._ap_ready_seen:
+            # The arm request has not been acted on yet: no climb before the autopilot
+            # reports armed in OFFBOARD (else the reference runs away from a vehicle on the
+            # ground and the controller winds up).
+            self._z_cmd = float(p[2])
+            self._hold_since = None
+            if t - self._t_entry > c.takeoff_timeout:
+                self._switch(t, Mode.ABORT, f"the autopilot did not report armed in OFFBOARD "
+                                            f"within {c.takeoff_timeout:g} s", p)
+            return (Reference(t, np.array([self._home[0], self._home[1], float(p[2])])),
+                    f"waiting for the autopilot (armed {ap.armed}, OFFBOARD {ap.offboard})")
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([self._home[0], self._home[1], z_ref]),
                         np.array([0.0, 0.0, vz_ref]))
@@ -664,6 +764,11 @@ class Guidance:
         acc = np.zeros(3)
         if self._phase == PATROL_SEARCH:
             centre, cvel, _ = self._predicted(t)
+            if c.search_widen_speed > 0.0 and self._last_good is not None:
+                # The region the platform can be in grows with the prediction's age.
+                age = t - float(self._last_good.t)
+                self._search_spiral.r_max = min(c.search_radius + c.search_widen_speed * age,
+                                                max(c.patrol_radius_max, c.search_radius))
             centre = np.clip(centre, self._lo, self._hi)
             off, sv, sa = self._search_spiral.step(dt)
             self._xy_cmd = centre[:2] + off
@@ -701,8 +806,11 @@ class Guidance:
     def _tracking(self, t, dt, p, v, target):
         c = self.cfg
         if self._lost and self._dwell_ok(t):
-            self._on_lost(t, "target lost in TRACKING", p)
-            return self._last_ref, "target lost"
+            age = self._target_age(t, target)
+            if age > c.lost_timeout:
+                self._on_lost(t, f"target lost in TRACKING ({age:.2f} s without a "
+                                 f"measurement)", p)
+                return self._last_ref, "target lost"
         tp, tv, ta = self._target_now(t, target)
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([tp[0], tp[1], z_ref]), np.array([tv[0], tv[1], vz_ref]),
@@ -762,8 +870,9 @@ class Guidance:
                 self._on_lost(t, f"target lost for {age:.2f} s below the final-approach "
                                  f"height {c.final_approach_height:g} m", p)
                 return self._last_ref, "target lost in final approach"
-            elif self._dwell_ok(t):
-                self._on_lost(t, "target lost in LANDING above the final-approach height", p)
+            elif self._dwell_ok(t) and age > c.lost_timeout:
+                self._on_lost(t, f"target lost in LANDING above the final-approach height "
+                                 f"({age:.2f} s without a measurement)", p)
                 return self._last_ref, "target lost"
             else:
                 on_prediction = True
@@ -776,6 +885,8 @@ class Guidance:
             self._h_cmd = -c.touchdown_push
 
         why_not = self._gate(p, v, tp, tv, ta)
+        if on_prediction and not low_enough_to_finish(self, h_uav):
+            why_not = why_not or "the pad is out of view (flying on the prediction)"
         if why_not:
             if self._gate_open:
                 # Gate closes at once (safety first) and holds the height reached.
@@ -789,6 +900,21 @@ class Guidance:
 
         vz_ref = float(tv[2])
         if self._gate_open:
+            self._gate_closed_since = None
+        elif self._gate_closed_since is None:
+            self._gate_closed_since = t
+        climbing = False
+        if (not self._gate_open and c.gate_climb_after > 0.0 and why_not
+                and (t - self._gate_closed_since >= c.gate_climb_after
+                     or (on_prediction and not low_enough_to_finish(self, h_uav)))):
+            # Wait, don't abort: back up to the tracking height above the pad, where the
+            # camera sees the most, until the gate opens again.
+            h_track = c.z_track - float(tp[2]) - c.gear_height
+            if self._h_cmd < h_track:
+                self._h_cmd = min(h_track, self._h_cmd + c.vz_track * dt)
+                vz_ref += c.vz_track
+                climbing = True
+        if self._gate_open:
             speed = c.flare_speed if h_uav < c.flare_height else c.descent_speed
             if self._h_cmd > -c.touchdown_push:
                 vz_ref -= speed
@@ -798,7 +924,8 @@ class Guidance:
             self._h_cmd = max(self._h_cmd - speed * dt, min(self._h_cmd, lower))
             status = "flare" if h_uav < c.flare_height else "descending"
         elif why_not:
-            status = f"waiting at {h_uav:.2f} m: {why_not}"
+            status = (f"{'climbing to wait' if climbing else 'waiting'} at {h_uav:.2f} m: "
+                      f"{why_not}")
         else:
             status = (f"waiting at {h_uav:.2f} m: gate opening "
                       f"({self._gate_pass}/{c.gate_open_ticks})")

@@ -54,6 +54,34 @@ class GuidanceConfig:
                                    "the radius [choice: beyond the paper; see Spiral]")
     patrol_timeout: float = param(120.0, "s", "time in one PATROL visit before ABORT [choice: "
                                   "battery]", "(0, 3600]")
+    patrol_pitch_auto: bool = param(False, "", "spiral pitch from the camera footprint at "
+                                    "z_track (camera_half_angle_deg, pad_top_height, "
+                                    "patrol_overlap) instead of patrol_radial_speed; the "
+                                    "search spiral too [choice]")
+    patrol_overlap: float = param(0.2, "-", "share of the footprint diameter that neighbouring "
+                                  "spiral turns overlap: pitch = 2 r_footprint (1 - overlap) "
+                                  "[choice: margin for the platform's motion during a turn]",
+                                  "[0, 0.9]")
+    patrol_tilt_margin_deg: float = param(3.0, "deg", "cone half-angle given up for the "
+                                          "patrol's own tilt (a body camera) in the footprint "
+                                          "[the spiral's accelerations tilt ~2-5 deg]",
+                                          "[0, 45]")
+    # --- camera (patrol footprint, in-view tilt bound)
+    camera_half_angle_deg: float = param(35.0, "deg", "half-angle of the downward camera's cone "
+                                         "[the mocap_bridge camera; in simulation the "
+                                         "scenario's detection block]", "(0, 90)")
+    camera_axis: str = param("body", "", "'body' = the cone tilts with the UAV (the tilt bound "
+                             "applies); 'world' = gimballed camera (no tilt bound)",
+                             choices=("body", "world"))
+    pad_top_height: float = param(0.3, "m", "pad top above ground_z, for the footprint before "
+                                  "the pad is seen [platform]", "[0, 5]")
+    view_tilt_bound: bool = param(False, "", "in TRACKING and LANDING bound the tilt so the pad "
+                                  "stays inside a body camera's cone with view_margin_deg "
+                                  "(Reference.tilt_max, per step) [choice]")
+    view_margin_deg: float = param(5.0, "deg", "margin inside the cone kept by the tilt bound "
+                                   "[choice]", "[0, 45]")
+    view_tilt_min_deg: float = param(12.0, "deg", "the in-view tilt bound never goes below "
+                                     "this: control authority first [choice]", "[1, 89]")
     # --- detection hysteresis and dwell
     acquire_ticks: int = param(3, "-", "consecutive detected updates to accept a detection "
                                "[choice]", "[1, 1000]")
@@ -145,6 +173,21 @@ class GuidanceConfig:
     search_prediction_max: float = param(3.0, "s", "the platform is extrapolated at most this "
                                          "long past its last estimate [choice: a turning robot "
                                          "invalidates longer predictions]", "[0, 10]")
+    lost_timeout: float = param(0.0, "s", "target age up to which a loss in TRACKING or "
+                                "LANDING is flown on the prediction (descent paused, climb to "
+                                "z_track) instead of starting a search; 0 = the estimator's "
+                                "loss starts a search at once [PX4 PLD_BTOUT = 5 s: shorter, "
+                                "the platform moves]", "[0, 10]")
+    search_reset_time: float = param(0.0, "s", "tracked this long without a loss -> the search "
+                                     "count restarts (the attempts count one loss episode); "
+                                     "0 = never [choice]", "[0, 600]")
+    search_widen_speed: float = param(0.0, "m/s", "the search spiral's radius grows with the "
+                                      "prediction's age at this rate (the platform's speed "
+                                      "uncertainty), up to patrol_radius_max [choice]", "[0, 5]")
+    gate_climb_after: float = param(0.0, "s", "landing gate closed this long -> climb back to "
+                                    "z_track above the pad and wait there (the paper: the UAV "
+                                    "waited until the speed decreased); 0 = hold the height "
+                                    "reached [choice]", "[0, 60]")
     max_searches: int = param(3, "-", "searches allowed before ABORT [PX4 PLD_MAX_SRCH = 3]",
                               "[0, 100]")
     abort_hold_time: float = param(2.0, "s", "hover time at the start of ABORT [choice]",

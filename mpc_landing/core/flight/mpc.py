@@ -478,7 +478,10 @@ class PositionMPC:
             u0 = z[:self.nu]
         self._z_prev = z
         tilt_now = (x[6], x[7]) if self.nx == 8 else None
-        cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0, tilt_now)
+        tilt_max = (self._tilt_max if ref.tilt_max is None
+                    else min(self._tilt_max, float(ref.tilt_max)))
+        cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0, tilt_now,
+                           tilt_max)
         return cmd
 
     def _predict_delay(self, t: float, t_meas: float, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -541,7 +544,7 @@ class PositionMPC:
         return a_dt @ x + b_dt @ u + bd_dt @ d
 
     def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0,
-                tilt_now=None) -> MPCCommand:
+                tilt_now=None, tilt_max=None) -> MPCCommand:
         thrust_n = float(u0[0])
         tilt_act = None
         if tilt_now is not None:
@@ -552,7 +555,8 @@ class PositionMPC:
             tilt_act = (goal[0] + k * (tilt_now[0] - goal[0]), goal[1] + k * (tilt_now[1] - goal[1]))
         phi, theta, q, thrust = attitude_thrust(thrust_n, float(u0[1]), float(u0[2]), yaw,
                                                 self._mg, self.settings.hover_thrust,
-                                                self._tilt_max, tilt_act)
+                                                self._tilt_max if tilt_max is None
+                                                else tilt_max, tilt_act)
         applied = np.array([thrust_n, phi, theta, float(u0[3])])
         self._u_prev = applied
         self._history.append((t, applied))
@@ -626,6 +630,9 @@ def _preview_matrix(mode: str, n_p: int, ts: float) -> np.ndarray:
 
 def invalid_input(t: float, state: VehicleState, ref: Reference) -> str:
     """Name of the first non-finite or malformed input, '' when all are usable."""
+    tm = getattr(ref, "tilt_max", None)
+    if tm is not None and not (isinstance(tm, (int, float)) and 0.0 < tm <= math.pi / 2):
+        return f"reference.tilt_max: {tm!r} is not in (0, pi/2] rad"
     try:
         flat = np.concatenate([[t, state.t], state.position, state.velocity,
                                state.orientation, ref.position, ref.velocity,

@@ -21,10 +21,18 @@ class Spiral:
     circling the arena at the spiral's own angular speed cannot stay out of sight (measured: a
     1 m/s robot on a 2 m circle was never found in 11 of 30 runs without it). ``step``
     returns the offset from the centre and its analytic first and second derivatives.
+
+    With ``pitch`` [m] set, the radius changes by ``pitch`` per turn whatever the angular
+    speed (dr/dtheta = pitch / 2 pi: a true Archimedean spiral whose turns are ``pitch``
+    apart, e.g. a camera footprint), and ``radial_speed`` is derived: the angular speed is
+    ``angular_speed`` or less so that sqrt(dr^2 + (r w)^2) <= ``speed_max``.
     """
 
     def __init__(self, angular_speed: float, radial_speed: float, r_min: float, r_max: float,
-                 speed_max: float, alternate: bool = False) -> None:
+                 speed_max: float, alternate: bool = False, pitch: float | None = None) -> None:
+        if pitch is not None and not (math.isfinite(pitch) and pitch > 0.0):
+            raise ValueError(f"Spiral: pitch must be > 0 m, got {pitch!r}")
+        self.pitch = pitch
         self.alternate = alternate
         self.spin = 1.0
         self.angular_speed = angular_speed
@@ -44,12 +52,17 @@ class Spiral:
         self.direction = -1.0 if self.r >= self.r_max else 1.0
 
     def _omega(self) -> float:
+        if self.pitch is not None:
+            k = self.pitch / (2.0 * math.pi)          # dr/dtheta [m/rad]
+            return min(self.angular_speed, self.speed_max / math.hypot(self.r, k))
         tangential = math.sqrt(max(self.speed_max ** 2 - self.radial_speed ** 2, 0.0))
         return self.angular_speed if self.r < 1e-9 else min(self.angular_speed,
                                                                tangential / self.r)
 
     def step(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance by ``dt`` [s]; offset [m], velocity [m/s], acceleration [m/s^2]."""
+        if self.pitch is not None:
+            self.radial_speed = self.pitch / (2.0 * math.pi) * self._omega()
         self.theta += self.spin * self._omega() * dt
         self.r += self.direction * self.radial_speed * dt
         if self.r >= self.r_max:

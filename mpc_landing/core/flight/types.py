@@ -63,7 +63,9 @@ class Reference:
 
     t: stamp [s]; position: (3,) [m; map]; velocity: (3,) [m/s; map];
     acceleration: (3,) [m/s^2; map], feed-forward for the horizon preview (zero when the
-    guidance has none); yaw: desired heading [rad; map], ``None`` = hold the current one.
+    guidance has none); yaw: desired heading [rad; map], ``None`` = hold the current one;
+    tilt_max: a bound on the combined tilt for this step [rad] (the guidance keeps the pad
+    in a body camera's view), ``None`` = the controller's own bound only.
     """
 
     t: float
@@ -71,6 +73,7 @@ class Reference:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw: float | None = None
+    tilt_max: float | None = None
 
 
 @dataclass(frozen=True)

@@ -65,6 +65,42 @@ class _Ramp:
         return self.s1 + self.v * (tau - self.t1), self.v, 0.0
 
 
+class _Schedule:
+    """Arc length under a speed schedule: from rest towards ``speed``, then at each
+    ``(tau_i, v_i)`` of ``schedule`` (tau_i [s] after the start, increasing) towards v_i, every
+    change at ``accel`` [m/s^2] (a speed not reached before the next change is left
+    where it got to). An empty schedule is :class:`_Ramp`."""
+
+    def __init__(self, speed: float, accel: float, schedule=()) -> None:
+        self.a = float(accel)
+        changes = [(0.0, float(speed))] + [(float(t), float(v)) for t, v in schedule]
+        # Segment k starts at (tau, s, v) and heads for its target speed.
+        self._starts: list[float] = []
+        self._segs: list[tuple[float, float, float, float]] = []
+        s0 = v0 = 0.0
+        for k, (tk, target) in enumerate(changes):
+            self._starts.append(tk)
+            self._segs.append((tk, s0, v0, target))
+            if k + 1 < len(changes):
+                s0, v0, _ = self._in_segment(k, changes[k + 1][0] - tk)
+
+    def _in_segment(self, k: int, dt: float) -> tuple[float, float, float]:
+        _, s0, v0, target = self._segs[k]
+        a = math.copysign(self.a, target - v0) if target != v0 else 0.0
+        t_ramp = abs(target - v0) / self.a
+        if dt < t_ramp:
+            return s0 + v0 * dt + 0.5 * a * dt * dt, v0 + a * dt, a
+        s1 = s0 + v0 * t_ramp + 0.5 * a * t_ramp * t_ramp
+        return s1 + target * (dt - t_ramp), target, 0.0
+
+    def __call__(self, tau: float) -> tuple[float, float, float]:
+        """(s [m], ds/dt [m/s], d2s/dt2 [m/s^2]) at ``tau`` [s] after the start."""
+        if tau <= 0.0:
+            return 0.0, 0.0, 0.0
+        k = bisect.bisect_right(self._starts, tau) - 1
+        return self._in_segment(k, tau - self._starts[k])
+
+
 class _RestToRest:
     """Trapezoidal (or triangular) profile covering ``distance`` from rest to rest."""
 
@@ -217,12 +253,13 @@ class CircleTrajectory(Trajectory):
     """
 
     def __init__(self, centre, radius: float, speed: float, accel: float,
-                 clockwise: bool = False, start_angle: float = 0.0, delay: float = 0.0) -> None:
+                 clockwise: bool = False, start_angle: float = 0.0, delay: float = 0.0,
+                 schedule=()) -> None:
         self.cx, self.cy = float(centre[0]), float(centre[1])
         self.r = float(radius)
         self.dir = -1.0 if clockwise else 1.0
         self.th0 = float(start_angle)
-        self.ramp = _Ramp(speed, accel)
+        self.ramp = _Schedule(speed, accel, schedule) if schedule else _Ramp(speed, accel)
         self.delay = float(delay)
 
     def xy(self, t: float) -> tuple:
@@ -247,11 +284,11 @@ class Figure8Trajectory(Trajectory):
     _N = 4096
 
     def __init__(self, centre, size: float, speed: float, accel: float,
-                 heading: float = 0.0, delay: float = 0.0) -> None:
+                 heading: float = 0.0, delay: float = 0.0, schedule=()) -> None:
         self.cx, self.cy = float(centre[0]), float(centre[1])
         self.a = float(size)
         self.c, self.s = math.cos(heading), math.sin(heading)
-        self.ramp = _Ramp(speed, accel)
+        self.ramp = _Schedule(speed, accel, schedule) if schedule else _Ramp(speed, accel)
         self.delay = float(delay)
         phi = np.linspace(0.0, _TWO_PI, self._N + 1)
         speed_phi = self.a * np.hypot(np.cos(phi), np.cos(2.0 * phi))
@@ -451,9 +488,10 @@ def build_trajectory(platform, seed: int) -> Trajectory:
                               cfg.pause_s, d)
     elif kind == "circle":
         traj = CircleTrajectory(cfg.centre, cfg.radius_m, cfg.speed, a, cfg.clockwise,
-                                deg(cfg.start_angle_deg), d)
+                                deg(cfg.start_angle_deg), d, cfg.speed_schedule)
     elif kind == "figure8":
-        traj = Figure8Trajectory(cfg.centre, cfg.size_m, cfg.speed, a, deg(cfg.heading_deg), d)
+        traj = Figure8Trajectory(cfg.centre, cfg.size_m, cfg.speed, a, deg(cfg.heading_deg), d,
+                                 cfg.speed_schedule)
     elif kind == "polyline":
         n = len(cfg.waypoints)
         legs = n if cfg.loop else n - 1

@@ -58,6 +58,23 @@ def _check_xy(obj, name: str) -> None:
     object.__setattr__(obj, name, check_vector(name, getattr(obj, name), 2))
 
 
+def _check_schedule(obj) -> None:
+    """``speed_schedule``: [[t_s, speed], ...] with t_s [s] increasing (after the start
+    delay) and each speed in [0, 3] m/s; stored as a tuple of pairs."""
+    sched = obj.speed_schedule
+    if isinstance(sched, (str, bytes)) or not hasattr(sched, "__iter__"):
+        raise ConfigError(f"speed_schedule: expected a list of [t_s, speed], got {sched!r}")
+    pairs = tuple(check_vector(f"speed_schedule[{i}]", p, 2) for i, p in enumerate(sched))
+    last = 0.0
+    for i, (t, v) in enumerate(pairs):
+        if not t > last:
+            raise ConfigError(f"speed_schedule[{i}]: time {t:g} s must be after "
+                              f"{last:g} s (increasing, after the start)")
+        check_range(f"speed_schedule[{i}] speed", v, 0.0, 3.0)
+        last = t
+    object.__setattr__(obj, "speed_schedule", pairs)
+
+
 def _check_type(obj, expected: str) -> None:
     if obj.type != expected:
         raise ConfigError(f"type: expected {expected!r}, got {obj.type!r}")
@@ -108,7 +125,9 @@ class LineConfig:
 class CircleConfig:
     """Circle about ``centre`` [m; map] of ``radius_m`` at ``speed`` [m/s].
 
-    clockwise: direction seen from above; start_angle_deg: polar angle of the start point.
+    clockwise: direction seen from above; start_angle_deg: polar angle of the start point;
+    speed_schedule: [[t_s, speed], ...] later speed changes (t_s [s] after the start), each
+    at the platform's accel_max, without stopping.
     """
 
     type: str = "circle"
@@ -117,9 +136,11 @@ class CircleConfig:
     speed: float = 0.5
     clockwise: bool = False
     start_angle_deg: float = 0.0
+    speed_schedule: tuple = ()
 
     def __post_init__(self) -> None:
         _check_type(self, "circle")
+        _check_schedule(self)
         _check_xy(self, "centre")
         check_range("radius_m", self.radius_m, 0.1, 50.0)
         check_range("speed", self.speed, 0.0, 3.0, lo_open=True)
@@ -129,16 +150,19 @@ class CircleConfig:
 
 @dataclass(frozen=True)
 class Figure8Config:
-    """Figure-eight about ``centre``: 2*size_m long along heading_deg, size_m wide; speed [m/s]."""
+    """Figure-eight about ``centre``: 2*size_m long along heading_deg, size_m wide; speed [m/s];
+    speed_schedule: as for the circle."""
 
     type: str = "figure8"
     centre: tuple = (0.0, 0.0)
     size_m: float = 3.0
     speed: float = 0.8
     heading_deg: float = 0.0
+    speed_schedule: tuple = ()
 
     def __post_init__(self) -> None:
         _check_type(self, "figure8")
+        _check_schedule(self)
         _check_xy(self, "centre")
         check_range("size_m", self.size_m, 0.2, 50.0)
         check_range("speed", self.speed, 0.0, 3.0, lo_open=True)
