@@ -32,13 +32,18 @@
       patrol_speed_max: 1.5         # [m/s] bound on the patrol reference speed [choice]; in (0, 5]
       patrol_alternate: true        # reverse the sense of rotation at every bounce of the radius [choice: beyond the paper; see Spiral]
       patrol_timeout: 120.0         # [s] time in one PATROL visit before ABORT [choice: battery]; in (0, 3600]
-      patrol_pitch_auto: false      # spiral pitch from the camera footprint at z_track (camera_half_angle_deg, pad_top_height, patrol_overlap) instead of patrol_radial_speed; the search spiral too [choice]
+      # The spiral's turns a camera footprint apart (minus the overlap): a 15 deg cone gets a
+      # tighter spiral than a 35 deg one.
+      patrol_pitch_auto: true       # spiral pitch from the camera footprint at z_track (camera_half_angle_deg, pad_top_height, patrol_overlap) instead of patrol_radial_speed; the search spiral too [choice]
       patrol_overlap: 0.2           # [-] share of the footprint diameter that neighbouring spiral turns overlap: pitch = 2 r_footprint (1 - overlap) [choice: margin for the platform's motion during a turn]; in [0, 0.9]
       patrol_tilt_margin_deg: 3.0   # [deg] cone half-angle given up for the patrol's own tilt (a body camera) in the footprint [the spiral's accelerations tilt ~2-5 deg]; in [0, 45]
-      camera_half_angle_deg: 35.0   # [deg] half-angle of the downward camera's cone [the mocap_bridge camera; in simulation the scenario's detection block]; in (0, 90)
+      # As mocap_bridge camera.half_angle_deg (the vehicle's camera); simulation: the scenario's.
+      camera_half_angle_deg: 30.0   # [deg] half-angle of the downward camera's cone [the mocap_bridge camera; in simulation the scenario's detection block]; in (0, 90)
       camera_axis: body             # 'body' = the cone tilts with the UAV (the tilt bound applies); 'world' = gimballed camera (no tilt bound); one of body, world
       pad_top_height: 0.3           # [m] pad top above ground_z, for the footprint before the pad is seen [platform]; in [0, 5]
-      view_tilt_bound: false        # in TRACKING and LANDING bound the tilt so the pad stays inside a body camera's cone with view_margin_deg (Reference.tilt_max, per step) [choice]
+      # A body camera's 35 deg cone and a 35 deg tilt limit put the pad at the cone's edge at
+      # full tilt: every loss on braking corners came with a 33-35 deg tilt peak.
+      view_tilt_bound: true         # in TRACKING and LANDING bound the tilt so the pad stays inside a body camera's cone with view_margin_deg (Reference.tilt_max, per step) [choice]
       view_margin_deg: 5.0          # [deg] margin inside the cone kept by the tilt bound [choice]; in [0, 45]
       view_tilt_min_deg: 12.0       # [deg] the in-view tilt bound never goes below this: control authority first [choice]; in [1, 89]
       acquire_ticks: 3              # [-] consecutive detected updates to accept a detection [choice]; in [1, 1000]
@@ -51,6 +56,8 @@
       vx_max: 2.0                   # [m/s; map] platform speed limit along x for descending [paper's x_rdb_max, not printed]; in (0, 5]
       # As vx_max.
       vy_max: 2.0                   # [m/s; map] platform speed limit along y for descending [paper's y_rdb_max, not printed]; in (0, 5]
+      # Above the 1.5 m/s of the speed sweep: a faster platform is waited out at z_track.
+      platform_speed_max: 1.6       # [m/s; map] horizontal platform speed (norm) above which the descent waits [beyond the paper's per-axis vx_max, vy_max]; in (0, 5]
       rel_speed_max: 0.3            # [m/s] relative horizontal speed UAV - platform allowed for descending [beyond the paper: PX4 precland has no such gate]; in (0, 2]
       gate_horizon: 0.5             # [s] horizon of the predicted relative error of the landing gate [~the MPC horizon np Ts = 0.2 s plus the ~0.3 s attitude-loop lag]; in [0, 5]
       gate_open_ticks: 3            # [-] consecutive passing updates to open the gate [hysteresis]; in [1, 1000]
@@ -82,10 +89,16 @@
       search_radial_speed: 0.1      # [m/s] growth rate of the search spiral, below reference_speed_max [choice]; in (0, 2]
       # A 3 s extrapolation of a 1.5 m/s platform led the search into the geofence.
       search_prediction_max: 1.0    # [s] the platform is extrapolated at most this long past its last estimate [choice: a turning robot invalidates longer predictions]; in [0, 10]
-      lost_timeout: 0.0             # [s] target age up to which a loss in TRACKING or LANDING is flown on the prediction (descent paused, climb to z_track) instead of starting a search; 0 = the estimator's loss starts a search at once [PX4 PLD_BTOUT = 5 s: shorter, the platform moves]; in [0, 10]
-      search_reset_time: 0.0        # [s] tracked this long without a loss -> the search count restarts (the attempts count one loss episode); 0 = never [choice]; in [0, 600]
-      search_widen_speed: 0.0       # [m/s] the search spiral's radius grows with the prediction's age at this rate (the platform's speed uncertainty), up to patrol_radius_max [choice]; in [0, 5]
-      gate_climb_after: 0.0         # [s] landing gate closed this long -> climb back to z_track above the pad and wait there (the paper: the UAV waited until the speed decreased); 0 = hold the height reached [choice]; in [0, 60]
+      # A short loss (the tilt of a hard braking, a dropout burst) is flown on the prediction at
+      # z_track, not counted as a search.
+      lost_timeout: 1.5             # [s] target age up to which a loss in TRACKING or LANDING is flown on the prediction (descent paused, climb to z_track) instead of starting a search; 0 = the estimator's loss starts a search at once [PX4 PLD_BTOUT = 5 s: shorter, the platform moves]; in [0, 10]
+      # Three brief losses far apart aborted missions over the pad: the count is per episode.
+      search_reset_time: 2.0        # [s] tracked this long without a loss -> the search count restarts (the attempts count one loss episode); 0 = never [choice]; in [0, 600]
+      # About the platforms' speed: the region the platform can be in grows with the age.
+      search_widen_speed: 0.5       # [m/s] the search spiral's radius grows with the prediction's age at this rate (the platform's speed uncertainty), up to patrol_radius_max [choice]; in [0, 5]
+      # Wait, don't abort: a gate closed for 1 s climbs back to z_track, where the footprint
+      # is widest, and the descent resumes when it opens.
+      gate_climb_after: 1.0         # [s] landing gate closed this long -> climb back to z_track above the pad and wait there (the paper: the UAV waited until the speed decreased); 0 = hold the height reached [choice]; in [0, 60]
       max_searches: 3               # [-] searches allowed before ABORT [PX4 PLD_MAX_SRCH = 3]; in [0, 100]
       abort_hold_time: 2.0          # [s] hover time at the start of ABORT [choice]; in [0, 60]
       abort_descent_speed: 0.3      # [m/s] descent speed to the ground in ABORT [PX4 MPC_LAND_CRWL]; in (0, 2]

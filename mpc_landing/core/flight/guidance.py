@@ -181,10 +181,8 @@ def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
     return h * math.tan(math.radians(half))
 
 
-def low_enough_to_finish(g: "Guidance", h_uav: float) -> bool:
-    """Below the final-approach height the descent continues on the prediction."""
-    return h_uav < g.cfg.final_approach_height
-
+#: Margin [m] added to the horizontal error for the height that keeps the pad in view.
+VIEW_PAD_MARGIN_M = 0.1
 
 PATROL_TRANSIT = "transit"
 PATROL_SPIRAL = "spiral"
@@ -664,6 +662,13 @@ class Guidance:
         tilt = self._view_tilt(p)
         return out if tilt is None else dataclasses.replace(out, tilt_max=tilt)
 
+    def _view_height(self, err: float) -> float:
+        """Camera height above the pad [m] at which a level camera's cone (less
+        ``view_margin_deg``) reaches ``err`` [m] plus ``VIEW_PAD_MARGIN_M``."""
+        c = self.cfg
+        half = math.radians(max(c.camera_half_angle_deg - c.view_margin_deg, 1.0))
+        return (err + VIEW_PAD_MARGIN_M) / math.tan(half)
+
     def _view_tilt(self, p: np.ndarray) -> float | None:
         """The tilt bound [rad] that keeps the pad inside a body camera's cone with
         ``view_margin_deg``, in TRACKING and LANDING (None: no bound).
@@ -671,7 +676,8 @@ class Guidance:
         The line of sight to the pad is atan(e / h) off the vertical (e: horizontal distance
         to the estimated or predicted pad, h: height above it); a tilt of at most
         half-angle - margin - atan(e / h) keeps it inside the cone whichever way the vehicle
-        tilts. Never below ``view_tilt_min_deg`` (control authority comes first).
+        tilts. A bound below ``view_tilt_min_deg`` is none: the pad is then out of view
+        whatever the tilt (close above it, or far off) and catching up brings it back.
         """
         c = self.cfg
         if (not c.view_tilt_bound or c.camera_axis != "body" or self._last_good is None
@@ -681,7 +687,11 @@ class Guidance:
         h = max(float(p[2] - tp[2]), 1e-3)
         e = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
         bound = math.radians(c.camera_half_angle_deg - c.view_margin_deg) - math.atan2(e, h)
-        return max(bound, math.radians(c.view_tilt_min_deg))
+        if bound < math.radians(c.view_tilt_min_deg):
+            # The pad is outside the cone a tilt bound could keep it in (close above it, or
+            # far off): catching up with full authority is what brings it back.
+            return None
+        return bound
 
     # --- modes ----------------------------------------------------------------------------
 
@@ -764,11 +774,18 @@ class Guidance:
         acc = np.zeros(3)
         if self._phase == PATROL_SEARCH:
             centre, cvel, _ = self._predicted(t)
+            centre = np.array(centre, dtype=float)
             if c.search_widen_speed > 0.0 and self._last_good is not None:
-                # The region the platform can be in grows with the prediction's age.
+                # The region the platform can be in grows with the prediction's age (up to
+                # half the patrol's reach), its centre kept so that it stays in the fence.
                 age = t - float(self._last_good.t)
-                self._search_spiral.r_max = min(c.search_radius + c.search_widen_speed * age,
-                                                max(c.patrol_radius_max, c.search_radius))
+                r_max = min(c.search_radius + c.search_widen_speed * age,
+                            max(0.5 * c.patrol_radius_max, c.search_radius))
+                self._search_spiral.r_max = r_max
+                for i in range(2):
+                    lo_i, hi_i = self._lo_f[i] + r_max, self._hi_f[i] - r_max
+                    if lo_i < hi_i:
+                        centre[i] = min(max(float(centre[i]), lo_i), hi_i)
             centre = np.clip(centre, self._lo, self._hi)
             off, sv, sa = self._search_spiral.step(dt)
             self._xy_cmd = centre[:2] + off
@@ -836,6 +853,14 @@ class Guidance:
             return f"platform too fast: |vx| {abs(tv[0]):.2f} > {c.vx_max * k:.2f} m/s"
         if abs(tv[1]) > c.vy_max * k:
             return f"platform too fast: |vy| {abs(tv[1]):.2f} > {c.vy_max * k:.2f} m/s"
+        # The platform's speed now and gate_horizon ahead (a platform speeding up closes the
+        # gate before it is too fast), without hysteresis: the estimate is smooth, and an
+        # open gate must close before the platform is faster than the limit.
+        h = c.gate_horizon
+        speed = max(math.hypot(float(tv[0]), float(tv[1])),
+                    math.hypot(float(tv[0] + ta[0] * h), float(tv[1] + ta[1] * h)))
+        if speed > c.platform_speed_max:
+            return f"platform too fast: {speed:.2f} > {c.platform_speed_max:.2f} m/s"
         # Per component on floats (thresholds only, so math.hypot is as good as numpy's).
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         err = math.hypot(ex, ey)
@@ -859,6 +884,7 @@ class Guidance:
         tp, tv, ta = self._target_now(t, target)
         h_uav = float(p[2] - tp[2] - c.gear_height)  # gear above the pad top [m]
         on_prediction = False
+        out_of_view = False        # lost, and not in the final approach: wait, climb
         if self._lost:
             age = self._target_age(t, target)
             low = h_uav < c.final_approach_height
@@ -866,6 +892,10 @@ class Guidance:
             touching = self._land.stage >= LandStage.GROUND_CONTACT
             if low and (age <= c.final_approach_timeout or touching):
                 on_prediction = True
+            elif low and age <= c.lost_timeout:
+                # Too long without the pad to finish on the prediction, not long enough
+                # for a search: back up to where the camera sees more.
+                on_prediction = out_of_view = True
             elif low:
                 self._on_lost(t, f"target lost for {age:.2f} s below the final-approach "
                                  f"height {c.final_approach_height:g} m", p)
@@ -875,7 +905,7 @@ class Guidance:
                                  f"({age:.2f} s without a measurement)", p)
                 return self._last_ref, "target lost"
             else:
-                on_prediction = True
+                on_prediction = out_of_view = True
         stage, surface, detail = self._touchdown(t, p, v, (tp, tv))
         if stage is LandStage.LANDED:
             self._switch(t, Mode.LANDED, f"touchdown on the {surface}: {detail}", p)
@@ -885,7 +915,7 @@ class Guidance:
             self._h_cmd = -c.touchdown_push
 
         why_not = self._gate(p, v, tp, tv, ta)
-        if on_prediction and not low_enough_to_finish(self, h_uav):
+        if out_of_view:
             why_not = why_not or "the pad is out of view (flying on the prediction)"
         if why_not:
             if self._gate_open:
@@ -904,14 +934,27 @@ class Guidance:
         elif self._gate_closed_since is None:
             self._gate_closed_since = t
         climbing = False
-        if (not self._gate_open and c.gate_climb_after > 0.0 and why_not
-                and (t - self._gate_closed_since >= c.gate_climb_after
-                     or (on_prediction and not low_enough_to_finish(self, h_uav)))):
-            # Wait, don't abort: back up to the tracking height above the pad, where the
-            # camera sees the most, until the gate opens again.
+        if (not self._gate_open and c.gate_climb_after > 0.0
+                and (out_of_view or (why_not.startswith("platform too fast")
+                                     and t - self._gate_closed_since >= c.gate_climb_after))):
+            # Wait, don't abort: while the platform is too fast for the gate, or out of
+            # view, back up to the tracking height above it, where the camera sees the most,
+            # until the gate opens again (other closures hold the height reached).
             h_track = c.z_track - float(tp[2]) - c.gear_height
             if self._h_cmd < h_track:
                 self._h_cmd = min(h_track, self._h_cmd + c.vz_track * dt)
+                vz_ref += c.vz_track
+                climbing = True
+        elif (not self._gate_open and c.gate_climb_after > 0.0
+              and self._land.stage < LandStage.GROUND_CONTACT):
+            # Keep the pad in view while waiting: high enough that the footprint covers
+            # the horizontal error plus the pad's half-size margin (a pad that brakes under
+            # a low UAV leaves its footprint at once).
+            err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
+            h_view = min(self._view_height(err) - c.gear_height,
+                         c.z_track - float(tp[2]) - c.gear_height)
+            if self._h_cmd < h_view:
+                self._h_cmd = min(h_view, self._h_cmd + c.vz_track * dt)
                 vz_ref += c.vz_track
                 climbing = True
         if self._gate_open:

@@ -98,6 +98,9 @@ class GuidanceConfig:
                           "[paper's x_rdb_max, not printed]", "(0, 5]")
     vy_max: float = param(1.0, "m/s; map", "platform speed limit along y for descending "
                           "[paper's y_rdb_max, not printed]", "(0, 5]")
+    platform_speed_max: float = param(5.0, "m/s; map", "horizontal platform speed (norm) "
+                                      "above which the descent waits [beyond the paper's "
+                                      "per-axis vx_max, vy_max]", "(0, 5]")
     rel_speed_max: float = param(0.3, "m/s", "relative horizontal speed UAV - platform allowed "
                                  "for descending [beyond the paper: PX4 precland has no such "
                                  "gate]", "(0, 2]")
