@@ -834,3 +834,203 @@ def test_reference_speed_towards_the_fence_stops_inside_it():
     assert ref.velocity[0] == pytest.approx(g._speed_towards(1.0))
     assert ref.velocity[0] < 2.0
     assert ref.velocity[1] == 0.5                      # along the face: unbounded
+
+
+# --- losses that do not accumulate, waiting, the autopilot, the camera (issue 10) ---------
+
+def test_brief_loss_within_lost_timeout_is_flown_on_the_prediction_not_a_search():
+    lost = {"from": math.inf, "to": math.inf}
+    cfg = GuidanceConfig(track_settle_time=30.0, lost_timeout=1.0)
+    w = World(cfg, pad=moving_pad((0.3, 0.0, 0.0)),
+              visible=lambda t, u, p: not (lost["from"] <= t < lost["to"]))
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(1.0)
+    lost["from"], lost["to"] = w.t, w.t + 0.8           # shorter than lost_timeout
+    w.run_for(0.6)
+    assert w.g.mode == Mode.TRACKING and w.g.search_count == 0
+    assert "on prediction" in w.out.reason
+    # The reference is the prediction (last estimate + v dt), which is the true pad here.
+    pp, _ = w.pad(w.out.t)
+    assert np.allclose(w.out.reference.position[:2], pp[:2], atol=1e-9)
+    w.run_for(1.0)
+    assert w.g.mode == Mode.TRACKING and w.g.search_count == 0
+    # A loss longer than lost_timeout is a search.
+    lost["from"], lost["to"] = w.t, math.inf
+    w.run_until(in_mode(Mode.PATROL), t_max=w.t + 2.0)
+    assert w.t - lost["from"] == pytest.approx(cfg.lost_timeout, abs=2 * DT)
+    assert w.g.search_count == 1
+
+
+def test_search_count_restarts_after_stable_tracking():
+    vis = {"on": True}
+    cfg = GuidanceConfig(track_settle_time=30.0, search_reset_time=2.0)
+    w = World(cfg, visible=lambda t, u, p: vis["on"])
+    w.run_until(in_mode(Mode.TRACKING))
+    for k in range(1, 3):
+        w.run_for(1.0)
+        vis["on"] = False
+        w.run_until(in_mode(Mode.PATROL))
+        assert w.g.search_count == k
+        vis["on"] = True
+        t_on = w.t                                      # detected again from this tick
+        w.run_until(in_mode(Mode.TRACKING), t_max=w.t + 1.0)
+    w.run_for(t_on + 1.9 - w.t)
+    assert w.g.search_count == 2                        # not yet 2 s
+    w.run_until(lambda w: w.g.search_count == 0, t_max=w.t + 0.2)
+    assert w.t - t_on == pytest.approx(2.0, abs=2 * DT)
+    assert "search count 2 -> 0" in w.g.events[-1][1]
+    # Without the reset (the default), the third loss would be the last search allowed.
+    assert GuidanceConfig().search_reset_time == 0.0
+
+
+def test_platform_too_fast_waits_at_the_tracking_height_and_lands_when_it_slows():
+    speed = {"v": 0.3}
+    x = {"x": 0.0, "t": 0.0}
+
+    def pad(t):
+        if t > x["t"]:
+            x["x"] += speed["v"] * (t - x["t"])
+            x["t"] = t
+        return np.array([x["x"], 0.0, 0.2]), np.array([speed["v"], 0.0, 0.0])
+
+    cfg = GuidanceConfig(z_track=2.0, reference_speed_max=3.0, platform_speed_max=1.0,
+                         gate_climb_after=0.5, geofence_min=(-50.0, -50.0, -0.2),
+                         geofence_max=(50.0, 50.0, 3.0))
+    w = landing_world(cfg, pad=pad)
+    w.run_for(0.5)
+    assert w.out.reason == "descending"
+    z_low = w.out.reference.position[2]
+    speed["v"] = 1.5
+    w.run_for(0.1)
+    assert "platform too fast" in w.out.reason and w.out.reason.startswith("waiting")
+    w.run_for(0.5)
+    assert w.out.reason.startswith("climbing to wait")
+    assert w.out.reference.velocity[2] == pytest.approx(cfg.vz_track)
+    w.run_for(4.0)
+    # Back at z_track above the pad, still LANDING (the gate does not end the mission).
+    assert w.out.reference.position[2] == pytest.approx(cfg.z_track, abs=1e-9)
+    assert w.g.mode == Mode.LANDING and z_low < cfg.z_track - 0.3
+    speed["v"] = 0.3
+    w.run_for(0.3)
+    assert w.out.reason == "descending"
+    w.run_until(in_mode(Mode.LANDED))
+
+
+def test_gate_closes_on_the_predicted_platform_speed():
+    g = Guidance(GuidanceConfig(platform_speed_max=1.0, gate_horizon=0.5))
+    p, v = np.array([0.0, 0.0, 1.0]), np.array([0.8, 0.0, 0.0])
+    tp, tv = np.array([0.0, 0.0, 0.2]), np.array([0.8, 0.0, 0.0])
+    assert g._gate(p, v, tp, tv, np.zeros(3)) == ""
+    # 0.8 + 0.5 s x 0.5 m/s^2 = 1.05 m/s ahead: closed before the platform is too fast.
+    assert "platform too fast: 1.05" in g._gate(p, v, tp, tv, np.array([0.5, 0.0, 0.0]))
+
+
+def test_takeoff_waits_for_the_autopilot_armed_in_offboard():
+    w = World(start=0.0, home=(2.0, 0.0))
+    w.autopilot = AutopilotState(0.0, armed=False, offboard=False)
+    w.run_for(1.0)
+    z0 = w.cfg.ground_z + w.cfg.gear_height
+    assert w.g.mode == Mode.TAKEOFF and w.out.armed
+    assert w.out.reference.position[2] == pytest.approx(z0) and "waiting for the autopilot" \
+        in w.out.reason
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=False)
+    w.run_for(0.5)
+    assert w.out.reference.position[2] == pytest.approx(z0) and w.g.mode == Mode.TAKEOFF
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=True)
+    w.run_for(1.0)
+    assert w.out.reference.position[2] > z0 + 0.4 * w.cfg.vz_track
+    # Never armed in OFFBOARD: the take-off timeout ends it, named.
+    w2 = World(start=0.0, home=(2.0, 0.0))
+    w2.autopilot = AutopilotState(0.0, armed=False, offboard=False)
+    w2.run_until(in_mode(Mode.ABORT), t_max=w2.cfg.takeoff_timeout + 1.0)
+    assert "did not report armed in OFFBOARD" in w2.g.transitions[-1].reason
+
+
+def test_autopilot_back_in_offboard_is_recognised_and_the_hold_moves_there():
+    w = landing_world()
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=True)
+    w.run_for(0.2)
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=False)
+    w.step()
+    assert w.g.mode == Mode.FAILSAFE_HOLD
+    # The autopilot flies it meanwhile (here: 0.5 m sideways, 0.3 m lower).
+    w.follow = False
+    w.p = w.p + np.array([0.5, 0.0, -0.3])
+    w.run_for(0.5)
+    w.autopilot = AutopilotState(w.t, armed=True, offboard=True)
+    out = w.step()
+    assert "back in OFFBOARD" in w.g.events[-1][1]
+    assert w.g.mode == Mode.FAILSAFE_HOLD
+    assert np.allclose(out.reference.position, w.p, atol=1e-9)
+
+
+def _tracking_world(cfg):
+    w = World(cfg, pad=lambda t: (np.array([0.0, 0.0, 0.2]), np.zeros(3)))
+    w.run_until(in_mode(Mode.TRACKING))
+    return w
+
+
+def test_tilt_bound_keeps_the_pad_in_a_body_camera_cone():
+    cfg = GuidanceConfig(track_settle_time=30.0, view_tilt_bound=True,
+                         camera_half_angle_deg=35.0, view_margin_deg=5.0,
+                         view_tilt_min_deg=10.0)
+    w = _tracking_world(cfg)
+    g = w.g
+    for e, h in ((0.0, 1.8), (0.3, 1.8), (0.2, 0.6)):
+        p = np.array([e, 0.0, 0.2 + h])
+        bound = g._view_tilt(p)
+        assert bound == pytest.approx(math.radians(30.0) - math.atan2(e, h), abs=1e-12)
+        # Tilted by the bound in the worst direction the pad is at the cone minus the margin.
+        assert math.degrees(bound + math.atan2(e, h)) == pytest.approx(30.0)
+    # The pad is out of any bounded view (close above it, far off): no bound.
+    assert g._view_tilt(np.array([0.3, 0.0, 0.4])) is None
+    p_before = w.p.copy()
+    out = w.step()
+    assert out.reference.tilt_max == pytest.approx(g._view_tilt(p_before), abs=1e-12)
+    # A gimballed camera needs none, and neither does PATROL.
+    w2 = _tracking_world(GuidanceConfig(track_settle_time=30.0, view_tilt_bound=True,
+                                        camera_axis="world"))
+    assert w2.out.reference.tilt_max is None
+    assert all(o.reference.tilt_max is None for o in w.outs if o.mode == Mode.PATROL)
+
+
+def test_patrol_pitch_from_the_camera_footprint():
+    cfg = GuidanceConfig(z_track=2.0, pad_top_height=0.3, camera_half_angle_deg=15.0,
+                         patrol_tilt_margin_deg=3.0, patrol_overlap=0.2, patrol_pitch_auto=True)
+    g = Guidance(cfg)
+    r_fp = 1.7 * math.tan(math.radians(12.0))
+    assert g.footprint_radius == pytest.approx(r_fp)
+    assert g.patrol_pitch == pytest.approx(2.0 * r_fp * 0.8)
+    wide = Guidance(GuidanceConfig(z_track=2.0, pad_top_height=0.3, camera_half_angle_deg=35.0,
+                                   patrol_pitch_auto=True))
+    assert wide.patrol_pitch == pytest.approx(2.0 * 1.7 * math.tan(math.radians(32.0)) * 0.8)
+    # The spiral's turns are one pitch apart whatever the angular speed (speed-limited).
+    sp = Spiral(0.6, 0.05, 0.0, 50.0, 1.5, pitch=0.5)
+    sp.restart(np.array([3.0, 0.0]))
+    theta0, r0 = sp.theta, sp.r
+    while sp.theta - theta0 < 2.0 * math.pi:
+        off, vel, _ = sp.step(0.001)
+        assert math.hypot(*vel) <= 1.5 + 1e-6
+    assert sp.r - r0 == pytest.approx(0.5, abs=2e-3)
+    with pytest.raises(ValueError, match="pitch"):
+        Spiral(0.6, 0.05, 0.0, 5.0, 1.5, pitch=0.0)
+
+
+def test_search_widens_with_the_prediction_age_and_stays_in_the_fence():
+    lost = {"t": math.inf}
+    cfg = GuidanceConfig(track_settle_time=30.0, search_widen_speed=0.5, search_radius=0.5,
+                         patrol_radius_max=3.0, search_timeout=30.0)
+    w = World(cfg, pad=moving_pad((0.0, 0.0, 0.0), p0=(3.5, 0.0, 0.2)),
+              visible=lambda t, u, p: t < lost["t"], home=(3.5, 0.0))
+    w.run_until(in_mode(Mode.TRACKING))
+    w.run_for(1.0)
+    lost["t"] = w.t
+    w.run_until(in_mode(Mode.PATROL))
+    w.run_for(1.0)
+    age = w.t - lost["t"]
+    assert w.g._search_spiral.r_max == pytest.approx(0.5 + 0.5 * age, abs=0.02)
+    w.run_for(10.0)
+    assert w.g._search_spiral.r_max == pytest.approx(1.5)   # half the patrol radius
+    # The search region (centre shifted in) stays inside the fence (x <= 4).
+    xs = [o.reference.position[0] for o in w.outs[-400:]]
+    assert max(xs) <= cfg.geofence_max[0] + 1e-9
