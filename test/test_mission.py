@@ -107,3 +107,57 @@ def test_flight_default_step_in_the_full_simulator():
     assert tail.max() - tail.min() < 0.01                     # no limit cycle
     assert np.abs(pos[:, 2] - 1.0).max() < 0.015              # altitude held while tilting
     assert max(tr["tilt_deg"]) < 35.0
+
+
+def test_scenario_camera_and_arena_reach_the_nodes():
+    """detection.axis and min_range_m reach the camera; the arena sets the guidance's fence
+    and patrol region; the camera cone and pad height the guidance's footprint."""
+    from mpc_landing.core.evaluation.mission import camera_config, camera_params, guidance_config
+
+    sc = load_scenario("default").with_overrides({"detection.axis": "world",
+                                                  "detection.min_range_m": 0.4,
+                                                  "arena.half_x_m": 7.0, "arena.half_y_m": 6.0})
+    cam = camera_config(sc)
+    assert cam.axis == "world" and cam.min_range == 0.4
+    assert camera_params(sc)["camera.axis"] == "world"
+    g = guidance_config(sc, MissionConfig.shipped().guidance)
+    assert g.geofence_min == (-6.0, -5.0, -0.2) and g.geofence_max == (6.0, 5.0, 3.0)
+    assert g.patrol_radius_max == 4.5 and g.patrol_center == (0.0, 0.0)
+    assert g.camera_axis == "world" and g.camera_half_angle_deg == 35.0
+    assert g.pad_top_height == sc.platform.height_m
+    # The shipped 10 m arena gives the shipped fence (guidance.yaml): the figures are kept.
+    shipped = MissionConfig.shipped().guidance
+    g0 = guidance_config(load_scenario("default"), shipped)
+    assert (g0.geofence_min, g0.geofence_max, g0.patrol_radius_max) == (
+        shipped.geofence_min, shipped.geofence_max, shipped.patrol_radius_max)
+    # A gimballed camera flies differently from a body-fixed one (it used to be ignored).
+    r_body, _ = run_mission(load_scenario("default"), "mpc")
+    r_world, _ = run_mission(load_scenario("default").with_overrides(
+        {"detection.axis": "world"}), "mpc")
+    assert r_body.landed and r_world.landed
+    assert r_body.transitions != r_world.transitions
+
+
+def test_failure_causes_are_named():
+    from mpc_landing.core.evaluation.mission import FAILURE_CAUSES, failure_cause
+
+    class Td:
+        def __init__(self, surface):
+            self.surface = surface
+
+    ab = lambda why: ((1.0, "PATROL", "ABORT", why),)  # noqa: E731
+    assert failure_cause(70.0, None, None, False, False, 1.0, ()) == "tilt"
+    assert failure_cause(10.0, Td("floor"), "floor", False, True, None,
+                         ab("no target after 120 s of patrol")) == "never_detected"
+    assert failure_cause(10.0, Td("floor"), "floor", False, True, 3.0,
+                         ab("target lost; search cap reached (3/3)")) == "search_exhausted"
+    assert failure_cause(10.0, Td("floor"), "floor", False, True, 3.0,
+                         ab("geofence breach at [5, 0, 1]")) == "geofence"
+    assert failure_cause(10.0, None, None, False, False, 3.0, ()) == "time_limit"
+    assert failure_cause(10.0, Td("floor"), "floor", False, False, 3.0, ()) == "ground_contact"
+    assert failure_cause(10.0, Td("pad"), "floor", True, True, 3.0, ()) == "off_pad"
+    assert failure_cause(10.0, Td("pad"), "pad", True, True, 3.0, ()) == ""
+    assert failure_cause(10.0, Td("floor"), "floor", False, True, 3.0,
+                         ((2.0, "LANDING", "FAILSAFE_HOLD", "left OFFBOARD"),)) == "failsafe"
+    assert set(FAILURE_CAUSES) >= {"tilt", "never_detected", "search_exhausted", "geofence",
+                                   "time_limit", "ground_contact", "off_pad"}

@@ -312,3 +312,27 @@ def test_turning_heading_keeps_position(cfg):
     assert err[150:].max() < 0.006          # measured 3.1 mm during the turn
     assert abs(frames.wrap_angle(log.u[-1, 3] - math.pi)) < 1e-9
     assert all(st == "OK" for st in log.status)
+
+
+def test_reference_tilt_bound_limits_the_setpoint_tilt():
+    """Reference.tilt_max (the guidance's in-view bound) caps the combined tilt for that
+    step, below the controller's own tilt_max_deg; none leaves the controller's bound."""
+    s = load_settings("default")
+    far = (5.0, 0.0, 1.0)                     # a 5 m step saturates the tilt
+    free = PositionMPC(s).step(0.0, state(), ref(far))
+    assert free.ok
+    tilt = lambda c: math.degrees(math.acos(max(-1.0, min(1.0, math.cos(c.u[1])  # noqa: E731
+                                                            * math.cos(c.u[2])))))
+    assert 20.0 < tilt(free) <= s.tilt_max_deg + 1e-9
+    bound = math.radians(12.0)
+    capped = PositionMPC(s).step(0.0, state(), dataclasses.replace(ref(far), tilt_max=bound))
+    assert capped.ok and tilt(capped) == pytest.approx(12.0, abs=1e-6)
+    q = capped.orientation
+    assert math.degrees(math.acos(1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))) == pytest.approx(12.0,
+                                                                                          abs=1e-6)
+    # A bound above the controller's changes nothing.
+    loose = PositionMPC(s).step(0.0, state(), dataclasses.replace(ref(far), tilt_max=1.2))
+    assert np.allclose(loose.u, free.u)
+    for bad in (0.0, -0.1, float("nan"), 2.0):
+        cmd = PositionMPC(s).step(0.0, state(), dataclasses.replace(ref(far), tilt_max=bad))
+        assert cmd.status is Status.INVALID_INPUT and "tilt_max" in cmd.detail

@@ -179,3 +179,58 @@ def test_detection_section_maps_to_the_camera_model():
     CameraModel(cam, rng=Simulator(sc).rng_detection)
     with pytest.raises(ConfigError, match="detection.axis"):
         load_scenario("default").with_overrides(detection__axis="sideways")
+
+
+# --- speed schedules and the issue-10 scenarios -------------------------------------------
+
+def test_speed_schedule_changes_speed_at_accel_max_without_stopping():
+    sc = load_scenario("fast_burst")
+    traj = build_trajectory(sc.platform, sc.seed)
+    a = sc.platform.accel_max
+    speed = lambda t: float(np.linalg.norm(traj.velocity(t)))  # noqa: E731
+    assert speed(10.0) == pytest.approx(0.8, abs=1e-9)
+    # 0.8 -> 1.9 m/s from t = 12 s at accel_max: 1.1 / 0.6 = 1.83 s.
+    assert speed(13.0) == pytest.approx(0.8 + a * 1.0, abs=1e-9)
+    assert speed(12.0 + 1.1 / a + 0.01) == pytest.approx(1.9, abs=1e-9)
+    assert speed(21.9) == pytest.approx(1.9, abs=1e-9)
+    assert speed(22.0 + 1.3 / a + 0.01) == pytest.approx(0.6, abs=1e-9)
+    # Arc length is the integral of the speed (the path is continuous).
+    ts = np.arange(0.0, 40.0, 0.001)
+    sp = np.array([speed(t) for t in ts])
+    arc = float(np.sum(0.5 * (sp[1:] + sp[:-1]) * 0.001))
+    r = sc.platform.trajectory.radius_m
+    s_end = traj.ramp(40.0)[0]
+    assert arc == pytest.approx(s_end, rel=1e-4)
+    assert min(sp[ts > 1.0]) > 0.5                       # never stops
+    assert r == 3.5
+
+
+@pytest.mark.parametrize("sched, message", [
+    ([[5.0, 1.0], [4.0, 0.5]], r"speed_schedule\[1\]: time 4 s must be after 5 s"),
+    ([[0.0, 1.0]], r"speed_schedule\[0\]: time 0 s must be after 0 s"),
+    ([[3.0, 4.0]], r"speed_schedule\[0\] speed"),
+    ("fast", "speed_schedule: expected a list"),
+])
+def test_bad_speed_schedules_are_rejected_by_name(sched, message):
+    sc = load_scenario("circle_0p5")
+    with pytest.raises(ConfigError, match=message):
+        sc.with_overrides({"platform.trajectory.speed_schedule": sched})
+
+
+@pytest.mark.parametrize("name", ["fast_burst", "braking_corners", "twisty_random",
+                                  "narrow_cone_far", "gimbal_camera"])
+def test_issue10_scenarios_load_with_their_features(name):
+    sc = load_scenario(name)
+    det, traj = sc.detection, sc.platform.trajectory
+    if name == "fast_burst":
+        assert max(v for _, v in traj.speed_schedule) > 1.6      # above the shipped gate
+    elif name == "braking_corners":
+        assert sc.platform.accel_max >= 1.5 and traj.type == "polyline"
+    elif name == "twisty_random":
+        assert traj.turn_rate_max_deg_s >= 90.0 and traj.segment_s <= 1.0
+    elif name == "narrow_cone_far":
+        assert det.fov_half_angle_deg == 15.0 and sc.arena.half_x_m > 5.0
+        pad0 = build_trajectory(sc.platform, sc.seed).position(0.0)
+        assert math.dist(sc.uav.start_position[:2], pad0[:2]) > 5.0
+    else:
+        assert det.axis == "world"
