@@ -36,6 +36,13 @@ def plot_mission(log, result, path: str) -> None:
     axes[3].plot(t, log.tilt_deg, color="C2", lw=1)
     axes[3].set_ylabel("tilt [deg]")
     axes[3].grid(alpha=0.3)
+    if t.size > 2:
+        # The platform's ground speed (truth, differentiated) beside the tilt: a landing
+        # that waits for a fast platform shows here.
+        speed = np.hypot(np.gradient(pad[:, 0], t), np.gradient(pad[:, 1], t))
+        ax_v = axes[3].twinx()
+        ax_v.plot(t, speed, color="purple", lw=1, alpha=0.7)
+        ax_v.set_ylabel("platform [m/s]", color="purple")
     codes = [MODE_ORDER.index(m) for m in log.mode]
     axes[4].step(t, codes, where="post", color="k")
     det = np.array(log.detected, dtype=float)
