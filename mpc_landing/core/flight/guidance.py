@@ -9,24 +9,40 @@ Modes (``types.Mode``) and their switching conditions:
 
 - IDLE: disarmed, reference = current pose, until :meth:`Guidance.start`.
 - TAKEOFF (paper §IV-1): climb at ``vz_track`` to ``z_track`` over the take-off point
-  (x(0), y(0)); -> PATROL once within ``takeoff_tolerance`` for ``takeoff_hold``.
+  (x(0), y(0)); -> PATROL once within ``takeoff_tolerance`` for ``takeoff_hold``. When the
+  autopilot's state is known the climb starts only once it reports armed *and* OFFBOARD
+  (until then the reference stays on the vehicle; ``takeoff_timeout`` -> ABORT, named).
 - PATROL (paper §IV-2): Archimedean spiral in the XY plane whose radius grows to
   ``patrol_radius_max`` and shrinks back (variable amplitude), with the angular speed
   reduced so the reference speed stays under ``patrol_speed_max`` (variable frequency);
-  the reference velocity is the spiral's analytic derivative. After a target loss it
+  the reference velocity is the spiral's analytic derivative. With ``patrol_pitch_auto``
+  the turns are a camera footprint apart (:func:`footprint_radius` at ``z_track``, less
+  ``patrol_overlap``); the extent (fence, ``patrol_radius_max``) is the arena's (in
+  simulation the scenario's, :func:`mission.guidance_params`). After a target loss it
   first searches around the platform's *predicted* position for ``search_timeout``
-  (PX4 PLD_BTOUT), then restarts the spiral there. -> TRACKING on detection.
+  (PX4 PLD_BTOUT), the search region widening with the prediction's age
+  (``search_widen_speed``) and kept inside the fence, then restarts the spiral there.
+  -> TRACKING on detection.
 - TRACKING (paper §IV-3): reference = estimated platform position/velocity/acceleration
-  at ``z_track``; lost target -> PATROL (the paper's rule); centred within
-  ``hacc_rad`` for ``track_settle_time`` -> LANDING.
+  at ``z_track``; a loss is flown on the prediction while the target is at most
+  ``lost_timeout`` old, then -> PATROL (the paper's rule: a search, counted); centred within
+  ``hacc_rad`` for ``track_settle_time`` -> LANDING. Tracked without a gap for
+  ``search_reset_time``, the search count restarts (PLD_MAX_SRCH counts the attempts of
+  one loss episode). In TRACKING and LANDING the reference carries a tilt bound
+  (``view_tilt_bound``, :meth:`Guidance._view_tilt`) that keeps the pad inside a body
+  camera's cone.
 - LANDING (paper §IV-4): descend in the platform frame only while the landing gate is
   open: platform speed under ``vx_max``/``vy_max`` (the paper's x_rdb_max, y_rdb_max),
   horizontal error within ``hacc_rad`` (PLD_HACC_RAD), and, beyond the paper, the
   relative horizontal velocity and the error predicted ``gate_horizon`` ahead both small;
-  otherwise hold the current height (the paper's "wait"). Below ``flare_height`` the
-  descent slows to ``flare_speed``. Lost target above ``final_approach_height``
-  (PLD_FAPPR_ALT) -> PATROL; below it the descent continues on the predicted platform
-  for up to ``final_approach_timeout``. Touchdown is decided by the land detector
+  otherwise hold the current height (the paper's "wait"), high enough that the footprint
+  covers the error; while the platform is too fast (``platform_speed_max``, now or
+  ``gate_horizon`` ahead) for ``gate_climb_after``, or out of view, climb back to
+  ``z_track`` above it and wait there: the gate closes the descent, it never ends the
+  mission. Below ``flare_height`` the descent slows to ``flare_speed``. Lost target: flown
+  on the prediction (descent paused) up to ``lost_timeout``, then -> PATROL; below
+  ``final_approach_height`` (PLD_FAPPR_ALT) the descent continues on the predicted
+  platform for up to ``final_approach_timeout``. Touchdown is decided by the land detector
   (:mod:`land_detector`) in the platform frame: height above the pad top minus gear
   height, relative vertical and horizontal speed, for ``touchdown_ticks`` (ground
   contact; the height command then steps to the push depth), then the commanded thrust
@@ -39,7 +55,9 @@ Modes (``types.Mode``) and their switching conditions:
 - FAILSAFE_HOLD: the same hold and descent in place, after a loss of information with
   the position trusted: the UAV state trusted again after a loss, a start while the
   vehicle is airborne (:meth:`Guidance.join_in_flight`), the autopilot leaving OFFBOARD.
-  Never back to TRACKING or LANDING.
+  Never back to TRACKING or LANDING; the autopilot back in OFFBOARD (PX4's failsafe
+  framework restores it) is recognised (``events``): the hold moves to where the vehicle
+  is and the landing in place starts from there.
 - FAILSAFE_DESCEND: the UAV state is stale (``pose_timeout``), or the controller says it
   is not trusted (``trust``: frozen, implausible, jumped), or the measured gear height is
   ``implausible_depth`` below the floor or the pad: the controller flies level and
