@@ -964,10 +964,11 @@ class Guidance:
                 vz_ref += c.vz_track
                 climbing = True
         elif (not self._gate_open and c.gate_climb_after > 0.0
-              and self._land.stage < LandStage.GROUND_CONTACT):
+              and h_uav >= c.final_approach_height):
             # Keep the pad in view while waiting: high enough that the footprint covers
-            # the horizontal error plus the pad's half-size margin (a pad that brakes under
-            # a low UAV leaves its footprint at once).
+            # the horizontal error plus a margin (a pad that brakes under a low UAV leaves
+            # its footprint at once). Not in the final approach: there the touchdown is
+            # finished on the prediction, and climbing would bounce the gear off the pad.
             err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
             h_view = min(self._view_height(err) - c.gear_height,
                          c.z_track - float(tp[2]) - c.gear_height)
