@@ -3,7 +3,7 @@
 # and reach the arena's edge, and the guidance's fence is the arena's (a fixed +-4 m fence
 # aborted at t = 0). The robot drives a slow circle far from the take-off point.
 name: narrow_cone_far
-description: 15 deg camera, 14 m arena, robot on a 0.4 m/s circle 6 m from the start
+description: 15 deg camera, 14 m arena, robot on a 0.4 m/s circle 8 m from the start
 seed: 14
 time_limit_s: 240.0            # [s]
 arena: {half_x_m: 7.0, half_y_m: 7.0, ceiling_m: 3.0}
@@ -18,7 +18,7 @@ platform:
     speed: 0.4                 # [m/s]
 uav:
   start: ground
-  start_position: [-3.0, -3.0, 0.0]  # [m; map] about 6.5 m from the robot
+  start_position: [-3.0, -3.0, 0.0]  # [m; map] 8.2 m from the robot
 plant: {thrust_scale: 0.98, tilt_bias_deg: [0.5, 0.5]}
 mocap: {rate_hz: 100.0, pos_noise_std_m: 0.0015, att_noise_std_deg: 0.1}
 link: {delay_s: 0.025, jitter_s: 0.005}
