@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import DrivenWall, private_context, spin_ready
 from std_msgs.msg import String
 
-from mpc_landing.core.evaluation.mission import camera_params, run_mission
+from mpc_landing.core.evaluation.mission import camera_params, guidance_params, run_mission
 from mpc_landing.core.flight.config import config_dir
 from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.nodes.guidance import GuidanceNode
@@ -49,11 +49,13 @@ def fly_graph(scenario_name: str, sim_limit_s: float = 60.0) -> dict:
     scenario = load_scenario(scenario_name)
     sim_time = [Parameter("use_sim_time", value=True)]
     camera = [Parameter(k, value=v) for k, v in camera_params(scenario).items()]
+    # The scenario's arena and camera for the guidance, as `mpc-landing run` passes them.
+    guidance = [Parameter(k, value=v) for k, v in guidance_params(scenario).items()]
     with private_context(_graph_args()) as ctx:
         nodes = [SimPlant(context=ctx),
                  MocapBridge(context=ctx, parameter_overrides=sim_time + camera),
                  TargetEstimatorNode(context=ctx, parameter_overrides=sim_time),
-                 GuidanceNode(context=ctx, parameter_overrides=sim_time),
+                 GuidanceNode(context=ctx, parameter_overrides=sim_time + guidance),
                  MpcController(context=ctx, parameter_overrides=sim_time)]
         probe = rclpy.create_node("probe", context=ctx)
         modes, touchdowns = [], []

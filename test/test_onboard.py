@@ -9,7 +9,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import private_context
 from std_msgs.msg import String
 
-from mpc_landing.core.evaluation.mission import camera_params
+from mpc_landing.core.evaluation.mission import camera_params, guidance_params
 from mpc_landing.core.flight.config import config_dir
 from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.nodes import onboard
@@ -26,10 +26,11 @@ def _fly_composed(executor_kind: str, sim_limit_s: float = 40.0) -> dict:
     scenario = load_scenario("default")
     sim_time = [Parameter("use_sim_time", value=True)]
     camera = [Parameter(k, value=v) for k, v in camera_params(scenario).items()]
+    guidance = [Parameter(k, value=v) for k, v in guidance_params(scenario).items()]
     with private_context(args) as ctx:
         plant = SimPlant(context=ctx)
         nodes = onboard.compose(onboard.FLIGHT_NODES, context=ctx, parameter_overrides=sim_time,
-                                per_node={"mocap_bridge": camera})
+                                per_node={"mocap_bridge": camera, "guidance": guidance})
         assert [n.get_name() for n in nodes] == ["mocap_bridge", "target_estimator",
                                                  "guidance", "mpc_controller"]
         probe = rclpy.create_node("probe", context=ctx)
