@@ -9,24 +9,40 @@ Modes (``types.Mode``) and their switching conditions:
 
 - IDLE: disarmed, reference = current pose, until :meth:`Guidance.start`.
 - TAKEOFF (paper §IV-1): climb at ``vz_track`` to ``z_track`` over the take-off point
-  (x(0), y(0)); -> PATROL once within ``takeoff_tolerance`` for ``takeoff_hold``.
+  (x(0), y(0)); -> PATROL once within ``takeoff_tolerance`` for ``takeoff_hold``. When the
+  autopilot's state is known the climb starts only once it reports armed *and* OFFBOARD
+  (until then the reference stays on the vehicle; ``takeoff_timeout`` -> ABORT, named).
 - PATROL (paper §IV-2): Archimedean spiral in the XY plane whose radius grows to
   ``patrol_radius_max`` and shrinks back (variable amplitude), with the angular speed
   reduced so the reference speed stays under ``patrol_speed_max`` (variable frequency);
-  the reference velocity is the spiral's analytic derivative. After a target loss it
+  the reference velocity is the spiral's analytic derivative. With ``patrol_pitch_auto``
+  the turns are a camera footprint apart (:func:`footprint_radius` at ``z_track``, less
+  ``patrol_overlap``); the extent (fence, ``patrol_radius_max``) is the arena's (in
+  simulation the scenario's, :func:`mission.guidance_params`). After a target loss it
   first searches around the platform's *predicted* position for ``search_timeout``
-  (PX4 PLD_BTOUT), then restarts the spiral there. -> TRACKING on detection.
+  (PX4 PLD_BTOUT), the search region widening with the prediction's age
+  (``search_widen_speed``) and kept inside the fence, then restarts the spiral there.
+  -> TRACKING on detection.
 - TRACKING (paper §IV-3): reference = estimated platform position/velocity/acceleration
-  at ``z_track``; lost target -> PATROL (the paper's rule); centred within
-  ``hacc_rad`` for ``track_settle_time`` -> LANDING.
+  at ``z_track``; a loss is flown on the prediction while the target is at most
+  ``lost_timeout`` old, then -> PATROL (the paper's rule: a search, counted); centred within
+  ``hacc_rad`` for ``track_settle_time`` -> LANDING. Tracked without a gap for
+  ``search_reset_time``, the search count restarts (PLD_MAX_SRCH counts the attempts of
+  one loss episode). In TRACKING and LANDING the reference carries a tilt bound
+  (``view_tilt_bound``, :meth:`Guidance._view_tilt`) that keeps the pad inside a body
+  camera's cone.
 - LANDING (paper §IV-4): descend in the platform frame only while the landing gate is
   open: platform speed under ``vx_max``/``vy_max`` (the paper's x_rdb_max, y_rdb_max),
   horizontal error within ``hacc_rad`` (PLD_HACC_RAD), and, beyond the paper, the
   relative horizontal velocity and the error predicted ``gate_horizon`` ahead both small;
-  otherwise hold the current height (the paper's "wait"). Below ``flare_height`` the
-  descent slows to ``flare_speed``. Lost target above ``final_approach_height``
-  (PLD_FAPPR_ALT) -> PATROL; below it the descent continues on the predicted platform
-  for up to ``final_approach_timeout``. Touchdown is decided by the land detector
+  otherwise hold the current height (the paper's "wait"), high enough that the footprint
+  covers the error; while the platform is too fast (``platform_speed_max``, now or
+  ``gate_horizon`` ahead) for ``gate_climb_after``, or out of view, climb back to
+  ``z_track`` above it and wait there: the gate closes the descent, it never ends the
+  mission. Below ``flare_height`` the descent slows to ``flare_speed``. Lost target: flown
+  on the prediction (descent paused) up to ``lost_timeout``, then -> PATROL; below
+  ``final_approach_height`` (PLD_FAPPR_ALT) the descent continues on the predicted
+  platform for up to ``final_approach_timeout``. Touchdown is decided by the land detector
   (:mod:`land_detector`) in the platform frame: height above the pad top minus gear
   height, relative vertical and horizontal speed, for ``touchdown_ticks`` (ground
   contact; the height command then steps to the push depth), then the commanded thrust
@@ -39,7 +55,9 @@ Modes (``types.Mode``) and their switching conditions:
 - FAILSAFE_HOLD: the same hold and descent in place, after a loss of information with
   the position trusted: the UAV state trusted again after a loss, a start while the
   vehicle is airborne (:meth:`Guidance.join_in_flight`), the autopilot leaving OFFBOARD.
-  Never back to TRACKING or LANDING.
+  Never back to TRACKING or LANDING; the autopilot back in OFFBOARD (PX4's failsafe
+  framework restores it) is recognised (``events``): the hold moves to where the vehicle
+  is and the landing in place starts from there.
 - FAILSAFE_DESCEND: the UAV state is stale (``pose_timeout``), or the controller says it
   is not trusted (``trust``: frozen, implausible, jumped), or the measured gear height is
   ``implausible_depth`` below the floor or the pad: the controller flies level and
@@ -67,6 +85,7 @@ only from the ``t`` arguments; ``dt`` is the difference of consecutive update ti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -168,6 +187,21 @@ def _valid_target(target: TargetEstimate) -> bool:
                             _floats(target.acceleration)))
 
 
+def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
+    """Radius [m] of the camera footprint on the pad top seen from height ``z`` [m; map]:
+    (z - ground_z - pad_top_height) tan(half-angle), a body camera giving up
+    ``patrol_tilt_margin_deg`` for its own tilt; 0 when the camera is not above the pad."""
+    h = z - cfg.ground_z - cfg.pad_top_height
+    half = cfg.camera_half_angle_deg - (cfg.patrol_tilt_margin_deg if cfg.camera_axis == "body"
+                                        else 0.0)
+    if h <= 0.0 or half <= 0.0:
+        return 0.0
+    return h * math.tan(math.radians(half))
+
+
+#: Margin [m] added to the horizontal error for the height that keeps the pad in view.
+VIEW_PAD_MARGIN_M = 0.1
+
 PATROL_TRANSIT = "transit"
 PATROL_SPIRAL = "spiral"
 PATROL_SEARCH = "search"
@@ -208,11 +242,18 @@ class Guidance:
         self._z_cmd = 0.0
         self._hold_since: float | None = None
         # patrol
+        #: Radius of the camera footprint on the pad top at z_track [m] (patrol_tilt_margin_deg
+        #: given up for a body camera's tilt), and the spiral pitch it gives [m] (None: the
+        #: configured radial speeds decide).
+        self.footprint_radius = footprint_radius(c, c.z_track)
+        self.patrol_pitch = (2.0 * self.footprint_radius * (1.0 - c.patrol_overlap)
+                             if c.patrol_pitch_auto and self.footprint_radius > 0.0 else None)
         self._spiral = Spiral(c.patrol_angular_speed, c.patrol_radial_speed,
                               c.patrol_radius_min, c.patrol_radius_max, c.patrol_speed_max,
-                              c.patrol_alternate)
+                              c.patrol_alternate, pitch=self.patrol_pitch)
         self._search_spiral = Spiral(c.patrol_angular_speed, c.search_radial_speed, 0.0,
-                                     c.search_radius, c.reference_speed_max)
+                                     c.search_radius, c.reference_speed_max,
+                                     pitch=self.patrol_pitch)
         self._phase = PATROL_SPIRAL
         self._center = np.zeros(2)
         self._xy_cmd = np.zeros(2)
@@ -237,6 +278,13 @@ class Guidance:
         self._trust: StateTrust | None = None
         self._autopilot: AutopilotState | None = None
         self._ap_armed_seen = False
+        self._ap_ready_seen = False       # armed and OFFBOARD reported together once
+        self._ap_offboard_lost = False    # OFFBOARD left in flight (until it is back)
+        self._tracked_since: float | None = None   # detected without a gap since [s]
+        self._gate_closed_since: float | None = None
+        #: (t [s], text) of what happened besides mode switches (search count restarted,
+        #: the autopilot back in OFFBOARD...), for the operator and the logs.
+        self.events: list[tuple[float, str]] = []
         #: The position was found wrong this flight: never trusted again before a landing.
         self.position_lost = False
         #: Why the motors went off (or the mission ended), for the operator.
@@ -327,9 +375,13 @@ class Guidance:
             self._detect_in_row += 1
             self._lost_in_row = 0
             self._last_good = target
+            if self._tracked_since is None:
+                self._tracked_since = t
         else:
             self._detect_in_row = 0
             self._lost_in_row += 1
+            self._tracked_since = None
+        self._restart_search_count(t)
 
         stale = max(t - float(uav_pose.t), t - float(uav_twist.t))
         if self.mode is Mode.IDLE:
@@ -379,15 +431,45 @@ class Guidance:
         ap = self._autopilot
         if ap.armed:
             self._ap_armed_seen = True
-        if not self._ap_armed_seen:
+            if ap.offboard:
+                self._ap_ready_seen = True
+        if not self._ap_ready_seen:
             return          # the arm request has not reached the autopilot yet
         if not ap.armed:
             if self.mode not in SAFE_END_MODES:
                 self._switch(t, Mode.FAILSAFE_HOLD, "autopilot disarmed the motors", p)
             self._motors_off(t, "the autopilot disarmed (its own landing, or a kill)")
-        elif not ap.offboard and self.mode not in SAFE_END_MODES:
-            self._switch(t, Mode.FAILSAFE_HOLD, "the autopilot left OFFBOARD (its failsafe or "
-                                                "a pilot): the landing is not resumed", p)
+        elif not ap.offboard:
+            if not self._ap_offboard_lost:
+                self._ap_offboard_lost = True
+                self.events.append((t, "the autopilot left OFFBOARD"))
+            if self.mode not in SAFE_END_MODES:
+                self._switch(t, Mode.FAILSAFE_HOLD, "the autopilot left OFFBOARD (its failsafe "
+                                                    "or a pilot): the landing is not resumed", p)
+        elif self._ap_offboard_lost:
+            # PX4's failsafe framework restores OFFBOARD once the condition clears: the
+            # companion has authority again. Hold where the vehicle is now (the autopilot
+            # flew it meanwhile), then land in place; the landing is not resumed.
+            self._ap_offboard_lost = False
+            self.events.append((t, "the autopilot is back in OFFBOARD: holding here, then "
+                                   "landing in place"))
+            if self.mode in (Mode.ABORT, Mode.FAILSAFE_HOLD):
+                self._abort_xy = np.clip(p[:2], self._lo[:2], self._hi[:2])
+                self._z_cmd = self._hold_z = float(np.clip(p[2], self._lo[2], self._hi[2]))
+                self._abort_since = t
+                self._reset_land()
+
+    def _restart_search_count(self, t: float) -> None:
+        """Tracked without a gap for ``search_reset_time``: the loss episode is over and the
+        search attempts count from zero again (PX4 precland counts attempts per episode)."""
+        c = self.cfg
+        if (c.search_reset_time > 0.0 and self.search_count > 0
+                and self.mode in (Mode.TRACKING, Mode.LANDING)
+                and self._tracked_since is not None
+                and t - self._tracked_since >= c.search_reset_time):
+            self.events.append((t, f"tracked for {c.search_reset_time:g} s: search count "
+                                   f"{self.search_count} -> 0"))
+            self.search_count = 0
 
     def _judge_trust(self, t: float, p: np.ndarray) -> None:
         c = self.cfg
@@ -477,6 +559,7 @@ class Guidance:
             self._h_cmd = float(p[2] - tgt.position[2] - self.cfg.gear_height)
             self._gate_open = False
             self._gate_pass = 0
+            self._gate_closed_since = None
             self._reset_land()
         elif to == Mode.LANDED:
             self._motors_off(t, reason)
@@ -592,8 +675,41 @@ class Guidance:
             if vh > vmax:
                 k = vmax / vh
                 vx, vy = vx * k, vy * k
-        return _clipped(ref.t, _floats(ref.position), [vx, vy, vz], _floats(ref.acceleration),
-                        ref.yaw, self._lo_f, self._hi_f)
+        out = _clipped(ref.t, _floats(ref.position), [vx, vy, vz], _floats(ref.acceleration),
+                       ref.yaw, self._lo_f, self._hi_f)
+        tilt = self._view_tilt(p)
+        return out if tilt is None else dataclasses.replace(out, tilt_max=tilt)
+
+    def _view_height(self, err: float) -> float:
+        """Camera height above the pad [m] at which a level camera's cone (less
+        ``view_margin_deg``) reaches ``err`` [m] plus ``VIEW_PAD_MARGIN_M``."""
+        c = self.cfg
+        half = math.radians(max(c.camera_half_angle_deg - c.view_margin_deg, 1.0))
+        return (err + VIEW_PAD_MARGIN_M) / math.tan(half)
+
+    def _view_tilt(self, p: np.ndarray) -> float | None:
+        """The tilt bound [rad] that keeps the pad inside a body camera's cone with
+        ``view_margin_deg``, in TRACKING and LANDING (None: no bound).
+
+        The line of sight to the pad is atan(e / h) off the vertical (e: horizontal distance
+        to the estimated or predicted pad, h: height above it); a tilt of at most
+        half-angle - margin - atan(e / h) keeps it inside the cone whichever way the vehicle
+        tilts. A bound below ``view_tilt_min_deg`` is none: the pad is then out of view
+        whatever the tilt (close above it, or far off) and catching up brings it back.
+        """
+        c = self.cfg
+        if (not c.view_tilt_bound or c.camera_axis != "body" or self._last_good is None
+                or self.mode not in (Mode.TRACKING, Mode.LANDING)):
+            return None
+        tp, _, _ = self._target_now(self._t, self._tick_target)
+        h = max(float(p[2] - tp[2]), 1e-3)
+        e = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
+        bound = math.radians(c.camera_half_angle_deg - c.view_margin_deg) - math.atan2(e, h)
+        if bound < math.radians(c.view_tilt_min_deg):
+            # The pad is outside the cone a tilt bound could keep it in (close above it, or
+            # far off): catching up with full authority is what brings it back.
+            return None
+        return bound
 
     # --- modes ----------------------------------------------------------------------------
 
@@ -608,6 +724,18 @@ class Guidance:
 
     def _takeoff(self, t, dt, p, v, target):
         c = self.cfg
+        ap = self._autopilot
+        if ap is not None and not self._ap_ready_seen:
+            # The arm request has not been acted on yet: no climb before the autopilot
+            # reports armed in OFFBOARD (else the reference runs away from a vehicle on the
+            # ground and the controller winds up).
+            self._z_cmd = float(p[2])
+            self._hold_since = None
+            if t - self._t_entry > c.takeoff_timeout:
+                self._switch(t, Mode.ABORT, f"the autopilot did not report armed in OFFBOARD "
+                                            f"within {c.takeoff_timeout:g} s", p)
+            return (Reference(t, np.array([self._home[0], self._home[1], float(p[2])])),
+                    f"waiting for the autopilot (armed {ap.armed}, OFFBOARD {ap.offboard})")
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([self._home[0], self._home[1], z_ref]),
                         np.array([0.0, 0.0, vz_ref]))
@@ -664,6 +792,18 @@ class Guidance:
         acc = np.zeros(3)
         if self._phase == PATROL_SEARCH:
             centre, cvel, _ = self._predicted(t)
+            centre = np.array(centre, dtype=float)
+            if c.search_widen_speed > 0.0 and self._last_good is not None:
+                # The region the platform can be in grows with the prediction's age (up to
+                # half the patrol's reach), its centre kept so that it stays in the fence.
+                age = t - float(self._last_good.t)
+                r_max = min(c.search_radius + c.search_widen_speed * age,
+                            max(0.5 * c.patrol_radius_max, c.search_radius))
+                self._search_spiral.r_max = r_max
+                for i in range(2):
+                    lo_i, hi_i = self._lo_f[i] + r_max, self._hi_f[i] - r_max
+                    if lo_i < hi_i:
+                        centre[i] = min(max(float(centre[i]), lo_i), hi_i)
             centre = np.clip(centre, self._lo, self._hi)
             off, sv, sa = self._search_spiral.step(dt)
             self._xy_cmd = centre[:2] + off
@@ -701,8 +841,11 @@ class Guidance:
     def _tracking(self, t, dt, p, v, target):
         c = self.cfg
         if self._lost and self._dwell_ok(t):
-            self._on_lost(t, "target lost in TRACKING", p)
-            return self._last_ref, "target lost"
+            age = self._target_age(t, target)
+            if age > c.lost_timeout:
+                self._on_lost(t, f"target lost in TRACKING ({age:.2f} s without a "
+                                 f"measurement)", p)
+                return self._last_ref, "target lost"
         tp, tv, ta = self._target_now(t, target)
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([tp[0], tp[1], z_ref]), np.array([tv[0], tv[1], vz_ref]),
@@ -728,6 +871,14 @@ class Guidance:
             return f"platform too fast: |vx| {abs(tv[0]):.2f} > {c.vx_max * k:.2f} m/s"
         if abs(tv[1]) > c.vy_max * k:
             return f"platform too fast: |vy| {abs(tv[1]):.2f} > {c.vy_max * k:.2f} m/s"
+        # The platform's speed now and gate_horizon ahead (a platform speeding up closes the
+        # gate before it is too fast), without hysteresis: the estimate is smooth, and an
+        # open gate must close before the platform is faster than the limit.
+        h = c.gate_horizon
+        speed = max(math.hypot(float(tv[0]), float(tv[1])),
+                    math.hypot(float(tv[0] + ta[0] * h), float(tv[1] + ta[1] * h)))
+        if speed > c.platform_speed_max:
+            return f"platform too fast: {speed:.2f} > {c.platform_speed_max:.2f} m/s"
         # Per component on floats (thresholds only, so math.hypot is as good as numpy's).
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         err = math.hypot(ex, ey)
@@ -751,6 +902,7 @@ class Guidance:
         tp, tv, ta = self._target_now(t, target)
         h_uav = float(p[2] - tp[2] - c.gear_height)  # gear above the pad top [m]
         on_prediction = False
+        out_of_view = False        # lost, and not in the final approach: wait, climb
         if self._lost:
             age = self._target_age(t, target)
             low = h_uav < c.final_approach_height
@@ -758,15 +910,20 @@ class Guidance:
             touching = self._land.stage >= LandStage.GROUND_CONTACT
             if low and (age <= c.final_approach_timeout or touching):
                 on_prediction = True
+            elif low and age <= c.lost_timeout:
+                # Too long without the pad to finish on the prediction, not long enough
+                # for a search: back up to where the camera sees more.
+                on_prediction = out_of_view = True
             elif low:
                 self._on_lost(t, f"target lost for {age:.2f} s below the final-approach "
                                  f"height {c.final_approach_height:g} m", p)
                 return self._last_ref, "target lost in final approach"
-            elif self._dwell_ok(t):
-                self._on_lost(t, "target lost in LANDING above the final-approach height", p)
+            elif self._dwell_ok(t) and age > c.lost_timeout:
+                self._on_lost(t, f"target lost in LANDING above the final-approach height "
+                                 f"({age:.2f} s without a measurement)", p)
                 return self._last_ref, "target lost"
             else:
-                on_prediction = True
+                on_prediction = out_of_view = True
         stage, surface, detail = self._touchdown(t, p, v, (tp, tv))
         if stage is LandStage.LANDED:
             self._switch(t, Mode.LANDED, f"touchdown on the {surface}: {detail}", p)
@@ -776,6 +933,8 @@ class Guidance:
             self._h_cmd = -c.touchdown_push
 
         why_not = self._gate(p, v, tp, tv, ta)
+        if out_of_view:
+            why_not = why_not or "the pad is out of view (flying on the prediction)"
         if why_not:
             if self._gate_open:
                 # Gate closes at once (safety first) and holds the height reached.
@@ -789,6 +948,35 @@ class Guidance:
 
         vz_ref = float(tv[2])
         if self._gate_open:
+            self._gate_closed_since = None
+        elif self._gate_closed_since is None:
+            self._gate_closed_since = t
+        climbing = False
+        if (not self._gate_open and c.gate_climb_after > 0.0
+                and (out_of_view or (why_not.startswith("platform too fast")
+                                     and t - self._gate_closed_since >= c.gate_climb_after))):
+            # Wait, don't abort: while the platform is too fast for the gate, or out of
+            # view, back up to the tracking height above it, where the camera sees the most,
+            # until the gate opens again (other closures hold the height reached).
+            h_track = c.z_track - float(tp[2]) - c.gear_height
+            if self._h_cmd < h_track:
+                self._h_cmd = min(h_track, self._h_cmd + c.vz_track * dt)
+                vz_ref += c.vz_track
+                climbing = True
+        elif (not self._gate_open and c.gate_climb_after > 0.0
+              and h_uav >= c.final_approach_height):
+            # Keep the pad in view while waiting: high enough that the footprint covers
+            # the horizontal error plus a margin (a pad that brakes under a low UAV leaves
+            # its footprint at once). Not in the final approach: there the touchdown is
+            # finished on the prediction, and climbing would bounce the gear off the pad.
+            err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
+            h_view = min(self._view_height(err) - c.gear_height,
+                         c.z_track - float(tp[2]) - c.gear_height)
+            if self._h_cmd < h_view:
+                self._h_cmd = min(h_view, self._h_cmd + c.vz_track * dt)
+                vz_ref += c.vz_track
+                climbing = True
+        if self._gate_open:
             speed = c.flare_speed if h_uav < c.flare_height else c.descent_speed
             if self._h_cmd > -c.touchdown_push:
                 vz_ref -= speed
@@ -798,7 +986,8 @@ class Guidance:
             self._h_cmd = max(self._h_cmd - speed * dt, min(self._h_cmd, lower))
             status = "flare" if h_uav < c.flare_height else "descending"
         elif why_not:
-            status = f"waiting at {h_uav:.2f} m: {why_not}"
+            status = (f"{'climbing to wait' if climbing else 'waiting'} at {h_uav:.2f} m: "
+                      f"{why_not}")
         else:
             status = (f"waiting at {h_uav:.2f} m: gate opening "
                       f"({self._gate_pass}/{c.gate_open_ticks})")
