@@ -2,6 +2,7 @@
 tick): paired setpoints equal the core's, stale input gives the level failsafe descent,
 bad parameters refuse to start naming the parameter."""
 
+import math
 import pathlib
 import subprocess
 import sys
@@ -243,5 +244,43 @@ def test_state_trigger_steps_once_per_new_state_and_the_timer_covers_a_stall():
             rig.run(0.2)
             assert rig.node.counts["steps_timer"] - timer0 == 10   # every tick
             assert len(rig.att) == n2 + 10           # the failsafe streams on the timer
+        finally:
+            rig.close()
+
+
+def test_the_guidance_tilt_bound_reaches_the_setpoint():
+    """guidance/reference/tilt_max (the pad kept in view) bounds the setpoint's tilt; 0 lifts
+    the bound; an out-of-range value is rejected and counted."""
+    from std_msgs.msg import Float64
+
+    with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
+        rig = Rig(ctx)
+        rig.ref = POS + np.array([3.0, 0.0, 0.0])          # far: the MPC wants a big tilt
+        pub_tilt = rig.helper.create_publisher(Float64, "guidance/reference/tilt_max",
+                                               pipeline_qos())
+        bound = [0.1]
+        feed = rig.feed
+
+        def feed_with_tilt(t):
+            pub_tilt.publish(Float64(data=bound[0]))
+            feed(t)
+
+        rig.feed = feed_with_tilt
+        try:
+            rig.pub_arm.publish(Bool(data=True))
+            assert rig.run(1.0, until=lambda: len(rig.att) >= 10)
+
+            def tilt(msg):
+                r, p, _ = frames.euler_from_quat(conv.quat_from_msg(msg.quaternion))
+                return math.acos(math.cos(r) * math.cos(p))
+
+            assert max(tilt(m) for m in rig.att[2:]) <= 0.1 + 1e-6
+            bound[0] = 0.0
+            n = len(rig.att)
+            rig.run(0.4)
+            assert max(tilt(m) for m in rig.att[n + 2:]) > 0.2
+            bound[0] = 2.0                                  # > pi/2: refused
+            rig.run(0.1)
+            assert rig.node.guard.rejected["reference_tilt_max.out_of_range"] >= 1
         finally:
             rig.close()

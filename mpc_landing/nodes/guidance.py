@@ -15,6 +15,7 @@ Topics (names relative):
 | pub | ``guidance/reference/pose`` | PoseStamped | pipeline | r(k) position [m; ``frame_id``]; orientation = yaw setpoint (roll = pitch = 0) |
 | pub | ``guidance/reference/twist`` | TwistStamped | pipeline | r(k) velocity [m/s; ``frame_id``] |
 | pub | ``guidance/reference/accel`` | AccelStamped | pipeline | feed-forward [m/s^2; ``frame_id``] |
+| pub | ``guidance/reference/tilt_max`` | std_msgs/Float64 | pipeline | the step's tilt bound [rad] that keeps the pad in a body camera's view; 0 = none (the controller's own) |
 | pub | ``guidance/mode`` | std_msgs/String | latched | IDLE, TAKEOFF, PATROL, TRACKING, LANDING, LANDED, ABORT, FAILSAFE_HOLD, FAILSAFE_DESCEND; on change |
 | pub | ``guidance/arm`` | std_msgs/Bool | latched | motors on/off; on change |
 | pub | ``guidance/status`` | std_msgs/String | latched | the core's reason text of the tick; on change |
@@ -66,7 +67,7 @@ import numpy as np
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, Vector3Stamped
 from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
-from std_msgs.msg import Bool, String
+from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import Trigger
 
 from mpc_landing.core.flight import frames
@@ -135,6 +136,7 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.pub_ref_pose = self.create_publisher(PoseStamped, "guidance/reference/pose", qos)
         self.pub_ref_twist = self.create_publisher(TwistStamped, "guidance/reference/twist", qos)
         self.pub_ref_accel = self.create_publisher(AccelStamped, "guidance/reference/accel", qos)
+        self.pub_ref_tilt = self.create_publisher(Float64, "guidance/reference/tilt_max", qos)
         self.pub_mode = self.create_publisher(String, "guidance/mode", latched)
         self.pub_arm = self.create_publisher(Bool, "guidance/arm", latched)
         self.pub_status = self.create_publisher(String, "guidance/status", latched)
@@ -309,6 +311,8 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.pub_ref_pose.publish(pose)
         self.pub_ref_twist.publish(twist)
         self.pub_ref_accel.publish(accel)
+        tilt = out.reference.tilt_max
+        self.pub_ref_tilt.publish(Float64(data=0.0 if tilt is None else float(tilt)))
         self.counts["published"] += 1
         self._publish_state(out.mode, out.armed, out.reason)
 

@@ -34,6 +34,8 @@ fallback step, counted in the diagnostics.
 from __future__ import annotations
 
 import collections
+import dataclasses
+import math
 
 import numpy as np
 from geometry_msgs.msg import (
@@ -45,7 +47,7 @@ from geometry_msgs.msg import (
 )
 from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
-from std_msgs.msg import Bool, String
+from std_msgs.msg import Bool, Float64, String
 
 from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
 from mpc_landing.core.flight.input_guards import Freshness, InputGuard
@@ -94,6 +96,10 @@ class MpcController(VehicleStateInputs, Node):
         self.create_subscription(PoseStamped, "guidance/reference/pose", self._on_ref_pose, qos)
         self.create_subscription(TwistStamped, "guidance/reference/twist", self._on_ref_twist, qos)
         self.create_subscription(AccelStamped, "guidance/reference/accel", self._on_ref_accel, qos)
+        # The guidance's tilt bound for the step (keeps the pad in view); 0 = none.
+        self._ref_tilt: float | None = None
+        self._ref_fresh["tilt"] = Freshness(p["stale_timeout_s"], lat)
+        self.create_subscription(Float64, "guidance/reference/tilt_max", self._on_ref_tilt, qos)
         self.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
         self.pub_att = self.create_publisher(QuaternionStamped, "mpc/attitude_setpoint", qos)
         self.pub_thr = self.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", qos)
@@ -137,6 +143,15 @@ class MpcController(VehicleStateInputs, Node):
             self._ref_fresh["accel"].arrived(self._ref_accel[0], self._now())
         else:
             self.guard.rejected["reference_accel.non_finite"] += 1
+
+    def _on_ref_tilt(self, msg: Float64) -> None:
+        v = float(msg.data)
+        now = self._now()
+        if math.isfinite(v) and 0.0 <= v <= math.pi / 2:
+            self._ref_tilt = v if v > 0.0 else None
+            self._ref_fresh["tilt"].arrived(now, now)
+        else:
+            self.guard.rejected["reference_tilt_max.out_of_range"] += 1
 
     def _on_arm(self, msg: Bool) -> None:
         if msg.data != self._armed:
@@ -207,6 +222,8 @@ class MpcController(VehicleStateInputs, Node):
             if self._ref_accel is not None and fresh["accel"]:
                 accel = self._ref_accel[1]
             ref = conv.reference_from_msgs(self._ref_pose, self._ref_twist, accel)
+            if self._ref_tilt is not None and fresh["tilt"]:
+                ref = dataclasses.replace(ref, tilt_max=self._ref_tilt)
         out = self.safe.step(now, state, ref, state_age_s=state_age if state else None)
         self._publish_trust(out.trust)
         if out.action.value != "NOMINAL":
