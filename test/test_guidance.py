@@ -1034,3 +1034,30 @@ def test_search_widens_with_the_prediction_age_and_stays_in_the_fence():
     # The search region (centre shifted in) stays inside the fence (x <= 4).
     xs = [o.reference.position[0] for o in w.outs[-400:]]
     assert max(xs) <= cfg.geofence_max[0] + 1e-9
+
+
+def test_an_operator_land_request_lands_in_place_with_its_reason():
+    """request_land in TRACKING: ABORT at the next tick with the reason, the reference held
+    over the vehicle's position and descending; in IDLE it cancels a pending take-off."""
+    from mpc_landing.core.flight.guidance import Guidance
+    from mpc_landing.core.flight.types import Mode
+
+    g = Guidance()
+    assert g.request_land(0.0) == "not flying: take-off cancelled"
+    g.start(0.0)
+    g.mode = Mode.TRACKING
+    g.armed = True
+    assert g.request_land(1.0, "the test") == "landing in place from TRACKING"
+    assert g.mode is Mode.TRACKING                    # acted on at the next update
+    import numpy as np
+
+    from mpc_landing.core.flight.types import PoseSample, TargetEstimate, TwistSample
+    p = np.array([0.4, -0.2, 1.5])
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    no_target = TargetEstimate(1.0, np.zeros(3), np.zeros(3), np.zeros(3), False, 10.0)
+    out = g.update(1.0, PoseSample(1.0, p, q), TwistSample(1.0, np.zeros(3)), no_target, 0.5)
+    assert g.mode is Mode.ABORT and any("land requested by the test" in tr.reason
+                                        for tr in g.transitions)
+    assert np.allclose(out.reference.position[:2], p[:2], atol=1e-9)
+    assert out.reference.position[2] <= p[2] + 1e-9
+    assert g.request_land(2.0) == "already ABORT: landing as that mode does"

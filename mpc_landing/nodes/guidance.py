@@ -24,6 +24,7 @@ Topics (names relative):
 | sub | ``px4/state`` | std_msgs/String | latched | px4_bridge's PX4 state (JSON ``mode``, ``armed``): the autopilot input |
 | pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray | diagnostics | "guidance: state machine": counts, rejected inputs by reason |
 | srv | ``guidance/start`` | std_srvs/Trigger | | take-off request when ``autostart`` is false |
+| srv | ``guidance/land`` | std_srvs/Trigger | | land now where the vehicle is (ABORT: hold, descend in place, motors off on the land detector's confirmation); cancels a pending take-off |
 
 The three references share the stamp of the tick (node clock). The core's ``yaw = None``
 ("hold the heading") cannot be said by a quaternion, so the pose then carries the UAV's
@@ -143,6 +144,7 @@ class GuidanceNode(VehicleStateInputs, Node):
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
         self.create_service(Trigger, "guidance/start", self._on_start)
+        self.create_service(Trigger, "guidance/land", self._on_land)
         # The timeouts are live (`ros2 param set`); the descriptors have checked the range.
         self.add_post_set_parameters_callback(self._on_params_set)
         self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
@@ -242,6 +244,15 @@ class GuidanceNode(VehicleStateInputs, Node):
         self._start(self._now(), "guidance/start service")
         response.success = True
         response.message = "take-off requested"
+        return response
+
+    def _on_land(self, request, response):
+        """``guidance/land``: land now where the vehicle is (the hardware profile's Ctrl-C)."""
+        what = self.guidance.request_land(self._now(), "guidance/land")
+        self._started = self._started and self.guidance.mode is not Mode.IDLE
+        self.get_logger().warn(f"land requested (guidance/land): {what}")
+        response.success = True
+        response.message = what
         return response
 
     def _start(self, now: float, why: str) -> None:

@@ -220,6 +220,7 @@ class Guidance:
         #: Time [s] the motors were switched off (touchdown or end of ABORT), or None.
         self.disarmed_at: float | None = None
         self._start_t: float | None = None
+        self._land_request: str | None = None      # why, until the next update acts on it
         self._t: float | None = None
         self._t_entry = 0.0
         self._last_p = np.zeros(3)
@@ -310,6 +311,21 @@ class Guidance:
         if self._start_t is None:
             self._start_t = float(t)
 
+    def request_land(self, t: float, who: str = "the operator") -> str:
+        """Land now, where the vehicle is (the hardware profile's Ctrl-C, an operator's
+        ``guidance/land``): a mission mode goes to ABORT at the next :meth:`update` (hold,
+        descend in place, motors off on the land detector's confirmation); a pending
+        take-off is cancelled. Returns what will happen, for the caller to report."""
+        if not math.isfinite(t):
+            raise ValueError(f"Guidance.request_land: non-finite time {t!r}")
+        if self.mode is Mode.IDLE:
+            self._start_t = None
+            return "not flying: take-off cancelled"
+        if self.mode in MISSION_MODES:
+            self._land_request = f"land requested by {who}"
+            return f"landing in place from {self.mode.value}"
+        return f"already {self.mode.value}: landing as that mode does"
+
     @property
     def finished(self) -> bool:
         """The mission is over: LANDED, or a safe-end mode with the motors off."""
@@ -399,6 +415,10 @@ class Guidance:
             self._judge_trust(t, p)
         if self.mode in MISSION_MODES:
             self._geofence(t, p, v)
+        if self._land_request is not None:
+            if self.mode in MISSION_MODES:
+                self._switch(t, Mode.ABORT, self._land_request, p)
+            self._land_request = None
 
         handler = self._handlers
         # A handler may switch mode; the new mode's handler then produces this tick's
