@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seeds", type=int, default=50, help="missions per scenario (default 50)")
     e.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
     e.add_argument("--controller", default="mpc", choices=CONTROLLERS)
-    e.add_argument("--estimator", choices=("paper", "kalman-cv", "kalman-ca"),
+    e.add_argument("--estimator", choices=("paper", "kalman-cv", "kalman-ca", "kalman-ct"),
                    help="target filter instead of the shipped one (config/target_estimator.yaml: "
                    "kalman-ca); the other estimator settings stay as shipped")
     e.add_argument("--speed", type=float, action="append", help="sweep: fly every scenario "
