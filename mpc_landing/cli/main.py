@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mpc (flight default), mpc_paper (printed tuning), pid, lqr")
     m.add_argument("--mpc-config", help="MPC params file to fly instead of the shipped one")
     m.add_argument("--seed", type=int, help="override the scenario's seed")
+    m.add_argument("--vehicle", help="vehicle file (shipped name: px4_sih, sim_default; or a "
+                   "path): the simulated vehicle (hover thrust, inner loop, gear, camera) and "
+                   "the controller's and guidance's vehicle parameters")
     m.add_argument("--plot", help="write the figure to this PNG")
     m.add_argument("--json", help="write the result to this JSON file")
 
@@ -72,7 +75,50 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--speed", type=float, action="append", help="sweep: fly every scenario "
                    "with its platform's top speed set to this [m/s] (repeatable; cells are "
                    "named <scenario>@<speed>)")
+    e.add_argument("--vehicle", help="vehicle file (name or path), as for mission")
     e.add_argument("--json", help="write the summary and every mission to this JSON file")
+
+    rb = sub.add_parser("robustness", help="the missions against a simulated inner loop "
+                        "slower and later than the MPC models: a table and a heat map",
+                        description="Emulate an inner loop of lag TAU and command-to-attitude "
+                        "delay DELAY in the simulator (attitude gain and link delay, checked "
+                        "by identification) and fly the scenarios against it, for every cell "
+                        "of the grid: landed, max tilt, tilt oscillation (limit-cycle "
+                        "amplitude), touchdown error and relative speed. Exit code 0 if every "
+                        "mission landed.")
+    rb.add_argument("--scenario", action="append", help="scenario (repeatable; default: every "
+                    "shipped scenario)")
+    rb.add_argument("--seeds", type=int, default=2, help="missions per scenario and cell "
+                    "(default 2)")
+    rb.add_argument("--tau", type=float, action="append", help="inner-loop lag [s] of the "
+                    "grid (repeatable; default 0.15 0.165 0.25 0.33)")
+    rb.add_argument("--delay", type=float, action="append", help="delay [s] of the grid "
+                    "(repeatable; default 0.08 0.12 0.15 0.16)")
+    rb.add_argument("--cell", action="append", help="TAU/DELAY [s] instead of the grid "
+                    "(repeatable), e.g. 0.15/0.15")
+    rb.add_argument("--controller", default="mpc", choices=CONTROLLERS)
+    rb.add_argument("--mpc-config", help="MPC params file to fly instead of the shipped one")
+    rb.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
+    rb.add_argument("--plot", help="write the heat map to this PNG")
+    rb.add_argument("--json", help="write the cells and every mission to this JSON file")
+
+    idf = sub.add_parser("identify", help="fit the inner loop (dead time + first-order lag of "
+                         "roll and pitch) from a recorded bag",
+                         description="Fit tau * d(angle)/dt = gain * setpoint(t - delay) - "
+                         "angle to roll and pitch: the MPC's attitude setpoint against the "
+                         "measured attitude (px4/attitude if recorded, else uav/pose), with R2 "
+                         "and NRMSE. Record a hover with small roll/pitch steps "
+                         "(docs/hardware.md).")
+    idf.add_argument("bag", help="bag folder (metadata.yaml + .mcap) or .mcap file")
+    idf.add_argument("--setpoint-topic", default="mpc/attitude_setpoint",
+                     help="attitude setpoint topic (default mpc/attitude_setpoint)")
+    idf.add_argument("--attitude-topic", help="measured attitude topic (PoseStamped, "
+                     "QuaternionStamped, Odometry or Imu; default: px4/attitude, else uav/pose)")
+    idf.add_argument("--start", type=float, help="ignore the first START seconds [s]")
+    idf.add_argument("--end", type=float, help="ignore everything after END seconds [s]")
+    idf.add_argument("--write-vehicle", metavar="FILE", help="write attitude_tau_s and "
+                     "attitude_delay_s into this vehicle file (created from the template)")
+    idf.add_argument("--json", help="write the fits to this JSON file")
 
     f = sub.add_parser("faults", help="the fault-injection matrix on the default mission "
                        "(ROS-free, deterministic), with a table",
@@ -109,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "available yet")
     r.add_argument("--scenario", default="default", help="scenario for the sim profiles")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--vehicle", help="vehicle file (name or path): its values as the nodes' "
+                   "parameter overrides (and, in the sim profiles, the simulated vehicle)")
     r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
     r.add_argument("--record", help="also record the run to this bag folder (rosbag2 + MCAP)")
     r.add_argument("--time-limit", type=float, default=300.0, help="wall-time limit [s]")
@@ -197,6 +245,8 @@ _HANDLERS = {
     "mission": ("cli.missions", "mission_main"),
     "eval": ("cli.missions", "eval_main"),
     "compare": ("cli.missions", "compare_main"),
+    "robustness": ("cli.robustness", "robustness_main"),
+    "identify": ("cli.robustness", "identify_main"),
     "faults": ("cli.missions", "faults_main"),
     "run": ("cli.orchestrate", "cli_main"),
     "bench": ("cli.bench", "cli_main"),

@@ -20,10 +20,20 @@ def mission_main(args) -> int:
     if args.mpc_config:
         from mpc_landing.core.flight.mpc import load_settings
         settings = load_settings(args.mpc_config)
+    config = None
+    if args.vehicle:
+        from mpc_landing.core.evaluation.robustness import vehicle_mission
+        from mpc_landing.core.flight.vehicle import load_vehicle
+        vehicle = load_vehicle(args.vehicle)
+        sc, config, settings = vehicle_mission(sc, vehicle, args.controller, settings)
+        print(f"vehicle '{vehicle.name}': hover thrust {vehicle.hover_thrust:g}, inner loop "
+              f"tau {vehicle.attitude_tau_s:g} s / delay {vehicle.attitude_delay_s:g} s, gear "
+              f"{vehicle.gear_height_m:g} m")
     with tqdm(total=int(sc.time_limit_s), desc=f"mission {sc.name}", unit="sim s",
               disable=not sys.stderr.isatty(), leave=False) as bar:
         from mpc_landing.core.evaluation.mission import MissionRunner
-        runner = MissionRunner(sc, args.controller, log=bool(args.plot), controller_settings=settings)
+        runner = MissionRunner(sc, args.controller, config=config, log=bool(args.plot),
+                               controller_settings=settings)
         res = runner.run(progress=lambda t: bar.update(1))
     for t, a, b, why in res.transitions:
         print(f"  t = {t:6.2f} s  {a:>8} -> {b:<8} {why}")
@@ -71,12 +81,21 @@ def eval_main(args) -> int:
         est = dataclasses.replace(shipped.estimator, method=method,
                                   **({"model": model} if model else {}))
         config = dataclasses.replace(shipped, estimator=est)
+    settings = None
+    if args.vehicle:
+        from mpc_landing.core.evaluation.robustness import vehicle_mission
+        from mpc_landing.core.flight.vehicle import load_vehicle
+        vehicle = load_vehicle(args.vehicle)
+        flown = [vehicle_mission(sc, vehicle, args.controller, config=config) for sc in scenarios]
+        scenarios = [f[0] for f in flown]
+        config, settings = flown[0][1], flown[0][2]
     cells = len(scenarios) * (len(args.speed) if args.speed else 1)
     planned, partial = cells * args.seeds, False
     try:
         with tqdm(total=planned, desc="eval", unit="mission") as bar:
             results = run_batch(scenarios, args.seeds, args.controller, jobs=jobs, config=config,
-                                progress=lambda r: bar.update(1), speeds=args.speed)
+                                progress=lambda r: bar.update(1), speeds=args.speed,
+                                controller_settings=settings)
     except BatchInterrupted as exc:
         results, partial = exc.results, True
     summary = summarize(results)
@@ -85,7 +104,7 @@ def eval_main(args) -> int:
     print(format_table(summary))
     if args.json:
         _write_json(args.json, {"controller": args.controller, "seeds": args.seeds,
-                                "speeds": args.speed, "partial": partial,
+                                "speeds": args.speed, "vehicle": args.vehicle, "partial": partial,
                                 "missions_planned": planned, "missions_finished": len(results),
                                 "scenarios": summary,
                                 "missions": [r.to_json() | {"modes": None} for r in results]})

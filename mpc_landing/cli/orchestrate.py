@@ -439,6 +439,9 @@ def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) 
 def cli_main(args) -> int:
     """``mpc-landing run``: the simulated profiles get the scenario's overrides."""
     overrides = sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
+    if getattr(args, "vehicle", None):
+        from mpc_landing.cli.robustness import run_overrides
+        overrides = run_overrides(args.vehicle, overrides, args.profile, args.scenario, args.seed)
     ports = (args.mavlink_listen_port, args.mavlink_send_port)
     if ports[0] == ports[1]:
         print(f"mpc-landing run: error: --mavlink-listen-port and --mavlink-send-port must "
