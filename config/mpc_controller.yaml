@@ -19,15 +19,17 @@
       mass_kg: 0.538                # [kg] vehicle mass [paper]; in [0.01, 100]
       gravity: 9.81                 # [m/s^2] gravity [paper]; in [9.7, 9.9]
       ts_s: 0.02                    # [s] sampling time [paper: 50 Hz]; in [0.001, 0.1]
-      # Fitted to the PX4-like attitude loop (README, "Tuning").
-      tau_attitude_s: 0.165         # [s] roll/pitch lag of the inner loop in the attitude_lag model (unused by the paper model); in [0.005, 1]
+      # Robust design value, not a fit: the simulator's loop is 0.135 s, PX4 SIH's 0.15 s; a
+      # model between them and twice as slow lands over 0.135-0.33 s (mpc-landing robustness,
+      # README "Robustness"). A vehicle file (--vehicle) sets the identified value instead.
+      tau_attitude_s: 0.3           # [s] roll/pitch lag of the inner loop in the attitude_lag model (unused by the paper model); in [0.005, 1]
       # 0: the drag is left to the disturbance observer.
       drag_per_s: [0.0, 0.0, 0.0]   # [1/s] linear drag per axis (x, y, z) in the model; 3 values; each in [0, 10]
       # 25 steps = 0.5 s.
       n_p: 25                       # [steps] prediction horizon, at least n_c; in [1, 400]
       n_c: 25                       # [steps] control horizon; in [1, 200]
-      w_y: [8.0, 8.0, 6.0, 2.0, 2.0, 2.0]  # [-] weights of the [x, y, z, vx, vy, vz] errors (the paper's W_y), at least one > 0; 6 values; each in [0, 1000]
-      w_du: [0.8, 30.0, 30.0, 0.1]  # [-] weights of the moves of [u, phi, theta, psi] (the paper's W_du); 4 values; each in (0, 1000]
+      w_y: [9.0, 9.0, 6.0, 3.0, 3.0, 2.0]  # [-] weights of the [x, y, z, vx, vy, vz] errors (the paper's W_y), at least one > 0; 6 values; each in [0, 1000]
+      w_du: [3.0, 60.0, 60.0, 0.1]  # [-] weights of the moves of [u, phi, theta, psi] (the paper's W_du); 4 values; each in (0, 1000]
       thrust_max_g: 0.5             # [g] largest thrust above hover, as vertical acceleration in units of gravity (0.5 = 0.5 m g) [paper]; in (0, 1]
       thrust_min_g: -0.5            # [g] largest thrust below hover, negative, in units of gravity [paper: -0.5]; in [-1, 0)
       angle_max_deg: [45.0, 45.0, 180.0]  # [deg] upper bounds of the roll, pitch (each at most 89) and yaw inputs in the heading frame [paper]; 3 values; each in (0, 180]
@@ -37,10 +39,11 @@
       solver: daqp                  # QP solver of eq. (28), or unconstrained = the closed form eq. (31); one of proxsuite, daqp, unconstrained
       preview: acceleration         # reference over the horizon: constant (the paper), constant velocity or constant acceleration of the target; one of constant, velocity, acceleration
       hover_thrust: 0.5             # [-] normalised collective thrust (0..1) that hovers; in [0.05, 0.95]
-      tilt_max_deg: 35.0            # [deg] bound on the combined tilt of the attitude setpoint; in [1, 89]
+      tilt_max_deg: 25.0            # [deg] bound on the combined tilt of the attitude setpoint; in [1, 89]
       compensate_delay: true        # predict the state over the measurement age and the input delay before solving
-      # Link 25 ms + attitude-loop dead time 55 ms (fitted).
-      input_delay_s: 0.08           # [s] command path delay to compensate (link plus attitude-loop dead time); in [0, 0.5]
+      # Robust design value: the simulator's vehicle has 0.09 s (25 ms link included), PX4
+      # SIH 0.15 s; the sweep lands from 0.08 to 0.16 s.
+      input_delay_s: 0.15           # [s] command path delay to compensate (link plus attitude-loop dead time); in [0, 0.5]
       observer:
         enabled: true               # disturbance observer on (offset-free tracking) or off
         q_state: 1.0e-06            # [-] process noise of the physical states (variance per step); in (0, 1]

@@ -141,12 +141,15 @@ def _circle(t, radius=1.0, speed=1.0):
                (-speed * w * c, -speed * w * s, 0.0), t=t)
 
 
-@pytest.mark.parametrize("cfg,plant,bound", [(PAPER, LinearPlantParams(), 0.12), (DEFAULT, LAG_PLANT, 0.05)],
+@pytest.mark.parametrize("cfg,plant,bound", [(PAPER, LinearPlantParams(), 0.12), (DEFAULT, LAG_PLANT, 0.13)],
                          ids=["paper", "default"])
 def test_circle_1mps_steady_error(cfg, plant, bound):
-    """Each on the plant its model describes. Measured: paper 10.8 cm (a constant reference
-    over the horizon lags the target), flight default 4.2 cm against 80 ms of delay and a
-    0.165 s attitude lag (constant-acceleration preview, reference led by the delay)."""
+    """Each on the plant its model describes (the flight default: the simulator's). Measured:
+    paper 10.8 cm (a constant reference over the horizon lags the target), flight default
+    11.6 cm against 80 ms of delay and a 0.165 s attitude lag (constant-acceleration preview,
+    reference led by the delay; 4.2 cm with the former, faster tuning that limit-cycled
+    against PX4 SIH's loop: the robust default trades tracking bandwidth for stability up to
+    2x the lag and delay, see test_robustness.py)."""
     plant = LinearPlant(plant, position=(1.0, 0.0, 1.0))
     log = run_closed_loop(PositionMPC(cfg), plant, _circle, 20.0)
     err = np.linalg.norm(log.position[-250:, :2] - log.reference[-250:, :2], axis=1)
@@ -166,14 +169,17 @@ ISSUE_PLANT = LinearPlantParams(tau_s=0.13, delay_s=0.03)   # the issue's "~0.5 
 
 @pytest.mark.parametrize("plant", [LAG_PLANT, ISSUE_PLANT], ids=["fitted", "issue_30ms"])
 def test_flight_default_settles_against_lag_and_delay(plant):
-    log, c = _step_run(DEFAULT, plant, target=(0.5, 0.0, 1.0), duration=6.0)
+    """A 0.5 m step on loops faster than the default's model: no overshoot, the approach
+    monotone (no oscillation), within 5 % in 2.8 / 2.5 s (measured)."""
+    log, c = _step_run(DEFAULT, plant, target=(0.5, 0.0, 1.0), duration=8.0)
     x = log.position[:, 0]
-    assert x.max() - 0.5 < 0.05 * 0.5           # < 5 % overshoot
-    assert _oscillation(x, 0.5) < 0.002         # no sustained oscillation
+    assert x.max() - 0.5 < 0.005 * 0.5          # < 0.5 % overshoot
+    assert np.all(np.diff(x) > -1e-4)           # never moves back: no oscillation
+    assert _oscillation(x, 0.5) < 0.003
     assert abs(x[-1] - 0.5) < 0.002
     assert np.degrees(log.tilt.max()) <= DEFAULT.tilt_max_deg + 1e-6
     t_settle = (np.where(np.abs(x - 0.5) > 0.025)[0][-1] + 1) * 0.02
-    assert t_settle < 2.0                       # 5 % band
+    assert t_settle < 3.0                       # 5 % band
 
 
 @pytest.mark.parametrize("plant", [LAG_PLANT, ISSUE_PLANT], ids=["fitted", "issue_30ms"])
@@ -309,6 +315,7 @@ def test_turning_heading_keeps_position(cfg):
 
     log = run_closed_loop(PositionMPC(cfg), plant, reference, 10.0)
     err = np.linalg.norm(log.position - [0.3, -0.2, 1.0], axis=1)
-    assert err[150:].max() < 0.006          # measured 3.1 mm during the turn
+    assert err[150:].max() < 0.008          # measured 6.0 mm during the turn (3.1 mm with
+    #                                         the former, faster tuning)
     assert abs(frames.wrap_angle(log.u[-1, 3] - math.pi)) < 1e-9
     assert all(st == "OK" for st in log.status)

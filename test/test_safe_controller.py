@@ -59,15 +59,17 @@ def tilt_deg(q):
 
 
 def test_state_lost_while_tilted_brakes_level_then_hands_over_to_the_autopilot():
-    """Flying at 34 deg towards a far reference, the UAV state stops: from the first
-    failsafe period on the commanded tilt is at most the braking tilt (atan(2/g) = 11.5 deg)
-    and against the motion, then level and descending; after blind_handover_s the stream
-    stops and PX4's offboard-loss Land (the sim's emulation) lands and disarms."""
+    """After accelerating at 25 deg (the tilt bound) towards a far reference, flying at
+    1.9 m/s, the UAV state stops: from the first failsafe period on the commanded tilt is
+    at most the braking tilt (atan(2/g) = 11.5 deg) and against the motion, then level and
+    descending; after blind_handover_s the stream stops and PX4's offboard-loss Land (the
+    sim's emulation) lands and disarms."""
     loop = Loop()
     far = Reference(0.0, np.array([3.0, 0.0, 1.5]))
     loop.run(1.0, lambda t: far)
+    assert max(tilt_deg(co.command.orientation) for _, co, _ in loop.outs) > 24.0
     _, co, truth = loop.outs[-1]
-    assert tilt_deg(co.command.orientation) > 25.0 and truth.uav.velocity[0] > 1.0
+    assert truth.uav.velocity[0] > 1.5
     loop.cut = True
     loop.run(12.0, lambda t: far)
     fs = loop.safe.failsafe

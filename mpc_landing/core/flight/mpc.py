@@ -90,17 +90,17 @@ class MPCSettings:
     mass_kg: float = param(0.538, "kg", "vehicle mass [paper]", "[0.01, 100]")
     gravity: float = param(9.81, "m/s^2", "gravity [paper]", "[9.7, 9.9]")
     ts_s: float = param(0.02, "s", "sampling time [paper: 50 Hz]", "[0.001, 0.1]")
-    tau_attitude_s: float = param(0.165, "s", "roll/pitch lag of the inner loop in the "
+    tau_attitude_s: float = param(0.3, "s", "roll/pitch lag of the inner loop in the "
                                   "attitude_lag model (unused by the paper model)",
                                   "[0.005, 1]")
     drag_per_s: tuple[float, ...] = param((0.0, 0.0, 0.0), "1/s", "linear drag per axis "
                                           "(x, y, z) in the model", "[0, 10]", sizes=3)
     n_p: int = param(25, "steps", "prediction horizon, at least n_c", "[1, 400]")
     n_c: int = param(25, "steps", "control horizon", "[1, 200]")
-    w_y: tuple[float, ...] = param((8.0, 8.0, 6.0, 2.0, 2.0, 2.0), "-", "weights of the "
+    w_y: tuple[float, ...] = param((9.0, 9.0, 6.0, 3.0, 3.0, 2.0), "-", "weights of the "
                                    "[x, y, z, vx, vy, vz] errors (the paper's W_y), at least "
                                    "one > 0", "[0, 1000]", sizes=6)
-    w_du: tuple[float, ...] = param((0.8, 30.0, 30.0, 0.1), "-", "weights of the moves of "
+    w_du: tuple[float, ...] = param((3.0, 60.0, 60.0, 0.1), "-", "weights of the moves of "
                                     "[u, phi, theta, psi] (the paper's W_du)", "(0, 1000]",
                                     sizes=4)
     thrust_max_g: float = param(0.5, "g", "largest thrust above hover, as vertical "
@@ -128,11 +128,11 @@ class MPCSettings:
                          choices=PREVIEWS)
     hover_thrust: float = param(0.5, "-", "normalised collective thrust (0..1) that hovers",
                                 "[0.05, 0.95]")
-    tilt_max_deg: float = param(35.0, "deg", "bound on the combined tilt of the attitude "
+    tilt_max_deg: float = param(25.0, "deg", "bound on the combined tilt of the attitude "
                                 "setpoint", "[1, 89]")
     compensate_delay: bool = param(True, "", "predict the state over the measurement age and "
                                    "the input delay before solving")
-    input_delay_s: float = param(0.08, "s", "command path delay to compensate (link plus "
+    input_delay_s: float = param(0.15, "s", "command path delay to compensate (link plus "
                                  "attitude-loop dead time)", "[0, 0.5]")
     observer: ObserverSettings = field(default_factory=ObserverSettings)
     failsafe: FailsafeSettings = field(default_factory=FailsafeSettings)
