@@ -8,7 +8,7 @@ import pytest
 
 from mpc_landing.cli.main import build_parser, main
 
-SUBCOMMANDS = ("mpc-demo", "mission", "eval", "compare", "bench", "faults")
+SUBCOMMANDS = ("mpc-demo", "mission", "eval", "compare", "bench", "faults", "robustness", "identify")
 
 
 @pytest.mark.parametrize("sub", SUBCOMMANDS)
