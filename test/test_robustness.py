@@ -39,10 +39,15 @@ def test_a_delay_below_the_vehicle_s_own_is_refused():
 def test_tilt_oscillation_of_a_limit_cycle_and_of_a_manoeuvre():
     t = np.arange(0.0, 10.0, 0.02)
     cycle = np.radians(20.0) * np.sin(2 * math.pi * 2.0 * t)           # 2 Hz, +-20 deg
-    assert rb.tilt_oscillation_deg(t, cycle, 0 * t) == pytest.approx(20.0 * 0.9969, abs=0.3)
-    # A slow 1 s ramp to 25 deg and hold (a manoeuvre) leaves almost nothing.
+    # p95 of |20 sin|: 20 sin(0.95 pi / 2) = 19.94 deg continuous, 19.57 deg with the 25
+    # samples per period (the 1 s average of a 2 Hz cycle is 0).
+    assert rb.tilt_oscillation_deg(t, cycle, cycle) == pytest.approx(19.57, abs=0.05)
+    # Only one axis rocking: half the samples are 0, the p95 is the cycle's p90.
+    assert rb.tilt_oscillation_deg(t, cycle, 0 * t) == pytest.approx(19.26, abs=0.05)
+    # A 1 s ramp to 25 deg and hold (a manoeuvre) leaves 1.9 deg (the moving average's
+    # corners), a tenth of the cycle's.
     ramp = np.radians(25.0) * np.clip(t - 3.0, 0.0, 1.0)
-    assert rb.tilt_oscillation_deg(t, ramp, ramp) < 0.5
+    assert rb.tilt_oscillation_deg(t, ramp, ramp) == pytest.approx(1.86, abs=0.05)
     assert rb.tilt_oscillation_deg(t[:10], cycle[:10], cycle[:10]) == 0.0
 
 

@@ -28,7 +28,11 @@ def robustness_main(args) -> int:
         settings = load_settings(args.mpc_config)
     cells = None
     if args.cell:
-        cells = [_cell(c) for c in args.cell]
+        try:
+            cells = [_cell(c) for c in args.cell]
+        except ValueError as exc:
+            print(f"mpc-landing robustness: error: {exc}", file=sys.stderr)
+            return 2
     taus = tuple(args.tau) if args.tau else rb.DEFAULT_TAUS_S
     delays = tuple(args.delay) if args.delay else rb.DEFAULT_DELAYS_S
     n_cells = len(cells) if cells else len(taus) * len(delays)
