@@ -116,4 +116,6 @@ def test_graph_matches_the_ros_free_runner(graph_run):
     td = graph_run["touchdowns"][0]
     offset = (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5
     assert abs(td["t"] - res.modes[-1][0]) < 1.0
-    assert abs(offset - res.touchdown_error_m) < 0.02
+    # 3.3 cm apart with the robust flight default (its slower re-centring makes the touchdown
+    # point more sensitive to the message timing); 0.1 cm with the former one.
+    assert abs(offset - res.touchdown_error_m) < 0.04

@@ -19,10 +19,14 @@ def default_run():
 def test_default_mission_lands_on_the_pad(default_run):
     res, runner = default_run
     assert res.landed and res.failure == ""
-    assert res.touchdown_error_m < 0.05                    # measured 0.2 cm
+    assert res.touchdown_error_m < 0.07                    # measured 5.1 cm
     assert res.mission_time_s < 65.0                       # the paper's mission: ~65 s
     assert res.relative_touchdown_speed_mps < 0.5
-    assert [m for _, m in res.modes][:6] == ["IDLE", "TAKEOFF", "PATROL", "TRACKING", "LANDING", "LANDED"]
+    modes = [m for _, m in res.modes]
+    # With the robust flight default the pad leaves the camera cone once, 0.5 s after the
+    # first detection (the 25 deg bank towards it), and is found again in the same search.
+    assert modes[:4] == ["IDLE", "TAKEOFF", "PATROL", "TRACKING"]
+    assert modes[-2:] == ["LANDING", "LANDED"] and modes.count("LANDING") == 1
     truth = runner.sim.truth()
     assert truth.contact == "pad" and not truth.armed       # resting on the pad, motors off
     td = truth.first_touchdown
@@ -91,7 +95,8 @@ def test_shipped_params_are_what_the_runner_uses():
 
 def test_flight_default_step_in_the_full_simulator():
     """A 1 m step from hover on the nonlinear plant (PX4-like attitude loop, motor lag, drag,
-    link delay, mocap noise). Measured: 0.8 % overshoot, 1.7 s to the 5 % band, 27 deg."""
+    link delay, mocap noise). Measured with the robust flight default: 2.6 s to the 5 % band
+    (1.7 s and 27 deg with the former, faster one)."""
     from mpc_landing.core.evaluation.compare import fly_waypoints
 
     tr = fly_waypoints("mpc", time_limit_s=6.0, waypoints=((0.0, 0.0, 1.0), (1.0, 0.0, 1.0)),
@@ -102,8 +107,9 @@ def test_flight_default_step_in_the_full_simulator():
     x = pos[:, 0]
     assert x.max() - 1.0 < 0.03                               # < 3 % overshoot
     outside = np.where(np.abs(x - 1.0) > 0.05)[0]
-    assert t[outside[-1] + 1] - start < 2.5                   # 5 % band
+    assert t[outside[-1] + 1] - start < 3.0                   # 5 % band
     tail = x[-100:]
-    assert tail.max() - tail.min() < 0.01                     # no limit cycle
+    # No limit cycle: the last 2 s only creep the last 2 cm towards the goal.
+    assert np.all(np.diff(tail) > -0.003) and abs(x[-1] - 1.0) < 0.01
     assert np.abs(pos[:, 2] - 1.0).max() < 0.015              # altitude held while tilting
     assert max(tr["tilt_deg"]) < 35.0
