@@ -41,7 +41,8 @@ def test_mission_json_keys(tmp_path, capsys):
 
 def test_eval_json_keys(tmp_path):
     path = tmp_path / "e.json"
-    assert main(["eval", "--scenario", "default", "--seeds", "2", "--jobs", "1", "--json", str(path)]) == 0
+    assert main(["eval", "--scenario", "default", "--seeds", "2", "--jobs", "1", "--json", str(path),
+                 "--out", str(tmp_path / "out")]) == 0
     s = json.loads(path.read_text())["scenarios"]["default"]
     for key in ("runs", "success_rate", "success_ci95", "touchdown_error_m",
                 "relative_touchdown_speed_mps", "time_to_land_s", "failures"):

@@ -237,7 +237,7 @@ def _eval_until(tmp_path, finished_before_sigint: int, seeds: int = 12):
     """``mpc-landing eval`` interrupted once its progress bar shows that many finished."""
     js = tmp_path / f"e{finished_before_sigint}.json"
     p = subprocess.Popen([str(EXE), "eval", "--scenario", "default", "--seeds", str(seeds),
-                          "--jobs", "2", "--json", str(js)],
+                          "--jobs", "2", "--json", str(js), "--out", str(tmp_path / "out")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: p.stderr.read(1), "")),
@@ -269,10 +269,13 @@ def test_eval_writes_the_missions_finished_so_far_marked_partial(tmp_path, finis
         # Each finished mission is exactly what an uninterrupted run gives for its seed.
         from mpc_landing.core.evaluation.batch import run_batch
         seeds = sorted(m["seed"] for m in missions)
-        full = {r.seed: r.to_json() | {"modes": None}
-                for r in run_batch(["default"], max(seeds) + 1, jobs=1)}
+        full = {r["seed"]: r for r in run_batch(["default"], max(seeds) + 1, jobs=1)}
         for m in missions:
+            m = {k: v for k, v in m.items() if k != "transitions"}
             assert m == json.loads(json.dumps(full[m["seed"]])), m["seed"]
+        # ... and the runs file kept them, so --resume has only the rest to fly.
+        runs = (tmp_path / "out" / "runs.jsonl").read_text().splitlines()
+        assert len(runs) == 1 + len(missions)
 
 
 def test_recorder_counts_the_messages_lost_before_it_took_them(tmp_path):

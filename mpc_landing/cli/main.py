@@ -54,18 +54,52 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mpc (flight default), mpc_paper (printed tuning), pid, lqr")
     m.add_argument("--mpc-config", help="MPC params file to fly instead of the shipped one")
     m.add_argument("--seed", type=int, help="override the scenario's seed")
+    m.add_argument("--nominal", action="store_true", help="fly the file's fixed values "
+                   "(ignore its randomize: block; default: draw it for the seed, as eval does)")
+    m.add_argument("--guidance-config", help="guidance params file to fly instead of the "
+                   "shipped config/guidance.yaml")
+    m.add_argument("--estimator-config", help="target_estimator params file to fly instead "
+                   "of the shipped one")
     m.add_argument("--plot", help="write the figure to this PNG")
+    m.add_argument("--trace", help="write the mission's 50 Hz time series to this CSV")
     m.add_argument("--json", help="write the result to this JSON file")
 
-    e = sub.add_parser("eval", help="Monte Carlo over seeds and scenarios, with a table",
-                       description="Run N seeded missions per scenario in parallel processes and "
-                       "report success rate (Wilson 95 % interval), touchdown error, relative "
-                       "touchdown speed, time to land and failure reasons.")
+    e = sub.add_parser("eval", help="Monte Carlo over seeds, scenarios and sweeps, with a "
+                       "table; local processes or a Dask cluster",
+                       description="Run N seeded missions per scenario cell (each seed draws "
+                       "the scenario's randomize: block) and report success over all runs "
+                       "(Wilson 95 % interval), touchdown error and relative touchdown speed "
+                       "over the landed runs and the worst over all, time to land and failures "
+                       "by cause, stamped with the version, commit and configuration hashes. "
+                       "Every mission is written to OUT/runs.jsonl as it finishes; then "
+                       "OUT/runs.csv, runs.parquet, summary.json (and --plots).")
     e.add_argument("--scenario", action="append", help="scenario name or file (repeatable; "
                    "default: every shipped scenario)")
-    e.add_argument("--seeds", type=int, default=50, help="missions per scenario (default 50)")
+    e.add_argument("--seeds", type=int, default=50, help="missions per scenario cell "
+                   "(default 50)")
+    e.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0): seeds "
+                   "are OFFSET .. OFFSET + SEEDS - 1")
     e.add_argument("--jobs", type=int, help="parallel processes (default: all cores)")
     e.add_argument("--controller", default="mpc", choices=CONTROLLERS)
+    e.add_argument("--mpc-config", help="MPC params file to fly instead of the shipped one")
+    e.add_argument("--guidance-config", help="guidance params file instead of the shipped one")
+    e.add_argument("--estimator-config", help="target_estimator params file instead of the "
+                   "shipped one")
+    e.add_argument("--set", action="append", metavar="KEY=V1,V2,...", help="sweep a scenario "
+                   "key (dotted, vector element as key[i], e.g. link.delay_s=0.02,0.05); "
+                   "repeatable: a grid; a swept key is no longer randomized")
+    e.add_argument("--nominal", action="store_true", help="fly the files' fixed values "
+                   "(ignore their randomize: blocks)")
+    e.add_argument("--out", help="folder for runs.jsonl, tables, summary and plots (default: "
+                   "eval-<batch id>)")
+    e.add_argument("--resume", action="store_true", help="complete the batch in --out (the "
+                   "same command): run only the missions not yet in runs.jsonl")
+    e.add_argument("--plots", action="store_true", help="touchdown-error CDFs, speed box "
+                   "plots, and with two swept keys success heat maps, into --out")
+    e.add_argument("--scheduler", metavar="tcp://HOST:8786", help="run on this Dask "
+                   "distributed scheduler (pip install 'mpc_landing[cluster]')")
+    e.add_argument("--scheduler-file", help="run on the Dask cluster this scheduler file "
+                   "names (dask-jobqueue, `dask scheduler --scheduler-file`)")
     e.add_argument("--estimator", choices=("paper", "kalman-cv", "kalman-ca"),
                    help="target filter instead of the shipped one (config/target_estimator.yaml: "
                    "kalman-ca); the other estimator settings stay as shipped")

@@ -79,3 +79,95 @@ def plot_compare(traces: dict, metrics: dict, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+# --- batch figures (rows of core.evaluation.batch.mission_row) -------------------------------
+
+def sweep_grid(rows, key_x: str, key_y: str):
+    """Success over a two-key sweep: (x values, y values, success [0..1] (ny, nx), runs
+    (ny, nx)) from the rows' ``set:<key>`` columns; NaN where a cell has no run."""
+    cx, cy = f"set:{key_x}", f"set:{key_y}"
+    if not rows or any(cx not in r or cy not in r for r in rows):
+        raise ValueError(f"sweep_grid: every row needs the swept keys {key_x!r} and {key_y!r}")
+    xs = sorted({r[cx] for r in rows})
+    ys = sorted({r[cy] for r in rows})
+    ok = np.zeros((len(ys), len(xs)))
+    n = np.zeros((len(ys), len(xs)))
+    for r in rows:
+        i, j = ys.index(r[cy]), xs.index(r[cx])
+        n[i, j] += 1
+        ok[i, j] += bool(r["landed"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(n > 0, ok / np.maximum(n, 1), np.nan)
+    return xs, ys, rate, n
+
+
+def plot_success_heatmap(rows, key_x: str, key_y: str, path: str, title: str = "") -> None:
+    """Success rate [%] over a two-key sweep, one cell per (x, y), with runs per cell."""
+    plt = _plt()
+    xs, ys, rate, n = sweep_grid(rows, key_x, key_y)
+    fig, ax = plt.subplots(figsize=(1.2 * len(xs) + 3, 0.8 * len(ys) + 2.5))
+    im = ax.imshow(100 * rate, origin="lower", cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            if n[i, j]:
+                ax.text(j, i, f"{100 * rate[i, j]:.0f}%\n({int(n[i, j])})", ha="center",
+                        va="center", fontsize=8)
+    ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs])
+    ax.set_yticks(range(len(ys)), [f"{v:g}" if isinstance(v, float) else str(v) for v in ys])
+    ax.set_xlabel(key_x)
+    ax.set_ylabel(key_y)
+    fig.colorbar(im, ax=ax, label="success [%]")
+    ax.set_title(title or f"success over {key_x} x {key_y} (runs per cell)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _by(rows, key: str = "scenario") -> dict:
+    out: dict = {}
+    for r in rows:
+        out.setdefault(r[key], []).append(r)
+    return out
+
+
+def plot_error_cdfs(rows, path: str) -> None:
+    """Empirical CDF of the touchdown error [cm] per scenario cell, over landed runs (the
+    curve ends below 1 by the share that did not land)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for name, rs in _by(rows).items():
+        e = np.sort([100 * r["touchdown_error_m"] for r in rs if r["landed"]])
+        if e.size:
+            ax.step(np.r_[0.0, e], np.arange(e.size + 1) / len(rs), where="post",
+                    label=f"{name} ({e.size}/{len(rs)} landed)")
+    ax.set_xlabel("touchdown error [cm] (landed runs)")
+    ax.set_ylabel("fraction of all runs")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title("touchdown error, empirical CDF per scenario")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_speed_boxes(rows, path: str) -> None:
+    """Box plots of the relative touchdown speed [m/s] per scenario cell (every run that
+    touched down)."""
+    plt = _plt()
+    groups = {name: [r["relative_touchdown_speed_mps"] for r in rs
+                     if r["relative_touchdown_speed_mps"] is not None]
+              for name, rs in _by(rows).items()}
+    groups = {k: v for k, v in groups.items() if v}
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(groups) + 2), 5))
+    if groups:
+        ax.boxplot(list(groups.values()), whis=(0, 100))
+        ax.set_xticks(range(1, len(groups) + 1), list(groups), rotation=30, ha="right",
+                      fontsize=8)
+    ax.set_ylabel("relative touchdown speed [m/s]")
+    ax.grid(alpha=0.3, axis="y")
+    ax.set_title("relative touchdown speed per scenario (whiskers: min, max)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -432,6 +432,16 @@ class RandomWalkTrajectory(Trajectory):
                 nvx, nvy, ax, ay, yaw)
 
 
+class ShiftedTrajectory(Trajectory):
+    """``inner`` ahead by ``phase`` [s]: at time t it is where ``inner`` is at t + phase."""
+
+    def __init__(self, inner: Trajectory, phase: float) -> None:
+        self.inner, self.phase = inner, float(phase)
+
+    def xy(self, t: float) -> tuple:
+        return self.inner.xy(t + self.phase)
+
+
 def build_trajectory(platform, seed: int) -> Trajectory:
     """The :class:`Trajectory` described by a scenario's ``platform`` section.
 
@@ -468,5 +478,8 @@ def build_trajectory(platform, seed: int) -> Trajectory:
                                     cfg.start, deg(cfg.heading_deg), d)
     else:  # pragma: no cover - the scenario parser only builds known types
         raise ValueError(f"platform.trajectory.type: unknown type {kind!r}")
+    phase = getattr(platform, "start_phase_s", 0.0)
+    if phase:
+        traj = ShiftedTrajectory(traj, phase)
     traj.height = platform.height_m
     return traj

@@ -33,6 +33,7 @@ from mpc_landing.core.flight.config import (
     load_yaml,
 )
 from mpc_landing.core.sim.quadrotor_params import QuadrotorParams
+from mpc_landing.core.sim.randomize import draw_values, parse_block, set_path
 
 #: Plant imperfections of a real lab, applied under whatever a scenario's ``plant`` says:
 #: a 2 % weaker vehicle than the controller believes and a 0.5 deg mis-levelled IMU.
@@ -279,13 +280,16 @@ class PlatformConfig:
 
     size_m: side of the square pad [m]; height_m: pad top above the ground [m];
     accel_max: the robot's acceleration limit for every speed change [m/s^2];
-    start_delay_s: the robot waits this long before moving [s]; trajectory: see the types.
+    start_delay_s: the robot waits this long before moving [s]; start_phase_s: the robot's
+    clock at mission start, i.e. the path as if it had started this long before t = 0 [s]
+    (a phase below start_delay_s shortens the wait); trajectory: see the types.
     """
 
     size_m: float = 0.5
     height_m: float = 0.3
     accel_max: float = 0.5
     start_delay_s: float = 0.0
+    start_phase_s: float = 0.0
     trajectory: Union[StaticConfig, LineConfig, CircleConfig, Figure8Config, PolylineConfig,
                       RandomConfig] = field(default_factory=StaticConfig)
 
@@ -294,6 +298,7 @@ class PlatformConfig:
         check_range("height_m", self.height_m, 0.0, 2.0)
         check_range("accel_max", self.accel_max, 0.01, 10.0)
         check_range("start_delay_s", self.start_delay_s, 0.0, 3600.0)
+        check_range("start_phase_s", self.start_phase_s, 0.0, 3600.0)
         object.__setattr__(self, "trajectory", trajectory_from_mapping(self.trajectory))
 
 
@@ -419,6 +424,9 @@ class Scenario:
     link: LinkConfig = field(default_factory=LinkConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    #: Per-seed distributions of some keys (:mod:`mpc_landing.core.sim.randomize`): a sorted
+    #: tuple of (key, Distribution), given as a mapping; applied by :meth:`realize` only.
+    randomize: tuple = ()
 
     def __post_init__(self) -> None:
         _check_str("name", self.name)
@@ -427,6 +435,58 @@ class Scenario:
         check_range("time_limit_s", self.time_limit_s, 1.0, 3600.0)
         self._check_uav_start()
         self._check_platform_in_arena()
+        object.__setattr__(self, "randomize", parse_block(self.randomize))
+        self._check_randomize()
+
+    def _check_randomize(self) -> None:
+        """Every randomized key exists and accepts every value its distribution can give
+        (both bounds, every choice), each with the other keys at their file values."""
+        for key, dist in self.randomize:
+            try:
+                set_path(self.to_dict(), key, None)
+            except ConfigError as exc:
+                raise ConfigError(f"randomize.{exc}") from None
+            for value in dist.extremes():
+                try:
+                    self._with_values({key: value})
+                except ConfigError as exc:
+                    raise ConfigError(f"randomize.{key}: the value {value!r} it can draw is "
+                                      f"refused: {exc}") from None
+
+    def _with_values(self, values: Mapping[str, Any], keep: tuple = ()) -> "Scenario":
+        data = self.to_dict()
+        data["randomize"] = {k: d.to_spec() for k, d in keep}
+        for key, value in values.items():
+            set_path(data, key, value)
+        return scenario_from_mapping(data)
+
+    def draws(self) -> dict:
+        """``{key: value}`` this scenario's seed draws for its randomized keys."""
+        return draw_values(self.randomize, self.seed)
+
+    def realize(self) -> tuple["Scenario", dict]:
+        """(the scenario with this seed's draws applied and no ``randomize`` left, the
+        draws); without a ``randomize`` block, (self, {})."""
+        if not self.randomize:
+            return self, {}
+        values = self.draws()
+        try:
+            return self._with_values(values), values
+        except ConfigError as exc:
+            raise ConfigError(f"randomize (seed {self.seed}, draws {values}): {exc}") from None
+
+    def nominal(self) -> "Scenario":
+        """The file's fixed values: the same scenario without its ``randomize`` block."""
+        return dataclasses.replace(self, randomize=()) if self.randomize else self
+
+    def fixing(self, values: Mapping[str, Any]) -> "Scenario":
+        """A copy with ``values`` ({dotted key (or key[i]): value}) set and those keys
+        (and, for a vector key, its elements) no longer randomized: a sweep's cell."""
+        def swept(k: str) -> bool:
+            return any(k == v or k.startswith(v + "[") for v in values)
+
+        keep = tuple((k, d) for k, d in self.randomize if not swept(k))
+        return self._with_values(values, keep)
 
     def _check_uav_start(self) -> None:
         a = self.arena
@@ -457,7 +517,9 @@ class Scenario:
 
     def to_dict(self) -> dict:
         """Plain nested dict (lists, not tuples) that :func:`scenario_from_mapping` reads back."""
-        return _plain(dataclasses.asdict(self))
+        data = _plain(dataclasses.asdict(dataclasses.replace(self, randomize=())))
+        data["randomize"] = {k: d.to_spec() for k, d in self.randomize}
+        return data
 
     def with_overrides(self, changes: Mapping[str, Any] | None = None,
                        **kwargs: Any) -> "Scenario":
