@@ -34,6 +34,13 @@
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
 
+  <!-- Optional, not exec_depends: a batch on a Dask cluster (mpc-landing eval with a scheduler) needs
+       python3-distributed (pip extra mpc_landing[cluster]); the Parquet table needs
+       python3-pyarrow (extra mpc_landing[parquet]). Without them eval runs on a local
+       process pool and writes CSV. The tests use both. -->
+  <test_depend>python3-distributed-pip</test_depend>
+  <test_depend>python3-pyarrow-pip</test_depend>
+  <test_depend>python3-pandas</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-ruff-pip</test_depend>

@@ -66,8 +66,7 @@ setup(
     # as Parquet besides CSV (pyarrow is ~40 MB, nothing onboard needs it). Both optional:
     # a plain install runs every batch on a local process pool and writes CSV.
     extras_require={"test": ["pytest>=7", "hypothesis>=6.80", "ruff>=0.6", "import-linter>=2.0",
-                             "colcon-common-extensions>=0.3",
-                             "distributed>=2024.1", "pyarrow>=14", "pandas>=2.0"],
+                             "colcon-common-extensions>=0.3", "pandas>=2.0"],
                     "cluster": ["distributed>=2024.1"],
                     "parquet": ["pyarrow>=14"]},
     zip_safe=True,

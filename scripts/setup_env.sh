@@ -9,7 +9,9 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/python -m pip install -q --upgrade pip
 fi
 # Non-editable: installs lib/mpc_landing/<node> and share/ for `ros2 run` and the ament index.
-.venv/bin/python -m pip install -q --disable-pip-version-check '.[test]' 2>&1 \
+# Extras: test tools, plus the optional cluster (Dask distributed) and parquet (pyarrow)
+# extras, so the LocalCluster and Parquet tests run rather than skip.
+.venv/bin/python -m pip install -q --disable-pip-version-check '.[test,cluster,parquet]' 2>&1 \
   | grep -v "is ignored: it is neither a file nor a directory" || true
 rm -rf build ./*.egg-info
 .venv/bin/python -c "import mpc_landing, rclpy, proxsuite, daqp" \
