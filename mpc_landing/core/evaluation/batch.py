@@ -634,8 +634,8 @@ def summarize(results, total: bool = False) -> dict:
 
 def format_table(summary: dict, stamp: dict | None = None) -> str:
     """A text table of :func:`summarize`'s output, with its stamp under it."""
-    w = max([8] + [len(name) for name in summary])
-    head = (f"{'scenario':<{w}} {'runs':>5} {'success':>8} {'95% CI':>12} {'err med':>8} "
+    width = max([8] + [len(name) for name in summary])
+    head = (f"{'scenario':<{width}} {'runs':>5} {'success':>8} {'95% CI':>12} {'err med':>8} "
             f"{'err p95':>8} {'err max':>8} {'v p95':>5} {'v max':>5} {'worst err':>9} "
             f"{'worst v':>7} {'T med':>6}  failures")
     lines = [head, "-" * len(head)]
@@ -653,7 +653,7 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
         ci = f"[{100 * lo:.1f}, {100 * hi:.1f}]"
         fails = ", ".join(f"{k} {n}" for k, n in s["failures"].items()) or "none"
         tm = "-" if t["median"] is None else f"{t['median']:.1f}s"
-        lines.append(f"{name:<{w}} {s['runs']:>5} {100 * s['success_rate']:>7.1f}% {ci:>12} "
+        lines.append(f"{name:<{width}} {s['runs']:>5} {100 * s['success_rate']:>7.1f}% {ci:>12} "
                      f"{cm(e['median']):>8} {cm(e['p95']):>8} {cm(e.get('max')):>8} "
                      f"{mps(v['p95']):>5} {mps(v.get('max')):>5} "
                      f"{cm(w.get('touchdown_error_m')):>9} "
