@@ -252,8 +252,8 @@ def test_pool_gives_the_serial_records():
 _real_run_job = B.run_job
 
 
-def _dies_on_job_3(job, spec):
-    if job.index == 3:
+def _dies_on_job_5(job, spec):
+    if job.index == 5:                    # the last one submitted (seed-major order)
         os._exit(7)                       # the worker process is lost mid-batch
     return _real_run_job(job, spec)
 
@@ -267,11 +267,12 @@ def test_a_lost_worker_keeps_the_finished_missions_and_resume_completes(monkeypa
     spec = B.RunSpec("mpc", MissionConfig.shipped())
     header = {"batch": B.batch_stamp(jobs, spec, [0, 1, 2])["batch"], "planned": len(jobs)}
     runs = B.RunsFile.open(tmp_path / "runs.jsonl", header, resume=False)
-    monkeypatch.setattr(B, "run_job", _dies_on_job_3)
+    monkeypatch.setattr(B, "run_job", _dies_on_job_5)
     done, missing = B.execute(jobs, spec, workers=2, on_record=runs.append)
     runs.close()
-    assert 3 in missing and "BrokenProcessPool" in missing[3]
+    assert 5 in missing and "BrokenProcessPool" in missing[5]
     assert set(done) | set(missing) == set(range(len(jobs))) and not set(done) & set(missing)
+    assert len(done) >= 3                 # what finished before the loss is kept
     monkeypatch.setattr(B, "run_job", _real_run_job)
     # Each finished mission was on disk as it finished; a kill mid-write leaves a torn line.
     with open(tmp_path / "runs.jsonl", "a") as f:

@@ -267,7 +267,8 @@ class BatchIncomplete(RuntimeError):
 def execute(jobs: Sequence[Job], spec: RunSpec, workers: int = 1, on_record=None,
             scheduler: str | None = None, scheduler_file: str | None = None,
             client=None) -> tuple[dict, dict]:
-    """Run ``jobs``; returns ({job index: record}, {job index: reason it is missing}).
+    """Run ``jobs`` (seed-major); returns ({job index: record}, {job index: reason it is
+    missing}).
 
     workers <= 1 and no cluster: serially here; else a local process pool of ``workers``
     processes; ``scheduler`` (``tcp://host:8786``), ``scheduler_file`` or a ``client``
@@ -277,6 +278,10 @@ def execute(jobs: Sequence[Job], spec: RunSpec, workers: int = 1, on_record=None
     """
     done: dict[int, dict] = {}
     missing: dict[int, str] = {}
+    # Submitted seed-major (every cell's first seed, then every cell's second, ...): a batch
+    # cut short is a balanced sample of its cells, not the first cells complete. Records
+    # keep their job index, so the order changes nothing else.
+    jobs = sorted(jobs, key=lambda j: (j.seed, j.index))
 
     def finished(rec):
         done[rec["job"]] = rec
@@ -496,6 +501,13 @@ def git_commit(start: pathlib.Path | None = None) -> dict | None:
         if not (d / "mpc_landing" / "__init__.py").is_file():
             continue
         try:
+            top = subprocess.run(["git", "-C", str(d), "rev-parse", "--show-toplevel"],
+                                 capture_output=True, text=True, timeout=10)
+            # Only mpc_landing's own checkout (a venv inside it counts), not any repository
+            # that happens to hold an installed copy.
+            if top.returncode != 0 or not (pathlib.Path(top.stdout.strip()) / "mpc_landing"
+                                           / "__init__.py").is_file():
+                continue
             commit = subprocess.run(["git", "-C", str(d), "rev-parse", "HEAD"],
                                     capture_output=True, text=True, timeout=10)
             if commit.returncode != 0:
