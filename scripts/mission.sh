@@ -5,4 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_env.sh
 mkdir -p out
-exec .venv/bin/mpc-landing mission --plot out/mission.png --json out/mission.json "$@"
+# --nominal: the file's fixed values (the README figure); without it the seed draws the
+# scenario's randomize: block, as eval does.
+exec .venv/bin/mpc-landing mission --nominal --plot out/mission.png --json out/mission.json "$@"

@@ -355,3 +355,33 @@ def test_mission_trace_writes_the_time_series(tmp_path, capsys):
     # The same seed's draws as eval's row for seed 3.
     assert res["draws"] == load_scenario("default").with_overrides(seed=3).draws()
     assert "drawn (randomize): detection.dropout_prob" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_sigterm_ends_a_batch_as_ctrl_c_does(tmp_path, jobs):
+    """A batch system's time limit sends SIGTERM: the finished missions are kept and
+    reported, the rest named missing, exit code 130."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import yaml
+
+    path = tmp_path / "sc.yaml"
+    path.write_text(yaml.safe_dump(_short().to_dict()))
+    exe = os.path.join(sys.prefix, "bin", "mpc-landing")
+    runs = tmp_path / "o" / "runs.jsonl"
+    p = subprocess.Popen([exe, "eval", "--scenario", str(path), "--seeds", "40", "--jobs", jobs,
+                          "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
+                         stderr=subprocess.DEVNULL, text=True)
+    t0 = time.monotonic()
+    while not (runs.exists() and len(runs.read_text().splitlines()) >= 2):
+        assert p.poll() is None and time.monotonic() - t0 < 300
+        time.sleep(0.1)
+    p.send_signal(signal.SIGTERM)
+    out = p.communicate(timeout=120)[0]
+    assert p.returncode == 130, out
+    kept = len(runs.read_text().splitlines()) - 1
+    assert 1 <= kept < 40 and f"PARTIAL (interrupted): {kept} of 40" in out
+    assert f"MISSING {40 - kept} missions" in out and "--resume" in out

@@ -102,6 +102,10 @@ def sweep_grid(rows, key_x: str, key_y: str):
     return xs, ys, rate, n
 
 
+def _key_label(key: str) -> str:
+    return "platform top speed [m/s]" if key == "speed" else key
+
+
 def plot_success_heatmap(rows, key_x: str, key_y: str, path: str, title: str = "") -> None:
     """Success rate [%] over a two-key sweep, one cell per (x, y), with runs per cell."""
     plt = _plt()
@@ -115,8 +119,8 @@ def plot_success_heatmap(rows, key_x: str, key_y: str, path: str, title: str = "
                         va="center", fontsize=8)
     ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs])
     ax.set_yticks(range(len(ys)), [f"{v:g}" if isinstance(v, float) else str(v) for v in ys])
-    ax.set_xlabel(key_x)
-    ax.set_ylabel(key_y)
+    ax.set_xlabel(_key_label(key_x))
+    ax.set_ylabel(_key_label(key_y))
     fig.colorbar(im, ax=ax, label="success [%]")
     ax.set_title(title or f"success over {key_x} x {key_y} (runs per cell)")
     fig.tight_layout()

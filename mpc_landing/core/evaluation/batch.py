@@ -29,6 +29,7 @@ import json
 import math
 import pathlib
 import signal
+import threading
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -238,8 +239,10 @@ def _run_job_star(args):
 
 
 def _ignore_sigint() -> None:
-    # Workers: Ctrl-C reaches the whole process group; only the parent decides.
+    # Workers: Ctrl-C reaches the whole process group; only the parent decides. SIGTERM
+    # (the parent's terminate()) ends a worker, whatever handler the fork gave it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 # --- execution ------------------------------------------------------------------------------
@@ -288,13 +291,20 @@ def execute(jobs: Sequence[Job], spec: RunSpec, workers: int = 1, on_record=None
         if on_record:
             on_record(rec)
 
+    pool = not (scheduler or scheduler_file or client is not None) and workers > 1 \
+        and len(jobs) > 1
+    # SIGTERM (a batch system's time limit, `kill`) ends a batch as Ctrl-C does: what
+    # finished is kept and reported. The pool installs its own handlers.
+    old = None
+    if not pool and threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         if scheduler or scheduler_file or client is not None:
             from mpc_landing.core.evaluation.cluster import run_on_dask
 
             run_on_dask(jobs, spec, finished, missing, scheduler=scheduler,
                         scheduler_file=scheduler_file, client=client)
-        elif workers <= 1 or len(jobs) <= 1:
+        elif not pool:
             for job in jobs:
                 finished(run_job(job, spec))
         else:
@@ -302,20 +312,27 @@ def execute(jobs: Sequence[Job], spec: RunSpec, workers: int = 1, on_record=None
     except KeyboardInterrupt as exc:
         exc.records = done
         raise
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
     return done, missing
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _run_pool(jobs, spec, workers, finished, missing) -> None:
     import concurrent.futures as cf
     import multiprocessing
-    import threading
 
     # Ctrl-C only sets a flag, checked between results: a KeyboardInterrupt raised in the
     # middle of the pool's own bookkeeping (a fork, a weakref callback) can be lost.
     stop = threading.Event()
-    old = None
+    old = {}
     if threading.current_thread() is threading.main_thread():
-        old = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, lambda signum, frame: stop.set())
     pool = cf.ProcessPoolExecutor(min(workers, len(jobs)), initializer=_ignore_sigint,
                                   mp_context=multiprocessing.get_context())
     futures = {}
@@ -344,8 +361,8 @@ def _run_pool(jobs, spec, workers, finished, missing) -> None:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     finally:
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     pool.shutdown(wait=True)
 
 
@@ -619,8 +636,8 @@ def _summary_of(rs: list) -> dict:
         "time_to_land_s": _stats([r["mission_time_s"] for r in ok], ("median", "p95")),
         # over every run that touched down (the pad for the error; anything for the speed)
         "worst_all_runs": {
-            "touchdown_error_m": max(errs) if errs else None,
-            "relative_touchdown_speed_mps": max(speeds) if speeds else None,
+            "touchdown_error_m": round(float(max(errs)), 4) if errs else None,
+            "relative_touchdown_speed_mps": round(float(max(speeds)), 4) if speeds else None,
             "runs_without_pad_touchdown": len(rs) - len(errs),
         },
         "failures": dict(sorted(collections.Counter(r["cause"] or "failed"
