@@ -143,18 +143,19 @@ def test_summary_counts_every_run_and_the_worst_case_over_all():
 
 
 def test_a_named_cause_is_used_when_the_result_has_one():
-    """Developer "guidance" adds ``cause`` to MissionResult; without it the outcome is used."""
+    """The mission names its failure (a 5 s mission never sees the pad: never_detected);
+    a result object with its own ``cause`` attribute has that counted instead."""
     res, _ = run_mission(_short())
-    assert not res.landed and res.failure == "timeout"
+    assert not res.landed and res.failure == "never_detected"
     job = B.Job(0, "default", _short(), 1)
-    assert B.mission_row(job, res, {})["cause"] == "timeout"
+    assert B.mission_row(job, res, {})["cause"] == "never_detected"
 
     class WithCause:
         def __init__(self, r):
             self.__dict__.update(r.__dict__)
             self.cause = "target_lost"
     row = B.mission_row(job, WithCause(res), {})
-    assert row["cause"] == "target_lost" and row["outcome"] == "timeout"
+    assert row["cause"] == "target_lost" and row["outcome"] == "never_detected"
     assert B.summarize([WithCause(res)])["default"]["failures"] == {"target_lost": 1}
 
 
@@ -334,7 +335,8 @@ def test_eval_cli_resume_completes_an_interrupted_batch(tmp_path, capsys):
         table = list(csv.DictReader(f))
     assert [int(r["seed"]) for r in table] == [10, 11, 12] * 2
     assert {r["set:link.delay_s"] for r in table} == {"0.02", "0.04"}
-    assert all(r["cause"] == "timeout" and r["draw:uav.start_yaw_deg"] for r in table)
+    assert all(r["cause"] in ("never_detected", "time_limit") and r["draw:uav.start_yaw_deg"]
+               for r in table)                         # 5 s missions: named causes
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["stamp"]["seeds"]["first"] == 10 and summary["missions_finished"] == 6
     assert set(summary["scenarios"]) == {"default@delay_s=0.02", "default@delay_s=0.04", "ALL"}

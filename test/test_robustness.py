@@ -68,17 +68,20 @@ def test_summary_and_margin_name_the_failed_cells():
 def test_the_flight_default_lands_where_the_old_tuning_limit_cycled():
     """PX4 SIH's loop (0.15 s lag, 0.15 s delay): the former default (model 0.165 s /
     0.08 s, W_y xy 8, W_du 30, 35 deg) rocks in a limit cycle and hits the ground; the
-    flight default lands with a small oscillation."""
+    flight default lands gently with a small oscillation."""
     loop = rb.emulate(0.15, 0.15, SC)
     new = rb.fly(SC, loop, seed=0)
     assert new.landed, new
     assert new.oscillation_deg < 6.0
-    assert new.touchdown_error_m < 0.1
+    assert new.touchdown_error_m < 0.1 and new.relative_speed_mps < 0.4
     old = dataclasses.replace(load_settings("default"), tau_attitude_s=0.165,
                               input_delay_s=0.08, w_y=(8.0, 8.0, 6.0, 2.0, 2.0, 2.0),
                               w_du=(0.8, 30.0, 30.0, 0.1), tilt_max_deg=35.0)
     before = rb.fly(SC, loop, seed=0, controller_settings=old)
-    assert not before.landed
+    # It rocks; with guidance waiting out the gate it may come down in the end, but not
+    # gently (measured: 20.8 cm off, 0.72 m/s relative, 13 deg oscillation).
+    assert (not before.landed or before.relative_speed_mps > 0.5
+            or before.touchdown_error_m > 0.1), before
     assert before.oscillation_deg > 12.0
     assert before.oscillation_deg > 3 * new.oscillation_deg
 

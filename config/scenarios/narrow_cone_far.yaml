@@ -23,3 +23,18 @@ plant: {thrust_scale: 0.98, tilt_bias_deg: [0.5, 0.5]}
 mocap: {rate_hz: 100.0, pos_noise_std_m: 0.0015, att_noise_std_deg: 0.1}
 link: {delay_s: 0.025, jitter_s: 0.005}
 detection: {fov_half_angle_deg: 15.0, range_m: 3.0}
+
+# What a lab would not control, drawn per seed (docs/scenarios.md, "randomize").
+randomize:
+  uav.start_position[0]: {uniform: [-3.3, -2.7]}          # [m; map] file value +- 0.3 m
+  uav.start_position[1]: {uniform: [-3.3, -2.7]}          # [m; map]
+  platform.start_phase_s: {uniform: [0.0, 2.0]}           # [s] small: the far search already takes ~100 s of the 120 s patrol timeout
+  uav.start_yaw_deg: {uniform: [-180.0, 180.0]}          # [deg]
+  link.delay_s: {normal: [0.025, 0.008], within: [0.01, 0.05]}   # [s]
+  link.jitter_s: {uniform: [0.002, 0.010]}               # [s]
+  mocap.pos_noise_std_m: {uniform: [0.0005, 0.003]}      # [m]
+  plant.thrust_scale: {normal: [0.98, 0.02], within: [0.93, 1.03]}  # [-]
+  disturbance.accel[0]: {uniform: [-0.15, 0.15]}         # [m/s^2; map] steady draft
+  disturbance.accel[1]: {uniform: [-0.15, 0.15]}         # [m/s^2; map]
+  disturbance.gust_std: {uniform: [0.0, 0.15]}           # [m/s^2]
+  detection.dropout_prob: {uniform: [0.0, 0.2]}          # [-] per camera frame
