@@ -24,6 +24,7 @@ NODES = {
     "replayer": "mpc_landing.nodes.replayer:main",
     "px4_bridge": "mpc_landing.nodes.px4_bridge:main",
     "onboard": "mpc_landing.nodes.onboard:main",
+    "sih_bridge": "mpc_landing.nodes.sih_bridge:main",
 }
 
 

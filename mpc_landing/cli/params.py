@@ -29,6 +29,7 @@ from mpc_landing.core.flight import node_params
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.params_file import PACKAGE_NODES, flatten, load_node_params
 from mpc_landing.core.flight.schema import Entry, sections, specs, walk
+from mpc_landing.core.sim.sih_params import SihBridgeParams
 from mpc_landing.core.sim.sim_plant_params import SimPlantParams
 from mpc_landing.io.bag.node_params import RecorderParams, ReplayerParams
 
@@ -42,6 +43,7 @@ NODES = {
     "sim_plant": SimPlantParams,
     "recorder": RecorderParams,
     "replayer": ReplayerParams,
+    "sih_bridge": SihBridgeParams,
 }
 assert tuple(NODES) == PACKAGE_NODES
 
@@ -54,6 +56,7 @@ SHIPPED = {
     "mpc_controller_paper.yaml": "mpc_controller",
     "px4_bridge.yaml": "px4_bridge",
     "sim_plant.yaml": "sim_plant",
+    "sih_bridge.yaml": "sih_bridge",
 }
 
 DOCS = "docs/parameters.md"

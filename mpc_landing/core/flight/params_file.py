@@ -20,7 +20,7 @@ from mpc_landing.core.flight.schema import walk
 
 #: The package's node names: a block naming none of them is a misspelling.
 PACKAGE_NODES = ("mocap_bridge", "target_estimator", "guidance", "mpc_controller",
-                 "px4_bridge", "sim_plant", "recorder", "replayer")
+                 "px4_bridge", "sim_plant", "recorder", "replayer", "sih_bridge")
 
 _TOKEN = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*|\*|\*\*)$")
 
