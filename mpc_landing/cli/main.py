@@ -105,8 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "any node dies. Exit code 0 if the mission landed.")
     r.add_argument("--profile", default="sim", help="sim (lockstep simulation, all nodes on sim "
                    "time); sim_mavlink (the same, but the plant speaks MAVLink as PX4 does and "
-                   "px4_bridge links the controller to it; about real time); hardware is not "
-                   "available yet")
+                   "px4_bridge links the controller to it; about real time); px4_sitl (a real "
+                   "PX4 SITL with SIH, the sih_bridge stand-in and the onboard nodes in real "
+                   "time; needs --px4-build or PX4_SITL_BUILD, docs/px4_sitl.md); hardware is "
+                   "not available yet")
     r.add_argument("--scenario", default="default", help="scenario for the sim profiles")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--namespace", default="", help="ROS namespace for the whole graph")
@@ -122,6 +124,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mavlink-listen-port", type=_udp_port, default=14580,
                    help="sim_mavlink: UDP port the plant's PX4-like peer listens on (default "
                    "14580, PX4 SITL's; pick another to run beside a PX4 SITL)")
+    r.add_argument("--px4-build", help="px4_sitl: PX4 SITL build dir with bin/px4 and etc/ "
+                   "(default: $PX4_SITL_BUILD)")
+    r.add_argument("--platform-speed", type=float, help="px4_sitl: the pad's speed along the "
+                   "scenario's path [m/s] (default: the scenario's)")
+    r.add_argument("--settle", type=float, default=10.0, help="px4_sitl: mocap fed to EKF2 "
+                   "this long before the take-off request [s] (default 10; PX4 needs >= 8)")
+    r.add_argument("--shipped-timeouts", action="store_true", help="px4_sitl: keep the "
+                   "shipped 0.1 s freshness timeouts (default: relaxed to 0.3 s)")
     r.add_argument("--mavlink-send-port", type=_udp_port, default=14540,
                    help="sim_mavlink: UDP port the peer sends to, where px4_bridge listens "
                    "(default 14540, PX4 SITL's)")

@@ -28,6 +28,9 @@ beside a PX4 SITL or a second graph; the plant is the clock source, not on sim t
 px4_bridge (``udpin:127.0.0.1:<send port>``, target = the peer) between the controller and the
 plant, every other node on sim time; it runs at about real time (the bridge streams on the
 steady clock).
+``px4_sitl`` — a real PX4 SITL with SIH, the SIH stand-in (``sih_bridge``: mocap, pad,
+ODOMETRY to EKF2) and the onboard nodes in real time (:mod:`mpc_landing.cli.px4_sitl`,
+docs/px4_sitl.md).
 ``hardware`` needs a shutdown that lands and disarms before stopping the nodes; it is not
 built yet, so asking for it fails with a message saying so rather than starting half a graph.
 """
@@ -51,6 +54,9 @@ PROFILES = {
             ("guidance", True), ("mpc_controller", True)),
     "sim_mavlink": (("sim_plant", False), ("mocap_bridge", True), ("target_estimator", True),
                     ("guidance", True), ("mpc_controller", True), ("px4_bridge", True)),
+    # PX4 SITL (SIH) itself is started by cli/px4_sitl.py before these; all on the wall clock.
+    "px4_sitl": (("sih_bridge", False), ("mocap_bridge", False), ("target_estimator", False),
+                 ("guidance", False), ("mpc_controller", False), ("px4_bridge", False)),
 }
 PLANNED_PROFILES = ("hardware",)
 #: sim_mavlink: the default MAVLink ports of the plant's PX4-like peer (PX4 SITL instance 0).
@@ -438,6 +444,14 @@ def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) 
 
 def cli_main(args) -> int:
     """``mpc-landing run``: the simulated profiles get the scenario's overrides."""
+    if args.profile == "px4_sitl":
+        from mpc_landing.cli import px4_sitl
+
+        try:
+            return px4_sitl.run(args)
+        except ValueError as exc:    # no PX4 build, a bad scenario
+            print(f"mpc-landing run: error: {exc}", file=sys.stderr)
+            return 2
     overrides = sim_overrides(args.scenario, args.seed) if args.profile in ("sim", "sim_mavlink") else {}
     ports = (args.mavlink_listen_port, args.mavlink_send_port)
     if ports[0] == ports[1]:

@@ -130,7 +130,7 @@ class SihBridge(Node):
         self.rate_hz = p["truth_rate_hz"]
         self.forward = p["forward_odometry"]
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._rate_window: collections.deque = collections.deque(maxlen=200)
+        self._rate_window: collections.deque = collections.deque(maxlen=1000)
         self._touchdowns_sent = 0
         self.create_timer(POLL_PERIOD_S, self._poll, clock=self._steady)
         self.create_timer(1.0, self._ask_rate, clock=self._steady)
@@ -143,10 +143,12 @@ class SihBridge(Node):
 
     # --- link ---------------------------------------------------------------------------
     def _measured_rate_hz(self) -> float:
+        """Truth samples in the last second of steady time [Hz]."""
+        now = self._steady.now().nanoseconds * 1e-9
         w = self._rate_window
-        if len(w) < 10 or w[-1] <= w[0]:
-            return 0.0
-        return (len(w) - 1) / (w[-1] - w[0])
+        while w and now - w[0] > 1.0:
+            w.popleft()
+        return float(len(w))
 
     def _ask_rate(self) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION until it comes at ~rate."""
