@@ -11,6 +11,7 @@
     wait_for_takeoff: true          # the pad waits until the UAV first climbs above takeoff_alt_m (the scenario's geometry at take-off)
     takeoff_alt_m: 0.1              # [m] UAV height that counts as airborne; in [0.01, 2]
     contact_alt_m: 0.02             # [m] UAV height at or below which it touches the ground (SIH's body origin is at ground contact); in [0, 0.5]
+    hard_ground: true               # never report the UAV below z = 0 (SIH's fake ground is soft: the body sinks up to ~0.18 m after a touchdown, which a real floor and mocap never show)
     instance: 0                     # [-] PX4 SITL instance: display link PX4 19450+i -> here 19410+i; in [0, 9]
     target_system: 1                # [-] PX4's MAV_SYS_ID (SITL: instance + 1); in [1, 255]
     truth_rate_hz: 100.0            # [Hz] HIL_STATE_QUATERNION rate asked of PX4 (MAV_CMD_SET_MESSAGE_INTERVAL; its default is 25 Hz); in [10, 250]

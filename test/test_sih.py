@@ -230,3 +230,44 @@ def test_platform_speed_checks():
     with pytest.raises(ConfigError, match="platform_speed"):
         SihBridgeParams(platform_speed=-0.5)
     assert SihBridgeParams().platform_speed == -1.0
+
+
+# --- stamps ------------------------------------------------------------------------------------
+
+def test_sample_clock_removes_arrival_jitter():
+    """Samples every 10 ms of PX4 time arriving 2-60 ms late (bursts): the stamps are 10 ms
+    apart within 10 ms (2 ms on average; the arrivals: over 30 ms off), never after their
+    arrival."""
+    rng = np.random.default_rng(1)
+    clock = sih.SampleClock()
+    src = np.arange(500) * 0.01
+    delay = 0.002 + rng.exponential(0.01, 500)
+    delay[100:110] += np.linspace(0.05, 0.0, 10)           # a 50 ms stall, then a burst
+    arrival = np.maximum.accumulate(src + 100.0 + delay)
+    stamps = np.array([clock.stamp(s, a) for s, a in zip(src, arrival)])
+    assert np.all(stamps <= arrival + 1e-12)
+    assert np.all(np.diff(stamps) >= 0.0)
+    d = np.diff(stamps[50:])
+    assert np.abs(d - 0.01).max() < 0.01                  # arrival diffs: up to ~60 ms
+    assert np.abs(d - 0.01).mean() < 0.002
+    assert np.abs(np.diff(arrival[50:]) - 0.01).max() > 0.03
+    assert clock.resets == 0
+
+
+def test_sample_clock_follows_a_slow_source_and_re_anchors_after_a_stall():
+    clock = sih.SampleClock(creep=0.05, reset_s=0.25)
+    # PX4 at 0.97x real time: the delay grows 3 % per second; the creep follows it.
+    ts = [clock.stamp(0.97 * k * 0.01, 5.0 + k * 0.01) for k in range(1000)]
+    assert 5.0 + 999 * 0.01 - ts[-1] < 0.01
+    # a 1 s stall of PX4's clock relative to the wall: re-anchored, not 1 s stale
+    t = clock.stamp(0.97 * 9.99 + 0.01, 5.0 + 9.99 + 1.0)
+    assert clock.resets == 1 and t == pytest.approx(5.0 + 9.99 + 1.0)
+
+
+def test_hard_ground_lifts_the_sinking_sih_body_to_the_floor():
+    s = sih.SihStandIn(load_scenario("default"))
+    o = s.origin
+    tr = s.truth(_hil(o, 0, 0, 0.12, v_ned=(0, 0, 0.3)), 0.0)   # 12 cm below, sinking
+    assert tr.position[2] == 0.0 and tr.velocity[2] == 0.0 and s.below_ground == 1
+    soft = sih.SihStandIn(load_scenario("default"), hard_ground=False)
+    assert soft.truth(_hil(o, 0, 0, 0.12), 0.0).position[2] == pytest.approx(-0.12, abs=1e-3)

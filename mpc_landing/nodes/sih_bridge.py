@@ -11,7 +11,9 @@ asks PX4 for HIL_STATE_QUATERNION at ``truth_rate_hz`` (MAV_CMD_SET_MESSAGE_INTE
 second until the rate is reached) and, with ``forward_odometry``, sends each mocap pose back
 as ODOMETRY (LOCAL_NED / BODY_FRD, VISION) so EKF2 fuses it.
 
-Topics (relative names; stamps = arrival time on the node clock, SIH's truth has none):
+Topics (relative names). Stamps: SIH's truth has no time of its own; it is stamped with
+PX4's time of the HIL_ACTUATOR_CONTROLS sent in the same MAVLink loop, mapped onto the node
+clock by :class:`core.sim.sih.SampleClock` (arrival times jitter by tens of ms under load).
 
 - pub ``<mocap_prefix>/uav/pose``, ``<mocap_prefix>/platform/pose`` (PoseStamped,
   ``frame_id``): the mocap's measurement, one per HIL_STATE_QUATERNION, with noise.
@@ -91,7 +93,7 @@ class SihBridge(Node):
                 wait_for_takeoff=p["wait_for_takeoff"], takeoff_alt_m=p["takeoff_alt_m"],
                 contact_alt_m=p["contact_alt_m"],
                 noise=(p["pos_noise_std_m"], p["att_noise_std_deg"]),
-                rng=np.random.default_rng(p["seed"]))
+                rng=np.random.default_rng(p["seed"]), hard_ground=p["hard_ground"])
         except (ConfigError, ValueError) as exc:
             raise StartupError(f"sih_bridge: {exc}") from None
         self.frame_id = p["frame_id"]
@@ -132,6 +134,8 @@ class SihBridge(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._rate_window: collections.deque = collections.deque(maxlen=1000)
         self._touchdowns_sent = 0
+        self.clock = sih.SampleClock()
+        self._px4_time: tuple[float, float] | None = None   # (PX4 time, steady arrival) [s]
         self.create_timer(POLL_PERIOD_S, self._poll, clock=self._steady)
         self.create_timer(1.0, self._ask_rate, clock=self._steady)
         self.create_timer(p["diagnostics_period_s"], self._report, clock=self._steady)
@@ -176,13 +180,28 @@ class SihBridge(Node):
                 continue
             for msg in msgs:
                 self.counts["received"] += 1
-                if msg.get_msgId() == sih.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+                mid = msg.get_msgId()
+                if mid == sih.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                    self._px4_time = (msg.time_usec * 1e-6, self._steady_s())
+                elif mid == sih.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
                     self._on_truth(msg)
+
+    def _steady_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _stamp(self, now: float) -> float:
+        """The sample's time on the node clock: PX4's time of the newest
+        HIL_ACTUATOR_CONTROLS (same MAVLink loop) through :class:`sih.SampleClock`; the
+        arrival time when none came within the last 0.1 s."""
+        if self._px4_time is None or self._steady_s() - self._px4_time[1] > 0.1:
+            self.counts["stamped_on_arrival"] += 1
+            return now
+        return self.clock.stamp(self._px4_time[0], now)
 
     # --- truth -> topics ----------------------------------------------------------------
     def _on_truth(self, msg) -> None:
-        t = self.get_clock().now().nanoseconds * 1e-9
-        self._rate_window.append(self._steady.now().nanoseconds * 1e-9)
+        t = self._stamp(self.get_clock().now().nanoseconds * 1e-9)
+        self._rate_window.append(self._steady_s())
         try:
             truth = self.standin.truth(msg, t)
         except ValueError as exc:
@@ -233,7 +252,9 @@ class SihBridge(Node):
         msg = ("no HIL_STATE_QUATERNION from PX4 yet" if self.counts["truth"] == 0
                else f"truth at {rate:.0f} Hz")
         self.diag.publish([Report("link", level, msg, {**dict(self.counts),
-                                                         "rate_hz": round(rate, 1)})])
+                                                         "rate_hz": round(rate, 1),
+                                                         "stamp_resets": self.clock.resets,
+                                                         "below_ground": self.standin.below_ground})])
 
     def destroy_node(self):
         self.sock.close()

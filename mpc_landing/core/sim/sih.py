@@ -51,6 +51,7 @@ SIH_LAT0_DEG, SIH_LON0_DEG, SIH_H0_M = 47.397742, 8.545594, 489.4
 SIH_PX4_PORT, SIH_DISPLAY_PORT = 19450, 19410
 #: MAVLink ids used here: pymavlink's common.xml values (not hand-typed).
 MAVLINK_MSG_ID_HIL_STATE_QUATERNION = _mav.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS = _mav.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 MAV_CMD_SET_MESSAGE_INTERVAL = _mav.MAV_CMD_SET_MESSAGE_INTERVAL
 MAV_FRAME_LOCAL_NED = _mav.MAV_FRAME_LOCAL_NED
 MAV_FRAME_BODY_FRD = _mav.MAV_FRAME_BODY_FRD
@@ -179,6 +180,44 @@ def odometry_fields(position_map, q_map_flu, time_usec: int) -> dict:
                 reset_counter=0, estimator_type=MAV_ESTIMATOR_TYPE_VISION, quality=100)
 
 
+class SampleClock:
+    """Stamps for samples taken on PX4's clock, on the receiver's clock.
+
+    SIH's truth carries no time; it is sent in the same MAVLink loop as HIL_ACTUATOR_CONTROLS,
+    whose ``time_usec`` is PX4's (lockstep) time. Arrival times jitter by tens of ms on a
+    loaded machine (bursts, a late poll), which reads as 5-10 cm position "jumps" at 1 m/s;
+    PX4's time does not. So a sample is stamped ``source + offset``, the offset tracking the
+    smallest transport delay seen (``arrival - source``): it drops at once to a smaller one
+    and creeps up by at most ``creep`` [s per s] (PX4 running slower than the wall clock),
+    and re-anchors when the delay exceeds it by ``reset_s`` (PX4 stalled, restarted). A stamp
+    is never after its arrival and never before the previous stamp. Times in seconds."""
+
+    def __init__(self, creep: float = 0.05, reset_s: float = 0.25):
+        if not (creep >= 0.0 and reset_s > 0.0):
+            raise ValueError(f"creep >= 0 and reset_s > 0 expected, got {creep}, {reset_s}")
+        self.creep, self.reset_s = float(creep), float(reset_s)
+        self.offset: float | None = None
+        self._last_arrival: float | None = None
+        self._last_stamp: float | None = None
+        self.resets = 0
+
+    def stamp(self, source_s: float, arrival_s: float) -> float:
+        delay = arrival_s - source_s
+        if self.offset is None or delay - self.offset > self.reset_s:
+            if self.offset is not None:
+                self.resets += 1
+            self.offset = delay
+        else:
+            dt = max(0.0, arrival_s - self._last_arrival)
+            self.offset = min(delay, self.offset + self.creep * dt)
+        self._last_arrival = arrival_s
+        t = min(source_s + self.offset, arrival_s)
+        if self._last_stamp is not None:
+            t = max(t, self._last_stamp)
+        self._last_stamp = t
+        return t
+
+
 def message_interval_params(msg_id: int, rate_hz: float) -> tuple[float, ...]:
     """MAV_CMD_SET_MESSAGE_INTERVAL params 1..7: message id, interval [us]."""
     if not (math.isfinite(rate_hz) and rate_hz > 0.0):
@@ -210,12 +249,16 @@ class SihStandIn:
     ``wait_for_takeoff``: the pad holds still until the UAV first climbs above
     ``takeoff_alt_m`` (the scenario's geometry at take-off, as in the simulator, whatever
     EKF2 took to settle). ``noise`` (pos_std_m, att_std_deg) and ``rng``: the mocap's noise.
-    ``contact_alt_m``: the UAV is on the ground at or below this height [m]."""
+    ``contact_alt_m``: the UAV is on the ground at or below this height [m].
+    ``hard_ground``: the truth never goes below z = 0 (SIH's fake ground is soft: after a
+    0.5 m/s touchdown its body sank to -0.175 m and rested at -0.045 m, which a real floor
+    and a real mocap never show; the guidance reads that as an implausible position)."""
 
     def __init__(self, scenario, origin: GeoOrigin | None = None,
                  platform_speed: float | None = None, wait_for_takeoff: bool = True,
                  takeoff_alt_m: float = 0.1, contact_alt_m: float = 0.02,
-                 noise: tuple[float, float] = (0.0, 0.0), rng: np.random.Generator | None = None):
+                 noise: tuple[float, float] = (0.0, 0.0), rng: np.random.Generator | None = None,
+                 hard_ground: bool = True):
         platform = dataclasses.replace(scenario.platform, height_m=0.0)
         if platform_speed is not None:
             if not hasattr(platform.trajectory, "speed"):
@@ -238,6 +281,8 @@ class SihStandIn:
         self.pos_std_m, att_std_deg = (float(noise[0]), float(noise[1]))
         self.att_std_rad = math.radians(att_std_deg)
         self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.hard_ground = bool(hard_ground)
+        self.below_ground = 0            # truth samples lifted to the floor
         self.t_start: float | None = None    # pad clock zero [s; caller's clock]
         self.t_takeoff: float | None = None
         self.airborne = False
@@ -265,6 +310,11 @@ class SihStandIn:
         """HIL_STATE_QUATERNION at ``t`` -> truth in ``map``; updates take-off, tilt and
         touchdown bookkeeping (:meth:`_judge`)."""
         truth = hil_state_to_truth(msg, t, self.origin, self.map_offset)
+        if self.hard_ground and truth.position[2] < 0.0:
+            self.below_ground += 1
+            p, v = truth.position.copy(), truth.velocity.copy()
+            p[2], v[2] = 0.0, max(0.0, v[2])
+            truth = dataclasses.replace(truth, position=p, velocity=v)
         self._judge(truth)
         self._last = truth
         return truth

@@ -27,6 +27,9 @@ class SihBridgeParams:
     takeoff_alt_m: float = param(0.1, "m", "UAV height that counts as airborne", "[0.01, 2]")
     contact_alt_m: float = param(0.02, "m", "UAV height at or below which it touches the "
                                  "ground (SIH's body origin is at ground contact)", "[0, 0.5]")
+    hard_ground: bool = param(True, "", "never report the UAV below z = 0 (SIH's fake ground "
+                              "is soft: the body sinks up to ~0.18 m after a touchdown, which a "
+                              "real floor and mocap never show)")
     instance: int = param(0, "-", "PX4 SITL instance: display link PX4 19450+i -> here "
                           "19410+i", "[0, 9]")
     target_system: int = param(1, "-", "PX4's MAV_SYS_ID (SITL: instance + 1)", "[1, 255]")
