@@ -182,24 +182,27 @@ def test_pad_waits_for_take_off_then_follows_the_scenario():
 
 
 def test_touchdown_on_the_pad_is_judged_against_the_truth():
-    sc = load_scenario("default")
+    sc = load_scenario("default")          # the pad moves from t = 0 at up to 0.25 m/s
     s = sih.SihStandIn(sc, wait_for_takeoff=False)
     o = s.origin
-    s.pad(0.0)                              # pad clock starts now (static until it moves)
-    pad = s.pad(0.0).position
-    # UAV spawns at map (0.5, 0.5): put it over the pad, 3 cm east, then come down.
-    target_e = pad[0] - 0.5 + 0.03
-    target_n = pad[1] - 0.5
-    _fly(s, o, [(0.0, 0, 0, 0, (0, 0, 0)),
-                (0.01, target_n, target_e, -1.0, (0, 0, 0)),
-                (0.02, target_n, target_e, -0.05, (0, 0, 0.4)),
-                (0.03, target_n, target_e, 0.0, (0, 0, 0))])
+    s.pad(0.0)                              # the pad clock starts now
+    pad = s.pad(1.51)                       # where and how fast it is at the touchdown
+    # UAV spawns at map (0.5, 0.5): come down over that point, 3 cm east of it.
+    target_e = pad.position[0] - 0.5 + 0.03
+    target_n = pad.position[1] - 0.5
+    # (the first airborne sample is far from the spawn: the dequantiser resets there)
+    descent = [(1.0 + 0.01 * k, target_n, target_e, -0.2 + 0.004 * k, (0, 0, 0.4))
+               for k in range(51)]
+    _fly(s, o, [(0.0, 0, 0, 0, (0, 0, 0))] + descent + [(1.51, target_n, target_e, 0.0,
+                                                          (0, 0, 0))])
     assert len(s.touchdowns) == 1
     ev = s.touchdowns[0]
     assert ev.surface == "pad"
     assert np.linalg.norm(ev.horizontal_offset) == pytest.approx(0.03, abs=0.015)
     assert ev.relative_velocity[2] == pytest.approx(-0.4, abs=1e-6)   # down in map
-    assert ev.relative_speed == pytest.approx(0.4, abs=1e-3)          # pad still at t 0.03
+    assert ev.relative_velocity[:2] == pytest.approx(-pad.velocity[:2], abs=1e-6)
+    assert np.linalg.norm(pad.velocity) == pytest.approx(0.25, abs=1e-6)
+    assert ev.relative_speed == pytest.approx(math.hypot(0.4, 0.25), abs=1e-3)
 
 
 def test_touchdown_off_the_pad_is_ground():
@@ -271,3 +274,24 @@ def test_hard_ground_lifts_the_sinking_sih_body_to_the_floor():
     assert tr.position[2] == 0.0 and tr.velocity[2] == 0.0 and s.below_ground == 1
     soft = sih.SihStandIn(load_scenario("default"), hard_ground=False)
     assert soft.truth(_hil(o, 0, 0, 0.12), 0.0).position[2] == pytest.approx(-0.12, abs=1e-3)
+
+
+def test_dequantiser_takes_the_1e7_deg_steps_out():
+    """A 1 m/s diagonal climb sampled at 100 Hz with positions rounded to 1.1 cm and
+    velocities to 1 cm/s (HIL_STATE_QUATERNION's resolution): raw 100 Hz differences are
+    off by ~0.5 m/s, the filtered ones by a few cm/s; the position error under 2 mm."""
+    f = sih.Dequantiser()
+    t = np.arange(400) * 0.01
+    p_true = np.stack([0.6 * t, 0.6 * t + 0.3 * np.sin(t), 0.5 * t], axis=1)
+    v_true = np.stack([0.6 + 0 * t, 0.6 + 0.3 * np.cos(t), 0.5 + 0 * t], axis=1)
+    q = 0.0111
+    p_raw = np.round(p_true / q) * q
+    v_raw = np.round(v_true * 100) / 100
+    p_f = np.array([f(tk, pk, vk) for tk, pk, vk in zip(t, p_raw, v_raw)])
+    err = np.abs(p_f - p_true)[100:]
+    assert err.max() < 0.002
+    v_err_raw = np.abs(np.diff(p_raw, axis=0) / 0.01 - v_true[1:])[100:].max()
+    v_err_f = np.abs(np.diff(p_f, axis=0) / 0.01 - v_true[1:])[100:].max()
+    assert v_err_raw > 0.4 and v_err_f < 0.1
+    # a 10 cm teleport resets instead of gliding over
+    assert f(4.01, p_true[-1] + [0.1, 0, 0], v_true[-1]) == pytest.approx(p_true[-1] + [0.1, 0, 0])

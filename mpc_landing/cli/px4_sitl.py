@@ -63,7 +63,8 @@ def vehicle_overrides(v: dict = PX4_SIH_VEHICLE) -> dict[str, list[str]]:
     }
 
 
-# Freshness timeouts relaxed to 0.3 s at every hop (issue 8: the shipped 0.1 s, measured
+# Freshness timeouts relaxed to 0.3 s at every hop, guidance's pose_timeout (failsafe descent)
+# to 0.6 s (measured here: the mocap stamp's age at arrival p99 0.22 s, max 0.25 s) (issue 8: the shipped 0.1 s, measured
 # from the mocap stamp, starve the pipeline in real time on a loaded machine). Another
 # developer ("bridge") reworks freshness; with --shipped-timeouts the profile keeps the
 # shipped values.
@@ -71,7 +72,8 @@ RELAXED_TIMEOUT_S = 0.3
 
 
 def timeout_overrides(t: float = RELAXED_TIMEOUT_S) -> dict[str, list[str]]:
-    return {"guidance": [f"stale_timeout_s:={t}", f"target_timeout_s:={t}"],
+    return {"guidance": [f"stale_timeout_s:={t}", f"target_timeout_s:={t}",
+                         f"guidance.pose_timeout:={2 * t}"],
             "mpc_controller": [f"stale_timeout_s:={t}", f"mpc.failsafe.stale_timeout_s:={t}"],
             "px4_bridge": [f"stale_timeout_s:={t}"],
             "mocap_bridge": [f"mocap.max_age:={t}"]}

@@ -215,7 +215,7 @@ class SihBridge(Node):
         fid = self.frame_id
         self.pub_mocap["uav"].publish(conv.pose_to_msg(PoseSample(t, p_mocap, q_mocap), fid))
         self.pub_mocap["platform"].publish(conv.pose_to_msg(
-            PoseSample(t, pad.position, pad.q_map_pad), fid))
+            PoseSample(t, *self.standin.mocap(pad)), fid))
         self.pub_uav_pose.publish(conv.pose_to_msg(
             PoseSample(t, truth.position, truth.q_map_flu), fid))
         self.pub_uav_twist.publish(conv.twist_to_msg(

@@ -180,6 +180,34 @@ def odometry_fields(position_map, q_map_flu, time_usec: int) -> dict:
                 reset_counter=0, estimator_type=MAV_ESTIMATOR_TYPE_VISION, quality=100)
 
 
+class Dequantiser:
+    """A complementary filter that takes the 1e-7 deg (1.1 cm north, 0.75 cm east here)
+    steps out of HIL_STATE_QUATERNION's position with its velocity (exact to 1 cm/s): the
+    position is predicted with the mean velocity over the interval and pulled towards the
+    measurement with ``gain`` per sample. Differenced at 100 Hz the raw steps read as
+    ~1 m/s of velocity noise; after the filter the position error is about 1 mm. A
+    measurement more than ``reset_m`` from the prediction (a restart, a teleport) resets."""
+
+    def __init__(self, gain: float = 0.1, reset_m: float = 0.05):
+        if not 0.0 < gain <= 1.0:
+            raise ValueError(f"gain: expected in (0, 1], got {gain}")
+        self.gain, self.reset_m = float(gain), float(reset_m)
+        self._p: np.ndarray | None = None
+        self._v: np.ndarray | None = None
+        self._t: float | None = None
+
+    def __call__(self, t: float, p_meas: np.ndarray, v: np.ndarray) -> np.ndarray:
+        p_meas, v = np.asarray(p_meas, dtype=float), np.asarray(v, dtype=float)
+        if self._p is None or t <= self._t:
+            p = p_meas.copy() if self._p is None else self._p
+        else:
+            pred = self._p + 0.5 * (self._v + v) * (t - self._t)
+            p = (p_meas.copy() if np.linalg.norm(p_meas - pred) > self.reset_m
+                 else pred + self.gain * (p_meas - pred))
+        self._p, self._v, self._t = p, v, float(t)
+        return p.copy()
+
+
 class SampleClock:
     """Stamps for samples taken on PX4's clock, on the receiver's clock.
 
@@ -282,6 +310,7 @@ class SihStandIn:
         self.att_std_rad = math.radians(att_std_deg)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.hard_ground = bool(hard_ground)
+        self.dequantise = Dequantiser()
         self.below_ground = 0            # truth samples lifted to the floor
         self.t_start: float | None = None    # pad clock zero [s; caller's clock]
         self.t_takeoff: float | None = None
@@ -310,6 +339,8 @@ class SihStandIn:
         """HIL_STATE_QUATERNION at ``t`` -> truth in ``map``; updates take-off, tilt and
         touchdown bookkeeping (:meth:`_judge`)."""
         truth = hil_state_to_truth(msg, t, self.origin, self.map_offset)
+        truth = dataclasses.replace(truth, position=self.dequantise(t, truth.position,
+                                                                     truth.velocity))
         if self.hard_ground and truth.position[2] < 0.0:
             self.below_ground += 1
             p, v = truth.position.copy(), truth.velocity.copy()
@@ -319,11 +350,12 @@ class SihStandIn:
         self._last = truth
         return truth
 
-    def mocap(self, truth: UavTruth) -> tuple[np.ndarray, np.ndarray]:
-        """The mocap's measurement of ``truth``: (position [m; map], q FLU -> map) with
-        Gaussian noise (position per axis, attitude a small random rotation)."""
+    def mocap(self, truth: UavTruth | PadPose) -> tuple[np.ndarray, np.ndarray]:
+        """The mocap's measurement of the UAV's or the pad's truth: (position [m; map], q
+        body -> map) with Gaussian noise (position per axis, attitude a small random
+        rotation): a real system never repeats a pose bit for bit, even at rest."""
         p = truth.position + (self.rng.normal(0.0, self.pos_std_m, 3) if self.pos_std_m else 0.0)
-        q = truth.q_map_flu
+        q = truth.q_map_flu if isinstance(truth, UavTruth) else truth.q_map_pad
         if self.att_std_rad:
             rv = self.rng.normal(0.0, self.att_std_rad, 3)
             q = frames.quat_multiply(q, frames.quat_from_euler(*rv))
