@@ -4,7 +4,8 @@ The flight (``test_px4_sitl_lands_on_the_pad``) runs only when ``PX4_SITL_BUILD`
 PX4 SITL build (``scripts/build_px4_sitl.sh SRC BUILD``, docs/px4_sitl.md); it flies
 ``mpc-landing run --profile px4_sitl`` in real time (~1-2 min) and asserts a landing on the
 pad judged against the stand-in's truth. Optional: ``PX4_SITL_SCENARIO`` (default
-``default``, a 0.25 m/s line) and ``PX4_SITL_SPEED`` [m/s].
+``default``, a 0.25 m/s line), ``PX4_SITL_SPEED`` [m/s] and ``PX4_SITL_STALE_TIMEOUT`` [s]
+(the profile's freshness timeouts, default 0.3).
 """
 
 import json
@@ -37,14 +38,17 @@ def test_profile_overrides_name_declared_parameters():
     assert "mpc.hover_thrust:=0.49" in over["mpc_controller"]
     assert "platform_speed:=0.5" in over["sih_bridge"]
     assert "stale_timeout_s:=0.3" in over["px4_bridge"]
-    shipped = px4_sitl.profile_overrides("default", None, relaxed_timeouts=False)
+    assert "guidance.pose_timeout:=0.6" in over["guidance"]
+    shipped = px4_sitl.profile_overrides("default", None, stale_timeout_s=None)
     assert not any(i.startswith("stale_timeout_s") for i in shipped["px4_bridge"])
     assert not any(i.startswith("platform_speed") for i in shipped["sih_bridge"])
 
 
-def test_profile_overrides_refuse_a_bad_scenario():
+def test_profile_overrides_refuse_a_bad_scenario_or_timeout():
     with pytest.raises(ValueError, match="no-such"):
         px4_sitl.profile_overrides("no-such", None)
+    with pytest.raises(ValueError, match="stale timeout"):
+        px4_sitl.profile_overrides("default", None, stale_timeout_s=3.0)
 
 
 def test_px4_build_dir_says_what_is_missing(tmp_path, monkeypatch):
@@ -83,6 +87,7 @@ def test_run_without_a_build_fails_with_exit_2(monkeypatch):
 def test_px4_sitl_lands_on_the_pad(tmp_path):
     exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
     cmd = [str(exe), "run", "--profile", "px4_sitl", "--time-limit", "240",
+           "--stale-timeout", os.environ.get("PX4_SITL_STALE_TIMEOUT", "0.3"),
            "--scenario", os.environ.get("PX4_SITL_SCENARIO", "default")]
     if os.environ.get("PX4_SITL_SPEED"):
         cmd += ["--platform-speed", os.environ["PX4_SITL_SPEED"]]

@@ -258,10 +258,11 @@ def test_sample_clock_removes_arrival_jitter():
 
 
 def test_sample_clock_follows_a_slow_source_and_re_anchors_after_a_stall():
-    clock = sih.SampleClock(creep=0.05, reset_s=0.25)
-    # PX4 at 0.97x real time: the delay grows 3 % per second; the creep follows it.
+    clock = sih.SampleClock()
+    # PX4 at 0.97x real time: the delay grows 3 % per second; the offset follows it,
+    # 0.03 / (100 * 0.02) = 15 ms behind.
     ts = [clock.stamp(0.97 * k * 0.01, 5.0 + k * 0.01) for k in range(1000)]
-    assert 5.0 + 999 * 0.01 - ts[-1] < 0.01
+    assert 5.0 + 999 * 0.01 - ts[-1] == pytest.approx(0.015, abs=0.003)
     # a 1 s stall of PX4's clock relative to the wall: re-anchored, not 1 s stale
     t = clock.stamp(0.97 * 9.99 + 0.01, 5.0 + 9.99 + 1.0)
     assert clock.resets == 1 and t == pytest.approx(5.0 + 9.99 + 1.0)

@@ -130,8 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "scenario's path [m/s] (default: the scenario's)")
     r.add_argument("--settle", type=float, default=10.0, help="px4_sitl: mocap fed to EKF2 "
                    "this long before the take-off request [s] (default 10; PX4 needs >= 8)")
-    r.add_argument("--shipped-timeouts", action="store_true", help="px4_sitl: keep the "
-                   "shipped 0.1 s freshness timeouts (default: relaxed to 0.3 s)")
+    r.add_argument("--stale-timeout", type=float, default=0.3, help="px4_sitl: freshness "
+                   "timeout of every hop [s] (guidance's failsafe pose_timeout twice that); "
+                   "0 keeps the shipped 0.1 s (default 0.3)")
     r.add_argument("--mavlink-send-port", type=_udp_port, default=14540,
                    help="sim_mavlink: UDP port the peer sends to, where px4_bridge listens "
                    "(default 14540, PX4 SITL's)")

@@ -66,8 +66,8 @@ def vehicle_overrides(v: dict = PX4_SIH_VEHICLE) -> dict[str, list[str]]:
 # Freshness timeouts relaxed to 0.3 s at every hop, guidance's pose_timeout (failsafe descent)
 # to 0.6 s (measured here: the mocap stamp's age at arrival p99 0.22 s, max 0.25 s) (issue 8: the shipped 0.1 s, measured
 # from the mocap stamp, starve the pipeline in real time on a loaded machine). Another
-# developer ("bridge") reworks freshness; with --shipped-timeouts the profile keeps the
-# shipped values.
+# developer ("bridge") reworks freshness; --stale-timeout S sets another value, 0 keeps the
+# shipped ones.
 RELAXED_TIMEOUT_S = 0.3
 
 
@@ -88,9 +88,10 @@ def merge(*dicts: dict[str, list[str]]) -> dict[str, list[str]]:
 
 
 def profile_overrides(scenario: str, platform_speed: float | None,
-                      relaxed_timeouts: bool = True) -> dict[str, list[str]]:
+                      stale_timeout_s: float | None = RELAXED_TIMEOUT_S) -> dict[str, list[str]]:
     """Every override the px4_sitl profile sets: the stand-in's pad, guidance waiting for
-    the take-off request, px4_bridge on PX4's offboard port, the vehicle, the timeouts."""
+    the take-off request, px4_bridge on PX4's offboard port, the vehicle, the timeouts
+    (``stale_timeout_s`` at every hop, None: the shipped ones)."""
     from mpc_landing.core.sim.scenarios import load_scenario
 
     load_scenario(scenario)             # fails here, naming the key, if the file is bad
@@ -102,8 +103,10 @@ def profile_overrides(scenario: str, platform_speed: float | None,
             "px4_bridge": [f"url:=udpin:127.0.0.1:{orch.MAVLINK_SEND_PORT}",
                            "target_system:=1", "target_component:=1"]}
     parts = [base, vehicle_overrides()]
-    if relaxed_timeouts:
-        parts.append(timeout_overrides())
+    if stale_timeout_s is not None:
+        if not 0.005 <= stale_timeout_s <= 1.0:
+            raise ValueError(f"stale timeout: expected in [0.005, 1] s, got {stale_timeout_s}")
+        parts.append(timeout_overrides(stale_timeout_s))
     return merge(*parts)
 
 
@@ -231,8 +234,8 @@ def run(args) -> int:
 
     build = px4_build_dir(getattr(args, "px4_build", None))
     speed = getattr(args, "platform_speed", None)
-    overrides = profile_overrides(args.scenario, speed,
-                                  not getattr(args, "shipped_timeouts", False))
+    timeout = getattr(args, "stale_timeout", RELAXED_TIMEOUT_S)
+    overrides = profile_overrides(args.scenario, speed, timeout if timeout else None)
     settle_s = float(getattr(args, "settle", SETTLE_S))
     nodes = [start_px4(build)]
     monitor = None

@@ -214,18 +214,20 @@ class SampleClock:
     SIH's truth carries no time; it is sent in the same MAVLink loop as HIL_ACTUATOR_CONTROLS,
     whose ``time_usec`` is PX4's (lockstep) time. Arrival times jitter by tens of ms on a
     loaded machine (bursts, a late poll), which reads as 5-10 cm position "jumps" at 1 m/s;
-    PX4's time does not. So a sample is stamped ``source + offset``, the offset tracking the
-    smallest transport delay seen (``arrival - source``): it drops at once to a smaller one
-    and creeps up by at most ``creep`` [s per s] (PX4 running slower than the wall clock),
-    and re-anchors when the delay exceeds it by ``reset_s`` (PX4 stalled, restarted). A stamp
-    is never after its arrival and never before the previous stamp. Times in seconds."""
+    PX4's time does not. So a sample is stamped ``source + offset``, the offset following
+    the transport delay ``arrival - source`` as a soft minimum: towards a smaller delay with
+    ``down`` per sample, towards a larger one with ``up`` (PX4's lockstep clock running
+    slower than the wall clock makes the delay grow; at 0.97x real time and 100 Hz the
+    stamps then trail by 0.03 / (100 up) = 15 ms). It re-anchors when the delay exceeds the
+    offset by ``reset_s`` (PX4 stalled, restarted). A stamp is never after its arrival and
+    never before the previous stamp. Times in seconds."""
 
-    def __init__(self, creep: float = 0.05, reset_s: float = 0.25):
-        if not (creep >= 0.0 and reset_s > 0.0):
-            raise ValueError(f"creep >= 0 and reset_s > 0 expected, got {creep}, {reset_s}")
-        self.creep, self.reset_s = float(creep), float(reset_s)
+    def __init__(self, down: float = 0.5, up: float = 0.02, reset_s: float = 0.25):
+        if not (0.0 < up <= down <= 1.0 and reset_s > 0.0):
+            raise ValueError(f"0 < up <= down <= 1 and reset_s > 0 expected, got {up}, "
+                             f"{down}, {reset_s}")
+        self.down, self.up, self.reset_s = float(down), float(up), float(reset_s)
         self.offset: float | None = None
-        self._last_arrival: float | None = None
         self._last_stamp: float | None = None
         self.resets = 0
 
@@ -236,9 +238,8 @@ class SampleClock:
                 self.resets += 1
             self.offset = delay
         else:
-            dt = max(0.0, arrival_s - self._last_arrival)
-            self.offset = min(delay, self.offset + self.creep * dt)
-        self._last_arrival = arrival_s
+            err = delay - self.offset
+            self.offset += (self.down if err < 0.0 else self.up) * err
         t = min(source_s + self.offset, arrival_s)
         if self._last_stamp is not None:
             t = max(t, self._last_stamp)
