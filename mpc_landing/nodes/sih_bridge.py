@@ -136,6 +136,7 @@ class SihBridge(Node):
         self._touchdowns_sent = 0
         self.clock = sih.SampleClock()
         self._px4_time: tuple[float, float] | None = None   # (PX4 time, steady arrival) [s]
+        self._last_source: float | None = None
         self.create_timer(POLL_PERIOD_S, self._poll, clock=self._steady)
         self.create_timer(1.0, self._ask_rate, clock=self._steady)
         self.create_timer(p["diagnostics_period_s"], self._report, clock=self._steady)
@@ -196,7 +197,15 @@ class SihBridge(Node):
         if self._px4_time is None or self._steady_s() - self._px4_time[1] > 0.1:
             self.counts["stamped_on_arrival"] += 1
             return now
-        return self.clock.stamp(self._px4_time[0], now)
+        # HIL_ACTUATOR_CONTROLS comes at ~120 Hz, the truth at 100 Hz: when no newer one
+        # came since the previous sample (a backlog read at once), step the source time by
+        # half the requested period rather than give two samples one time.
+        source = self._px4_time[0]
+        if self._last_source is not None and source < self._last_source + 0.5 / self.rate_hz:
+            source = self._last_source + 0.5 / self.rate_hz
+            self.counts["source_time_stepped"] += 1
+        self._last_source = source
+        return self.clock.stamp(source, now)
 
     # --- truth -> topics ----------------------------------------------------------------
     def _on_truth(self, msg) -> None:
