@@ -263,23 +263,24 @@ def test_sample_clock_follows_a_slow_source_and_re_anchors_after_a_stall():
     # 0.03 / (100 * 0.02) = 15 ms behind.
     ts = [clock.stamp(0.97 * k * 0.01, 5.0 + k * 0.01) for k in range(1000)]
     assert 5.0 + 999 * 0.01 - ts[-1] == pytest.approx(0.015, abs=0.003)
-    # PX4's clock stalls 1 s against the wall and goes on: re-anchored after hold_s
-    src0, arr0 = 0.97 * 9.99, 5.0 + 9.99 + 1.0
-    ts = [clock.stamp(src0 + k * 0.01, arr0 + k * 0.01) for k in range(1, 120)]
-    assert clock.resets == 1
-    assert ts[-1] == pytest.approx(arr0 + 119 * 0.01, abs=0.01)
+    # a 1 s stall of PX4's clock relative to the wall: re-anchored, not 1 s stale
+    t = clock.stamp(0.97 * 9.99 + 0.01, 5.0 + 9.99 + 1.0)
+    assert clock.resets == 1 and t == pytest.approx(5.0 + 9.99 + 1.0)
 
 
 def test_sample_clock_keeps_the_spacing_of_a_backlog():
-    """The receiver stalls 0.3 s, then reads the 30 samples waiting at once: they keep PX4's
-    10 ms spacing (the old ones are old), no re-anchoring onto the one arrival time."""
+    """The receiver stalls 0.3 s, then reads the 30 samples waiting at once and observes the
+    newest: they keep PX4's 10 ms spacing (the old ones are old), nothing re-anchors."""
     clock = sih.SampleClock()
     for k in range(100):
         clock.stamp(k * 0.01, 50.0 + k * 0.01 + 0.003)
-    burst = [clock.stamp(k * 0.01, 50.0 + 1.30 + 0.003) for k in range(100, 130)]
+    arrival = 50.0 + 1.30 + 0.003
+    clock.observe(129 * 0.01, arrival)
+    burst = [clock.stamp(k * 0.01, arrival, observe=False) for k in range(100, 130)]
     assert np.diff(burst) == pytest.approx([0.01] * 29, abs=1e-6)
     assert clock.resets == 0
-    assert 50.0 + 1.303 - burst[0] == pytest.approx(0.3, abs=0.01)
+    assert arrival - burst[0] == pytest.approx(0.29, abs=0.01)
+    assert arrival - burst[-1] == pytest.approx(0.01, abs=0.002)   # sampled 10 ms before
 
 
 def test_hard_ground_lifts_the_sinking_sih_body_to_the_floor():
