@@ -268,6 +268,15 @@ def test_sample_clock_follows_a_slow_source_and_re_anchors_after_a_stall():
     assert clock.resets == 1 and t == pytest.approx(5.0 + 9.99 + 1.0)
 
 
+def test_sample_clock_stamps_stay_in_order_when_arrival_stamps_mix_in():
+    clock = sih.SampleClock()
+    a = clock.stamp(0.0, 10.3)                  # offset 10.3
+    b = clock.arrival(10.2)                    # no source time: its arrival, but not earlier
+    c = clock.stamp(0.01, 10.31)
+    assert a == b == pytest.approx(10.3) and c == pytest.approx(10.31)
+    assert clock.arrival(10.5) == 10.5 and clock.stamp(0.02, 10.51) == pytest.approx(10.5)
+
+
 def test_sample_clock_keeps_the_spacing_of_a_backlog():
     """The receiver stalls 0.3 s, then reads the 30 samples waiting at once and observes the
     newest: they keep PX4's 10 ms spacing (the old ones are old), nothing re-anchors."""

@@ -197,7 +197,7 @@ class SihBridge(Node):
         for msg, source in got:
             if source is None:
                 self.counts["stamped_on_arrival"] += 1
-                self._on_truth(msg, now)
+                self._on_truth(msg, self.clock.arrival(now))
             else:
                 self._on_truth(msg, self.clock.stamp(source, now, observe=False))
 

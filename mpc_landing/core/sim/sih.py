@@ -256,6 +256,13 @@ class SampleClock:
                 self.offset += min(self.up * err, self.creep * dt)
         self._last_arrival = arrival_s
 
+    def arrival(self, arrival_s: float) -> float:
+        """The stamp of a sample without a source time: its arrival, never before the
+        previous stamp (the two kinds of stamps may mix: they stay in order)."""
+        t = arrival_s if self._last_stamp is None else max(arrival_s, self._last_stamp)
+        self._last_stamp = t
+        return t
+
     def stamp(self, source_s: float, arrival_s: float, observe: bool = True) -> float:
         """The sample's stamp; ``observe``: update the offset from it first."""
         if observe or self.offset is None:
