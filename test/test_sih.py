@@ -268,6 +268,15 @@ def test_sample_clock_follows_a_slow_source_and_re_anchors_after_a_stall():
     assert clock.resets == 1 and t == pytest.approx(5.0 + 9.99 + 1.0)
 
 
+def test_sample_clock_follows_a_lockstep_clock_at_0p9_real_time():
+    """Under load PX4's lockstep clock ran ~0.9x real time: the stamps trail the arrivals by
+    0.1 / (100 * 0.02) = 50 ms, not by the re-anchoring threshold (stale at every hop)."""
+    clock = sih.SampleClock()
+    ts = [clock.stamp(0.9 * k * 0.01, 5.0 + k * 0.01) for k in range(1000)]
+    assert 5.0 + 999 * 0.01 - ts[-1] == pytest.approx(0.05, abs=0.01)
+    assert clock.resets == 0
+
+
 def test_sample_clock_stamps_stay_in_order_when_arrival_stamps_mix_in():
     clock = sih.SampleClock()
     a = clock.stamp(0.0, 10.3)                  # offset 10.3

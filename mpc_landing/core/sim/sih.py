@@ -219,8 +219,9 @@ class SampleClock:
     source`` as a soft minimum (:meth:`observe`): towards a smaller delay with ``down``,
     towards a larger one with ``up`` but at most ``creep`` seconds per second of arrival
     time (PX4's lockstep clock running slower than the wall clock makes the delay grow; at
-    0.97x real time and 100 Hz the stamps trail by 0.03 / (100 up) = 15 ms), re-anchored at
-    once when the delay exceeds it by ``reset_s`` (PX4 stalled or restarted).
+    0.97x real time and 100 Hz the stamps trail by 0.03 / (100 up) = 15 ms; a cap of 0.1 s/s
+    left them 0.25 s behind at the 0.9x seen under load), re-anchored at once when the delay
+    exceeds it by ``reset_s`` (PX4 stalled or restarted).
 
     The receiver observes only the newest sample of what it read at once: a backlog read
     after the receiver itself stalled then keeps PX4's spacing (its old samples are merely
@@ -228,7 +229,7 @@ class SampleClock:
     arrival time. Times in seconds."""
 
     def __init__(self, down: float = 0.5, up: float = 0.02, reset_s: float = 0.25,
-                 creep: float = 0.1):
+                 creep: float = 2.0):
         if not (0.0 < up <= down <= 1.0 and reset_s > 0.0 and creep >= 0.0):
             raise ValueError(f"0 < up <= down <= 1, reset_s > 0, creep >= 0 expected, got "
                              f"{up}, {down}, {reset_s}, {creep}")
