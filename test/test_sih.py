@@ -268,39 +268,6 @@ def test_sample_clock_follows_a_slow_source_and_re_anchors_after_a_stall():
     assert clock.resets == 1 and t == pytest.approx(5.0 + 9.99 + 1.0)
 
 
-def test_sample_clock_follows_a_lockstep_clock_at_0p9_real_time():
-    """Under load PX4's lockstep clock ran ~0.9x real time: the stamps trail the arrivals by
-    0.1 / (100 * 0.02) = 50 ms, not by the re-anchoring threshold (stale at every hop)."""
-    clock = sih.SampleClock()
-    ts = [clock.stamp(0.9 * k * 0.01, 5.0 + k * 0.01) for k in range(1000)]
-    assert 5.0 + 999 * 0.01 - ts[-1] == pytest.approx(0.05, abs=0.01)
-    assert clock.resets == 0
-
-
-def test_sample_clock_stamps_stay_in_order_when_arrival_stamps_mix_in():
-    clock = sih.SampleClock()
-    a = clock.stamp(0.0, 10.3)                  # offset 10.3
-    b = clock.arrival(10.2)                    # no source time: its arrival, but not earlier
-    c = clock.stamp(0.01, 10.31)
-    assert a == b == pytest.approx(10.3) and c == pytest.approx(10.31)
-    assert clock.arrival(10.5) == 10.5 and clock.stamp(0.02, 10.51) == pytest.approx(10.5)
-
-
-def test_sample_clock_keeps_the_spacing_of_a_backlog():
-    """The receiver stalls 0.3 s, then reads the 30 samples waiting at once and observes the
-    newest: they keep PX4's 10 ms spacing (the old ones are old), nothing re-anchors."""
-    clock = sih.SampleClock()
-    for k in range(100):
-        clock.stamp(k * 0.01, 50.0 + k * 0.01 + 0.003)
-    arrival = 50.0 + 1.30 + 0.003
-    clock.observe(129 * 0.01, arrival)
-    burst = [clock.stamp(k * 0.01, arrival, observe=False) for k in range(100, 130)]
-    assert np.diff(burst) == pytest.approx([0.01] * 29, abs=1e-6)
-    assert clock.resets == 0
-    assert arrival - burst[0] == pytest.approx(0.29, abs=0.01)
-    assert arrival - burst[-1] == pytest.approx(0.01, abs=0.002)   # sampled 10 ms before
-
-
 def test_hard_ground_lifts_the_sinking_sih_body_to_the_floor():
     s = sih.SihStandIn(load_scenario("default"))
     o = s.origin

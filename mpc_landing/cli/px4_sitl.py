@@ -45,10 +45,9 @@ SETTLE_S = 10.0
 # until that lands they are the profile's own overrides, here and nowhere else.
 # Fitted from a SIH flight (PX4.md, "The attitude loop the MPC meets"): hover thrust 0.49,
 # attitude setpoint -> PX4 attitude: first-order tau 0.13-0.16 s after 0.13-0.15 s of dead
-# time; SIH's body origin is at ground contact (gear height 0), so the downward camera sits
-# above it (5 cm: on the pad with the camera at the pad's height it would not see it).
+# time; SIH's body origin is at ground contact (gear height 0).
 PX4_SIH_VEHICLE = {"hover_thrust": 0.49, "tau_attitude_s": 0.15, "input_delay_s": 0.15,
-                   "gear_height_m": 0.0, "camera_offset_m": [0.0, 0.0, 0.05]}
+                   "gear_height_m": 0.0}
 
 
 def vehicle_overrides(v: dict = PX4_SIH_VEHICLE) -> dict[str, list[str]]:
@@ -61,7 +60,6 @@ def vehicle_overrides(v: dict = PX4_SIH_VEHICLE) -> dict[str, list[str]]:
                            f"mpc.failsafe.input_delay_s:={v['input_delay_s']}"],
         "px4_bridge": [f"hover_thrust:={v['hover_thrust']}"],
         "guidance": [f"guidance.gear_height:={v['gear_height_m']}"],
-        "mocap_bridge": [f"camera.camera_offset:={list(v['camera_offset_m'])}"],
     }
 
 

@@ -166,17 +166,14 @@ class SihBridge(Node):
         self.counts["rate_requests"] += 1
 
     def _poll(self) -> None:
-        """Read what is waiting (at most 200 datagrams); stamp the truth samples of this
-        read together, the clock observing only the newest (:class:`sih.SampleClock`)."""
-        got = []                                 # (msg, PX4 source time [s] or None)
         for _ in range(200):
             try:
                 data = self.sock.recv(65535)
             except (BlockingIOError, InterruptedError):
-                break
+                return
             except OSError:
                 self.counts["recv_errors"] += 1
-                break
+                return
             try:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception:                   # pymavlink raises its own MAVError
@@ -188,39 +185,31 @@ class SihBridge(Node):
                 if mid == sih.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
                     self._px4_time = (msg.time_usec * 1e-6, self._steady_s())
                 elif mid == sih.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
-                    got.append((msg, self._source_time()))
-        if not got:
-            return
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if got[-1][1] is not None:
-            self.clock.observe(got[-1][1], now)
-        for msg, source in got:
-            if source is None:
-                self.counts["stamped_on_arrival"] += 1
-                self._on_truth(msg, self.clock.arrival(now))
-            else:
-                self._on_truth(msg, self.clock.stamp(source, now, observe=False))
+                    self._on_truth(msg)
 
     def _steady_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
-    def _source_time(self) -> float | None:
-        """PX4's time of the newest HIL_ACTUATOR_CONTROLS (same MAVLink loop as the truth)
-        [s]; None when none came within the last 0.1 s. It comes at ~120 Hz, the truth at
-        100 Hz: when no newer one came since the previous sample, the source time steps by
-        half the requested period rather than give two samples one time."""
+    def _stamp(self, now: float) -> float:
+        """The sample's time on the node clock: PX4's time of the newest
+        HIL_ACTUATOR_CONTROLS (same MAVLink loop) through :class:`sih.SampleClock`; the
+        arrival time when none came within the last 0.1 s."""
         if self._px4_time is None or self._steady_s() - self._px4_time[1] > 0.1:
-            return None
+            self.counts["stamped_on_arrival"] += 1
+            return now
+        # HIL_ACTUATOR_CONTROLS comes at ~120 Hz, the truth at 100 Hz: when no newer one
+        # came since the previous sample (a backlog read at once), step the source time by
+        # half the requested period rather than give two samples one time.
         source = self._px4_time[0]
         if self._last_source is not None and source < self._last_source + 0.5 / self.rate_hz:
             source = self._last_source + 0.5 / self.rate_hz
             self.counts["source_time_stepped"] += 1
         self._last_source = source
-        return source
+        return self.clock.stamp(source, now)
 
     # --- truth -> topics ----------------------------------------------------------------
-    def _on_truth(self, msg, t: float) -> None:
-        """One truth sample stamped ``t`` [s; node clock] -> topics and ODOMETRY."""
+    def _on_truth(self, msg) -> None:
+        t = self._stamp(self.get_clock().now().nanoseconds * 1e-9)
         self._rate_window.append(self._steady_s())
         try:
             truth = self.standin.truth(msg, t)

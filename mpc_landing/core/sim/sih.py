@@ -214,60 +214,32 @@ class SampleClock:
     SIH's truth carries no time; it is sent in the same MAVLink loop as HIL_ACTUATOR_CONTROLS,
     whose ``time_usec`` is PX4's (lockstep) time. Arrival times jitter by tens of ms on a
     loaded machine (bursts, a late poll), which reads as 5-10 cm position "jumps" at 1 m/s;
-    PX4's time does not. So a sample is stamped ``source + offset`` (never after its arrival,
-    never before the previous stamp), the offset following the transport delay ``arrival -
-    source`` as a soft minimum (:meth:`observe`): towards a smaller delay with ``down``,
-    towards a larger one with ``up`` but at most ``creep`` seconds per second of arrival
-    time (PX4's lockstep clock running slower than the wall clock makes the delay grow; at
-    0.97x real time and 100 Hz the stamps trail by 0.03 / (100 up) = 15 ms; a cap of 0.1 s/s
-    left them 0.25 s behind at the 0.9x seen under load), re-anchored at once when the delay
-    exceeds it by ``reset_s`` (PX4 stalled or restarted).
+    PX4's time does not. So a sample is stamped ``source + offset``, the offset following
+    the transport delay ``arrival - source`` as a soft minimum: towards a smaller delay with
+    ``down`` per sample, towards a larger one with ``up`` (PX4's lockstep clock running
+    slower than the wall clock makes the delay grow; at 0.97x real time and 100 Hz the
+    stamps then trail by 0.03 / (100 up) = 15 ms). It re-anchors when the delay exceeds the
+    offset by ``reset_s`` (PX4 stalled, restarted). A stamp is never after its arrival and
+    never before the previous stamp. Times in seconds."""
 
-    The receiver observes only the newest sample of what it read at once: a backlog read
-    after the receiver itself stalled then keeps PX4's spacing (its old samples are merely
-    old) instead of re-anchoring on its oldest sample and squeezing the rest onto one
-    arrival time. Times in seconds."""
-
-    def __init__(self, down: float = 0.5, up: float = 0.02, reset_s: float = 0.25,
-                 creep: float = 2.0):
-        if not (0.0 < up <= down <= 1.0 and reset_s > 0.0 and creep >= 0.0):
-            raise ValueError(f"0 < up <= down <= 1, reset_s > 0, creep >= 0 expected, got "
-                             f"{up}, {down}, {reset_s}, {creep}")
-        self.down, self.up = float(down), float(up)
-        self.reset_s, self.creep = float(reset_s), float(creep)
+    def __init__(self, down: float = 0.5, up: float = 0.02, reset_s: float = 0.25):
+        if not (0.0 < up <= down <= 1.0 and reset_s > 0.0):
+            raise ValueError(f"0 < up <= down <= 1 and reset_s > 0 expected, got {up}, "
+                             f"{down}, {reset_s}")
+        self.down, self.up, self.reset_s = float(down), float(up), float(reset_s)
         self.offset: float | None = None
-        self._last_arrival: float | None = None
         self._last_stamp: float | None = None
         self.resets = 0
 
-    def observe(self, source_s: float, arrival_s: float) -> None:
-        """Update the offset from one sample (the newest of a read)."""
+    def stamp(self, source_s: float, arrival_s: float) -> float:
         delay = arrival_s - source_s
-        if self.offset is None:
-            self.offset = delay
-        elif delay - self.offset > self.reset_s:
-            self.resets += 1
+        if self.offset is None or delay - self.offset > self.reset_s:
+            if self.offset is not None:
+                self.resets += 1
             self.offset = delay
         else:
             err = delay - self.offset
-            if err < 0.0:
-                self.offset += self.down * err
-            else:
-                dt = max(0.0, arrival_s - self._last_arrival)
-                self.offset += min(self.up * err, self.creep * dt)
-        self._last_arrival = arrival_s
-
-    def arrival(self, arrival_s: float) -> float:
-        """The stamp of a sample without a source time: its arrival, never before the
-        previous stamp (the two kinds of stamps may mix: they stay in order)."""
-        t = arrival_s if self._last_stamp is None else max(arrival_s, self._last_stamp)
-        self._last_stamp = t
-        return t
-
-    def stamp(self, source_s: float, arrival_s: float, observe: bool = True) -> float:
-        """The sample's stamp; ``observe``: update the offset from it first."""
-        if observe or self.offset is None:
-            self.observe(source_s, arrival_s)
+            self.offset += (self.down if err < 0.0 else self.up) * err
         t = min(source_s + self.offset, arrival_s)
         if self._last_stamp is not None:
             t = max(t, self._last_stamp)
