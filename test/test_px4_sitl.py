@@ -38,6 +38,7 @@ def test_profile_overrides_name_declared_parameters():
     assert "mpc.hover_thrust:=0.49" in over["mpc_controller"]
     assert "platform_speed:=0.5" in over["sih_bridge"]
     assert "stale_timeout_s:=0.3" in over["px4_bridge"]
+    assert "odometry.enabled:=false" in over["px4_bridge"]     # sih_bridge feeds EKF2
     assert "guidance.pose_timeout:=0.6" in over["guidance"]
     shipped = px4_sitl.profile_overrides("default", None, stale_timeout_s=None)
     assert not any(i.startswith("stale_timeout_s") for i in shipped["px4_bridge"])

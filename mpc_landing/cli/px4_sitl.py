@@ -100,8 +100,11 @@ def profile_overrides(scenario: str, platform_speed: float | None,
         standin.append(f"platform_speed:={float(platform_speed)}")
     base = {"sih_bridge": standin,
             "guidance": ["autostart:=false"],
+            # sih_bridge feeds EKF2 over SIH's display link: px4_bridge's own ODOMETRY
+            # forwarding (for hardware) would give EKF2 every pose twice.
             "px4_bridge": [f"url:=udpin:127.0.0.1:{orch.MAVLINK_SEND_PORT}",
-                           "target_system:=1", "target_component:=1"]}
+                           "target_system:=1", "target_component:=1",
+                           "odometry.enabled:=false"]}
     parts = [base, vehicle_overrides()]
     if stale_timeout_s is not None:
         if not 0.005 <= stale_timeout_s <= 1.0:
