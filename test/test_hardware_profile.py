@@ -18,6 +18,7 @@ def _inputs(rate_hz=100.0, age_s=0.01, pad=True, px4=GROUNDED, mode="IDLE", n=10
 
 def test_a_healthy_vehicle_has_no_problem_and_the_rate_is_measured():
     assert hardware.preflight_problems(_inputs()) == []
+    assert hardware.preflight_problems(_inputs(pad=False)) == []   # the camera finds it later
     assert hardware.mocap_rate_hz(_inputs(rate_hz=120.0).uav_stamps) == pytest.approx(120.0)
 
 
@@ -25,7 +26,6 @@ def test_a_healthy_vehicle_has_no_problem_and_the_rate_is_measured():
     ({"rate_hz": 0}, "no UAV pose"),
     ({"rate_hz": 20.0}, "UAV pose at 20.0 Hz, below 30 Hz"),
     ({"age_s": 0.5}, "UAV pose 0.50 s old"),
-    ({"pad": False}, "no pad pose"),
     ({"px4": None}, "no PX4 heartbeat"),
     ({"px4": Px4Status(known=False)}, "no PX4 heartbeat"),
     ({"px4": Px4Status(known=True, armed=True, mode="OFFBOARD", landed_state="IN_AIR")},

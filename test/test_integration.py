@@ -58,8 +58,13 @@ def fly_graph(scenario_name: str, sim_limit_s: float = 60.0) -> dict:
                  GuidanceNode(context=ctx, parameter_overrides=sim_time + guidance),
                  MpcController(context=ctx, parameter_overrides=sim_time)]
         probe = rclpy.create_node("probe", context=ctx)
-        modes, touchdowns = [], []
-        probe.create_subscription(String, "guidance/mode", lambda m: modes.append(m.data), latched_qos())
+        modes, mode_times, touchdowns = [], [], []
+
+        def on_mode(m):
+            modes.append(m.data)
+            mode_times.append(nodes[0].sim_time_ns * 1e-9)    # the plant's sim time [s]
+
+        probe.create_subscription(String, "guidance/mode", on_mode, latched_qos())
         probe.create_subscription(String, "sim/touchdown", lambda m: touchdowns.append(json.loads(m.data)),
                                   latched_qos())
         ex = SingleThreadedExecutor(context=ctx)
@@ -91,7 +96,8 @@ def fly_graph(scenario_name: str, sim_limit_s: float = 60.0) -> dict:
     td = [(round(d["t"], 2), round(math.hypot(*d["horizontal_offset"][:2]), 4)) for d in touchdowns]
     print(f"graph: touchdowns (t [s], offset [m]) {td}; {sim_s:.2f} s of sim time in "
           f"{wall_s:.2f} s wall ({sim_s / wall_s:.1f}x, not asserted); plant steps {steps}")
-    return {"modes": modes, "touchdowns": touchdowns, "counts": counts, "steps": steps}
+    return {"modes": modes, "mode_times": mode_times, "touchdowns": touchdowns,
+            "counts": counts, "steps": steps}
 
 
 def test_graph_lands_on_the_moving_pad(graph_run):
@@ -120,7 +126,10 @@ def test_graph_matches_the_ros_free_runner(graph_run):
     assert res.landed
     td = graph_run["touchdowns"][0]
     offset = (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5
-    assert abs(td["t"] - res.modes[-1][0]) < 1.0
+    # LANDED (motors off) against LANDED: within a second of sim time.
+    assert graph_run["modes"][-1] == "LANDED"
+    assert abs(graph_run["mode_times"][-1] - res.modes[-1][0]) < 1.0, (
+        graph_run["mode_times"][-1], res.modes[-1][0])
     # 3.3 cm apart with the robust flight default (its slower re-centring makes the touchdown
     # point more sensitive to the message timing); 0.1 cm with the former one.
     assert abs(offset - res.touchdown_error_m) < 0.04

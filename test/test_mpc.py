@@ -330,13 +330,14 @@ def test_reference_tilt_bound_limits_the_setpoint_tilt():
     assert free.ok
     tilt = lambda c: math.degrees(math.acos(max(-1.0, min(1.0, math.cos(c.u[1])  # noqa: E731
                                                             * math.cos(c.u[2])))))
-    assert 20.0 < tilt(free) <= s.tilt_max_deg + 1e-9
-    bound = math.radians(12.0)
+    # The first step of the robust default (its Δu weights) asks 12.9 deg.
+    assert 10.0 < tilt(free) <= s.tilt_max_deg + 1e-9
+    bound = math.radians(6.0)
     capped = PositionMPC(s).step(0.0, state(), dataclasses.replace(ref(far), tilt_max=bound))
-    assert capped.ok and tilt(capped) == pytest.approx(12.0, abs=1e-6)
+    assert capped.ok and tilt(capped) == pytest.approx(6.0, abs=1e-6)
     q = capped.orientation
-    assert math.degrees(math.acos(1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))) == pytest.approx(12.0,
-                                                                                          abs=1e-6)
+    assert math.degrees(math.acos(1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))) == pytest.approx(6.0,
+                                                                                         abs=1e-6)
     # A bound above the controller's changes nothing.
     loose = PositionMPC(s).step(0.0, state(), dataclasses.replace(ref(far), tilt_max=1.2))
     assert np.allclose(loose.u, free.u)

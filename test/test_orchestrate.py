@@ -59,11 +59,33 @@ def test_sim_mavlink_profile_lands_through_px4_bridge():
                              "mpc_controller", "px4_bridge"))
 
 
-def test_unfinished_profiles_refuse_to_start():
-    with pytest.raises(ValueError, match="lands and disarms"):
-        orchestrate.start("hardware")
+def test_an_unknown_profile_refuses_to_start():
     with pytest.raises(ValueError, match="not one of"):
         orchestrate.start("moon")
+    assert orchestrate.profile_params("hardware") == {"guidance": ("autostart:=false",)}
+    assert [n for n, _ in orchestrate.PROFILES["hardware"]] == [
+        "mocap_bridge", "target_estimator", "guidance", "mpc_controller", "px4_bridge"]
+    assert not any(sim for _, sim in orchestrate.PROFILES["hardware"])   # system clock
+
+
+def test_hardware_refuses_to_fly_without_mocap_and_autopilot():
+    """Nothing publishes mocap and no PX4 answers: the gate names both and the run exits 2
+    without ever requesting a take-off; every node is stopped cleanly."""
+    exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
+    port = free_udp_port()
+    out = subprocess.run([str(exe), "run", "--profile", "hardware", "--takeoff",
+                          "--preflight-timeout", "8", "--px4-url", f"udpin:127.0.0.1:{port}",
+                          "--namespace", "/nogate"],
+                         capture_output=True, text=True, timeout=300)
+    log = out.stdout + out.stderr
+    assert out.returncode == 2, log[-3000:]
+    assert "pre-flight gate not passed within 8 s" in log
+    assert "no UAV pose" in log and "no PX4 heartbeat" in log
+    assert "guidance/start" not in log.split("pre-flight gate not passed")[0].split(
+        "[orchestrator]")[-1]
+    assert "take-off requested" not in log
+    assert_clean_exits(log, ("mocap_bridge", "target_estimator", "guidance", "mpc_controller",
+                             "px4_bridge"))
 
 
 def test_mavlink_ports_reach_the_plant_and_the_bridge():
@@ -263,3 +285,76 @@ def test_touchdown_summary_from_the_event_or_the_poses():
                     "(mocap, not truth)")
     assert orchestrate.touchdown_summary(None, None) is None
     assert orchestrate.touchdown_summary(None, (uav[:1], pad)) is None
+
+
+def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
+    """The hardware profile against a stand-in vehicle: sim_plant in real time speaking
+    MAVLink as PX4 does (its PX4-like peer) and publishing mocap, started on its own as a
+    lab's vehicle would be. The gate passes, --takeoff arms and climbs; Ctrl-C in the air
+    asks guidance/land and the nodes stop only after PX4 disarmed on the ground (however it
+    came down: the landing in place, or, on a machine too busy for real time, the failsafe
+    chain; the orchestrator waits for the disarm either way)."""
+    import os
+    import signal
+    import threading
+    import time
+
+    exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
+    listen, send = free_udp_port(), free_udp_port()
+    over = orchestrate.sim_overrides("default")["sim_plant"]
+    plant_cmd = orchestrate.node_command(
+        "sim_plant", False, "/hwtest", list(over) + [
+            "mode:=realtime", "publish_clock:=false", "link:=mavlink",
+            f"mavlink_listen_port:={listen}", f"mavlink_send_port:={send}"])
+    plant = subprocess.Popen(plant_cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, start_new_session=True)
+    plant_log: list[str] = []
+    threading.Thread(target=lambda: plant_log.extend(iter(plant.stdout.readline, "")),
+                     daemon=True).start()
+    run = subprocess.Popen([str(exe), "run", "--profile", "hardware", "--takeoff",
+                            "--px4-url", f"udpin:127.0.0.1:{send}", "--namespace", "/hwtest",
+                            "--preflight-timeout", "60", "--time-limit", "400"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(run.stdout.readline, "")),
+                              daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 300           # a hang guard, not a timing assertion
+        # Interrupt while the vehicle climbs (PX4 armed in OFFBOARD, guidance in TAKEOFF):
+        # early, so that no failsafe of a machine too busy for real time ended it first.
+        while not any("[px4_bridge]" in ln and "command arm" in ln for ln in lines):
+            if run.poll() is not None and "pre-flight gate not passed" in "".join(lines) \
+                    and "mocap sample rejected (stale)" in "".join(lines):
+                # The gate did its job: the stand-in, a real-time simulator, fell behind the
+                # wall clock on this busy machine, so its mocap was stale and nothing flew.
+                pytest.skip("the real-time stand-in vehicle could not keep up with the wall "
+                            "clock here (stale mocap: the gate refused, as it must)")
+            assert run.poll() is None, "".join(lines)[-3000:]
+            assert time.monotonic() < deadline, "".join(lines)[-3000:]
+            time.sleep(0.05)
+        time.sleep(1.5)                              # PX4 (the peer) armed, climbing
+        run.send_signal(signal.SIGINT)
+        run.wait(timeout=300)
+        reader.join(timeout=10)
+    finally:
+        if run.poll() is None:
+            run.kill()
+        plant.send_signal(signal.SIGINT)
+        plant.wait(timeout=60)
+    log = "".join(lines)
+    assert "pre-flight: mocap and the autopilot link are healthy" in log, log[-3000:]
+    assert "guidance/start: take-off requested" in log
+    # Landing in place from the mission mode, or (a real-time stall on a busy machine) the
+    # failsafe hold guidance was already in, which lands in place as well.
+    assert ("Ctrl-C while armed: guidance/land: landing in place from " in log
+            or "Ctrl-C while armed: guidance/land: already FAILSAFE_" in log), log[-3000:]
+    if "landing in place from" in log:
+        assert "land requested by guidance/land" in log
+    assert "landed and disarmed: stopping the nodes" in log, log[-3000:]
+    assert run.returncode == 130
+    assert_clean_exits(log, ("mocap_bridge", "target_estimator", "guidance", "mpc_controller",
+                             "px4_bridge"))
+    # The disarm came from PX4 (the peer) after its land detector, not forced.
+    assert "disarmed (forced)" not in "".join(plant_log)

@@ -6,8 +6,9 @@ a real mocap system, with a pre-flight gate and a shutdown that lands first.
   the vehicle file (``--vehicle``) and the operator's params files give the rest.
 - Pre-flight gate (:func:`preflight_problems`): nothing is asked of the vehicle until, for
   ``HEALTHY_FOR_S`` in a row, the UAV's pose arrives at ``MIN_MOCAP_RATE_HZ`` or more and
-  is fresh, the pad's pose arrives, PX4's heartbeat is seen, PX4 is disarmed and on the
-  ground, and guidance is IDLE. If that does not happen within ``--preflight-timeout``, the
+  is fresh, PX4's heartbeat is seen, PX4 is disarmed and on the ground, and guidance is
+  IDLE. The pad is not required: ``platform/pose`` is the camera's detection, which the
+  search provides (its mocap track shows in mocap_bridge's diagnostics). If that does not happen within ``--preflight-timeout``, the
   run refuses, naming every problem, and stops the nodes (nothing was armed).
 - Take-off only with ``--takeoff`` (the orchestrator calls ``guidance/start`` once the gate
   passed); otherwise it says that the vehicle is ready and waits for the operator's call.
@@ -36,8 +37,8 @@ NODES = ("mocap_bridge", "target_estimator", "guidance", "mpc_controller", "px4_
 @dataclasses.dataclass(frozen=True)
 class GateInputs:
     """What the gate looks at. uav_stamps / pad_stamps: pose stamps of the last second or
-    so [s]; now: the node clock [s]; px4: a ``Px4Status`` or None (never heard); mode:
-    guidance/mode or None."""
+    so [s] (the pad's, the camera's detections, are reported, not required); now: the node
+    clock [s]; px4: a ``Px4Status`` or None (never heard); mode: guidance/mode or None."""
 
     uav_stamps: tuple
     pad_stamps: tuple
@@ -70,8 +71,6 @@ def preflight_problems(g: GateInputs) -> list[str]:
         if age > MAX_MOCAP_AGE_S:
             problems.append(f"UAV pose {age:.2f} s old (> {MAX_MOCAP_AGE_S:g} s): mocap "
                             "stalled, or the mocap PC's and the companion's clocks differ")
-    if not g.pad_stamps:
-        problems.append("no pad pose (platform/pose): is the pad's rigid body tracked?")
     px4 = g.px4
     if px4 is None or not px4.known:
         problems.append("no PX4 heartbeat (px4/state): check px4_bridge's url and the link")

@@ -187,8 +187,17 @@ def build_parser() -> argparse.ArgumentParser:
                    "time); sim_mavlink (the same, but the plant speaks MAVLink as PX4 does and "
                    "px4_bridge links the controller to it; about real time); px4_sitl (a real "
                    "PX4 SITL with SIH, the sih_bridge stand-in and the onboard nodes in real "
-                   "time; needs --px4-build or PX4_SITL_BUILD, docs/px4_sitl.md); hardware is "
-                   "not available yet")
+                   "time; needs --px4-build or PX4_SITL_BUILD, docs/px4_sitl.md); hardware "
+                   "(the onboard nodes against the vehicle's PX4 and mocap: a pre-flight gate, "
+                   "take-off with --takeoff or guidance/start, Ctrl-C lands and disarms first; "
+                   "docs/hardware.md)")
+    r.add_argument("--takeoff", action="store_true", help="hardware: request the take-off "
+                   "once the pre-flight gate passed (default: wait for guidance/start)")
+    r.add_argument("--preflight-timeout", type=float, default=30.0, help="hardware: refuse "
+                   "(exit 2, nothing armed) unless mocap and the autopilot link are healthy "
+                   "within this long [s]")
+    r.add_argument("--px4-url", help="hardware: px4_bridge's pymavlink connection instead of "
+                   "its params file's (e.g. /dev/ttyTHS1,921600 or udpin:0.0.0.0:14540)")
     r.add_argument("--scenario", default="default", help="scenario for the sim profiles")
     r.add_argument("--seed", type=int, help="override the scenario's seed")
     r.add_argument("--vehicle", help="vehicle file (name or path): its values as the nodes' "

@@ -31,8 +31,9 @@ steady clock).
 ``px4_sitl`` — a real PX4 SITL with SIH, the SIH stand-in (``sih_bridge``: mocap, pad,
 ODOMETRY to EKF2) and the onboard nodes in real time (:mod:`mpc_landing.cli.px4_sitl`,
 docs/px4_sitl.md).
-``hardware`` needs a shutdown that lands and disarms before stopping the nodes; it is not
-built yet, so asking for it fails with a message saying so rather than starting half a graph.
+``hardware`` — the onboard nodes only, on the system clock, against the vehicle's PX4 and
+mocap (:mod:`mpc_landing.cli.hardware`): a pre-flight gate, take-off on request, and a
+Ctrl-C that lands and waits for PX4's disarm before anything is stopped.
 """
 
 from __future__ import annotations
@@ -64,7 +65,11 @@ PROFILES = {
     "px4_sitl": (("sih_bridge", False), ("mocap_bridge", False), ("target_estimator", False),
                  ("guidance", False), ("mpc_controller", False), ("px4_bridge", False)),
 }
-PLANNED_PROFILES = ("hardware",)
+# The vehicle's own PX4 and mocap: the onboard nodes only, on the system clock
+# (cli/hardware.py: pre-flight gate, take-off on request, land before stopping).
+PROFILES["hardware"] = (("mocap_bridge", False), ("target_estimator", False),
+                        ("guidance", False), ("mpc_controller", False), ("px4_bridge", False))
+PLANNED_PROFILES: tuple[str, ...] = ()
 #: sim_mavlink: the default MAVLink ports of the plant's PX4-like peer (PX4 SITL instance 0).
 MAVLINK_LISTEN_PORT = 14580
 MAVLINK_SEND_PORT = 14540
@@ -74,6 +79,8 @@ def profile_params(profile: str, mavlink_ports: tuple[int, int] | None = None) -
     """Parameters a profile sets on its nodes (before the caller's overrides): node ->
     ("name:=value", ...). ``mavlink_ports``: (listen, send) UDP ports of the plant's peer
     in sim_mavlink (default PX4 SITL's 14580, 14540); px4_bridge listens on ``send``."""
+    if profile == "hardware":
+        return {"guidance": ("autostart:=false",)}   # take-off only after the gate
     if profile != "sim_mavlink":
         return {}
     listen, send = mavlink_ports or (MAVLINK_LISTEN_PORT, MAVLINK_SEND_PORT)
@@ -335,6 +342,11 @@ class _ModeMonitor:
                                       lambda m: self._on_pose("uav", m), pipeline_qos())
         self.node.create_subscription(PoseStamped, "platform/pose",
                                       lambda m: self._on_pose("pad", m), pipeline_qos())
+        from std_srvs.srv import Trigger
+
+        self._trigger = Trigger
+        self.clients = {name: self.node.create_client(Trigger, name)
+                        for name in ("guidance/start", "guidance/land")}
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
@@ -357,6 +369,30 @@ class _ModeMonitor:
     def _on_pose(self, which: str, msg) -> None:
         p, st = msg.pose.position, msg.header.stamp
         self._poses[which].append((st.sec + st.nanosec * 1e-9, p.x, p.y, p.z))
+
+    def call(self, name: str, timeout_s: float = 5.0) -> tuple[bool, str]:
+        """Call a std_srvs/Trigger service of the graph; (success, message)."""
+        client = self.clients[name]
+        end = time.monotonic() + timeout_s
+        while not client.service_is_ready() and time.monotonic() < end:
+            self.spin_once(0.05)
+        if not client.service_is_ready():
+            return False, f"{name}: no such service within {timeout_s:g} s"
+        future = client.call_async(self._trigger.Request())
+        while not future.done() and time.monotonic() < end:
+            self.spin_once(0.05)
+        if not future.done():
+            return False, f"{name}: no answer within {timeout_s:g} s"
+        res = future.result()
+        return bool(res.success), res.message
+
+    def gate_inputs(self):
+        """What the hardware profile's pre-flight gate looks at (cli/hardware.py)."""
+        from mpc_landing.cli.hardware import GateInputs
+
+        return GateInputs(tuple(p[0] for p in self._poses["uav"]),
+                          tuple(p[0] for p in self._poses["pad"]),
+                          self.node.get_clock().now().nanoseconds * 1e-9, self.px4, self.mode)
 
     def touchdown_line(self) -> str | None:
         """The touchdown error and relative speed, or None when there was none."""
@@ -435,9 +471,11 @@ def mission_end(mode: str | None, armed: bool | None,
 def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
         record: str | None = None, overrides: dict | None = None,
         mavlink_ports: tuple[int, int] | None = None, composed: bool = False,
-        timing: str = "lockstep", executor: str | None = None) -> int:
+        timing: str = "lockstep", executor: str | None = None, takeoff: bool = False,
+        preflight_timeout_s: float = 30.0) -> int:
     """Run the graph until mission end, a node's death, Ctrl-C or ``time_limit_s`` of wall
-    time. Returns 0 when the mission ended in LANDED, 130 on Ctrl-C, 1 otherwise."""
+    time. Returns 0 when the mission ended in LANDED, 130 on Ctrl-C, 1 otherwise; the
+    ``hardware`` profile 2 when its pre-flight gate did not pass (nothing was armed)."""
     from rclpy.executors import ExternalShutdownException
 
     nodes = start(profile, namespace, record, overrides, mavlink_ports, composed, timing,
@@ -448,6 +486,11 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     try:
         monitor = _ModeMonitor(namespace)
         deadline = time.monotonic() + time_limit_s
+        if profile == "hardware":
+            ok, why = _hardware_start(monitor, nodes, preflight_timeout_s, takeoff)
+            if not ok:
+                outcome = 2
+                raise _Refused()
         while time.monotonic() < deadline:
             monitor.spin_once(0.1)
             dead = [n for n in nodes if n.proc.poll() is not None]
@@ -473,8 +516,12 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
                     why += _wait_for_autopilot(monitor, nodes, deadline)
                 time.sleep(0.5)          # let the recorder take the last messages
                 break
+    except _Refused:
+        pass
     except (KeyboardInterrupt, ExternalShutdownException):
         outcome, why = 130, "interrupted"
+        if profile == "hardware" and monitor is not None:
+            why += _land_before_stopping(monitor, nodes)
     finally:
         try:
             if monitor is not None:
@@ -519,6 +566,69 @@ def touchdown_summary(event: dict | None, landed_poses: tuple | None) -> str | N
             f"(mocap, not truth)")
 
 
+class _Refused(Exception):
+    """The hardware profile's pre-flight gate did not pass."""
+
+
+def _hardware_start(monitor: "_ModeMonitor", nodes, timeout_s: float,
+                    takeoff: bool) -> tuple[bool, str]:
+    """The pre-flight gate (cli/hardware.py), then the take-off request if asked for."""
+    from mpc_landing.cli import hardware
+
+    gate = hardware.Gate()
+    end = time.monotonic() + timeout_s
+    reported: list[str] = []
+    while time.monotonic() < end:
+        monitor.spin_once(0.1)
+        dead = [n for n in nodes if n.proc.poll() is not None]
+        if dead:
+            return False, f"node {dead[0].name} exited with code {dead[0].proc.returncode}"
+        if gate.update(monitor.gate_inputs(), time.monotonic()):
+            break
+        if gate.problems != reported and gate.problems != ["not checked yet"]:
+            reported = list(gate.problems)
+            print("[orchestrator] pre-flight: waiting for: " + "; ".join(reported), flush=True)
+    else:
+        print("[orchestrator] pre-flight gate not passed within "
+              f"{timeout_s:g} s: " + "; ".join(gate.problems), flush=True)
+        return False, "refused to fly: " + "; ".join(gate.problems)
+    print("[orchestrator] pre-flight: mocap and the autopilot link are healthy, PX4 on the "
+          "ground and disarmed, guidance IDLE", flush=True)
+    if not takeoff:
+        print("[orchestrator] ready: call guidance/start to take off (or pass --takeoff); "
+              "Ctrl-C lands first, then stops", flush=True)
+        return True, ""
+    ok, msg = monitor.call("guidance/start")
+    print(f"[orchestrator] guidance/start: {msg}", flush=True)
+    return ok, ("" if ok else f"take-off request failed: {msg}")
+
+
+def _land_before_stopping(monitor: "_ModeMonitor", nodes) -> str:
+    """Ctrl-C in the hardware profile: while PX4 is armed, guidance/land, then wait for PX4's
+    disarm before anything is stopped. A second Ctrl-C stops at once (the bridge's level
+    failsafe stream, then PX4's own offboard-loss failsafe, lands)."""
+    from mpc_landing.cli.hardware import LAND_WAIT_S
+
+    try:
+        if monitor.px4 is None or not monitor.px4.armed:
+            return "; PX4 not armed: stopping"
+        ok, msg = monitor.call("guidance/land")
+        print(f"[orchestrator] Ctrl-C while armed: guidance/land: {msg}; waiting for PX4 to "
+              f"disarm (Ctrl-C again stops at once)", flush=True)
+        end = time.monotonic() + LAND_WAIT_S
+        while time.monotonic() < end:
+            monitor.spin_once(0.1)
+            if monitor.px4 is not None and monitor.px4.known and not monitor.px4.armed:
+                print("[orchestrator] landed and disarmed: stopping the nodes", flush=True)
+                return "; landed and disarmed before stopping"
+            if any(n.proc.poll() is not None for n in nodes):
+                return "; a node exited while landing"
+        return f"; PX4 still armed after {LAND_WAIT_S:g} s of landing"
+    except KeyboardInterrupt:
+        print("[orchestrator] second Ctrl-C: stopping now; PX4's failsafe lands", flush=True)
+        return "; stopped while landing (second Ctrl-C)"
+
+
 def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) -> str:
     """Keep the graph up while PX4 flies on its own, until it reports disarmed; says how it
     ended. ``dead``: nodes already gone (not waited for)."""
@@ -549,6 +659,9 @@ def cli_main(args) -> int:
     if getattr(args, "vehicle", None):
         from mpc_landing.cli.robustness import run_overrides
         overrides = run_overrides(args.vehicle, overrides, args.profile, args.scenario, args.seed)
+    if args.profile == "hardware" and getattr(args, "px4_url", None):
+        overrides = dict(overrides)
+        overrides["px4_bridge"] = list(overrides.get("px4_bridge", ())) + [f"url:={args.px4_url}"]
     ports = (args.mavlink_listen_port, args.mavlink_send_port)
     if ports[0] == ports[1]:
         print(f"mpc-landing run: error: --mavlink-listen-port and --mavlink-send-port must "
@@ -556,7 +669,8 @@ def cli_main(args) -> int:
         return 2
     try:
         return run(args.profile, args.namespace, args.time_limit, args.record, overrides,
-                   ports, args.composed, args.timing, getattr(args, "executor", None))
+                   ports, args.composed, args.timing, getattr(args, "executor", None),
+                   getattr(args, "takeoff", False), getattr(args, "preflight_timeout", 30.0))
     except KeyboardInterrupt:        # while the nodes were being started (they are stopped)
         print("[orchestrator] interrupted while starting the graph", flush=True)
         return 130

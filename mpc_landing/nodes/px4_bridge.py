@@ -124,6 +124,7 @@ class Px4Bridge(Node):
         self._health = Health()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_event_tick: float | None = None     # steady time of a setpoint's tick
+        self._cmd_logged: tuple | None = None           # (command, time) last logged
         self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
         self.create_timer(1.0 / p["receive_rate_hz"], self._on_receive, clock=steady)
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat, clock=steady)
@@ -223,8 +224,12 @@ class Px4Bridge(Node):
             self.counts["send_errors"] += 1
             self.get_logger().warn(f"MAVLink send: {exc}", throttle_duration_sec=1.0)
         if tick.command is not None:
-            self.get_logger().info(f"command {tick.command.value} ({tick.phase})",
-                                   throttle_duration_sec=1.0)
+            # Each new command at once, its repeats at most once a second (a throttle on the
+            # call site would hide an arm sent right after the mode request).
+            last = self._cmd_logged
+            if last is None or last[0] != tick.command or now - last[1] >= 1.0:
+                self._cmd_logged = (tick.command, now)
+                self.get_logger().info(f"command {tick.command.value} ({tick.phase})")
         self._log_events()
         text = self.session.status(now).to_json()
         if text != self._state_text:

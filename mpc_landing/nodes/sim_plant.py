@@ -130,6 +130,10 @@ from mpc_landing.nodes.runtime import run_node
 #: senders follow /clock), a little clock skew when the senders are on the wall clock.
 FUTURE_TOLERANCE_NS = 50_000_000
 
+#: Real time: the most steps one timer firing may take to catch up with the wall clock.
+MAX_CATCH_UP = 5
+
+
 def _ns(seconds: float) -> int:
     return int(round(seconds * 1e9))
 
@@ -218,6 +222,11 @@ class SimPlant(Node):
                           clock=self._steady)
 
         self._wall0 = self._wall()
+        if not p["publish_clock"]:
+            # Stamps on the system clock from this instant, the pacing's start: anchored at
+            # construction they lagged by the set-up time (0.34 s seen: every mocap sample
+            # rejected as stale by mocap_bridge in real time).
+            self._t0_ns = self.get_clock().now().nanoseconds
         self._last_step_wall = self._wall0
         self.pacer.start(self._wall0)
         # The state at t = 0 (the simulator samples the mocap once at start).
@@ -375,7 +384,23 @@ class SimPlant(Node):
             self._events_logged += 1
 
     def _on_realtime_timer(self) -> None:
-        self._step("timer")
+        """Real time: as many steps as the wall clock asks (a late timer, a busy machine),
+        at most ``MAX_CATCH_UP`` per firing; further behind, the pacing restarts from now
+        (counted and warned: the vehicle's time then lags the wall clock's by that much)."""
+        behind = (self._wall() - self._wall0) - self.pacer.t_ns * 1e-9
+        steps = max(1, int(behind / (self.step_ns * 1e-9) + 1e-9))
+        if steps > MAX_CATCH_UP:
+            self.counts["realtime_reanchored"] += 1
+            self.get_logger().warn(f"real time: {behind:.3f} s behind the wall clock, more "
+                                   f"than {MAX_CATCH_UP} steps: pacing from now",
+                                   throttle_duration_sec=1.0)
+            jump = behind - self.step_ns * 1e-9
+            self._wall0 += jump
+            if not self.params["publish_clock"]:
+                self._t0_ns += int(round(jump * 1e9))   # stamps stay on the system clock
+            steps = 1
+        for _ in range(steps):
+            self._step("timer")
 
     def _step(self, reason: str) -> None:
         if self.peer is not None:
