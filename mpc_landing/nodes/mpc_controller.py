@@ -161,10 +161,18 @@ class MpcController(VehicleStateInputs, Node):
 
     # --- the loop ------------------------------------------------------------------------
 
+    def _on_pose(self, msg: PoseStamped) -> None:
+        super()._on_pose(msg)
+        self._state_completed()
+
     def _on_twist(self, msg: TwistStamped) -> None:
-        """The state is complete once the twist of the pose's stamp is in: step at once
-        (``trigger: state``), at most once per 0.8 period of stamps."""
         super()._on_twist(msg)
+        self._state_completed()
+
+    def _state_completed(self) -> None:
+        """The state is complete once the pose and the twist of one stamp are both in,
+        whichever came last (between processes the two topics keep no common order): step
+        at once (``trigger: state``), at most once per 0.8 period of stamps."""
         if not (self._event_trigger and self._armed and self._pose is not None
                 and self._twist is not None and abs(self._pose.t - self._twist.t) < 1e-6):
             return

@@ -96,6 +96,7 @@ refuses to start the node with a message naming it (exit code 2).
 from __future__ import annotations
 
 import collections
+import math
 
 from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
@@ -388,7 +389,11 @@ class SimPlant(Node):
         at most ``MAX_CATCH_UP`` per firing; further behind, the pacing restarts from now
         (counted and warned: the vehicle's time then lags the wall clock's by that much)."""
         behind = (self._wall() - self._wall0) - self.pacer.t_ns * 1e-9
-        steps = max(1, int(behind / (self.step_ns * 1e-9) + 1e-9))
+        # Whole steps the wall clock is ahead (a sample is never stamped more than a fifth
+        # of a step in the future; a timer firing early steps nothing).
+        steps = int(math.floor(behind / (self.step_ns * 1e-9) + 0.2))
+        if steps <= 0:
+            return
         if steps > MAX_CATCH_UP:
             self.counts["realtime_reanchored"] += 1
             self.get_logger().warn(f"real time: {behind:.3f} s behind the wall clock, more "
