@@ -31,7 +31,9 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
                              "mpc_controller", "recorder"))
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts["/veh1/guidance/mode"] >= 5 and counts["/veh1/mpc/attitude_setpoint"] > 300
+    # guidance/mode is latched with depth 1: a recorder that subscribes after the first
+    # switch gets the mode of that moment (seen in CI: 4 of the 5 switches).
+    assert counts["/veh1/guidance/mode"] >= 4 and counts["/veh1/mpc/attitude_setpoint"] > 300
     assert counts["/veh1/mpc/attitude_setpoint"] == counts["/veh1/mpc/thrust_setpoint"]
 
 
@@ -93,6 +95,7 @@ def test_mavlink_ports_reach_the_plant_and_the_bridge():
     default = orchestrate.profile_params("sim_mavlink")
     assert "mavlink_listen_port:=14580" in default["sim_plant"]
     assert "url:=udpin:127.0.0.1:14540" in default["px4_bridge"]
+    assert "send_on_setpoint:=false" in default["px4_bridge"]   # the plant steps per setpoint
     chosen = orchestrate.profile_params("sim_mavlink", (40001, 40002))
     assert {"mavlink_listen_port:=40001", "mavlink_send_port:=40002"} <= set(chosen["sim_plant"])
     assert "url:=udpin:127.0.0.1:40002" in chosen["px4_bridge"]

@@ -86,8 +86,11 @@ def profile_params(profile: str, mavlink_ports: tuple[int, int] | None = None) -
     listen, send = mavlink_ports or (MAVLINK_LISTEN_PORT, MAVLINK_SEND_PORT)
     return {"sim_plant": ("link:=mavlink", f"mavlink_listen_port:={listen}",
                           f"mavlink_send_port:={send}"),
+            # The lockstep plant steps on every SET_ATTITUDE_TARGET: sent in each setpoint's
+            # callback the loop would race ahead of the real time this profile keeps (the
+            # bridge's stream on the steady clock paces it, as before the event path).
             "px4_bridge": (f"url:=udpin:127.0.0.1:{send}", "target_system:=1",
-                           "target_component:=1")}
+                           "target_component:=1", "send_on_setpoint:=false")}
 END_MODES = ("LANDED", "ABORT", "FAILSAFE_HOLD", "FAILSAFE_DESCEND")
 #: After a mission end handed to the autopilot: wait this long for PX4 to disarm [s; wall].
 AUTOPILOT_WAIT_S = 60.0
