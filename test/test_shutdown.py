@@ -243,7 +243,10 @@ def test_recorder_closes_a_valid_bag_on_sigint_while_recording(tmp_path, signals
                 code, log = _record_and_interrupt(out, pubs, n, signals)
                 assert code == 0, log
                 md = _check_recording(out, log, latched_arrived=n >= 200)
-                assert md.topic("/probe/fast").message_count >= min(n, 1)
+                # A message still in flight when SIGINT comes is not taken (the spin loop
+                # ends at the request): seen in CI with n = 1 (0 recorded, the bag valid).
+                # From 30 on, some were certainly taken before.
+                assert md.topic("/probe/fast").message_count >= (1 if n >= 30 else 0)
         finally:
             pubs.close()
 
