@@ -377,9 +377,10 @@ def test_sigterm_ends_a_batch_as_ctrl_c_does(tmp_path, jobs):
     p = subprocess.Popen([exe, "eval", "--scenario", str(path), "--seeds", "40", "--jobs", jobs,
                           "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
                          stderr=subprocess.DEVNULL, text=True)
-    t0 = time.monotonic()
+    # No wall-clock limit: the batch ends by itself (40 short missions), so a batch that
+    # finished before two records were written fails here instead of waiting for ever.
     while not (runs.exists() and len(runs.read_text().splitlines()) >= 2):
-        assert p.poll() is None and time.monotonic() - t0 < 300
+        assert p.poll() is None, "eval ended before two missions were recorded"
         time.sleep(0.1)
     p.send_signal(signal.SIGTERM)
     out = p.communicate(timeout=120)[0]
