@@ -68,6 +68,10 @@
       # PX4 MPC_LAND_CRWL is 0.3; 0.15 measured softer and more accurate (touchdown error p95
       # 9.6 -> 5.8 cm in stop_and_go).
       flare_speed: 0.15             # [m/s] final descent speed, at most descent_speed [PX4 MPC_LAND_CRWL = 0.3]; in (0, 1.5]
+      touchdown_gate_height: 0.12   # [m] gear height above the pad below which the descent goes on only while the touchdown it leads to is predicted inside touchdown_gate_error and touchdown_gate_speed; else the UAV holds that height above the pad until it is (a pad that turns or brakes under the flare); 0 = off [choice: the tracking lag under the pad's acceleration is what sets the touchdown error]; in [0, 1]
+      touchdown_gate_error: 0.03    # [m] predicted horizontal error at contact (error + relative velocity x time to contact - the pad's acceleration term) allowed by the touchdown gate [choice: below the 5 cm goal]; in (0, 1]
+      touchdown_gate_speed: 0.1     # [m/s] relative horizontal speed allowed by the touchdown gate [choice]; in (0, 2]
+      touchdown_gate_patience: 2.0  # [s] the touchdown gate's limits grow by their own value every this many seconds of holding (a platform that never runs straight gets the best moment within a few seconds, not a wait until the time limit); 0 = never [choice]; in [0, 60]
       descent_lead: 0.3             # [m] how far the height command may run ahead of the UAV [anti-windup choice]; in (0, 2]
       final_approach_height: 0.3    # [m] height above the pad below which a brief loss does not abort [PX4 PLD_FAPPR_ALT = 0.1, raised: the camera cone's footprint under 0.3 m is smaller than the pad's motion between frames]; in [0, 2]
       final_approach_timeout: 1.0   # [s] how long (target age) the descent may continue on the prediction below final_approach_height [PX4 precland uses 0.5 s beacon age there; 1.0 s gives the estimator's 0.5 s plus margin]; in [0, 5]

@@ -831,7 +831,10 @@ def test_reference_speed_towards_the_fence_stops_inside_it():
     g.mode = Mode.PATROL
     ref = g._limit(Reference(0.0, np.array([3.5, 0.0, 1.0]), np.array([2.0, 0.5, 0.0])),
                    np.array([3.5, 0.0, 1.0]))
-    assert ref.velocity[0] == pytest.approx(g._speed_towards(1.0))
+    # The reference stops at the fence (0.5 m away), the breach margin beyond it is left
+    # for the UAV's overshoot of its reference.
+    assert ref.velocity[0] == pytest.approx(g._speed_towards(cfg.geofence_max[0] - 3.5))
+    assert ref.velocity[0] < g._speed_towards(1.0)
     assert ref.velocity[0] < 2.0
     assert ref.velocity[1] == 0.5                      # along the face: unbounded
 
@@ -1061,3 +1064,116 @@ def test_an_operator_land_request_lands_in_place_with_its_reason():
     assert np.allclose(out.reference.position[:2], p[:2], atol=1e-9)
     assert out.reference.position[2] <= p[2] + 1e-9
     assert g.request_land(2.0) == "already ABORT: landing as that mode does"
+
+
+# --- touchdown gate (final approach) ---------------------------------------------------------
+
+class OffsetWorld(World):
+    """The UAV follows the reference with a horizontal offset [m] and an extra velocity."""
+
+    offset = np.zeros(2)
+    extra_v = np.zeros(2)
+
+    def step(self):
+        out = super().step()
+        if self.out.armed and self.follow:
+            self.p[:2] += self.offset
+            self.v[:2] += self.extra_v
+        return out
+
+
+def gate_world(cfg=None):
+    w = OffsetWorld(cfg, pad=moving_pad((0.3, 0.0, 0.0)))
+    w.run_until(in_mode(Mode.LANDING))
+    return w
+
+
+def gear_height(w):
+    pp, _ = w.pad(w.t)
+    return float(w.p[2] - pp[2] - w.cfg.gear_height)
+
+
+def test_touchdown_gate_holds_above_the_pad_until_the_touchdown_is_predicted_centred():
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0))   # limits that never grow
+    c = w.cfg
+    w.offset = np.array([0.06, 0.0])  # 6 cm off the centre: 2x the gate's 3 cm
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    # 6 cm less the 6 mm the pad moves in the tick the World's UAV trails it by.
+    assert "predicted touchdown error 0.054 > 0.030 m" in w.out.reason
+    hs = []
+    for _ in range(100):  # 2 s: holds the gate's height, never lands
+        w.step()
+        hs.append(gear_height(w))
+    assert w.g.mode == Mode.LANDING and all(o.reason.startswith("holding") for o in w.outs[-100:])
+    assert max(hs) - min(hs) < 1e-9
+    assert c.touchdown_gate_height - 0.02 <= hs[-1] <= c.touchdown_gate_height + 1e-9
+    w.offset = np.zeros(2)  # centred again: the flare goes on and lands on the centre
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
+    pp, _ = w.pad(w.t)
+    assert math.hypot(w.p[0] - pp[0], w.p[1] - pp[1]) < 0.01
+
+
+def test_touchdown_gate_waits_on_relative_speed_and_on_the_error_it_predicts():
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0))
+    w.extra_v = np.array([0.0, 0.15])  # 0.15 m/s sideways > touchdown_gate_speed 0.1
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    assert "relative speed 0.15 > 0.10 m/s" in w.out.reason
+    # 1 cm off and moving away at 0.08 m/s: inside the speed limit, but over the time to
+    # contact at flare_speed it touches down 1 + 0.08 t_c cm off; towards the centre it
+    # passes. Judged with the gate closed (no hysteresis).
+    w.extra_v = np.zeros(2)
+    w.run_for(0.1)
+    g = w.g
+    pp, pv = w.pad(w.t)
+    h = w.cfg.touchdown_gate_height
+    p = np.array([pp[0] + 0.01, pp[1], pp[2] + w.cfg.gear_height + h])
+    g._td_open = False
+    away = g._touchdown_gate(p, pv + np.array([0.08, 0.0, 0.0]), pp, pv, np.zeros(3), h)
+    t_c = h / w.cfg.flare_speed
+    assert away == f"predicted touchdown error {0.01 + 0.08 * t_c:.3f} > 0.030 m"
+    g._td_open = False
+    towards = g._touchdown_gate(p, pv - np.array([0.02, 0.0, 0.0]), pp, pv, np.zeros(3), h)
+    assert towards == ""
+    # The pad's acceleration: the UAV lags it, so a pad accelerating away is an error.
+    g._td_open = False
+    accel = g._touchdown_gate(p, pv, pp, pv, np.array([-0.5, 0.0, 0.0]), h)
+    assert accel.startswith("predicted touchdown error")
+
+
+def test_touchdown_gate_off_lands_with_the_offset():
+    w = gate_world(GuidanceConfig(touchdown_gate_height=0.0))
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.pressed, t_max=w.t + 10.0)  # first contact
+    pp, _ = w.pad(w.t)
+    assert math.hypot(w.p[0] - pp[0], w.p[1] - pp[1]) == pytest.approx(0.06, abs=0.01)
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 10.0)
+    assert not any(o.reason.startswith("holding") for o in w.outs)
+
+
+def test_touchdown_gate_patience_lands_a_steady_offset_once_the_limits_have_grown():
+    """A platform that never gives a centred moment: the limits grow by their own value per
+    ``touchdown_gate_patience`` of holding, so 5.4 cm passes a 3 cm gate after
+    (5.4 / 3 - 1) x 2 s = 1.6 s, not at the time limit."""
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=2.0))
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    t_hold = w.t
+    w.run_until(lambda w: not w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    assert w.t - t_hold == pytest.approx(2.0 * (0.054 / 0.03 - 1.0), abs=0.05)
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
+
+
+def test_touchdown_gate_loss_while_holding_backs_up_instead_of_landing_on_the_prediction():
+    vis = {"on": True}
+    w = OffsetWorld(GuidanceConfig(touchdown_gate_patience=0.0, lost_timeout=1.5,
+                                   gate_climb_after=1.0),
+                    pad=moving_pad((0.3, 0.0, 0.0)),
+                    visible=lambda t, u, p: vis["on"])
+    w.run_until(in_mode(Mode.LANDING))
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    h0 = gear_height(w)
+    vis["on"] = False                     # the pad braked out of the small footprint
+    w.run_for(0.5)
+    assert w.g.mode == Mode.LANDING and "climbing to wait" in w.out.reason
+    assert "out of view" in w.out.reason and gear_height(w) > h0 + 0.05

@@ -361,3 +361,48 @@ def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
                              "px4_bridge"))
     # The disarm came from PX4 (the peer) after its land detector, not forced.
     assert "disarmed (forced)" not in "".join(plant_log)
+
+
+def test_sigterm_stops_the_whole_graph_as_ctrl_c_does():
+    """``kill`` / ``timeout`` on the orchestrator: its nodes run in their own sessions, so
+    it must stop them itself (a SIGTERM that killed only the orchestrator left a PX4 SITL and
+    every node running). Every node exits cleanly and none is left behind."""
+    import os
+    import signal
+    import threading
+    import time
+
+    exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
+    run = subprocess.Popen([str(exe), "run", "--namespace", "/termtest", "--time-limit", "300"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(run.stdout.readline, "")),
+                              daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 300           # a hang guard, not a timing assertion
+        while not any("IDLE -> TAKEOFF" in ln for ln in lines):
+            assert run.poll() is None, "".join(lines)[-3000:]
+            assert time.monotonic() < deadline, "".join(lines)[-3000:]
+            time.sleep(0.05)
+        run.send_signal(signal.SIGTERM)
+        run.wait(timeout=120)
+        reader.join(timeout=10)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    log = "".join(lines)
+    assert "[orchestrator] SIGTERM: stopping as on Ctrl-C" in log, log[-3000:]
+    assert run.returncode == 130, log[-3000:]
+    assert_clean_exits(log, ("sim_plant", "mocap_bridge", "target_estimator", "guidance",
+                             "mpc_controller"))
+    left = []
+    for proc in pathlib.Path("/proc").glob("[0-9]*"):
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if "/termtest" in cmd and "mpc_landing" in cmd:
+            left.append(cmd)
+    assert not left, left

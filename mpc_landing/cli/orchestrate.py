@@ -648,8 +648,25 @@ def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) 
             f"{AUTOPILOT_WAIT_S:g} s")
 
 
+def _interrupt_on_terminate() -> None:
+    """SIGTERM and SIGHUP (``kill``, ``timeout``, a closed terminal, a service manager) stop
+    the graph as Ctrl-C does: the nodes run in their own sessions, so an orchestrator that
+    died of the signal's default action would leave them running (seen: ``timeout`` left a
+    PX4 SITL and every node flying after the orchestrator had gone). In the hardware
+    profile that includes landing before stopping."""
+    def handler(signum, _frame):
+        print(f"[orchestrator] {signal.Signals(signum).name}: stopping as on Ctrl-C",
+              flush=True)
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, handler)
+
+
 def cli_main(args) -> int:
     """``mpc-landing run``: the simulated profiles get the scenario's overrides."""
+    _interrupt_on_terminate()
     if args.profile == "px4_sitl":
         from mpc_landing.cli import px4_sitl
 

@@ -266,6 +266,9 @@ class Guidance:
         self._h_cmd = 0.0
         self._gate_open = False
         self._gate_pass = 0
+        self._td_open = False       # touchdown gate (final approach) open
+        self._td_hold_since: float | None = None   # first judged in this approach [s]
+        self._td_holding = False    # the touchdown gate's last verdict was: hold
         # land detectors: known surface (pad, floor) and unknown height
         self._land = LandDetector(c.touchdown_ticks, c.maybe_landed_time, c.landed_time)
         self._land_unknown = LandDetector(c.touchdown_ticks, c.unknown_surface_time,
@@ -579,6 +582,9 @@ class Guidance:
             self._h_cmd = float(p[2] - tgt.position[2] - self.cfg.gear_height)
             self._gate_open = False
             self._gate_pass = 0
+            self._td_open = False
+            self._td_hold_since = None
+            self._td_holding = False
             self._gate_closed_since = None
             self._reset_land()
         elif to == Mode.LANDED:
@@ -676,9 +682,12 @@ class Guidance:
     def _limit(self, ref: Reference, p: np.ndarray) -> Reference:
         vx, vy, vz = _floats(ref.velocity)
         if self.mode in MISSION_MODES:
-            # Towards a face of the fence no faster than what stops before the breach box.
+            # Towards a face of the fence no faster than what stops at the fence itself: the
+            # breach margin beyond it is left for the UAV's overshoot of its reference (the
+            # stopping-point check judges the UAV's velocity against the breach box; a limit
+            # to the breach box aborted search spirals near the fence).
             px, py = float(p[0]), float(p[1])
-            blo, bhi = self._breach_lo, self._breach_hi
+            blo, bhi = self._lo_f, self._hi_f
             if vx > 0.0:
                 vx = min(vx, self._speed_towards(bhi[0] - px))
             elif vx < 0.0:
@@ -789,6 +798,17 @@ class Guidance:
                         else self._home.copy())
         self._begin_spiral(start)
 
+    def _spiral_centre_in_fence(self, centre) -> np.ndarray:
+        """``centre`` [m; map] moved (per axis) so that a spiral of ``patrol_radius_max``
+        around it stays inside the fence; the fence's middle on an axis too short for it."""
+        r = self.cfg.patrol_radius_max
+        out = np.array(centre[:2], dtype=float)
+        for i in range(2):
+            lo_i, hi_i = self._lo_f[i] + r, self._hi_f[i] - r
+            out[i] = (min(max(float(out[i]), lo_i), hi_i) if lo_i <= hi_i
+                      else 0.5 * (self._lo_f[i] + self._hi_f[i]))
+        return out
+
     def _begin_spiral(self, start: np.ndarray) -> None:
         offset = start - self._center
         rho = float(np.hypot(*offset))
@@ -832,8 +852,11 @@ class Guidance:
             status = (f"searching around the predicted platform ({t - self._search_since:.1f}/"
                       f"{c.search_timeout:g} s, search {self.search_count}/{c.max_searches})")
             if t - self._search_since >= c.search_timeout:
-                # Restart the patrol spiral where the platform was last predicted.
-                self._center = centre[:2].copy()
+                # Restart the patrol spiral where the platform was last predicted, its
+                # centre moved so that the whole spiral stays inside the fence (a spiral
+                # around a corner ran along the fence at full speed and the stopping
+                # point aborted the mission).
+                self._center = self._spiral_centre_in_fence(centre[:2])
                 self._begin_spiral(self._xy_cmd.copy())
                 status = "search timed out: spiral restarted around the prediction"
         elif self._phase == PATROL_TRANSIT:
@@ -917,6 +940,43 @@ class Guidance:
                     f"{c.hacc_rad * k:.2f} m")
         return ""
 
+    def _touchdown_gate(self, p, v, tp, tv, ta, h_uav: float) -> str:
+        """'' if the final descent may go on, else why not (and the gate's state updated).
+
+        Judged from ``touchdown_gate_height`` down: the horizontal error the flare would
+        touch down with, predicted over the time to contact at ``flare_speed`` from the
+        error, the relative velocity and the pad's acceleration (which the UAV follows with
+        a lag), and the relative speed. Once open it stays open unless the prediction grows
+        beyond ``gate_hysteresis`` times the limits.
+        """
+        c = self.cfg
+        if c.touchdown_gate_height <= 0.0 or h_uav > c.touchdown_gate_height + 1e-3:
+            if h_uav > c.touchdown_gate_height + c.descent_lead:
+                self._td_open = False       # climbed away: judged afresh next time
+                self._td_hold_since = None
+            self._td_holding = False
+            return ""
+        if self._td_hold_since is None:
+            self._td_hold_since = self._t
+        k = c.gate_hysteresis if self._td_open else 1.0
+        if c.touchdown_gate_patience > 0.0:
+            k *= 1.0 + (self._t - self._td_hold_since) / c.touchdown_gate_patience
+        ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
+        rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
+        t_c = max(h_uav, 0.0) / c.flare_speed
+        e_pred = math.hypot(ex + rvx * t_c - 0.5 * float(ta[0]) * t_c * t_c,
+                            ey + rvy * t_c - 0.5 * float(ta[1]) * t_c * t_c)
+        vrel = math.hypot(rvx, rvy)
+        why = ""
+        if vrel > c.touchdown_gate_speed * k:
+            why = f"relative speed {vrel:.2f} > {c.touchdown_gate_speed * k:.2f} m/s"
+        elif e_pred > c.touchdown_gate_error * k:
+            why = (f"predicted touchdown error {e_pred:.3f} > "
+                   f"{c.touchdown_gate_error * k:.3f} m")
+        self._td_open = not why
+        self._td_holding = bool(why)
+        return why
+
     def _landing(self, t, dt, p, v, target):
         c = self.cfg
         tp, tv, ta = self._target_now(t, target)
@@ -928,7 +988,13 @@ class Guidance:
             low = h_uav < c.final_approach_height
             # Once in ground contact the pad is under the gear: the detector finishes.
             touching = self._land.stage >= LandStage.GROUND_CONTACT
-            if low and (age <= c.final_approach_timeout or touching):
+            # The final descent goes on on the prediction only once committed (the
+            # touchdown gate open, or none): a UAV holding above a pad that turned or
+            # braked away from under it backs up to where the camera sees more.
+            committed = not self._td_holding
+            if low and touching:
+                on_prediction = True
+            elif low and age <= c.final_approach_timeout and committed:
                 on_prediction = True
             elif low and age <= c.lost_timeout:
                 # Too long without the pad to finish on the prediction, not long enough
@@ -996,13 +1062,25 @@ class Guidance:
                 self._h_cmd = min(h_view, self._h_cmd + c.vz_track * dt)
                 vz_ref += c.vz_track
                 climbing = True
-        if self._gate_open:
+        td_wait = ""
+        if self._gate_open and self._land.stage < LandStage.GROUND_CONTACT:
+            td_wait = self._touchdown_gate(p, v, tp, tv, ta, h_uav)
+        if self._gate_open and td_wait:
+            # The flare would end off the pad's centre (it turns or brakes under the UAV):
+            # hold the touchdown gate's height above the pad until the touchdown it leads
+            # to is predicted good.
+            self._h_cmd = max(self._h_cmd, min(h_uav, c.touchdown_gate_height))
+            status = f"holding at {h_uav:.2f} m above the pad: {td_wait}"
+        elif self._gate_open:
             speed = c.flare_speed if h_uav < c.flare_height else c.descent_speed
             if self._h_cmd > -c.touchdown_push:
                 vz_ref -= speed
             # Ramp the height command down, never below the push depth, and never more
-            # than descent_lead below the UAV (anti-windup when the vehicle lags).
+            # than descent_lead below the UAV (anti-windup when the vehicle lags); above the
+            # touchdown gate never below its height until the gate has judged.
             lower = max(-c.touchdown_push, h_uav - c.descent_lead)
+            if c.touchdown_gate_height > 0.0 and not self._td_open:
+                lower = max(lower, min(c.touchdown_gate_height, self._h_cmd))
             self._h_cmd = max(self._h_cmd - speed * dt, min(self._h_cmd, lower))
             status = "flare" if h_uav < c.flare_height else "descending"
         elif why_not:

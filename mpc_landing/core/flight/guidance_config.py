@@ -118,6 +118,26 @@ class GuidanceConfig:
                                 "[choice]", "[0, 3]")
     flare_speed: float = param(0.3, "m/s", "final descent speed, at most descent_speed "
                                "[PX4 MPC_LAND_CRWL = 0.3]", "(0, 1.5]")
+    touchdown_gate_height: float = param(0.12, "m", "gear height above the pad below which "
+                                         "the descent goes on only while the touchdown it "
+                                         "leads to is predicted inside touchdown_gate_error "
+                                         "and touchdown_gate_speed; else the UAV holds that "
+                                         "height above the pad until it is (a pad that turns "
+                                         "or brakes under the flare); 0 = off [choice: the "
+                                         "tracking lag under the pad's acceleration is what "
+                                         "sets the touchdown error]", "[0, 1]")
+    touchdown_gate_error: float = param(0.03, "m", "predicted horizontal error at contact "
+                                        "(error + relative velocity x time to contact - the "
+                                        "pad's acceleration term) allowed by the touchdown "
+                                        "gate [choice: below the 5 cm goal]", "(0, 1]")
+    touchdown_gate_speed: float = param(0.1, "m/s", "relative horizontal speed allowed by the "
+                                        "touchdown gate [choice]", "(0, 2]")
+    touchdown_gate_patience: float = param(2.0, "s", "the touchdown gate's limits grow by "
+                                           "their own value every this many seconds of "
+                                           "holding (a platform that never runs straight "
+                                           "gets the best moment within a few seconds, not "
+                                           "a wait until the time limit); 0 = never [choice]",
+                                           "[0, 60]")
     descent_lead: float = param(0.3, "m", "how far the height command may run ahead of the UAV "
                                 "[anti-windup choice]", "(0, 2]")
     final_approach_height: float = param(0.3, "m", "height above the pad below which a brief "
