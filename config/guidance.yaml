@@ -88,7 +88,7 @@
       unknown_surface_speed: 0.1    # [m/s] vertical standstill speed for a contact on a surface of unknown height (position untrusted, or neither floor nor pad) [choice]; in (0, 1]
       unknown_surface_thrust_max: 0.3  # [-] commanded thrust (0..1) at or below which a standing vehicle of unknown height rests on something [0.6 x hover]; in (0, 1]
       unknown_surface_time: 1.0     # [s] that standstill at that thrust held this long -> maybe landed [choice: several times what a free vehicle needs to move]; in [0, 10]
-      touchdown_push: 0.1           # [m] how far below contact the height command goes, so the controller presses the gear onto the pad [choice]; in [0, 0.5]
+      touchdown_push: 0.25          # [m] how far below contact the height command goes, so the controller presses the gear onto the pad [choice: 0.1 m left the thrust near land_thrust_max for 1.5 s on the pad, the disturbance observer taking the pad's push for a disturbance, and a UAV sliding on a turning pad failed safe]; in [0, 0.5]
       search_timeout: 5.0           # [s] time searching around the predicted platform before the spiral restarts [PX4 PLD_BTOUT = 5]; in (0, 600]
       search_radius: 0.5            # [m] radius of the search spiral around the prediction [choice]; in (0, 10]
       search_radial_speed: 0.1      # [m/s] growth rate of the search spiral, below reference_speed_max [choice]; in (0, 2]

@@ -1101,12 +1101,18 @@ def test_touchdown_gate_holds_above_the_pad_until_the_touchdown_is_predicted_cen
     # 6 cm less the 6 mm the pad moves in the tick the World's UAV trails it by.
     assert "predicted touchdown error 0.054 > 0.030 m" in w.out.reason
     hs = []
-    for _ in range(100):  # 2 s: holds the gate's height, never lands
+    for _ in range(150):  # 3 s: holds, never lands
         w.step()
         hs.append(gear_height(w))
-    assert w.g.mode == Mode.LANDING and all(o.reason.startswith("holding") for o in w.outs[-100:])
-    assert max(hs) - min(hs) < 1e-9
-    assert c.touchdown_gate_height - 0.02 <= hs[-1] <= c.touchdown_gate_height + 1e-9
+    assert w.g.mode == Mode.LANDING and all(o.reason.startswith("holding") for o in w.outs[-150:])
+    # It holds where a level camera's cone (less its margin) still covers the 5.4 cm error,
+    # above the gate's own height: steady once there.
+    want = max(c.touchdown_gate_height,
+               min(w.g._view_height(0.054) - c.gear_height,
+                   c.touchdown_gate_height + c.descent_lead - 0.02))
+    assert want > c.touchdown_gate_height
+    assert max(hs[-50:]) - min(hs[-50:]) < 1e-9
+    assert hs[-1] == pytest.approx(want, abs=0.011)
     w.offset = np.zeros(2)  # centred again: the flare goes on and lands on the centre
     w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
     pp, _ = w.pad(w.t)

@@ -50,7 +50,7 @@ def test_a_stale_comment_or_missing_key_is_regenerated(tmp_path):
     out = gen.regenerate(path, "guidance")
     assert "# [m/s] descent speed [PX4 MPC_LAND_SPEED = 0.7]" in out     # comment restored
     assert "      # a note of mine\n      hacc_rad: 0.2" in out            # note kept
-    assert "      touchdown_push: 0.1 " in out                            # key completed
+    assert "      touchdown_push: 0.25 " in out                           # key completed
     assert out.replace("      # a note of mine\n", "") == text
 
 

@@ -950,7 +950,11 @@ class Guidance:
         beyond ``gate_hysteresis`` times the limits.
         """
         c = self.cfg
-        if c.touchdown_gate_height <= 0.0 or h_uav > c.touchdown_gate_height + 1e-3:
+        # Judged from the gate's height down, and while holding also above it up to
+        # descent_lead (the hold backs up to keep the pad in view).
+        judged = (h_uav <= c.touchdown_gate_height + 1e-3
+                  or (self._td_holding and h_uav <= c.touchdown_gate_height + c.descent_lead))
+        if c.touchdown_gate_height <= 0.0 or not judged:
             if h_uav > c.touchdown_gate_height + c.descent_lead:
                 self._td_open = False       # climbed away: judged afresh next time
                 self._td_hold_since = None
@@ -1069,7 +1073,20 @@ class Guidance:
             # The flare would end off the pad's centre (it turns or brakes under the UAV):
             # hold the touchdown gate's height above the pad until the touchdown it leads
             # to is predicted good.
-            self._h_cmd = max(self._h_cmd, min(h_uav, c.touchdown_gate_height))
+            # At the gate's height, or higher while the error needs it to keep the pad in
+            # the camera's view (a pad turning away under a low UAV leaves a small
+            # footprint at once); below it (the gate closed again during the drop) back up:
+            # the next attempt is a whole judged drop, with the pad in view.
+            err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
+            h_gate = max(c.touchdown_gate_height,
+                         min(self._view_height(err) - c.gear_height,
+                             c.touchdown_gate_height + c.descent_lead - 0.02))
+            if self._h_cmd < h_gate:
+                self._h_cmd = min(h_gate, max(self._h_cmd, h_uav) + c.vz_track * dt)
+                vz_ref += c.vz_track
+            elif self._h_cmd > h_gate:
+                self._h_cmd = max(h_gate, self._h_cmd - c.flare_speed * dt)
+                vz_ref -= c.flare_speed
             status = f"holding at {h_uav:.2f} m above the pad: {td_wait}"
         elif self._gate_open:
             speed = c.flare_speed if h_uav < c.flare_height else c.descent_speed

@@ -183,8 +183,11 @@ class GuidanceConfig:
     unknown_surface_time: float = param(1.0, "s", "that standstill at that thrust held this "
                                         "long -> maybe landed [choice: several times what a "
                                         "free vehicle needs to move]", "[0, 10]")
-    touchdown_push: float = param(0.1, "m", "how far below contact the height command goes, so "
-                                  "the controller presses the gear onto the pad [choice]",
+    touchdown_push: float = param(0.25, "m", "how far below contact the height command goes, "
+                                  "so the controller presses the gear onto the pad [choice: "
+                                  "0.1 m left the thrust near land_thrust_max for 1.5 s on the "
+                                  "pad, the disturbance observer taking the pad's push for a "
+                                  "disturbance, and a UAV sliding on a turning pad failed safe]",
                                   "[0, 0.5]")
     # --- re-acquisition and safe end
     search_timeout: float = param(5.0, "s", "time searching around the predicted platform "
