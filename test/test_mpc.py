@@ -344,3 +344,48 @@ def test_reference_tilt_bound_limits_the_setpoint_tilt():
     for bad in (0.0, -0.1, float("nan"), 2.0):
         cmd = PositionMPC(s).step(0.0, state(), dataclasses.replace(ref(far), tilt_max=bad))
         assert cmd.status is Status.INVALID_INPUT and "tilt_max" in cmd.detail
+
+
+def _predict_by_segments(c, t, t_meas, x, d):
+    """Brute force: the delay window flown segment by segment (one ZOH step per command)."""
+    delay = c.settings.input_delay_s
+    t_end = t + delay
+    t_start = max(t_meas, t - 0.25)
+    hist = list(c._history)
+    x = x.copy()
+    tcur = t_start
+    for k, (ti, u) in enumerate(hist):
+        on = ti + delay
+        off = hist[k + 1][0] + delay if k + 1 < len(hist) else math.inf
+        lo, hi = max(on, tcur), min(off, t_end)
+        if hi - lo > 1e-6:
+            a, b, bd = c.model.discretize(hi - lo)
+            x = a @ x + b @ u + bd @ d
+            tcur = hi
+    return x
+
+
+def test_delay_prediction_in_one_product_equals_the_segment_by_segment_flight():
+    """The composed window (one matrix product, cached per pattern of durations) against
+    flying each segment, on jittered real-time stamps; the cache stays bounded."""
+    from mpc_landing.core.flight.mpc import WINDOW_CACHE_SIZE
+
+    c = PositionMPC(DEFAULT)
+    rng = np.random.default_rng(3)
+    t = 1.0
+    for _ in range(40):
+        t += 0.02 + rng.uniform(-0.004, 0.004)          # a jittered 50 Hz controller
+        c._history.append((t, rng.normal(size=c.nu) * np.array([1.0, 0.2, 0.2, 0.0])))
+    checked = 0
+    for _ in range(WINDOW_CACHE_SIZE + 20):
+        x = rng.normal(size=c.nx)
+        d = rng.normal(size=c.nd)
+        now = t + rng.uniform(0.0, 0.004)
+        t_meas = now - rng.uniform(0.002, 0.03)          # the mocap sample's age
+        got = c._predict_delay(now, t_meas, x, d)
+        want = _predict_by_segments(c, now, t_meas, x, d)
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+        assert np.linalg.norm(got - x) > 1e-3
+        checked += 1
+    assert checked == WINDOW_CACHE_SIZE + 20
+    assert len(c._windows) == WINDOW_CACHE_SIZE

@@ -38,7 +38,7 @@ def closed_loop_timings(settings, plant_params, steps: int = STEPS):
 
     plant = LinearPlant(plant_params, position=(0.0, 0.0, 1.0))
     log = run_closed_loop(PositionMPC(settings), plant, reference, steps * settings.ts_s)
-    return log.step_time_s, log.solve_time_s, float(np.mean(log.active > 0))
+    return log.step_time_s, log.solve_time_s, float(np.mean(log.active > 0)), log.qp_time_s
 
 
 def run_bench(steps: int = STEPS, progress=None) -> dict:
@@ -48,20 +48,26 @@ def run_bench(steps: int = STEPS, progress=None) -> dict:
     out: dict = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine()}}
     active_fraction = None
     for backend in ("proxsuite", "daqp"):
-        st, so, act = closed_loop_timings(dataclasses.replace(paper, solver=backend), ideal, steps)
+        st, so, act, sq = closed_loop_timings(dataclasses.replace(paper, solver=backend), ideal,
+                                              steps)
         active_fraction = act if active_fraction is None else active_fraction
-        dst, dso, _ = closed_loop_timings(dataclasses.replace(default, solver=backend), px4, steps)
-        block = {"step_us": stats_us(st), "solve_us": stats_us(so), "default_step_us": stats_us(dst),
-                 "default_solve_us": stats_us(dso), "active_fraction": round(act, 3),
-                 "horizon_scaling": {}}
+        dst, dso, _, dsq = closed_loop_timings(dataclasses.replace(default, solver=backend), px4,
+                                               steps)
+        block = {"step_us": stats_us(st), "solve_us": stats_us(so), "qp_us": stats_us(sq),
+                 "step_over_qp": round(float(np.median(st) / np.median(sq)), 2),
+                 "default_step_us": stats_us(dst), "default_solve_us": stats_us(dso),
+                 "default_qp_us": stats_us(dsq),
+                 "default_step_over_qp": round(float(np.median(dst) / np.median(dsq)), 2),
+                 "active_fraction": round(act, 3), "horizon_scaling": {}}
         for n in (10, 20, 50):
             cfg = dataclasses.replace(paper, solver=backend, n_p=n, n_c=n)
-            hs, hso, _ = closed_loop_timings(cfg, ideal, max(steps // 3, 500))
+            hs, hso, _, _ = closed_loop_timings(cfg, ideal, max(steps // 3, 500))
             block["horizon_scaling"][str(n)] = {"step_us": stats_us(hs), "solve_us": stats_us(hso)}
         out[backend] = block
         if progress:
             progress(backend)
-    st, _, _ = closed_loop_timings(dataclasses.replace(paper, solver="unconstrained"), ideal, steps)
+    st, _, _, _ = closed_loop_timings(dataclasses.replace(paper, solver="unconstrained"), ideal,
+                                      steps)
     out["closed_form_us"] = stats_us(st)
     out["active_fraction"] = round(active_fraction, 3)
     out["steps"] = steps
@@ -77,11 +83,18 @@ def print_table(res: dict) -> None:
     for b in ("proxsuite", "daqp"):
         blk = res[b]
         print(row(f"{b}: paper step", blk["step_us"]))
+        print(row(f"{b}: paper QP update + solve", blk["qp_us"]))
         print(row(f"{b}: paper solve", blk["solve_us"]))
         print(row(f"{b}: default step (n_p=25)", blk["default_step_us"]))
+        print(row(f"{b}: default QP update + solve", blk["default_qp_us"]))
+        print(row(f"{b}: default solve", blk["default_solve_us"]))
         for n, h in blk["horizon_scaling"].items():
             print(row(f"{b}: step at n_p=n_c={n}", h["step_us"]))
     print(row("closed form eq. (31): step", res["closed_form_us"]))
+    for b in ("proxsuite", "daqp"):
+        blk = res[b]
+        print(f"  {b}: step / (QP update + solve), medians: paper {blk['step_over_qp']:.2f}x, "
+              f"default {blk['default_step_over_qp']:.2f}x")
 
 
 def main(args) -> int:

@@ -49,6 +49,8 @@ SOLVERS = ("proxsuite", "daqp", "unconstrained")
 PREVIEWS = ("constant", "velocity", "acceleration")
 #: [s] the oldest measurement the delay compensation extrapolates from.
 MAX_PREDICTION_AGE_S = 0.25
+#: Composed delay-prediction windows kept (patterns of segment durations; LRU).
+WINDOW_CACHE_SIZE = 64
 
 
 @dataclass(frozen=True)
@@ -215,7 +217,9 @@ class MPCCommand:
     u: [u N, phi rad, theta rad, psi rad] the paper's input, phi/theta in the heading frame,
     psi the yaw setpoint [rad; map]; orientation: (w, x, y, z) desired FLU -> map; thrust:
     normalised collective thrust 0..1; disturbance: estimated [m/s^2; map] acceleration;
-    step_time_s / solve_time_s: wall time of the whole step / the QP call [s].
+    step_time_s / solve_time_s: wall time of the whole step / the QP call [s]; qp_time_s:
+    the QP's update (linear term and move bounds from the state) plus its solve [s], what a
+    bare QP implementation of the same problem would cost.
     """
 
     t: float
@@ -227,6 +231,7 @@ class MPCCommand:
     iterations: int = 0
     solve_time_s: float = 0.0
     step_time_s: float = 0.0
+    qp_time_s: float = 0.0
     disturbance: np.ndarray = field(default_factory=lambda: np.zeros(3))
     detail: str = ""
 
@@ -311,6 +316,7 @@ class PositionMPC:
         self._lag_mean = (1.0 - math.exp(-r)) / r
         self._tilt_max = math.radians(s.tilt_max_deg)
         self._zero_d = np.zeros(nd)
+        self._windows: collections.OrderedDict = collections.OrderedDict()
         #: Steps by fallback status (diagnostics): FALLBACK_QP_FAILED, FALLBACK_SOLVER_ERROR.
         self.fallbacks: collections.Counter = collections.Counter()
         self.observer = None
@@ -446,12 +452,13 @@ class PositionMPC:
                 vecs[2] += 0.5 * vecs[4] * lead * lead
                 vecs[3] += vecs[4] * lead
         w = np.concatenate((x, d, self._u_prev, vecs[2:].ravel()))
-        status, detail, active, iters, solve_dt = Status.OK, "", 0, 0, 0.0
+        status, detail, active, iters, solve_dt, qp_dt = Status.OK, "", 0, 0, 0.0, 0.0
         if self.backend is None:
             du = self._k @ w
             u0 = np.clip(self._u_prev + du[:self.nu], self.u_lo, self.u_hi)
             z = (np.cumsum(du.reshape(s.n_c, self.nu), axis=0) + self._u_prev).reshape(-1)
         else:
+            t_qp = time.perf_counter()
             g = self._g @ w
             z_warm = np.concatenate([self._z_prev[self.nu:], self._z_prev[-self.nu:]])
             try:
@@ -464,6 +471,7 @@ class PositionMPC:
                 res = None
                 status = Status.FALLBACK_SOLVER_ERROR
                 detail = f"{self.backend.name} raised {type(exc).__name__}: {exc}"
+            qp_dt = time.perf_counter() - t_qp
             if res is not None:
                 iters, solve_dt = res.iterations, res.solve_time_s
             if res is not None and res.success and np.isfinite(res.z).all():
@@ -481,7 +489,7 @@ class PositionMPC:
         tilt_max = (self._tilt_max if ref.tilt_max is None
                     else min(self._tilt_max, float(ref.tilt_max)))
         cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0, tilt_now,
-                           tilt_max)
+                           tilt_max, qp_dt)
         return cmd
 
     def _predict_delay(self, t: float, t_meas: float, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -508,21 +516,57 @@ class PositionMPC:
             if ti + delay <= t_start:
                 break
         acts.reverse()
+        # The window as segments (duration, input) ...
+        durations, inputs = [], []
         tcur = t_start
         u_act = None
-        for k, (t_on, u) in enumerate(acts):
+        for t_on, u in acts:
             if t_on <= tcur:
                 u_act = u
                 continue
             if u_act is not None:
-                x = self._propagate(x, u_act, d, min(t_on, t_end) - tcur)
+                dt = min(t_on, t_end) - tcur
+                if dt > 1e-6:
+                    durations.append(dt)
+                    inputs.append(u_act)
             tcur = min(t_on, t_end)
             if tcur >= t_end:
-                return x
+                u_act = None
+                break
             u_act = u
         if u_act is not None and t_end - tcur > 1e-6:
-            x = self._propagate(x, u_act, d, t_end - tcur)
-        return x
+            durations.append(t_end - tcur)
+            inputs.append(u_act)
+        if not durations:
+            return x
+        # ... flown in one product: x_end = Mx x + Mu [u_1; ...; u_k] + Md d, the matrices
+        # composed once per pattern of segment durations (on a regular grid, as in lockstep
+        # and the ROS-free runner, the pattern repeats every step).
+        mx, mu, md = self._window_matrices(tuple(round(dt, 5) for dt in durations))
+        return mx @ x + mu @ np.concatenate(inputs) + md @ d
+
+    def _window_matrices(self, key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Mx, Mu, Md) of the segments of durations ``key`` [s], composed (cached, LRU)."""
+        hit = self._windows.get(key)
+        if hit is not None:
+            self._windows.move_to_end(key)
+            return hit
+        nx, nu = self.nx, self.nu
+        mx = np.eye(nx)
+        md = np.zeros((nx, self.nd))
+        blocks = []
+        for dt in key:
+            a_dt, b_dt, bd_dt = self.model.discretize(dt)
+            mx = a_dt @ mx
+            md = a_dt @ md + bd_dt
+            blocks = [a_dt @ blk for blk in blocks]
+            blocks.append(b_dt)
+        mu = np.hstack(blocks) if blocks else np.zeros((nx, 0))
+        hit = (mx, mu, md)
+        self._windows[key] = hit
+        if len(self._windows) > WINDOW_CACHE_SIZE:
+            self._windows.popitem(last=False)
+        return hit
 
     def _acting_input(self, t_meas: float) -> np.ndarray | None:
         """The command that acted on the vehicle just before ``t_meas`` (issued at least
@@ -537,14 +581,8 @@ class PositionMPC:
                 return u
         return self._history[0][1]
 
-    def _propagate(self, x, u, d, dt):
-        if dt <= 1e-6:
-            return x
-        a_dt, b_dt, bd_dt = self.model.discretize(dt)
-        return a_dt @ x + b_dt @ u + bd_dt @ d
-
     def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0,
-                tilt_now=None, tilt_max=None) -> MPCCommand:
+                tilt_now=None, tilt_max=None, qp_dt=0.0) -> MPCCommand:
         thrust_n = float(u0[0])
         tilt_act = None
         if tilt_now is not None:
@@ -564,7 +602,8 @@ class PositionMPC:
         cmd = MPCCommand(t=t, status=status, u=np.array([thrust_n, phi, theta, yaw]),
                          orientation=q, thrust=thrust, active_constraints=active,
                          iterations=iters, solve_time_s=solve_dt,
-                         step_time_s=time.perf_counter() - t0, disturbance=d_map, detail=detail)
+                         step_time_s=time.perf_counter() - t0, qp_time_s=qp_dt,
+                         disturbance=d_map, detail=detail)
         self._last_cmd = cmd
         return cmd
 

@@ -103,6 +103,7 @@ class ClosedLoopLog:
     step_time_s: np.ndarray
     solve_time_s: np.ndarray
     active: np.ndarray
+    qp_time_s: np.ndarray | None = None   # QP update + solve [s] (MPC commands only)
 
 
 def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: float,
@@ -118,7 +119,8 @@ def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: fl
     wants_state = len(inspect.signature(reference_fn).parameters) == 2
     ts = controller.settings.ts_s
     n = int(round(duration_s / ts))
-    rows = {k: [] for k in ("t", "p", "v", "r", "u", "thr", "tilt", "st", "dt", "sdt", "act")}
+    rows = {k: [] for k in ("t", "p", "v", "r", "u", "thr", "tilt", "st", "dt", "sdt", "act",
+                            "qdt")}
     for k in range(n):
         t = plant.t
         state = plant.state()
@@ -137,9 +139,10 @@ def run_closed_loop(controller, plant: LinearPlant, reference_fn, duration_s: fl
         rows["dt"].append(cmd.step_time_s)
         rows["sdt"].append(cmd.solve_time_s)
         rows["act"].append(cmd.active_constraints)
+        rows["qdt"].append(getattr(cmd, "qp_time_s", 0.0))
         plant.step(ts)
         if stop is not None and stop():
             break
     a = {k: np.array(v) for k, v in rows.items() if k != "st"}
     return ClosedLoopLog(a["t"], a["p"], a["v"], a["r"], a["u"], a["thr"], a["tilt"],
-                         tuple(rows["st"]), a["dt"], a["sdt"], a["act"])
+                         tuple(rows["st"]), a["dt"], a["sdt"], a["act"], a["qdt"])
