@@ -163,6 +163,8 @@ def test_jump_that_stays_is_velocity_only_for_the_rest_of_the_flight():
     for _ in range(50):
         f.step()
     verdict, _ = f.step(offset=(0.5, 0.0, 0.0))
+    assert verdict.level is Trust.TRUSTED          # one sample: the next one decides
+    verdict, _ = f.step(offset=(0.5, 0.0, 0.0))
     assert verdict.level is Trust.NONE and "jump" in verdict.reason
     for _ in range(f.cfg.recovery_samples):
         verdict, _ = f.step(offset=(0.5, 0.0, 0.0))
@@ -179,7 +181,31 @@ def test_small_jump_within_the_mocap_bridge_speed_limit_is_caught():
     for _ in range(50):
         f.step()
     verdict, _ = f.step(offset=(0.05, 0.0, 0.0))
-    assert verdict.level is Trust.NONE and "stepped 0.05" in verdict.reason
+    assert verdict.level is Trust.TRUSTED
+    verdict, _ = f.step(offset=(0.05, 0.0, 0.0))   # it stays: confirmed, one sample later
+    assert verdict.level is Trust.NONE and "stepped 0.0" in verdict.reason
+    assert float(verdict.reason.split("stepped ")[1].split(" m")[0]) >= 0.045
+    assert "(gate 0.02 m)" in verdict.reason
+    assert f.mon.unconfirmed_steps == 0
+
+
+def test_a_one_sample_outlier_of_a_noisy_mocap_is_dropped_not_a_jump():
+    """3 cm off in one sample and back in the next (a noisy camera's outlier): the next
+    sample, judged from the last good one, is on the prediction, so nothing was lost; the
+    outlier is counted and not used."""
+    f = Flight(v0=(0.3, 0.0, 0.0))
+    for _ in range(50):
+        f.step()
+    verdict, _ = f.step(offset=(0.03, 0.0, 0.0))
+    assert verdict.level is Trust.TRUSTED
+    for _ in range(20):
+        verdict, _ = f.step()
+        assert verdict.level is Trust.TRUSTED
+    assert f.mon.unconfirmed_steps == 1 and f.mon.counts["jump"] == 0
+    # Two outliers in a row are a jump (what stays for two samples is not noise).
+    f.step(offset=(0.03, 0.0, 0.0))
+    verdict, _ = f.step(offset=(0.03, 0.0, 0.0))
+    assert verdict.level is Trust.NONE and f.mon.counts["jump"] == 1
 
 
 def test_a_vehicle_that_does_not_follow_its_commands_is_not_trusted():

@@ -20,7 +20,9 @@ linear drag). Each new sample is judged:
   ``frozen_rise_m`` since the pose last changed (the commanded motion). Mocap noise never
   repeats a pose in flight;
 - jumped: the position moved from the previous sample by more than ``step_gate_m`` beyond
-  what the prediction moved it (a velocity step no vehicle makes in one period) -> NONE.
+  what the prediction moved it (a velocity step no vehicle makes in one period), confirmed
+  by the next sample judged from the same last good sample (a jump stays; a one-sample
+  outlier of a noisy mocap does not, and is dropped) -> NONE, one sample later.
   The mocap bridge already drops single-sample ghosts (its ``max_speed``), so a step that
   reaches here is a real fault;
 - diverged: without such a step, the position drifted further from the prediction than
@@ -250,6 +252,8 @@ class StateMonitor:
         #: Largest normalised innovation [sigmas] and step [m] seen while trusted (tuning).
         self.max_innovation_sigmas = 0.0
         self.max_step_m = 0.0
+        #: Single samples beyond the step gate that the next sample did not confirm.
+        self.unconfirmed_steps = 0
         self.reset()
 
     # --- state -----------------------------------------------------------------------
@@ -268,6 +272,8 @@ class StateMonitor:
         self._last_pose: tuple | None = None
         self._prev_pos: tuple | None = None
         self._prev_t: float | None = None
+        self._suspect: list | None = None  # predicted position at the last good sample
+        self._suspect_t: float | None = None   # time of the unconfirmed sample [s]
         self._same = 0
         self._has_moved = False           # moved since the reset (arming): has flown
         self._first_z: float | None = None
@@ -436,16 +442,33 @@ class StateMonitor:
         if self.level is not Trust.NONE:
             # Step: the move since the previous sample against the predicted move.
             step = 0.0
+            if self._suspect is not None:
+                # The sample before this one stepped beyond the gate: judged again from the
+                # last good sample over both intervals (prev is that sample).
+                before = self._suspect
             if prev is not None:
                 step = math.sqrt(sum((pos[i] - prev[i] - (pr.p[i] - before[i])) ** 2
                                      for i in range(3)))
             # The gate is per pipeline period: a sample interval n periods long (a sample
             # skipped on a loaded machine, the lockstep graph across processes) gets n times
             # the gate, since the prediction error grows with the interval.
-            periods = 1.0 if prev_t is None else max(1.0, (float(s.t) - prev_t) / STEP_PERIOD_S)
+            # A confirmation spans two intervals, but the offset of a jump that stays does not
+            # grow with it, nor does the noise of two samples: judged by the last interval's.
+            t_from = prev_t if self._suspect is None else self._suspect_t
+            periods = 1.0 if t_from is None else max(1.0, (float(s.t) - t_from) / STEP_PERIOD_S)
             step_gate = cfg.step_gate_m * periods
             self.max_step_m = max(self.max_step_m, step) if step <= step_gate \
                 else self.max_step_m
+            if step > step_gate and self._suspect is None and prev is not None:
+                # One sample beyond the gate: a jump stays, mocap noise (a 3 mm camera
+                # gives 2 cm sample-to-sample outliers a few times a flight) does not. The
+                # next sample decides, against the last good one; this one is not used.
+                self._suspect, self._suspect_t = before, float(s.t)
+                self._prev_pos, self._prev_t = prev, prev_t
+                return
+            was_suspect, self._suspect = self._suspect is not None, None
+            if was_suspect and step <= step_gate:
+                self.unconfirmed_steps += 1     # an outlier: dropped
             if step > step_gate:
                 self.counts["jump"] += 1
                 self._lose(s.t, f"jump: the position stepped {step:.3f} m beyond the predicted "
