@@ -956,8 +956,10 @@ class Guidance:
                   or (self._td_holding and h_uav <= c.touchdown_gate_height + c.descent_lead))
         if c.touchdown_gate_height <= 0.0 or not judged:
             if h_uav > c.touchdown_gate_height + c.descent_lead:
-                self._td_open = False       # climbed away: judged afresh next time
-                self._td_hold_since = None
+                # Climbed away: judged afresh next time, its patience kept (the time held
+                # in this LANDING counts on: a fast circle's steady error never passes the
+                # gate's own limits, and restarting them made it wait to the time limit).
+                self._td_open = False
             self._td_holding = False
             return ""
         if self._td_hold_since is None:
