@@ -388,4 +388,17 @@ def test_delay_prediction_in_one_product_equals_the_segment_by_segment_flight():
         assert np.linalg.norm(got - x) > 1e-3
         checked += 1
     assert checked == WINDOW_CACHE_SIZE + 20
-    assert len(c._windows) == WINDOW_CACHE_SIZE
+    # Every jittered window is new: flown segment by segment, never composed; the record
+    # of patterns seen stays bounded.
+    assert len(c._windows) == 0 and len(c._seen) == WINDOW_CACHE_SIZE
+    # On a regular grid the pattern repeats: composed once, then one product per step.
+    c._history.clear()
+    for k in range(40):
+        c._history.append((2.0 + 0.02 * k, rng.normal(size=c.nu)))
+    now = 2.0 + 0.02 * 39
+    for _ in range(3):
+        x, d = rng.normal(size=c.nx), rng.normal(size=c.nd)
+        got = c._predict_delay(now, now - 0.01, x, d)
+        np.testing.assert_allclose(got, _predict_by_segments(c, now, now - 0.01, x, d),
+                                   rtol=1e-10, atol=1e-12)
+    assert len(c._windows) == 1

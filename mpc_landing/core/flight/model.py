@@ -80,7 +80,8 @@ class LinearModel:
         return self.bd.shape[1]
 
     def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A, B, Bd) of the exact ZOH discretisation over ``dt`` [s] (cached per 1e-5 s)."""
+        """(A, B, Bd) of the exact ZOH discretisation over ``dt`` [s] (cached per 1e-5 s, at
+        most ``DISCRETIZE_CACHE_SIZE`` of them)."""
         key = round(dt, 5)
         hit = self._cache.get(key)
         if hit is None:
@@ -88,7 +89,14 @@ class LinearModel:
             a, bb = zoh(self.ac, np.hstack([self.bc, self.bdc]), key)
             hit = (a, bb[:, :m], bb[:, m:])
             self._cache[key] = hit
+            if len(self._cache) > DISCRETIZE_CACHE_SIZE:
+                # Jittered wall-clock intervals give ever new keys: keep the newest.
+                self._cache.pop(next(iter(self._cache)))
         return hit
+
+
+#: Discretisations kept per model (``LinearModel.discretize``; oldest dropped first).
+DISCRETIZE_CACHE_SIZE = 4096
 
 
 def _build(ac, bc, bdc, c, ts, names) -> LinearModel:

@@ -317,6 +317,7 @@ class PositionMPC:
         self._tilt_max = math.radians(s.tilt_max_deg)
         self._zero_d = np.zeros(nd)
         self._windows: collections.OrderedDict = collections.OrderedDict()
+        self._seen: collections.OrderedDict = collections.OrderedDict()   # keys seen once
         #: Steps by fallback status (diagnostics): FALLBACK_QP_FAILED, FALLBACK_SOLVER_ERROR.
         self.fallbacks: collections.Counter = collections.Counter()
         self.observer = None
@@ -542,8 +543,26 @@ class PositionMPC:
         # ... flown in one product: x_end = Mx x + Mu [u_1; ...; u_k] + Md d, the matrices
         # composed once per pattern of segment durations (on a regular grid, as in lockstep
         # and the ROS-free runner, the pattern repeats every step).
-        mx, mu, md = self._window_matrices(tuple(round(dt, 5) for dt in durations))
+        key = tuple(round(dt, 5) for dt in durations)
+        if key not in self._windows and not self._seen_once(key):
+            # A pattern seen for the first time (on the wall clock the stamps jitter and
+            # most are): segment by segment, cheaper than composing it.
+            for dt, u in zip(key, inputs):
+                a_dt, b_dt, bd_dt = self.model.discretize(dt)
+                x = a_dt @ x + b_dt @ u + bd_dt @ d
+            return x
+        mx, mu, md = self._window_matrices(key)
         return mx @ x + mu @ np.concatenate(inputs) + md @ d
+
+    def _seen_once(self, key: tuple) -> bool:
+        """True if ``key`` was seen before (then it is worth composing); records it."""
+        if key in self._seen:
+            del self._seen[key]
+            return True
+        self._seen[key] = None
+        if len(self._seen) > WINDOW_CACHE_SIZE:
+            self._seen.popitem(last=False)
+        return False
 
     def _window_matrices(self, key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Mx, Mu, Md) of the segments of durations ``key`` [s], composed (cached, LRU)."""
