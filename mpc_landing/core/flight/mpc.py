@@ -570,7 +570,7 @@ class PositionMPC:
         if hit is not None:
             self._windows.move_to_end(key)
             return hit
-        nx, nu = self.nx, self.nu
+        nx = self.nx
         mx = np.eye(nx)
         md = np.zeros((nx, self.nd))
         blocks = []
