@@ -229,3 +229,21 @@ def test_settings_are_checked_by_name():
         FailsafeSettings(frozen_samples=1)
     with pytest.raises(ConfigError, match="idle_thrust"):
         FailsafeSettings(idle_thrust=0.5)
+
+
+
+def test_an_unconfirmed_sample_is_forgotten_when_the_predictor_restarts():
+    """A suspect sample, then the predictor restarts (the vehicle back on the ground, a new
+    flight): the next airborne sample must not be judged against the old prediction (seen
+    in CI: a suspect kept from before the lift-off read as a 1.7 m jump)."""
+    f = Flight(v0=(0.3, 0.0, 0.0))
+    for _ in range(50):
+        f.step()
+    f.step(offset=(0.03, 0.0, 0.0))            # unconfirmed
+    assert f.mon._suspect is not None
+    f.mon.predictor = None                      # a restart: the next sample seeds a new one
+    f.p = f.p + np.array([0.0, 0.0, 1.7])       # far from where the old prediction was
+    for _ in range(20):
+        verdict, _ = f.step()
+        assert verdict.level is Trust.TRUSTED, verdict.reason
+    assert f.mon.counts["jump"] == 0

@@ -272,8 +272,8 @@ class StateMonitor:
         self._last_pose: tuple | None = None
         self._prev_pos: tuple | None = None
         self._prev_t: float | None = None
-        self._suspect: list | None = None  # predicted position at the last good sample
-        self._suspect_t: float | None = None   # time of the unconfirmed sample [s]
+        # (predicted position at the last good sample, the predictor, that sample's time)
+        self._suspect: tuple | None = None
         self._same = 0
         self._has_moved = False           # moved since the reset (arming): has flown
         self._first_z: float | None = None
@@ -442,20 +442,28 @@ class StateMonitor:
         if self.level is not Trust.NONE:
             # Step: the move since the previous sample against the predicted move.
             step = 0.0
+            if self._suspect is not None and (self._suspect[1] is not pr
+                                              or self._suspect[2] != prev_t):
+                # The predictor or the reference sample changed since (a re-start on the
+                # ground, a recovery): what the suspect was judged against is gone (seen in
+                # CI: a suspect kept from before lift-off read as a 1.7 m jump).
+                self._suspect = None
             if self._suspect is not None:
                 # The sample before this one stepped beyond the gate: judged again from the
                 # last good sample over both intervals (prev is that sample).
-                before = self._suspect
+                before = self._suspect[0]
             if prev is not None:
                 step = math.sqrt(sum((pos[i] - prev[i] - (pr.p[i] - before[i])) ** 2
                                      for i in range(3)))
             # The gate is per pipeline period: a sample interval n periods long (a sample
             # skipped on a loaded machine, the lockstep graph across processes) gets n times
             # the gate, since the prediction error grows with the interval.
-            # A confirmation spans two intervals, but the offset of a jump that stays does not
-            # grow with it, nor does the noise of two samples: judged by the last interval's.
-            t_from = prev_t if self._suspect is None else self._suspect_t
-            periods = 1.0 if t_from is None else max(1.0, (float(s.t) - t_from) / STEP_PERIOD_S)
+            # A confirmation spans two intervals, but neither the offset of a jump that stays
+            # nor the noise of two samples grows with the second one: one period less (a
+            # gap before the unconfirmed sample still widens the gate, as it must: the
+            # prediction error grows with it; seen in CI when the lockstep graph stalled).
+            periods = 1.0 if prev_t is None else max(1.0, (float(s.t) - prev_t) / STEP_PERIOD_S
+                                                      - (0.0 if self._suspect is None else 1.0))
             step_gate = cfg.step_gate_m * periods
             self.max_step_m = max(self.max_step_m, step) if step <= step_gate \
                 else self.max_step_m
@@ -463,7 +471,7 @@ class StateMonitor:
                 # One sample beyond the gate: a jump stays, mocap noise (a 3 mm camera
                 # gives 2 cm sample-to-sample outliers a few times a flight) does not. The
                 # next sample decides, against the last good one; this one is not used.
-                self._suspect, self._suspect_t = before, float(s.t)
+                self._suspect = (before, pr, prev_t)
                 self._prev_pos, self._prev_t = prev, prev_t
                 return
             was_suspect, self._suspect = self._suspect is not None, None
