@@ -21,7 +21,11 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
     out = subprocess.run([str(exe), "run", "--namespace", "/veh1", "--record", str(bag),
                           "--time-limit", "300"], capture_output=True, text=True, timeout=600)
     log = out.stdout + out.stderr
-    assert out.returncode == 0, log[-3000:]
+    # On failure: every mode change, warning and error of the run, then the log's end (the
+    # end alone hid how a take-off that timed out in CI had started).
+    events = "\n".join(ln for ln in log.splitlines()
+                       if "mode " in ln or "[WARN]" in ln or "[ERROR]" in ln)
+    assert out.returncode == 0, events[-6000:] + "\n...\n" + log[-2000:]
     assert "guidance: z_track 2 m" in log
     assert "[guidance]" in log and "LANDING -> LANDED" in log
     assert "mission ended: LANDED, motors off" in log
