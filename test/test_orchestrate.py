@@ -12,6 +12,21 @@ from ros_helpers import assert_clean_exits, free_udp_port
 from mpc_landing.cli import orchestrate
 
 
+def _start_logged(cmd):
+    """``cmd`` started unbuffered, its output collected line by line by a reader thread:
+    (process, the lines so far, the reader)."""
+    import os
+    import threading
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")),
+                              daemon=True)
+    reader.start()
+    return proc, lines, reader
+
+
 def test_run_lands_records_and_stops_cleanly(tmp_path):
     """The whole graph under a namespace, recorded: every node got its params file (guidance
     flies z_track 2 m, not the dataclass default 1 m), lands, and every process exits 0."""
@@ -301,7 +316,6 @@ def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
     asks guidance/land and the nodes stop only after PX4 disarmed on the ground (however it
     came down: the landing in place, or, on a machine too busy for real time, the failsafe
     chain; the orchestrator waits for the disarm either way)."""
-    import os
     import signal
     import threading
     import time
@@ -318,15 +332,10 @@ def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
     plant_log: list[str] = []
     threading.Thread(target=lambda: plant_log.extend(iter(plant.stdout.readline, "")),
                      daemon=True).start()
-    run = subprocess.Popen([str(exe), "run", "--profile", "hardware", "--takeoff",
-                            "--px4-url", f"udpin:127.0.0.1:{send}", "--namespace", "/hwtest",
-                            "--preflight-timeout", "60", "--time-limit", "400"],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(run.stdout.readline, "")),
-                              daemon=True)
-    reader.start()
+    run, lines, reader = _start_logged([str(exe), "run", "--profile", "hardware", "--takeoff",
+                                        "--px4-url", f"udpin:127.0.0.1:{send}", "--namespace",
+                                        "/hwtest", "--preflight-timeout", "60",
+                                        "--time-limit", "400"])
     try:
         deadline = time.monotonic() + 300           # a hang guard, not a timing assertion
         # Interrupt while the vehicle climbs (PX4 armed in OFFBOARD, guidance in TAKEOFF):
@@ -371,19 +380,12 @@ def test_sigterm_stops_the_whole_graph_as_ctrl_c_does():
     """``kill`` / ``timeout`` on the orchestrator: its nodes run in their own sessions, so
     it must stop them itself (a SIGTERM that killed only the orchestrator left a PX4 SITL and
     every node running). Every node exits cleanly and none is left behind."""
-    import os
     import signal
-    import threading
     import time
 
     exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
-    run = subprocess.Popen([str(exe), "run", "--namespace", "/termtest", "--time-limit", "300"],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(run.stdout.readline, "")),
-                              daemon=True)
-    reader.start()
+    run, lines, reader = _start_logged([str(exe), "run", "--namespace", "/termtest",
+                                        "--time-limit", "300"])
     try:
         deadline = time.monotonic() + 300           # a hang guard, not a timing assertion
         while not any("IDLE -> TAKEOFF" in ln for ln in lines):
