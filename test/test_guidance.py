@@ -52,6 +52,7 @@ class World:
         self.pressed = False
         self.armed_last = False
         self.thrust = None             # override of the thrust the World reports
+        self.controller_silent = False  # no thrust at all (a controller not streaming)
         self.trust = None              # the controller's verdict (StateTrust) to pass
         self.autopilot = None          # the autopilot's report (AutopilotState) to pass
         if start is not None:
@@ -76,6 +77,8 @@ class World:
         thrust = (0.25 if self.pressed else 0.5) if self.armed_last else None
         if self.thrust is not None:
             thrust = self.thrust
+        if self.controller_silent:
+            thrust = None
         self.out = self.g.update(self.t, PoseSample(self.t, self.p.copy()),
                                  TwistSample(self.t, self.v.copy()), self.estimate(),
                                  thrust=thrust, trust=self.trust, autopilot=self.autopilot)
@@ -155,9 +158,41 @@ def test_takeoff_switches_after_hold_time():
     w.run_until(in_mode(Mode.PATROL))
     tr = w.g.transitions[-1]
     assert (tr.from_mode, tr.to_mode) == (Mode.TAKEOFF, Mode.PATROL)
-    # Climb 0.05 -> 1.0 m at 0.5 m/s, tolerance 0.1 m: within tolerance at t = 0.2 + 1.7 s,
-    # then takeoff_hold = 1 s.
-    assert tr.t == pytest.approx(0.2 + (0.9 - 0.05) / 0.5 + 1.0, abs=2 * DT)
+    # The climb starts at the controller's first setpoint, one tick after the request at
+    # 0.2 s; 0.05 -> 1.0 m at 0.5 m/s, tolerance 0.1 m: within tolerance 1.7 s later, then
+    # takeoff_hold = 1 s.
+    assert tr.t == pytest.approx(0.2 + DT + (0.9 - 0.05) / 0.5 + 1.0, abs=2 * DT)
+
+
+def test_takeoff_waits_for_the_controller_without_an_autopilot_report():
+    # The simulated topic link reports no autopilot state: a controller process still
+    # starting (no thrust) must neither get a climbing reference nor run out the take-off
+    # clock (a CI run aborted "take-off not finished" while mpc_controller had no state).
+    w = World(visible=lambda t, u, p: False,
+              pad=lambda t: (np.array([3.0, 3.0, 0.2]), np.zeros(3)))
+    w.controller_silent = True
+    z0 = float(w.p[2])
+    w.run_for(w.cfg.takeoff_timeout - 1.0)
+    assert w.g.mode == Mode.TAKEOFF and w.out.armed
+    assert w.out.reason == "waiting for the controller's setpoints"
+    assert all(o.reference.position[2] == pytest.approx(z0) for o in w.outs[10:])
+    w.controller_silent = False          # it streams from here on
+    t_first = w.t
+    w.run_until(in_mode(Mode.PATROL))
+    tr = w.g.transitions[-1]
+    assert (tr.from_mode, tr.to_mode) == (Mode.TAKEOFF, Mode.PATROL)
+    assert tr.t == pytest.approx(t_first + (0.9 - 0.05) / 0.5 + 1.0, abs=2 * DT)
+
+
+def test_takeoff_aborts_named_when_the_controller_never_streams():
+    w = World(visible=lambda t, u, p: False)
+    w.controller_silent = True
+    w.run_until(in_mode(Mode.ABORT), t_max=w.cfg.takeoff_timeout + 1.0)
+    tr = w.g.transitions[-1]
+    assert tr.to_mode == Mode.ABORT
+    assert tr.reason == (f"the controller sent no setpoint within {w.cfg.takeoff_timeout:g} s "
+                         f"of the take-off request")
+    assert tr.t == pytest.approx(0.2 + w.cfg.takeoff_timeout, abs=2 * DT)
 
 
 def test_full_mission_lands_on_moving_platform():

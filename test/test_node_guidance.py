@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
-from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import HANG_S, SIM_TIME, SimClock, private_context, spin_until
 from sensor_msgs.msg import TimeReference
@@ -52,6 +52,7 @@ class Rig:
                            for k in ("pose", "twist", "accel")]
         self.pub_last = h.create_publisher(TimeReference, "target/last_measurement", qos)
         self.pub_detected = h.create_publisher(Bool, "target/detected", qos)
+        self.pub_thrust = h.create_publisher(Vector3Stamped, "mpc/thrust_setpoint", qos)
         self.ref_pose, self.ref_twist, self.ref_accel = [], [], []
         self.modes, self.arm, self.status = [], [], []
         h.create_subscription(PoseStamped, "guidance/reference/pose", self.ref_pose.append, qos)
@@ -67,6 +68,7 @@ class Rig:
         self.uav = np.array([0.3, -0.2, 0.05])
         self.send_pose = True
         self.target = None             # t -> TargetEstimate, or None: estimator silent
+        self.controller = True         # plays mpc_controller: hover thrust while armed
         self.sent_targets: list[TargetEstimate] = []
         self.clock = SimClock(self.ex, h, [self.node])
 
@@ -80,6 +82,11 @@ class Rig:
             q = frames.quat_from_euler(0.0, 0.0, YAW)
             self.pub_pose.publish(conv.pose_to_msg(PoseSample(t, self.uav, q), "map"))
             self.pub_twist.publish(conv.twist_to_msg(TwistSample(t, np.zeros(3)), "map"))
+        if self.controller and self.arm[-1:] == [True]:
+            thr = Vector3Stamped()
+            thr.header.stamp = conv.sec_to_stamp(t)
+            thr.vector.z = 0.5
+            self.pub_thrust.publish(thr)
         if self.clock.steps % 2 == 1 and self.target is not None:
             est = self.target(t)
             *stamped, detected, last = conv.target_to_msgs(est, "map")

@@ -12,6 +12,9 @@ Modes (``types.Mode``) and their switching conditions:
   (x(0), y(0)); -> PATROL once within ``takeoff_tolerance`` for ``takeoff_hold``. When the
   autopilot's state is known the climb starts only once it reports armed *and* OFFBOARD
   (until then the reference stays on the vehicle; ``takeoff_timeout`` -> ABORT, named).
+  Without an autopilot report (the simulated topic link) the climb starts once the
+  controller streams setpoints (a fresh thrust); ``takeoff_timeout`` bounds that wait and,
+  from the climb's start, the climb.
 - PATROL (paper §IV-2): Archimedean spiral in the XY plane whose radius grows to
   ``patrol_radius_max`` and shrinks back (variable amplitude), with the angular speed
   reduced so the reference speed stays under ``patrol_speed_max`` (variable frequency);
@@ -242,6 +245,7 @@ class Guidance:
         self._home = np.zeros(2)
         self._z_cmd = 0.0
         self._hold_since: float | None = None
+        self._climb_since: float | None = None    # the take-off climb started at [s]
         # patrol
         #: Radius of the camera footprint on the pad top at z_track [m] (patrol_tilt_margin_deg
         #: given up for a body camera's tilt), and the spiral pitch it gives [m] (None: the
@@ -572,6 +576,7 @@ class Guidance:
             self._home = p[:2].copy()
             self._z_cmd = float(p[2])
             self._hold_since = None
+            self._climb_since = None
         elif to == Mode.PATROL:
             self._enter_patrol(t, p)
         elif to == Mode.TRACKING:
@@ -754,6 +759,18 @@ class Guidance:
     def _takeoff(self, t, dt, p, v, target):
         c = self.cfg
         ap = self._autopilot
+        if ap is None and self._climb_since is None and self._thrust is None:
+            # No autopilot report to wait for (the simulated topic link): the climb starts
+            # once the controller streams setpoints. Until then nothing flies the vehicle, so
+            # a climbing reference would only run away from it, and the take-off clock
+            # would run out while, e.g., a controller process is still starting.
+            self._z_cmd = float(p[2])
+            self._hold_since = None
+            if t - self._t_entry > c.takeoff_timeout:
+                self._switch(t, Mode.ABORT, f"the controller sent no setpoint within "
+                                            f"{c.takeoff_timeout:g} s of the take-off request", p)
+            return (Reference(t, np.array([self._home[0], self._home[1], float(p[2])])),
+                    "waiting for the controller's setpoints")
         if ap is not None and not self._ap_ready_seen:
             # The arm request has not been acted on yet: no climb before the autopilot
             # reports armed in OFFBOARD (else the reference runs away from a vehicle on the
@@ -765,6 +782,8 @@ class Guidance:
                                             f"within {c.takeoff_timeout:g} s", p)
             return (Reference(t, np.array([self._home[0], self._home[1], float(p[2])])),
                     f"waiting for the autopilot (armed {ap.armed}, OFFBOARD {ap.offboard})")
+        if self._climb_since is None:
+            self._climb_since = t
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([self._home[0], self._home[1], z_ref]),
                         np.array([0.0, 0.0, vz_ref]))
@@ -776,8 +795,9 @@ class Guidance:
                 return ref, "z_track reached"
         else:
             self._hold_since = None
-        if t - self._t_entry > c.takeoff_timeout:
-            self._switch(t, Mode.ABORT, f"take-off not finished after {c.takeoff_timeout:g} s", p)
+        if t - self._climb_since > c.takeoff_timeout:
+            self._switch(t, Mode.ABORT, f"take-off not finished {c.takeoff_timeout:g} s after "
+                                        f"the climb started", p)
         return ref, f"climbing to z_track {c.z_track:g} m"
 
     def _enter_patrol(self, t: float, p: np.ndarray) -> None:
