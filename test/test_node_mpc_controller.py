@@ -221,20 +221,28 @@ def test_diagnostics_levels_on_the_global_topic():
 
 def test_state_trigger_steps_once_per_new_state_and_the_timer_covers_a_stall():
     """trigger state: the setpoint leaves in the callback that completes the state (no tick
-    needed), stamped with it; a repeated stamp or one closer than 0.8 period is not a new
-    step; when states stop, the timer's ticks carry the failsafe."""
+    needed), stamped with it; on sim time a state stamped ahead of the clock (the lockstep
+    plant publishes its samples before its /clock) waits for the clock, then steps at once;
+    a repeated stamp or one closer than 0.8 period is not a new step; when states stop, the
+    timer's ticks carry the failsafe."""
     with private_context(["--ros-args", "--params-file", PARAMS]) as ctx:
         rig = Rig(ctx)
         try:
             rig.pub_arm.publish(Bool(data=True))
             assert rig.run(0.2, until=lambda: len(rig.att) >= 3)
             n, steps = len(rig.att), dict(rig.node.counts)
-            t = rig.clock.t + DT             # the next sample, before the clock moves: no tick
+            t = rig.clock.t + DT             # the next sample, before the clock moves
             rig.feed(t)
-            assert spin_until(rig.ex, lambda: len(rig.att) == n + 1)
+            spin_ready(rig.ex)
+            assert len(rig.att) == n                 # it waits for its time
+            assert rig.node.counts["state_waited_for_clock"] == \
+                steps.get("state_waited_for_clock", 0) + 1
+            rig.clock.step(DT)                       # /clock reaches the sample: no tick due
+            assert len(rig.att) == n + 1
             origin = rig.att[-1].header.stamp
-            assert conv.stamp_to_sec(origin) == pytest.approx(rig.clock.t, abs=1e-9)
+            assert conv.stamp_to_sec(origin) == pytest.approx(t, abs=1e-9)
             assert rig.node.counts["steps_state"] == steps["steps_state"] + 1
+            assert rig.node.counts["steps_timer"] == steps.get("steps_timer", 0)
             rig.feed(t + 0.01)                       # 0.5 period later: decimated
             spin_ready(rig.ex)
             assert len(rig.att) == n + 1 and rig.node.counts["state_decimated"] >= 1

@@ -5,6 +5,7 @@ import json
 
 import pytest
 import rclpy
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.parameter import Parameter
 from ros_helpers import private_context
 from std_msgs.msg import String
@@ -12,14 +13,15 @@ from std_msgs.msg import String
 from mpc_landing.core.evaluation.mission import camera_params, guidance_params
 from mpc_landing.core.flight.config import config_dir
 from mpc_landing.core.sim.scenarios import load_scenario
-from mpc_landing.nodes import onboard
-from mpc_landing.nodes.qos import latched_qos
+from mpc_landing.nodes import intra, onboard
+from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.sim_plant import SimPlant
 
 FILES = ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller")
 
 
-def _fly_composed(executor_kind: str, sim_limit_s: float = 40.0) -> dict:
+def _fly_composed(executor_kind: str, transport: str = "intra",
+                  sim_limit_s: float = 40.0) -> dict:
     args = ["--ros-args"]
     for n in FILES:
         args += ["--params-file", str(config_dir() / f"{n}.yaml")]
@@ -30,11 +32,17 @@ def _fly_composed(executor_kind: str, sim_limit_s: float = 40.0) -> dict:
     with private_context(args) as ctx:
         plant = SimPlant(context=ctx)
         nodes = onboard.compose(onboard.FLIGHT_NODES, context=ctx, parameter_overrides=sim_time,
-                                per_node={"mocap_bridge": camera, "guidance": guidance})
+                                per_node={"mocap_bridge": camera, "guidance": guidance},
+                                transport=transport)
+        bus = intra.bus_of(ctx)
+        routes = dict(bus.routes) if bus is not None else {}
         assert [n.get_name() for n in nodes] == ["mocap_bridge", "target_estimator",
                                                  "guidance", "mpc_controller"]
         probe = rclpy.create_node("probe", context=ctx)
-        modes, touchdowns = [], []
+        modes, touchdowns, thrusts = [], [], []
+        # A plain node, outside the bus: what a recorder or `ros2 topic echo` sees.
+        probe.create_subscription(Vector3Stamped, "mpc/thrust_setpoint",
+                                  lambda m: thrusts.append(m.vector.z), pipeline_qos())
         probe.create_subscription(String, "guidance/mode", lambda m: modes.append(m.data),
                                   latched_qos())
         probe.create_subscription(String, "sim/touchdown",
@@ -51,13 +59,28 @@ def _fly_composed(executor_kind: str, sim_limit_s: float = 40.0) -> dict:
             ex.shutdown()
             for n in [plant, *nodes, probe]:
                 n.destroy_node()
-    return {"modes": modes, "touchdowns": touchdowns}
+            counts = bus.counts() if bus is not None else {}
+            intra.disable(ctx)
+    return {"modes": modes, "touchdowns": touchdowns, "routes": routes, "counts": counts,
+            "thrusts": thrusts}
 
 
-@pytest.mark.parametrize("kind", onboard.EXECUTORS)
-def test_composed_flight_nodes_land_the_default_mission(kind):
-    r = _fly_composed(kind)
+@pytest.mark.parametrize("kind,transport", [("events", "intra"), ("single", "intra"),
+                                            ("events", "dds")])
+def test_composed_flight_nodes_land_the_default_mission(kind, transport):
+    r = _fly_composed(kind, transport)
     assert r["modes"][-1] == "LANDED", r["modes"]
+    if transport == "intra":
+        # Every hop between the flight nodes in-process; the plant and probe stay outside.
+        assert {"/uav/pose", "/uav/twist", "/target/pose", "/guidance/reference/pose",
+                "/guidance/arm", "/mpc/thrust_setpoint"} <= set(r["routes"])
+        assert "/mocap/uav/pose" not in r["routes"] and "/clock" not in r["routes"]
+        delivered, written = r["counts"]["/mpc/thrust_setpoint"]
+        assert delivered > 400            # guidance heard the controller at 50 Hz
+        assert written > 400              # and so did the probe, over the middleware
+        assert len(r["thrusts"]) > 400
+    else:
+        assert r["routes"] == {}
     td = r["touchdowns"][0]
     assert td["surface"] == "pad"
     assert (td["horizontal_offset"][0] ** 2 + td["horizontal_offset"][1] ** 2) ** 0.5 < 0.05

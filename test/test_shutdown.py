@@ -202,8 +202,11 @@ def _record_and_interrupt(out, pubs, after_messages: int | None, signals: int = 
     if after_messages is None:
         _wait_for(lambda: any("recording to" in ln for ln in lines), "the recorder")
     else:
+        # The quiet topic's publisher QoS (what the bag lists) may come a discovery later.
         _wait_for(lambda: any("subscribed /probe/fast" in ln for ln in lines)
-                  and any("subscribed /probe/quiet" in ln for ln in lines), "the subscriptions")
+                  and any("subscribed /probe/quiet" in ln for ln in lines)
+                  and any(("/probe/quiet" in ln and "1 publisher(s)" in ln) for ln in lines),
+                  "the subscriptions")
         sent = pubs.sent
         _wait_for(lambda: pubs.sent >= sent + after_messages, f"{after_messages} messages")
     for _ in range(signals):

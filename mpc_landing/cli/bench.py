@@ -16,7 +16,11 @@ import numpy as np
 
 from mpc_landing.core.flight.mpc import PositionMPC, load_settings
 from mpc_landing.core.flight.types import Reference
-from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
+from mpc_landing.core.sim.linear_plant import (
+    LinearPlant,
+    LinearPlantParams,
+    run_closed_loop,
+)
 
 STEPS = 3000
 
@@ -139,10 +143,12 @@ def mission_main(args) -> int:
 
 
 def cli_main(args) -> int:
-    """``mpc-landing bench mpc|mission|graph``."""
-    if args.what == "graph":
+    """``mpc-landing bench mpc|mission|graph|lockstep``."""
+    if args.what in ("graph", "lockstep"):
         from mpc_landing.cli import bench_graph
 
+        if args.what == "lockstep":
+            return bench_graph.lockstep_main(args)
         return bench_graph.main(args)
     return main(args) if args.what == "mpc" else mission_main(args)
 

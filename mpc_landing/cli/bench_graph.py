@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import tempfile
 import threading
@@ -29,15 +30,28 @@ import time
 
 import numpy as np
 
-from mpc_landing.cli.orchestrate import COMPOSED, composed_command, node_command, sim_overrides
+from mpc_landing.cli.orchestrate import (
+    COMPOSED,
+    composed_command,
+    node_command,
+    sim_overrides,
+)
 
-#: Configurations: name -> (composed?, executor).
+#: Configurations: name -> (composed?, executor, transport between the composed nodes,
+#: link to the plant: "topics" (the setpoint topics) or "mavlink" (px4_bridge in the graph,
+#: SET_ATTITUDE_TARGET over UDP to sim_plant's PX4-like peer)).
 CONFIGS = {
-    "processes/single": (False, "single"),
-    "processes/events": (False, "events"),
-    "composed/single": (True, "single"),
-    "composed/events": (True, "events"),
+    "processes/single": (False, "single", None, "topics"),
+    "processes/events": (False, "events", None, "topics"),
+    "composed/single": (True, "single", "intra", "topics"),
+    "composed/events": (True, "events", "intra", "topics"),
+    "composed/events/dds": (True, "events", "dds", "topics"),
+    "processes/events/mavlink": (False, "events", None, "mavlink"),
+    "composed/events/mavlink": (True, "events", "intra", "mavlink"),
 }
+#: What ``bench graph`` flies without --config.
+DEFAULT_CONFIGS = ("processes/events", "composed/events", "composed/events/dds",
+                   "processes/events/mavlink", "composed/events/mavlink")
 FLIGHT = COMPOSED          # the onboard flight nodes, as `onboard` composes them
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -84,6 +98,11 @@ class _Probe:
         self.latency: list[tuple[float, float]] = []    # (compute, end-to-end) [s]
         self.node.create_subscription(TimeReference, "mpc/setpoint_origin", self._on_origin,
                                       pipeline_qos())
+        # setpoint stamp [ns] -> mocap sample stamp [s] / SET_ATTITUDE_TARGET sent [s]
+        self.origin_of: dict[int, float] = {}
+        self.sent_at: dict[int, float] = {}
+        self.node.create_subscription(TimeReference, "px4_bridge/setpoint_sent", self._on_sent,
+                                      pipeline_qos())
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
                                       diagnostics_qos())
         from rclpy.executors import SingleThreadedExecutor
@@ -106,6 +125,16 @@ class _Probe:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         now = self.node.get_clock().now().nanoseconds * 1e-9
         self.latency.append((stamp - ref, now - ref))
+        self.origin_of[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = ref
+
+    def _on_sent(self, msg) -> None:
+        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.sent_at[key] = msg.time_ref.sec + 1e-9 * msg.time_ref.nanosec
+
+    def wire_latency(self) -> list[float]:
+        """Mocap sample stamp -> its setpoint's SET_ATTITUDE_TARGET sent [s], per setpoint."""
+        return [self.sent_at[k] - self.origin_of[k] for k in self.sent_at
+                if k in self.origin_of]
 
     def _on_mode(self, msg) -> None:
         self.mode = msg.data
@@ -127,32 +156,50 @@ class _Probe:
         self._rclpy.try_shutdown(context=self.ctx)
 
 
-def _commands(composed: bool, executor: str | None, scenario: str) -> list[tuple[str, list]]:
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
+def _commands(composed: bool, executor: str | None, scenario: str,
+              transport: str | None = None, link: str = "topics") -> list[tuple[str, list]]:
     over = sim_overrides(scenario)
-    plant = node_command("sim_plant", False, extra_params=over["sim_plant"]
-                         + ["mode:=realtime", "publish_clock:=false"])
+    nodes = list(FLIGHT)
+    plant_params = over["sim_plant"] + ["mode:=realtime", "publish_clock:=false"]
+    if link == "mavlink":
+        listen, send = _free_udp_port(), _free_udp_port()
+        plant_params += ["link:=mavlink", f"mavlink_listen_port:={listen}",
+                         f"mavlink_send_port:={send}"]
+        # In real time each setpoint leaves in its own callback (send_on_setpoint, the
+        # shipped default), as on hardware.
+        over = dict(over, px4_bridge=[f"url:=udpin:127.0.0.1:{send}", "target_system:=1",
+                                      "target_component:=1"])
+        nodes.append("px4_bridge")
+    plant = node_command("sim_plant", False, extra_params=plant_params)
     cmds = [("sim_plant", plant)]
     if not composed:
-        for node in FLIGHT:
+        for node in nodes:
             cmds.append((node, node_command(node, False, extra_params=over.get(node, ()),
                                             executor=executor)))
         return cmds
     # The scenario's camera reaches mocap_bridge alone, in a /** params-file block.
-    cmds.append(("onboard", composed_command(list(FLIGHT), False, "", over,
+    cmds.append(("onboard", composed_command(nodes, False, "", over,
                                              tempfile.mkdtemp(prefix="bench_graph_"),
-                                             executor)))
+                                             executor, transport)))
     return cmds
 
 
 def fly(name: str, composed: bool, executor: str | None, scenario: str = "default",
-        time_limit_s: float = 60.0) -> dict:
+        time_limit_s: float = 60.0, transport: str | None = None,
+        link: str = "topics") -> dict:
     """One real-time mission; per-process figures (see the module docstring)."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     procs = []
     probe = _Probe()
     try:
         t_start = time.monotonic()
-        for label, cmd in _commands(composed, executor, scenario):
+        for label, cmd in _commands(composed, executor, scenario, transport, link):
             p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                  env=env, start_new_session=True)
             procs.append((label, p))
@@ -205,21 +252,27 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
         "setpoint_jitter_p99_ms": round(float(np.nanpercentile(np.abs(periods - 0.02), 99))
                                         * 1e3, 2),
         "setpoint_gap_max_ms": round(float(np.nanmax(periods)) * 1e3, 1),
-        "latency_ms": _latency_stats(probe.latency),
+        "latency_ms": _latency_stats(probe.latency, probe.wire_latency()),
         "diagnostics": dict(probe.diag),
     }
 
 
-def _latency_stats(pairs) -> dict:
-    """p50/p99/max [ms] of (sample -> setpoint published, sample -> setpoint received)."""
+def _stats_ms(values) -> dict:
+    a = np.asarray(values, dtype=float) * 1e3
+    return {"p50": round(float(np.percentile(a, 50)), 2),
+            "p99": round(float(np.percentile(a, 99)), 2),
+            "max": round(float(a.max()), 2), "n": int(a.size)}
+
+
+def _latency_stats(pairs, wire=()) -> dict:
+    """p50/p99/max [ms] of sample -> setpoint published, sample -> setpoint received here,
+    and (MAVLink) sample -> SET_ATTITUDE_TARGET sent."""
     if not pairs:
         return {}
-    a = np.array(pairs) * 1e3
-    out = {}
-    for i, name in enumerate(("published", "received")):
-        out[name] = {"p50": round(float(np.percentile(a[:, i], 50)), 2),
-                     "p99": round(float(np.percentile(a[:, i], 99)), 2),
-                     "max": round(float(a[:, i].max()), 2)}
+    a = np.array(pairs)
+    out = {"published": _stats_ms(a[:, 0]), "received": _stats_ms(a[:, 1])}
+    if len(wire):
+        out["wire"] = _stats_ms(wire)
     return out
 
 
@@ -234,11 +287,12 @@ def ros_free_cpu(scenario: str = "default") -> dict:
             "cpu_s_per_sim_s": round(cpu / res.sim_time_s, 4)}
 
 
-def run(configs=tuple(CONFIGS), scenario: str = "default", progress=None) -> dict:
+def run(configs=DEFAULT_CONFIGS, scenario: str = "default", progress=None) -> dict:
     out = {"ros_free": ros_free_cpu(scenario), "runs": []}
     for name in configs:
-        composed, executor = CONFIGS[name]
-        out["runs"].append(fly(name, composed, executor, scenario))
+        composed, executor, transport, link = CONFIGS[name]
+        out["runs"].append(fly(name, composed, executor, scenario, transport=transport,
+                               link=link))
         if progress:
             progress(name)
     base = out["ros_free"]["cpu_s_per_sim_s"]
@@ -252,12 +306,12 @@ def print_table(res: dict) -> None:
     rf = res["ros_free"]
     print(f"ROS-free runner, same mission: {rf['cpu_s']} CPU-s for {rf['sim_s']} sim s "
           f"({100 * rf['cpu_s_per_sim_s']:.1f} % of a core at real time)")
-    head = (f"{'config':<16} {'end':<8} {'onboard %core':>13} {'x ROS-free':>10} "
+    head = (f"{'config':<19} {'end':<8} {'onboard %core':>13} {'x ROS-free':>10} "
             f"{'sp rate':>8} {'jitter p99':>10} {'gap max':>8} {'1st sp':>7}")
     print(head)
     print("-" * len(head))
     for r in res["runs"]:
-        print(f"{r['config']:<16} {str(r['end_mode']):<8} {r['onboard_cpu_percent']:>12.1f}% "
+        print(f"{r['config']:<19} {str(r['end_mode']):<8} {r['onboard_cpu_percent']:>12.1f}% "
               f"{r['onboard_cpu_vs_ros_free']!s:>10} {r['setpoint_rate_hz']:>6.1f}Hz "
               f"{r['setpoint_jitter_p99_ms']:>8.2f}ms {r['setpoint_gap_max_ms']:>6.1f}ms "
               f"{r['first_setpoint_s']!s:>6}s")
@@ -267,6 +321,10 @@ def print_table(res: dict) -> None:
             print(f"    latency mocap sample -> setpoint published p50/p99/max "
                   f"{pub['p50']:.1f}/{pub['p99']:.1f}/{pub['max']:.1f} ms, received "
                   f"{rec['p50']:.1f}/{rec['p99']:.1f}/{rec['max']:.1f} ms")
+            if "wire" in lat:
+                w = lat["wire"]
+                print(f"    latency mocap sample -> SET_ATTITUDE_TARGET sent p50/p99/max "
+                      f"{w['p50']:.2f}/{w['p99']:.2f}/{w['max']:.2f} ms ({w['n']} setpoints)")
         for label, n in r["nodes"].items():
             print(f"    {label:<18} {n['cpu_percent']:>6.1f} % core   RSS {n['rss_mb']:>6.1f} MB "
                   f"(peak {n['peak_rss_mb']:.1f})")
@@ -275,11 +333,117 @@ def print_table(res: dict) -> None:
 def main(args) -> int:
     from tqdm import tqdm
 
-    configs = args.config or tuple(CONFIGS)
+    configs = args.config or DEFAULT_CONFIGS
+    wrong = [c for c in configs if c not in CONFIGS]
+    if wrong:
+        print(f"mpc-landing bench graph: error: --config {', '.join(wrong)} is not a graph "
+              f"configuration (one of {', '.join(CONFIGS)})")
+        return 2
     with tqdm(total=len(configs), desc="bench graph", unit="run") as bar:
         res = run(configs, progress=lambda _n: bar.update(1))
     print_table(res)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
+    return 0
+
+
+#: ``bench lockstep`` configurations: name -> (executor, transport between the flight nodes).
+LOCKSTEP_CONFIGS = {
+    "events/intra": ("events", "intra"),
+    "events/dds": ("events", "dds"),
+    "single/intra": ("single", "intra"),
+}
+
+
+def fly_lockstep(executor: str = "events", transport: str = "intra",
+                 scenario: str = "default", sim_limit_s: float = 60.0) -> dict:
+    """The default mission with sim_plant (lockstep) and the flight nodes in this process on
+    one executor, as the integration test flies it: sim seconds per wall second and CPU.
+    The flight nodes are composed as ``onboard`` composes them; sim_plant stays on the
+    middleware (its lockstep answers through the executor, never inside a publish)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    from mpc_landing.core.evaluation.mission import camera_params, guidance_params
+    from mpc_landing.core.flight.config import config_dir
+    from mpc_landing.core.sim.scenarios import load_scenario
+    from mpc_landing.nodes import intra, onboard
+    from mpc_landing.nodes.qos import latched_qos
+    from mpc_landing.nodes.sim_plant import SimPlant
+
+    args = ["--ros-args"]
+    for n in ("sim_plant", "mocap_bridge", "target_estimator", "guidance", "mpc_controller"):
+        args += ["--params-file", str(config_dir() / f"{n}.yaml")]
+    sc = load_scenario(scenario)
+    ctx = rclpy.Context()
+    rclpy.init(args=args, context=ctx)
+    try:
+        plant = SimPlant(context=ctx, parameter_overrides=[
+            Parameter("scenario", value=scenario), Parameter("mode", value="lockstep")])
+        per_node = {"mocap_bridge": [Parameter(k, value=v) for k, v in camera_params(sc).items()],
+                    "guidance": [Parameter(k, value=v) for k, v in guidance_params(sc).items()]}
+        nodes = onboard.compose(onboard.FLIGHT_NODES, context=ctx,
+                                parameter_overrides=[Parameter("use_sim_time", value=True)],
+                                per_node=per_node, transport=transport)
+        probe = rclpy.create_node("bench_lockstep_probe", context=ctx)
+        modes = []
+        probe.create_subscription(String, "guidance/mode", lambda m: modes.append(m.data),
+                                  latched_qos())
+        ex = onboard.make_executor(executor, context=ctx)
+        for n in [plant, *nodes, probe]:
+            ex.add_node(n)
+        t_takeoff = cpu_takeoff = sim_takeoff = None
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        try:
+            while plant.sim_time_ns * 1e-9 < sim_limit_s and not (
+                    modes and modes[-1] in ("LANDED", "ABORT", "FAILSAFE_HOLD")):
+                ex.spin_once(timeout_sec=0.05)
+                if t_takeoff is None and modes and modes[-1] == "TAKEOFF":
+                    t_takeoff, cpu_takeoff = time.perf_counter(), time.process_time()
+                    sim_takeoff = plant.sim_time_ns * 1e-9
+            wall1, cpu1 = time.perf_counter(), time.process_time()
+            sim_end = plant.sim_time_ns * 1e-9
+        finally:
+            ex.shutdown()
+            for n in [plant, *nodes, probe]:
+                n.destroy_node()
+            intra.disable(ctx)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    if t_takeoff is None:
+        t_takeoff, cpu_takeoff, sim_takeoff = wall0, cpu0, 0.0
+    sim_s, wall_s = sim_end - sim_takeoff, wall1 - t_takeoff
+    return {"config": f"{executor}/{transport}", "end_mode": modes[-1] if modes else None,
+            "sim_s": round(sim_s, 2), "wall_s": round(wall_s, 2),
+            "realtime_factor": round(sim_s / wall_s, 2) if wall_s > 0 else None,
+            "cpu_s": round(cpu1 - cpu_takeoff, 2),
+            "cpu_s_per_sim_s": round((cpu1 - cpu_takeoff) / sim_s, 4) if sim_s > 0 else None}
+
+
+def lockstep_main(args) -> int:
+    from tqdm import tqdm
+
+    configs = args.config or tuple(LOCKSTEP_CONFIGS)
+    wrong = [c for c in configs if c not in LOCKSTEP_CONFIGS]
+    if wrong:
+        print(f"mpc-landing bench lockstep: error: --config {', '.join(wrong)} is not a "
+              f"lockstep configuration (one of {', '.join(LOCKSTEP_CONFIGS)})")
+        return 2
+    runs = []
+    with tqdm(total=len(configs), desc="bench lockstep", unit="run") as bar:
+        for name in configs:
+            runs.append(fly_lockstep(*LOCKSTEP_CONFIGS[name]))
+            bar.update(1)
+    print("Lockstep graph in one process, one executor (sim_plant + the four flight nodes), "
+          "take-off -> end of the mission:")
+    print(f"  {'config':<14} {'end':<8} {'sim s':>7} {'wall s':>7} {'x real time':>11} "
+          f"{'CPU-s/sim-s':>11}")
+    for r in runs:
+        print(f"  {r['config']:<14} {str(r['end_mode']):<8} {r['sim_s']:>7.2f} {r['wall_s']:>7.2f} "
+              f"{r['realtime_factor']!s:>11} {r['cpu_s_per_sim_s']!s:>11}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"runs": runs}, f, indent=2)
     return 0

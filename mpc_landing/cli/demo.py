@@ -17,7 +17,11 @@ import numpy as np
 from mpc_landing.core.evaluation.waypoints import WaypointSequencer
 from mpc_landing.core.flight.mpc import PositionMPC, load_settings
 from mpc_landing.core.flight.types import Reference
-from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
+from mpc_landing.core.sim.linear_plant import (
+    LinearPlant,
+    LinearPlantParams,
+    run_closed_loop,
+)
 
 PLANTS = {
     "ideal": LinearPlantParams(),                               # eq. (17)

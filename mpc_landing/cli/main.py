@@ -233,13 +233,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks that print figures",
                        description="Benchmarks that print figures (not timed tests).")
-    b.add_argument("what", choices=("mpc", "mission", "graph"), help="mpc: controller step "
-                   "and QP timings; mission: sim-seconds per wall-second of the ROS-free "
-                   "runner; graph: the onboard nodes in real time against sim_plant, CPU and "
-                   "memory per node, setpoint rate and jitter, as processes and composed")
+    b.add_argument("what", choices=("mpc", "mission", "graph", "lockstep"),
+                   help="mpc: controller step and QP timings; mission: sim-seconds per "
+                   "wall-second of the ROS-free runner; graph: the onboard nodes in real time "
+                   "against sim_plant, CPU and memory per node, latency, setpoint rate and "
+                   "jitter, as processes and composed; lockstep: the lockstep graph in one "
+                   "executor, sim-seconds per wall-second")
     b.add_argument("--config", action="append", choices=("processes/single",
-                   "processes/events", "composed/single", "composed/events"),
-                   help="graph: which deployments to fly (repeatable; default all four)")
+                   "processes/events", "composed/single", "composed/events",
+                   "composed/events/dds", "processes/events/mavlink",
+                   "composed/events/mavlink", "events/intra", "events/dds",
+                   "single/intra"),
+                   help="graph: which deployments to fly, lockstep: events/intra, "
+                   "events/dds, single/intra (repeatable; graph default: "
+                   "processes/events, composed/events, composed/events/dds and the two "
+                   "/mavlink ones). composed: in-process delivery between the nodes "
+                   "(/dds: through the middleware); /mavlink: px4_bridge in the graph, "
+                   "SET_ATTITUDE_TARGET over UDP to the plant's PX4-like peer")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
     b.add_argument("--json", help="write the figures to this JSON file")
 

@@ -181,15 +181,17 @@ def overrides_file(per_node: dict[str, list[str]], directory: str) -> str:
 
 def composed_command(nodes: list[str], sim_time: bool, namespace: str,
                      per_node: dict[str, list[str]], directory: str,
-                     executor: str | None = None) -> list:
+                     executor: str | None = None, transport: str | None = None) -> list:
     """``onboard`` running ``nodes`` (COMPOSED, plus px4_bridge) with their shipped params
     files and their overrides, as ``ros2 run mpc_landing onboard`` would; ``executor``
-    ``events`` | ``single`` (None: onboard's default)."""
+    ``events`` | ``single``, ``transport`` ``intra`` | ``dds`` (None: onboard's default)."""
     cmd = [sys.executable, "-m", "mpc_landing.nodes.onboard"]
     if "px4_bridge" in nodes:
         cmd.append("--px4-bridge")
     if executor is not None:
         cmd += ["--executor", executor]
+    if transport is not None:
+        cmd += ["--transport", transport]
     cmd.append("--ros-args")
     for node in nodes:
         params = config_dir() / f"{node}.yaml"
@@ -338,6 +340,7 @@ class _ModeMonitor:
 
         self.touchdown: dict | None = None
         self.landed_poses: tuple | None = None       # (uav, pad) histories at LANDED
+        self._takeoff: tuple[float, float] | None = None   # (wall, uav/pose stamp) [s]
         self._poses = {"uav": collections.deque(maxlen=50), "pad": collections.deque(maxlen=50)}
         self.node.create_subscription(String, "sim/touchdown", self._on_touchdown,
                                       latched_qos())
@@ -355,6 +358,8 @@ class _ModeMonitor:
 
     def _on_mode(self, msg) -> None:
         self.mode = msg.data
+        if msg.data == "TAKEOFF" and self._takeoff is None and self._poses["uav"]:
+            self._takeoff = (time.monotonic(), self._poses["uav"][-1][0])
         if msg.data == "LANDED" and self.landed_poses is None:
             self.landed_poses = (list(self._poses["uav"]), list(self._poses["pad"]))
 
@@ -396,6 +401,18 @@ class _ModeMonitor:
         return GateInputs(tuple(p[0] for p in self._poses["uav"]),
                           tuple(p[0] for p in self._poses["pad"]),
                           self.node.get_clock().now().nanoseconds * 1e-9, self.px4, self.mode)
+
+    def pace_line(self) -> str | None:
+        """How fast the graph flew from take-off on: the UAV pose stamps' time (sim time in
+        lockstep) over the wall time, or None before a take-off."""
+        if self._takeoff is None or not self._poses["uav"]:
+            return None
+        wall = time.monotonic() - self._takeoff[0]
+        flown = self._poses["uav"][-1][0] - self._takeoff[1]
+        if wall <= 0.0 or flown <= 0.0:
+            return None
+        return (f"take-off to end: {flown:.1f} s of flight in {wall:.1f} s of wall time "
+                f"({flown / wall:.1f}x real time)")
 
     def touchdown_line(self) -> str | None:
         """The touchdown error and relative speed, or None when there was none."""
@@ -532,6 +549,9 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
                 line = monitor.touchdown_line()
                 if line:
                     print(f"[orchestrator] {line}", flush=True)
+                pace = monitor.pace_line()
+                if pace:
+                    print(f"[orchestrator] {pace}", flush=True)
                 monitor.close()
         except KeyboardInterrupt:
             pass

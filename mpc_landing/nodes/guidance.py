@@ -66,7 +66,6 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, Vector3Stamped
-from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64, String
 from std_srvs.srv import Trigger
@@ -80,6 +79,7 @@ from mpc_landing.core.flight.pairing import StampPairer
 from mpc_landing.core.flight.types import Mode, TargetEstimate
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
+from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -89,7 +89,7 @@ from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 TARGET_PARTS = ("pose", "twist", "accel")
 
 
-class GuidanceNode(VehicleStateInputs, Node):
+class GuidanceNode(VehicleStateInputs, IntraNode):
     """Wires the state and target topics and a ``rate_hz`` timer to :class:`Guidance`."""
 
     NODE_NAME = "guidance"

@@ -38,7 +38,6 @@ import importlib
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.exceptions import NameValidationException
-from rclpy.node import Node
 
 from mpc_landing.core.flight.health import Health, Level, Report, prefixed
 from mpc_landing.core.flight.mocap import CameraModel, MocapProcessor
@@ -47,12 +46,13 @@ from mpc_landing.core.flight.node_params import MocapBridgeParams
 from mpc_landing.core.flight.types import PoseSample
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
+from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import pipeline_qos, sensor_qos
 from mpc_landing.nodes.runtime import run_node
 
 
-class MocapBridge(Node):
+class MocapBridge(IntraNode):
     """Wires the mocap subscriptions to two :class:`MocapProcessor` and the camera model."""
 
     NODE_NAME = "mocap_bridge"

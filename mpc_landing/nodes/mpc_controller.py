@@ -26,7 +26,9 @@ hop. Only after ``mpc.failsafe.blind_handover_s`` without
 a trusted state does the stream stop, so that PX4's own offboard-loss Land takes over.
 On sim time (lockstep) a stale state first means the pipeline has not caught up with the
 plant: up to ``sim_wait_ticks`` ticks pass without a setpoint (the plant waits for its
-watchdog) before the failsafe flies. The verdict is published on ``mpc/state_trust`` (std_msgs/String, JSON, latched, on
+watchdog) before the failsafe flies; a state stamped ahead of the clock (the plant
+publishes a step's samples before its ``/clock``) is stepped on when that ``/clock`` comes
+(a clock jump callback), so its setpoint carries the time the plant waits for. The verdict is published on ``mpc/state_trust`` (std_msgs/String, JSON, latched, on
 change) for the guidance. No exception leaves the timer callback: a solver failure is a
 fallback step, counted in the diagnostics.
 """
@@ -45,7 +47,8 @@ from geometry_msgs.msg import (
     TwistStamped,
     Vector3Stamped,
 )
-from rclpy.node import Node
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, Float64, String
 
@@ -57,13 +60,14 @@ from mpc_landing.core.flight.safe_controller import SafeController
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
+from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
 from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 
 
-class MpcController(VehicleStateInputs, Node):
+class MpcController(VehicleStateInputs, IntraNode):
     """Wires topics and a 50 Hz timer to :class:`PositionMPC`."""
 
     NODE_NAME = "mpc_controller"
@@ -114,15 +118,19 @@ class MpcController(VehicleStateInputs, Node):
         self._last_step_stamp: float | None = None     # stamp of the state last stepped on
         self._last_event_now: float | None = None      # node clock of the last state step
         self.create_timer(self._period, self._on_timer)
+        self._state_waits_clock = False
+        self._clock_jump = None
+        if self._sim_time:
+            self._clock_jump = self.get_clock().create_jump_callback(
+                JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
+                              on_clock_change=False),
+                post_callback=self._on_clock_jump)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
             f"MPC '{self.settings.name}': model {self.settings.model}, n_p={self.settings.n_p}, "
             f"n_c={self.settings.n_c}, solver {self.settings.solver}")
 
-
     # --- inputs: rejected samples never replace the last good one --------------------
-
-
 
     def _on_ref_pose(self, msg: PoseStamped) -> None:
         s, now = conv.pose_from_msg(msg), self._now()
@@ -180,7 +188,22 @@ class MpcController(VehicleStateInputs, Node):
                 and self._pose.t - self._last_step_stamp < 0.8 * self._period):
             self.counts["state_decimated"] += 1
             return
+        if self._sim_time and self._pose.t > self._now() + 1e-9:
+            # Lockstep: the plant publishes a step's samples before its /clock. A state that
+            # completes before that /clock is taken (in-process delivery hands it over at
+            # once; between processes the order is the middleware's) waits for it: a
+            # setpoint stamped with the old time would not be the one the plant waits for.
+            self._state_waits_clock = True
+            self.counts["state_waited_for_clock"] += 1
+            return
         self._step("state")
+
+    def _on_clock_jump(self, _jump) -> None:
+        """Sim time moved (each /clock): step on a state that waited for this time."""
+        if (self._state_waits_clock and self._pose is not None
+                and self._pose.t <= self._now() + 1e-9):
+            self._state_waits_clock = False
+            self._state_completed()
 
     def _on_timer(self) -> None:
         """``trigger: timer``: every step. ``state``: only when no state-triggered step came

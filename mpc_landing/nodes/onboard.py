@@ -1,12 +1,14 @@
 """onboard: the flight nodes composed in one process on one executor (recommended onboard).
 
-``ros2 run mpc_landing onboard [--px4-bridge] [--executor events|single] --ros-args ...``
+``ros2 run mpc_landing onboard [--px4-bridge] [--executor events|single]
+[--transport intra|dds] --ros-args ...``
 
 The same node classes as the separate executables (mocap_bridge, target_estimator,
 guidance, mpc_controller and, with ``--px4-bridge``, px4_bridge), each its own rclpy node
 with its own name, parameters, topics and diagnostics; only the process and the executor are
-shared, so messages between them skip a process boundary and one executor serves every
-timer and subscription. ROS arguments after ``--ros-args`` are global to the process, as
+shared, so one executor serves every timer and subscription, and (``--transport intra``, the
+default) a message between two of them is handed over in the process, not through the
+middleware (:mod:`intra`; subscribers outside the process still get every topic). ROS arguments after ``--ros-args`` are global to the process, as
 for a component container: ``--params-file`` per node block (``mocap_bridge:``,
 ``guidance:``, ...; ``/**/node:`` blocks too), ``-r __ns:=/veh1`` for the whole vehicle,
 ``-r old:=new`` remappings, ``-p`` overrides (given to every node: use the node blocks of a
@@ -28,13 +30,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rclpy.utilities import remove_ros_args
+from rclpy.utilities import get_default_context, remove_ros_args
 
+from mpc_landing.nodes import intra
 from mpc_landing.nodes.guidance import GuidanceNode
 from mpc_landing.nodes.mocap_bridge import MocapBridge
 from mpc_landing.nodes.mpc_controller import MpcController
 from mpc_landing.nodes.runtime import EXECUTORS, make_executor, run_graph
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
+
+#: How messages between the composed nodes travel (``--transport``).
+TRANSPORTS = ("intra", "dds")
 
 #: The flight nodes, in start order (producers first).
 FLIGHT_NODES = (MocapBridge, TargetEstimatorNode, GuidanceNode, MpcController)
@@ -49,19 +55,31 @@ def node_classes(px4_bridge: bool) -> tuple:
     return FLIGHT_NODES + (Px4Bridge,)
 
 
-def compose(classes, context=None, parameter_overrides=(), per_node=None) -> list:
+def compose(classes, context=None, parameter_overrides=(), per_node=None,
+            transport: str = "intra") -> list:
     """Construct every node; on a start-up error, destroy the ones already built and re-raise
     (never a half-started flight graph). ``parameter_overrides`` go to every node (e.g.
-    ``use_sim_time``), ``per_node`` maps a node name to overrides of its own parameters."""
+    ``use_sim_time``), ``per_node`` maps a node name to overrides of its own parameters.
+    ``transport``: ``intra`` delivers the topics published inside the process inside it
+    (:mod:`intra`), ``dds`` sends every message through the middleware."""
+    if transport not in TRANSPORTS:
+        raise ValueError(f"compose: transport {transport!r} is not one of {TRANSPORTS}")
+    ctx = context if context is not None else get_default_context()
+    bus = intra.enable(ctx) if transport == "intra" else None
     nodes = []
     per_node = per_node or {}
     try:
         for cls in classes:
             own = list(parameter_overrides) + list(per_node.get(cls.NODE_NAME, ()))
             nodes.append(cls(context=context, parameter_overrides=own))
+        if bus is not None:
+            routes = bus.seal()
+            nodes[0].get_logger().info(
+                f"in-process delivery of {len(routes)} topics: {', '.join(sorted(routes))}")
     except BaseException:
         for n in nodes:
             n.destroy_node()
+        intra.disable(ctx)
         raise
     return nodes
 
@@ -71,6 +89,10 @@ def parse_args(argv) -> argparse.Namespace:
     p.add_argument("--px4-bridge", action="store_true",
                    help="compose px4_bridge too (hardware and PX4 SITL; not the sim profile)")
     p.add_argument("--executor", choices=EXECUTORS, default="events")
+    p.add_argument("--transport", choices=TRANSPORTS, default="intra",
+                   help="intra (default): topics published in this process are delivered in "
+                        "it, the middleware carries them to everyone outside; dds: every "
+                        "message through the middleware (as separate processes)")
     return p.parse_args(argv)
 
 
@@ -84,7 +106,7 @@ def main(args=None) -> int:
     except SystemExit as exc:                 # argparse printed the reason
         return int(exc.code or 0)
     classes = node_classes(opts.px4_bridge)
-    return run_graph("onboard", lambda: compose(classes),
+    return run_graph("onboard", lambda: compose(classes, transport=opts.transport),
                      lambda context: make_executor(opts.executor, context), argv)
 
 

@@ -11,6 +11,7 @@ Topics and services (names relative; design in ``docs/px4_link.md``):
 | sub | ``uav/pose`` | PoseStamped | pipeline | forwarded to PX4 as ODOMETRY (``odometry.*``), and its age in the diagnostics |
 | pub | ``px4/state`` | std_msgs/String | latched, on change | JSON of :class:`offboard.Px4Status`: known, armed, mode, landed_state, authority, left_offboard, joined_in_flight, phase, failsafe |
 | pub | ``px4/battery`` | sensor_msgs/BatteryState | latched, on every SYS_STATUS / BATTERY_STATUS | voltage [V], current [A], percentage [0..1] |
+| pub | ``px4_bridge/setpoint_sent`` | sensor_msgs/TimeReference | pipeline, only while someone listens | per setpoint sent at once (``send_on_setpoint``): header = the setpoint's stamp, ``time_ref`` = when its SET_ATTITUDE_TARGET left (node clock); with ``mpc/setpoint_origin`` the mocap-to-wire latency (``mpc-landing bench graph``) |
 | pub | ``/diagnostics`` | DiagnosticArray, "px4_bridge: link" | diagnostics | link, lock, ignored messages by reason, session counts |
 | srv | ``px4_bridge/kill`` | std_srvs/Trigger | | forced disarm (param2 21196), a motor kill, until PX4 reports disarmed |
 
@@ -39,10 +40,14 @@ import collections
 import dataclasses
 import math
 
-from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (
+    PoseStamped,
+    QuaternionStamped,
+    TwistStamped,
+    Vector3Stamped,
+)
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from sensor_msgs.msg import BatteryState
+from sensor_msgs.msg import BatteryState, TimeReference
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 
@@ -54,6 +59,7 @@ from mpc_landing.core.flight.pairing import SetpointPairer
 from mpc_landing.io.mavlink import MavlinkSender, open_link, setup_link_signing
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
+from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -74,7 +80,7 @@ def battery_msg(voltage_v: float, current_a: float, remaining: float) -> Battery
     return m
 
 
-class Px4Bridge(Node):
+class Px4Bridge(IntraNode):
     """Wires the setpoint topics, arm request and a MAVLink link to OffboardSession."""
 
     NODE_NAME = "px4_bridge"
@@ -120,6 +126,8 @@ class Px4Bridge(Node):
         self.create_service(Trigger, "px4_bridge/kill", self._on_kill)
         self.pub_state = self.create_publisher(String, "px4/state", latched_qos())
         self.pub_battery = self.create_publisher(BatteryState, "px4/battery", latched_qos())
+        self.pub_sent = self.create_publisher(TimeReference, "px4_bridge/setpoint_sent",
+                                              pipeline_qos())
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -152,9 +160,13 @@ class Px4Bridge(Node):
             self.get_logger().warn(f"setpoint rejected: {exc}", throttle_duration_sec=1.0)
             return
         if self.params["send_on_setpoint"]:
-            self._tick_now(self._now())              # the setpoint leaves at once
-            self._last_event_tick = self._now()
+            sent = self._tick_now(self._now())       # the setpoint leaves at once
+            self._last_event_tick = now = self._now()
             self.counts["ticks_on_setpoint"] += 1
+            if sent and self.pub_sent.get_subscription_count() > 0:
+                out = TimeReference(time_ref=conv.sec_to_stamp(now), source="SET_ATTITUDE_TARGET")
+                out.header = pair[1].header
+                self.pub_sent.publish(out)
 
     def _on_att(self, msg: QuaternionStamped) -> None:
         self._offer("attitude", msg)
@@ -214,12 +226,15 @@ class Px4Bridge(Node):
         self.counts["ticks_on_timer"] += 1
         self._tick_now(now)
 
-    def _tick_now(self, now: float) -> None:
+    def _tick_now(self, now: float) -> bool:
+        """One session tick; returns whether a SET_ATTITUDE_TARGET was sent."""
         self._receive(now)
         tick = self.session.tick(now)
         self._phase = tick.phase
+        sent = False
         try:
             self.link.send(tick, now)
+            sent = tick.send_setpoint
         except OSError as exc:
             self.counts["send_errors"] += 1
             self.get_logger().warn(f"MAVLink send: {exc}", throttle_duration_sec=1.0)
@@ -236,6 +251,7 @@ class Px4Bridge(Node):
             self._state_text = text
             self.pub_state.publish(String(data=text))
         self._publish_battery(now)
+        return sent
 
     def _log_events(self) -> None:
         log = self.get_logger()

@@ -191,7 +191,14 @@ class Recorder(Node):
                 self._type_hash[name] = str(e.topic_type_hash)
         offers = [qos_from_rclpy(e.qos_profile) for e in infos]
         if offers or name not in self._offered:
+            before = self._offered.get(name)
             self._offered[name] = offers
+            if name in self._subs and (before is None or len(before) != len(offers)):
+                # The publishers' QoS may be known a discovery period after the topic's
+                # name: say when they are (what the bag will list for the topic).
+                self.get_logger().info(
+                    f"{name}: {len(offers)} publisher(s) offering "
+                    f"{', '.join(sorted({q.durability for q in offers}))}")
         return offers
 
     def _subscribe(self, name: str, type_name: str) -> None:
@@ -207,7 +214,8 @@ class Recorder(Node):
                                        qos_to_rclpy(qos), raw=True)
         self._subs[name] = (type_name, sub, qos)
         self.get_logger().info(f"subscribed {name} [{type_name}] {qos.reliability}, "
-                               f"{qos.durability}")
+                               f"{qos.durability}; {len(self._offered.get(name, []))} "
+                               f"publisher(s) known")
 
     # --- messages ------------------------------------------------------------------------
 

@@ -98,7 +98,12 @@ from __future__ import annotations
 import collections
 import math
 
-from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (
+    PoseStamped,
+    QuaternionStamped,
+    TwistStamped,
+    Vector3Stamped,
+)
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
@@ -108,7 +113,11 @@ from std_msgs.msg import Bool, String
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.health import Health, Report, prefixed, since_note
-from mpc_landing.core.flight.offboard import PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND, decode_custom_mode
+from mpc_landing.core.flight.offboard import (
+    PX4_MAIN_AUTO,
+    PX4_SUB_AUTO_LAND,
+    decode_custom_mode,
+)
 from mpc_landing.core.flight.pairing import SetpointPairer
 from mpc_landing.core.flight.types import (
     AttitudeThrustSetpoint,

@@ -45,7 +45,6 @@ from __future__ import annotations
 import collections
 
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
-from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool
 
@@ -56,6 +55,7 @@ from mpc_landing.core.flight.node_params import TargetEstimatorParams
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
+from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.runtime import run_node
@@ -63,7 +63,7 @@ from mpc_landing.nodes.runtime import run_node
 #: Measurements kept between two ticks at most (a stalled timer must not grow a backlog).
 MAX_PENDING = 10
 
-class TargetEstimatorNode(Node):
+class TargetEstimatorNode(IntraNode):
     """Wires ``platform/pose`` and a ``rate_hz`` timer to :class:`TargetEstimator`."""
 
     NODE_NAME = "target_estimator"

@@ -27,9 +27,19 @@ import numpy as np
 import scipy.linalg
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.config import ConfigError, check_positive, check_range, check_vector
+from mpc_landing.core.flight.config import (
+    ConfigError,
+    check_positive,
+    check_range,
+    check_vector,
+)
 from mpc_landing.core.flight.model import attitude_lag_model, paper_model
-from mpc_landing.core.flight.mpc import MPCCommand, Status, attitude_thrust, invalid_input
+from mpc_landing.core.flight.mpc import (
+    MPCCommand,
+    Status,
+    attitude_thrust,
+    invalid_input,
+)
 from mpc_landing.core.flight.types import Reference, VehicleState
 
 

@@ -51,7 +51,11 @@ def run_on_dask(jobs: Sequence, spec, finished: Callable[[dict], None], missing:
         client = connect(scheduler, scheduler_file)
     futures = {}
     try:
-        spec_f = client.scatter(spec, broadcast=True)
+        # One copy on one worker, under a key of its own; the others fetch it once. Not
+        # broadcast=True: it hung this suite once (dask/distributed#4907, open: scatter
+        # with broadcast hangs sporadically), and the active memory manager may drop the
+        # replicas anyway.
+        spec_f = client.scatter(spec, hash=False)
         for job in jobs:
             # A key per job (not a hash of the arguments): a resumed batch resubmits it.
             fut = client.submit(run_job, job, spec_f, key=f"mission-{job.index}-{job.cell}-"

@@ -33,7 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mpc_landing.core.evaluation.backstepping import BacksteppingController, BacksteppingSettings
+from mpc_landing.core.evaluation.backstepping import (
+    BacksteppingController,
+    BacksteppingSettings,
+)
 from mpc_landing.core.evaluation.baselines import (
     LQRController,
     LQRSettings,
@@ -45,7 +48,12 @@ from mpc_landing.core.flight.config import ConfigError, config_dir
 from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator
 from mpc_landing.core.flight.guidance import Guidance
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
-from mpc_landing.core.flight.mocap import CameraConfig, CameraModel, MocapConfig, MocapProcessor
+from mpc_landing.core.flight.mocap import (
+    CameraConfig,
+    CameraModel,
+    MocapConfig,
+    MocapProcessor,
+)
 from mpc_landing.core.flight.mpc import PositionMPC, Status, load_settings
 from mpc_landing.core.flight.params_file import load_node_params
 from mpc_landing.core.flight.safe_controller import SafeController

@@ -54,7 +54,10 @@ def _config_candidates() -> list[pathlib.Path]:
             out.append(parent.parent / "share" / PACKAGE / "config")
             break
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
         try:
             out.append(pathlib.Path(get_package_share_directory(PACKAGE)) / "config")
         except (PackageNotFoundError, OSError):   # not indexed / AMENT_PREFIX_PATH unset

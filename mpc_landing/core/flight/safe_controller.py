@@ -47,7 +47,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight import frames
-from mpc_landing.core.flight.land_detector import LandDetector, LandStage, unknown_surface_contact
+from mpc_landing.core.flight.land_detector import (
+    LandDetector,
+    LandStage,
+    unknown_surface_contact,
+)
 from mpc_landing.core.flight.mpc import MPCCommand, PositionMPC, Status
 from mpc_landing.core.flight.state_monitor import (
     DISTURBANCE_Z_MAX,

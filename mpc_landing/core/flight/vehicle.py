@@ -19,7 +19,12 @@ import dataclasses
 import pathlib
 from dataclasses import dataclass, field
 
-from mpc_landing.core.flight.config import ConfigError, config_dir, from_mapping, load_yaml
+from mpc_landing.core.flight.config import (
+    ConfigError,
+    config_dir,
+    from_mapping,
+    load_yaml,
+)
 from mpc_landing.core.flight.schema import param, validate
 
 #: Land-detector thrust thresholds as fractions of the hover thrust (the shipped

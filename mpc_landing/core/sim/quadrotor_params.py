@@ -11,7 +11,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mpc_landing.core.flight.config import ConfigError, check_positive, check_range, check_vector
+from mpc_landing.core.flight.config import (
+    ConfigError,
+    check_positive,
+    check_range,
+    check_vector,
+)
 
 _DEG = math.pi / 180.0
 _SIN45 = math.sqrt(0.5)

@@ -524,7 +524,9 @@ class Scenario:
 
     def _check_platform_in_arena(self, step: float = 0.05) -> None:
         """The whole pad stays inside the arena for the time limit (sampled every ``step``)."""
-        from mpc_landing.core.sim.simulator import build_trajectory  # world imports this module
+        from mpc_landing.core.sim.simulator import (
+            build_trajectory,  # world imports this module
+        )
 
         traj = build_trajectory(self.platform, self.seed)
         half = 0.5 * self.platform.size_m

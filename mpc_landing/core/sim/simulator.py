@@ -51,7 +51,12 @@ from mpc_landing.core.sim.platform_paths import (
     quat_euler,
     unit_quat,
 )
-from mpc_landing.core.sim.quadrotor import QuadrotorPlant, QuadState, hover_state, substeps
+from mpc_landing.core.sim.quadrotor import (
+    QuadrotorPlant,
+    QuadState,
+    hover_state,
+    substeps,
+)
 from mpc_landing.core.sim.quadrotor_params import QuadrotorParams
 
 # --- speed profiles ---------------------------------------------------------------------
