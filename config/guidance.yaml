@@ -7,7 +7,8 @@
   ros__parameters:
     rate_hz: 50.0                   # [Hz] guidance update and reference rate; in [1, 1000]
     frame_id: map                   # frame of the published reference (REP-103 map, Z up)
-    autostart: true                 # take off at the first tick with a fresh UAV pose; false: wait for the guidance/start service
+    autostart: true                 # take off once the UAV state has been fresh for autostart_steady_s and the target estimator streams; false: wait for the guidance/start service
+    autostart_steady_s: 1.0         # [s] autostart on the wall clock: the UAV state fresh at every tick for this long first (a graph still starting stalls; on sim time 0: the lockstep plant waits); in [0, 60]
     stale_timeout_s: 0.1            # [s] max time since uav/pose and uav/twist arrived (node clock; 0.1 s = 5 periods at 50 Hz); older: no reference is published; in [0.005, 5]; live (ros2 param set)
     target_timeout_s: 0.1           # [s] max time since the target estimate arrived; older: not detected; in [0.005, 5]; live (ros2 param set)
     max_latency_s: 0.25             # [s] an input older than this when it arrived is stale although it just came (a backlog after a stall); staleness is otherwise judged by the time since the arrival [measured pipeline ~30 ms, README]; ignored on sim time (the stamp rule); in [0, 2]

@@ -82,3 +82,19 @@ def test_state_monitor_stale_rule_on_the_age_the_node_gives():
         return verdicts
     assert all(v is Trust.TRUSTED for v in run(lambda t, s: 0.005))
     assert all(v is Trust.NONE for v in run(lambda t, s: None)[1:])
+
+
+def test_autostart_gate_waits_for_a_steady_state_and_the_estimator():
+    from mpc_landing.core.flight.input_guards import AutostartGate
+
+    g = AutostartGate(1.0, 0.1)
+    assert g.update(0.0, True, None) == "the UAV state steady for 0.00 of 1 s"
+    assert g.update(0.98, True, 0.95).startswith("the UAV state steady for 0.98")
+    assert g.update(1.0, False, 0.95) == "the UAV state is stale"     # the clock restarts
+    assert g.update(1.5, True, 1.45).startswith("the UAV state steady for 0.00")
+    assert g.update(2.5, True, None) == "the target estimator (target/detected)"
+    assert g.update(2.5, True, 2.3) == "the target estimator (target/detected)"   # 0.2 s old
+    assert g.update(2.5, True, 2.45) == ""
+    assert AutostartGate(0.0, 0.1).update(7.0, True, 6.99) == ""
+    with pytest.raises(ValueError, match="steady_s -1"):
+        AutostartGate(-1.0, 0.1)

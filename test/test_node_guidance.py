@@ -67,7 +67,8 @@ class Rig:
         self.ex.add_node(h)
         self.uav = np.array([0.3, -0.2, 0.05])
         self.send_pose = True
-        self.target = None             # t -> TargetEstimate, or None: estimator silent
+        self.target = None             # t -> TargetEstimate, or None: nothing detected
+        self.estimator_up = True       # False: the estimator is silent (no target/detected)
         self.controller = True         # plays mpc_controller: hover thrust while armed
         self.sent_targets: list[TargetEstimate] = []
         self.clock = SimClock(self.ex, h, [self.node])
@@ -87,7 +88,9 @@ class Rig:
             thr.header.stamp = conv.sec_to_stamp(t)
             thr.vector.z = 0.5
             self.pub_thrust.publish(thr)
-        if self.clock.steps % 2 == 1 and self.target is not None:
+        if self.clock.steps % 2 == 1 and self.estimator_up and self.target is None:
+            self.pub_detected.publish(Bool(data=False))
+        if self.clock.steps % 2 == 1 and self.estimator_up and self.target is not None:
             est = self.target(t)
             *stamped, detected, last = conv.target_to_msgs(est, "map")
             self.pub_detected.publish(detected)
@@ -115,14 +118,22 @@ def test_autostart_takes_off_arms_and_climbs_toward_z_track():
         try:
             z_track, vz = rig.node.cfg.z_track, rig.node.cfg.vz_track
             assert (z_track, vz) == (2.0, 0.5)
-            assert rig.run(3.0, until=lambda: len(rig.ref_pose) >= 40)
-            # Latched depth 1: IDLE is gone if TAKEOFF came before the helper matched.
-            assert rig.modes[-1] == "TAKEOFF" and rig.modes in (["IDLE", "TAKEOFF"], ["TAKEOFF"])
-            assert rig.arm in ([False, True], [True])
+            # On sim time no steady wait (the lockstep plant waits for the pipeline): the
+            # take-off comes at the first tick with a fresh state and the estimator heard.
+            assert rig.node.params["autostart_steady_s"] == 1.0
+            assert rig.node._autostart.steady_s == 0.0
+            assert rig.run(3.0, until=lambda: rig.modes[-1:] == ["TAKEOFF"])
             tr = rig.node.guidance.transitions
             assert [(x.from_mode.value, x.to_mode.value) for x in tr] == [("IDLE", "TAKEOFF")]
-            poses = [conv.pose_from_msg(m) for m in rig.ref_pose]
-            twists = [conv.twist_from_msg(m) for m in rig.ref_twist]
+            first = conv.pose_from_msg(rig.ref_pose[0]).t
+            assert tr[0].t - first <= 0.05
+            n0 = len(rig.ref_pose)
+            assert rig.run(3.0, until=lambda: len(rig.ref_pose) >= n0 + 40)
+            # Latched depth 1: IDLE is gone if TAKEOFF came before the helper matched.
+            assert rig.modes in (["IDLE", "TAKEOFF"], ["TAKEOFF"])
+            assert rig.arm in ([False, True], [True])
+            poses = [conv.pose_from_msg(m) for m in rig.ref_pose[n0 - 1:]]
+            twists = [conv.twist_from_msg(m) for m in rig.ref_twist[n0 - 1:]]
             z = np.array([p.position[2] for p in poses])
             t = np.array([p.t for p in poses])
             assert np.all(np.diff(z) > 0) and z[-1] < z_track
@@ -151,6 +162,24 @@ def test_autostart_takes_off_arms_and_climbs_toward_z_track():
             assert got_mode == ["TAKEOFF"] and got_arm == [True]   # only the current one
             rig.ex.remove_node(late)
             late.destroy_node()
+        finally:
+            rig.close()
+
+
+def test_autostart_waits_for_the_target_estimator():
+    # A graph still starting: the UAV state is steady but the estimator has not spoken
+    # yet (its process joins late, and with it a discovery burst): no take-off.
+    with private_context(_args()) as ctx:
+        rig = Rig(ctx)
+        try:
+            rig.estimator_up = False
+            rig.run(2.0)
+            assert rig.modes[-1:] == ["IDLE"] and rig.arm[-1:] == [False]
+            assert rig.node.counts["autostart_waits"] > 0
+            rig.estimator_up = True
+            t_up = rig.now()
+            assert rig.run(1.0, until=lambda: rig.modes[-1:] == ["TAKEOFF"])
+            assert rig.node.guidance.transitions[0].t - t_up <= 0.05
         finally:
             rig.close()
 
@@ -192,6 +221,7 @@ def test_detected_target_is_tracked_and_its_loss_sends_back_to_patrol():
             # The estimator falls silent: after target_timeout_s the estimate counts as not
             # detected, after lost_ticks the target is lost -> PATROL (search).
             rig.target = None
+            rig.estimator_up = False
             assert rig.run(3.0, until=lambda: rig.modes[-1:] == ["PATROL"])
             assert rig.node.counts["target_stale"] >= 1
             assert rig.node.guidance.transitions[-1].reason.startswith("target lost in TRACKING")

@@ -53,7 +53,8 @@ def test_run_lands_records_and_stops_cleanly(tmp_path):
     # guidance/mode is latched with depth 1: a recorder that subscribes after the first
     # switch gets the mode of that moment (seen in CI: 4 of the 5 switches).
     assert counts["/veh1/guidance/mode"] >= 4 and counts["/veh1/mpc/attitude_setpoint"] > 300
-    assert counts["/veh1/mpc/attitude_setpoint"] == counts["/veh1/mpc/thrust_setpoint"]
+    # One stamp, two topics: a pair may be cut by the recorder's stop (682 / 681 seen once).
+    assert abs(counts["/veh1/mpc/attitude_setpoint"] - counts["/veh1/mpc/thrust_setpoint"]) <= 1
 
 
 def test_sim_mavlink_profile_lands_through_px4_bridge():

@@ -73,6 +73,12 @@ def proc_memory_kb(pid: int) -> dict:
     return out
 
 
+def _sample_key(stamp) -> int:
+    """A mocap sample's identity from a stamp, in 0.1 ms (the controller carries it through
+    float seconds, which at 1.8e9 s keep about 0.2 us; samples are 10 ms apart)."""
+    return round((stamp.sec * 1_000_000_000 + stamp.nanosec) / 100_000)
+
+
 class _Probe:
     """This process's view of the graph: mode, setpoint receive times, diagnostics counts."""
 
@@ -103,6 +109,12 @@ class _Probe:
         self.sent_at: dict[int, float] = {}
         self.node.create_subscription(TimeReference, "px4_bridge/setpoint_sent", self._on_sent,
                                       pipeline_qos())
+        # UAV mocap sample (_sample_key) -> when the plant published it [s]; setpoint stamp
+        # [ns] -> (its mocap sample's _sample_key, setpoint stamp [s]).
+        self.mocap_sent: dict[int, float] = {}
+        self.setpoint_of: dict[int, tuple[int, float]] = {}
+        self.node.create_subscription(TimeReference, "sim/mocap_sent", self._on_mocap_sent,
+                                      pipeline_qos())
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
                                       diagnostics_qos())
         from rclpy.executors import SingleThreadedExecutor
@@ -125,7 +137,27 @@ class _Probe:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         now = self.node.get_clock().now().nanoseconds * 1e-9
         self.latency.append((stamp - ref, now - ref))
-        self.origin_of[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = ref
+        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.origin_of[key] = ref
+        self.setpoint_of[key] = (_sample_key(msg.time_ref), stamp)
+
+    def _on_mocap_sent(self, msg) -> None:
+        if msg.source == "uav":
+            self.mocap_sent[_sample_key(msg.header.stamp)] = (msg.time_ref.sec
+                                                              + 1e-9 * msg.time_ref.nanosec)
+
+    def from_sent(self) -> tuple[list[float], list[float]]:
+        """From when the plant published the mocap sample [s]: to the setpoint's stamp (the
+        controller's step), and to its SET_ATTITUDE_TARGET (MAVLink); per setpoint."""
+        published, wire = [], []
+        for key, (mocap_ns, stamp) in self.setpoint_of.items():
+            sent = self.mocap_sent.get(mocap_ns)
+            if sent is None:
+                continue
+            published.append(stamp - sent)
+            if key in self.sent_at:
+                wire.append(self.sent_at[key] - sent)
+        return published, wire
 
     def _on_sent(self, msg) -> None:
         key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -192,15 +224,21 @@ def _commands(composed: bool, executor: str | None, scenario: str,
 
 def fly(name: str, composed: bool, executor: str | None, scenario: str = "default",
         time_limit_s: float = 60.0, transport: str | None = None,
-        link: str = "topics") -> dict:
-    """One real-time mission; per-process figures (see the module docstring)."""
+        link: str = "topics", logs: str | None = None) -> dict:
+    """One real-time mission; per-process figures (see the module docstring). ``logs``: a
+    folder for each process's output (``<logs>/<config>/<process>.log``)."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
-    procs = []
+    procs, files = [], []
     probe = _Probe()
     try:
         t_start = time.monotonic()
         for label, cmd in _commands(composed, executor, scenario, transport, link):
-            p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            out = subprocess.DEVNULL
+            if logs:
+                os.makedirs(os.path.join(logs, name.replace("/", "_")), exist_ok=True)
+                out = open(os.path.join(logs, name.replace("/", "_"), f"{label}.log"), "w")
+                files.append(out)
+            p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
                                  env=env, start_new_session=True)
             procs.append((label, p))
         cpu0 = wall0 = first_setpoint = None
@@ -229,6 +267,8 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
             except subprocess.TimeoutExpired:
                 p.kill()
         probe.close()
+        for f in files:
+            f.close()
     flight_s = (wall1 - wall0) if wall0 is not None else float("nan")
     per = {}
     for label, _ in procs:
@@ -252,7 +292,7 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
         "setpoint_jitter_p99_ms": round(float(np.nanpercentile(np.abs(periods - 0.02), 99))
                                         * 1e3, 2),
         "setpoint_gap_max_ms": round(float(np.nanmax(periods)) * 1e3, 1),
-        "latency_ms": _latency_stats(probe.latency, probe.wire_latency()),
+        "latency_ms": _latency_stats(probe.latency, probe.wire_latency(), *probe.from_sent()),
         "diagnostics": dict(probe.diag),
     }
 
@@ -264,15 +304,19 @@ def _stats_ms(values) -> dict:
             "max": round(float(a.max()), 2), "n": int(a.size)}
 
 
-def _latency_stats(pairs, wire=()) -> dict:
-    """p50/p99/max [ms] of sample -> setpoint published, sample -> setpoint received here,
-    and (MAVLink) sample -> SET_ATTITUDE_TARGET sent."""
+def _latency_stats(pairs, wire=(), sent_published=(), sent_wire=()) -> dict:
+    """p50/p99/max [ms]: from the sample's stamp to the setpoint published (its stamp), to
+    the setpoint received here, and (MAVLink) to its SET_ATTITUDE_TARGET sent; and from
+    when the plant published the sample (``sent_*``: the onboard graph alone, without the
+    plant's pacing phase) to the setpoint's step and to the SET_ATTITUDE_TARGET."""
     if not pairs:
         return {}
     a = np.array(pairs)
     out = {"published": _stats_ms(a[:, 0]), "received": _stats_ms(a[:, 1])}
-    if len(wire):
-        out["wire"] = _stats_ms(wire)
+    for name, values in (("wire", wire), ("sent_to_published", sent_published),
+                         ("sent_to_wire", sent_wire)):
+        if len(values):
+            out[name] = _stats_ms(values)
     return out
 
 
@@ -287,12 +331,13 @@ def ros_free_cpu(scenario: str = "default") -> dict:
             "cpu_s_per_sim_s": round(cpu / res.sim_time_s, 4)}
 
 
-def run(configs=DEFAULT_CONFIGS, scenario: str = "default", progress=None) -> dict:
+def run(configs=DEFAULT_CONFIGS, scenario: str = "default", progress=None,
+        logs: str | None = None) -> dict:
     out = {"ros_free": ros_free_cpu(scenario), "runs": []}
     for name in configs:
         composed, executor, transport, link = CONFIGS[name]
         out["runs"].append(fly(name, composed, executor, scenario, transport=transport,
-                               link=link))
+                               link=link, logs=logs))
         if progress:
             progress(name)
     base = out["ros_free"]["cpu_s_per_sim_s"]
@@ -325,6 +370,12 @@ def print_table(res: dict) -> None:
                 w = lat["wire"]
                 print(f"    latency mocap sample -> SET_ATTITUDE_TARGET sent p50/p99/max "
                       f"{w['p50']:.2f}/{w['p99']:.2f}/{w['max']:.2f} ms ({w['n']} setpoints)")
+            for key, what in (("sent_to_published", "setpoint step"),
+                              ("sent_to_wire", "SET_ATTITUDE_TARGET sent")):
+                if key in lat:
+                    w = lat[key]
+                    print(f"    onboard: mocap published -> {what} p50/p99/max "
+                          f"{w['p50']:.2f}/{w['p99']:.2f}/{w['max']:.2f} ms ({w['n']})")
         for label, n in r["nodes"].items():
             print(f"    {label:<18} {n['cpu_percent']:>6.1f} % core   RSS {n['rss_mb']:>6.1f} MB "
                   f"(peak {n['peak_rss_mb']:.1f})")
@@ -340,7 +391,7 @@ def main(args) -> int:
               f"configuration (one of {', '.join(CONFIGS)})")
         return 2
     with tqdm(total=len(configs), desc="bench graph", unit="run") as bar:
-        res = run(configs, progress=lambda _n: bar.update(1))
+        res = run(configs, progress=lambda _n: bar.update(1), logs=args.logs)
     print_table(res)
     if args.json:
         with open(args.json, "w") as f:

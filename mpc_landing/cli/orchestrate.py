@@ -261,9 +261,11 @@ def start(profile: str, namespace: str = "", record: str | None = None,
                     inside, sim_time, namespace, per_node, tempfile.mkdtemp(prefix="run_"),
                     executor)))
             continue
-        # The recorder keeps its own executor (raw subscriptions: SingleThreadedExecutor).
+        # The recorder and the plant keep their own executor (their DEFAULT_EXECUTOR):
+        # --executor is the onboard nodes' choice.
         cmds.append((node, node_command(node, sim_time, namespace, per_node[node],
-                                        None if node == "recorder" else executor)))
+                                        None if node in ("recorder", "sim_plant")
+                                        else executor)))
     try:
         for node, cmd in cmds:
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -358,8 +360,6 @@ class _ModeMonitor:
 
     def _on_mode(self, msg) -> None:
         self.mode = msg.data
-        if msg.data == "TAKEOFF" and self._takeoff is None and self._poses["uav"]:
-            self._takeoff = (time.monotonic(), self._poses["uav"][-1][0])
         if msg.data == "LANDED" and self.landed_poses is None:
             self.landed_poses = (list(self._poses["uav"]), list(self._poses["pad"]))
 
@@ -377,6 +377,8 @@ class _ModeMonitor:
     def _on_pose(self, which: str, msg) -> None:
         p, st = msg.pose.position, msg.header.stamp
         self._poses[which].append((st.sec + st.nanosec * 1e-9, p.x, p.y, p.z))
+        if which == "uav" and self._takeoff is None and self.mode == "TAKEOFF":
+            self._takeoff = (time.monotonic(), self._poses["uav"][-1][0])
 
     def call(self, name: str, timeout_s: float = 5.0) -> tuple[bool, str]:
         """Call a std_srvs/Trigger service of the graph; (success, message)."""

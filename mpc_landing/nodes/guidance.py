@@ -38,7 +38,9 @@ its age is ``now - time_ref`` of ``target/last_measurement`` (see
 detected, so the core falls back to its own prediction and loss handling.
 
 Parameters: :class:`core.flight.node_params.GuidanceParams` (node level: ``rate_hz``,
-``frame_id``, ``autostart``, the live ``stale_timeout_s`` and ``target_timeout_s``,
+``frame_id``, ``autostart`` (once the UAV state has been fresh for ``autostart_steady_s``
+and the target estimator streams: a graph still starting stalls, and a node joining the
+graph late brings a discovery burst), the live ``stale_timeout_s`` and ``target_timeout_s``,
 ``sim_wait_ticks`` (on sim time, ticks to wait on a stale UAV state before
 FAILSAFE_DESCEND: the lockstep pacing), ``diagnostics_period_s``) and ``guidance.*``,
 the core's ``GuidanceConfig`` (read-only); units and ranges in ``docs/parameters.md``
@@ -73,7 +75,7 @@ from std_srvs.srv import Trigger
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.guidance import Guidance
 from mpc_landing.core.flight.health import Health, Report, pick, prefixed, since_note
-from mpc_landing.core.flight.input_guards import Freshness, InputGuard
+from mpc_landing.core.flight.input_guards import AutostartGate, Freshness, InputGuard
 from mpc_landing.core.flight.node_params import GuidanceParams
 from mpc_landing.core.flight.pairing import StampPairer
 from mpc_landing.core.flight.types import Mode, TargetEstimate
@@ -109,6 +111,11 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
         self._t_meas: float | None = None
         self._target_set: tuple[PoseStamped, TwistStamped, AccelStamped, bool] | None = None
         self._started = False
+        # On sim time the lockstep plant waits for the pipeline: no steady wait there.
+        self._autostart = AutostartGate(
+            0.0 if self.get_parameter("use_sim_time").value else self.params["autostart_steady_s"],
+            self.params["stale_timeout_s"])
+        self._estimator_heard: float | None = None   # target/detected last arrived [s]
         self._held_yaw: float | None = None     # UAV heading latched on leaving IDLE [rad]
         self._n_transitions = 0
         self._mode = self._armed = self._status = None   # last published values
@@ -152,7 +159,8 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
         # Mode and arm are latched only once a UAV state has been seen: a guidance that
         # starts while the vehicle flies must never send "disarmed" first.
         self.pub_status.publish(String(data="waiting for the UAV pose"))
-        how = "at the first UAV pose" if self.params["autostart"] else "on guidance/start"
+        how = (f"once the UAV state is steady for {self._autostart.steady_s:g} s and the "
+               f"target estimator streams" if self.params["autostart"] else "on guidance/start")
         self.get_logger().info(f"guidance: z_track {self.cfg.z_track:g} m, take-off {how}")
 
     def _on_params_set(self, parameters) -> None:
@@ -191,6 +199,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
 
     def _on_detected(self, msg: Bool) -> None:
         self._tdetected = bool(msg.data)
+        self._estimator_heard = self._now()
 
     def _on_thrust(self, msg: Vector3Stamped) -> None:
         z = float(msg.vector.z)
@@ -288,6 +297,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
         if not stale:
             self._waited = 0
         if stale:
+            self._autostart.update(now, False, self._estimator_heard)
             # Never a reference from stale state; in flight the core goes FAILSAFE_DESCEND.
             self.counts["skipped_stale"] += 1
             why = f"stale {', '.join(stale)}"
@@ -298,7 +308,13 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
                 self._publish_state(out.mode, out.armed, out.reason)
             return
         if self.params["autostart"] and not self._started:
-            self._start(now, "autostart")
+            waits = self._autostart.update(now, True, self._estimator_heard)
+            if not waits:
+                self._start(now, "autostart: UAV state steady, target estimator streaming")
+            else:
+                self.counts["autostart_waits"] += 1
+                self.get_logger().info(f"autostart: waiting for {waits}",
+                                       throttle_duration_sec=5.0)
         thrust = (self._thrust[1] if self._thrust is not None
                   and self._thrust_fresh.fresh(now) else None)
         # The controller's verdict counts while the controller speaks (its thrust is fresh).

@@ -111,6 +111,7 @@ class Recorder(Node):
     TEARDOWN_LIMIT_S = 30.0
     #: rclpy 7.1's EventsExecutor cannot take raw (serialized) messages: SystemError.
     DEFAULT_EXECUTOR = "single"
+    EVENTS_EXECUTOR_REFUSED = True
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)

@@ -280,15 +280,16 @@ def run_node(node_cls, args=None) -> int:
     or a refused command line, 130 when repeated signals cut the cleanup short, 3
     (``EXIT_TEARDOWN_HUNG``) when the teardown hung. ``--executor events|single`` before
     ``--ros-args`` picks the executor (:func:`make_executor`); a node class may set
-    ``DEFAULT_EXECUTOR`` (the recorder does: rclpy 7.1's EventsExecutor fails on raw
-    subscriptions, "SystemError: null argument to internal routine")."""
+    ``DEFAULT_EXECUTOR`` (sim_plant and the recorder do) and ``EVENTS_EXECUTOR_REFUSED``
+    (the recorder: rclpy 7.1's EventsExecutor fails on raw subscriptions, "SystemError: null
+    argument to internal routine")."""
     name = getattr(node_cls, "NODE_NAME", node_cls.__name__)
     argv = sys.argv if args is None else list(args)
     try:
         kind = executor_option(argv, getattr(node_cls, "DEFAULT_EXECUTOR", "events"))
-        if kind == "events" and getattr(node_cls, "DEFAULT_EXECUTOR", "events") != "events":
+        if kind == "events" and getattr(node_cls, "EVENTS_EXECUTOR_REFUSED", False):
             raise StartupError(f"--executor events: {name} cannot run on it (see "
-                               f"DEFAULT_EXECUTOR); use --executor single")
+                               f"EVENTS_EXECUTOR_REFUSED); use --executor single")
     except StartupError as exc:
         _fatal(name, str(exc))
         return 2

@@ -108,6 +108,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import TimeReference
 from std_msgs.msg import Bool, String
 
 from mpc_landing.core.flight import frames
@@ -152,6 +153,11 @@ class SimPlant(Node):
     """Steps :class:`Simulator` in lockstep or real time; publishes mocap, truth, /clock."""
 
     NODE_NAME = "sim_plant"
+    #: The SingleThreadedExecutor unless ``--executor events``: on rclpy 7.1.6's
+    #: EventsExecutor this node's real-time steady timer stalled for 0.35 s about 2 s after
+    #: arming, reproducibly (``mpc-landing bench graph``, separate processes), and the
+    #: plant is the clock of the whole simulation. The flight nodes stay on events.
+    DEFAULT_EXECUTOR = "single"
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
@@ -201,6 +207,11 @@ class SimPlant(Node):
         self.pub_pad_pose = self.create_publisher(PoseStamped, "sim/platform/pose", qos)
         self.pub_pad_twist = self.create_publisher(TwistStamped, "sim/platform/twist", qos)
         self.pub_touchdown = self.create_publisher(String, "sim/touchdown", latched_qos())
+        # Real time on the system clock: when each mocap sample really left (its stamp is the
+        # simulated capture time on the pacing grid; the timer's phase adds up to a step).
+        self.pub_mocap_sent = (self.create_publisher(TimeReference, "sim/mocap_sent",
+                                                     pipeline_qos())
+                               if self.mode == "realtime" and not p["publish_clock"] else None)
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
         self.peer: Px4Peer | None = None
@@ -431,10 +442,17 @@ class SimPlant(Node):
         sim time find the interval's samples waiting when their timers fire on the new time."""
         # Stamps are set in integer ns: exact on the step grid, and float seconds would lose
         # ~0.2 us to a wall-clock offset (publish_clock false).
+        listened = (self.pub_mocap_sent is not None
+                    and self.pub_mocap_sent.get_subscription_count() > 0)
         for body, sample in self.sim.mocap_samples():
             msg = conv.pose_to_msg(sample, self.mocap_frame_id)
             msg.header.stamp = self._stamp(_ns(sample.t))
+            if listened:
+                sent = TimeReference(header=msg.header, source=body,
+                                     time_ref=self.get_clock().now().to_msg())
             self.pub_mocap[body].publish(msg)
+            if listened:
+                self.pub_mocap_sent.publish(sent)
         t_ns = self.pacer.t_ns
         truth = self.sim.truth()
         if t_ns >= self._next_truth_ns:

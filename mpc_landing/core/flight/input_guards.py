@@ -139,3 +139,36 @@ class Freshness:
     def reset(self) -> None:
         """Forget the stream (not the latency figures)."""
         self.stamp = self.arrival = None
+
+
+class AutostartGate:
+    """When an autostart may take off: the UAV state fresh at every tick for ``steady_s``
+    [s] and the target estimator heard within ``heard_within_s`` [s].
+
+    On the wall clock a graph still starting stalls (processes importing, a late node's
+    discovery burst), so the state must first be steady; on sim time the lockstep plant
+    waits for the pipeline and a wait would only shift the mission in sim time, so the
+    caller passes ``steady_s`` 0 there. Times on the caller's clock [s].
+    """
+
+    def __init__(self, steady_s: float, heard_within_s: float):
+        if not (steady_s >= 0.0 and heard_within_s > 0.0):
+            raise ValueError(f"AutostartGate: steady_s {steady_s} must be >= 0 and "
+                             f"heard_within_s {heard_within_s} > 0")
+        self.steady_s = float(steady_s)
+        self.heard_within_s = float(heard_within_s)
+        self._steady_since: float | None = None
+
+    def update(self, now: float, state_fresh: bool, estimator_heard: float | None) -> str:
+        """'' when the take-off may start now, else what it waits for."""
+        if not state_fresh:
+            self._steady_since = None
+            return "the UAV state is stale"
+        if self._steady_since is None:
+            self._steady_since = float(now)
+        steady = float(now) - self._steady_since
+        if steady < self.steady_s:
+            return f"the UAV state steady for {steady:.2f} of {self.steady_s:g} s"
+        if estimator_heard is None or float(now) - estimator_heard > self.heard_within_s:
+            return "the target estimator (target/detected)"
+        return ""

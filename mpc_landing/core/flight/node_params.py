@@ -95,8 +95,13 @@ class GuidanceParams:
 
     rate_hz: float = param(50.0, "Hz", "guidance update and reference rate", "[1, 1000]")
     frame_id: str = _frame_id("the published reference")
-    autostart: bool = param(True, "", "take off at the first tick with a fresh UAV pose; "
-                            "false: wait for the guidance/start service")
+    autostart: bool = param(True, "", "take off once the UAV state has been fresh for "
+                            "autostart_steady_s and the target estimator streams; false: "
+                            "wait for the guidance/start service")
+    autostart_steady_s: float = param(1.0, "s", "autostart on the wall clock: the UAV state "
+                                      "fresh at every tick for this long first (a graph still "
+                                      "starting stalls; on sim time 0: the lockstep plant "
+                                      "waits)", "[0, 60]")
     stale_timeout_s: float = param(0.1, "s", "max time since uav/pose and uav/twist arrived "
                                    "(node clock; 0.1 s = 5 periods at 50 Hz); older: no "
                                    "reference is published", "[0.005, 5]", read_only=False)
