@@ -19,6 +19,10 @@ Topics (names relative, so a namespace holds a whole vehicle; ``/clock`` is glob
 - pub ``sim/touchdown`` (std_msgs/String, latched): one JSON object per touchdown
   (:func:`conversions.touchdown_to_msg`: index, t, surface, position, relative velocity
   and speed, offset from the pad centre in ``map`` and in the pad frame, tilt).
+- pub ``sim/mocap_sent`` (sensor_msgs/TimeReference; ``realtime`` without ``/clock`` only,
+  only while someone listens): per mocap sample, header = the sample's, ``source`` the body,
+  ``time_ref`` = when it was published (system clock), so ``mpc-landing bench graph``
+  measures the onboard latency without the pacing phase.
 - pub ``/diagnostics`` (DiagnosticArray, "sim_plant: plant"): steps by reason, setpoints received /
   applied / rejected by reason, halves discarded, link drops, real-time factor.
 - sub ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> ``frame_id``) and
