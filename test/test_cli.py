@@ -72,3 +72,12 @@ def test_faults_json_and_table(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "QP raises 2 s" in out and "1/1 faults ended safely" in out
     assert main(["faults", "--fault", "no such fault"]) == 2
+
+
+@pytest.mark.parametrize("what,config,kind", [("graph", "events/intra", "graph"),
+                                              ("lockstep", "composed/events", "lockstep")])
+def test_bench_refuses_a_configuration_of_the_other_benchmark(what, config, kind, capsys):
+    # One --config list serves both; a name of the other benchmark is named, not ignored.
+    assert main(["bench", what, "--config", config]) == 2
+    out = capsys.readouterr().out
+    assert f"--config {config} is not a {kind} configuration" in out

@@ -425,3 +425,18 @@ def test_sigint_exits_0_on_either_executor(tmp_path, kind):
     out, _ = p.communicate(timeout=60)
     assert p.returncode == 0 and (tmp_path / "destroyed").exists(), out
     assert f"executor {kind}" in out
+
+
+def test_settle_garbage_collector_freezes_what_start_up_left():
+    import gc
+
+    from mpc_landing.nodes.runtime import settle_garbage_collector
+
+    junk = [[i] for i in range(10_000)]           # start-up objects that survive
+    try:
+        took = settle_garbage_collector()
+        assert took >= 0.0
+        assert gc.get_freeze_count() >= len(junk)   # frozen: never scanned again
+        assert gc.get_count()[0] < 50               # the young generation starts empty
+    finally:
+        gc.unfreeze()

@@ -226,7 +226,7 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
         time_limit_s: float = 60.0, transport: str | None = None,
         link: str = "topics", logs: str | None = None) -> dict:
     """One real-time mission; per-process figures (see the module docstring). ``logs``: a
-    folder for each process's output (``<logs>/<config>/<process>.log``)."""
+    folder for the output of each process (``<logs>/<process>.log``)."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     procs, files = [], []
     probe = _Probe()
@@ -235,8 +235,8 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
         for label, cmd in _commands(composed, executor, scenario, transport, link):
             out = subprocess.DEVNULL
             if logs:
-                os.makedirs(os.path.join(logs, name.replace("/", "_")), exist_ok=True)
-                out = open(os.path.join(logs, name.replace("/", "_"), f"{label}.log"), "w")
+                os.makedirs(logs, exist_ok=True)
+                out = open(os.path.join(logs, f"{label}.log"), "w")
                 files.append(out)
             p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
                                  env=env, start_new_session=True)
@@ -334,10 +334,12 @@ def ros_free_cpu(scenario: str = "default") -> dict:
 def run(configs=DEFAULT_CONFIGS, scenario: str = "default", progress=None,
         logs: str | None = None) -> dict:
     out = {"ros_free": ros_free_cpu(scenario), "runs": []}
-    for name in configs:
+    for i, name in enumerate(configs):
         composed, executor, transport, link = CONFIGS[name]
+        where = (os.path.join(logs, f"{i + 1:02d}_{name.replace('/', '_')}") if logs
+                 else None)
         out["runs"].append(fly(name, composed, executor, scenario, transport=transport,
-                               link=link, logs=logs))
+                               link=link, logs=where))
         if progress:
             progress(name)
     base = out["ros_free"]["cpu_s_per_sim_s"]

@@ -252,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "SET_ATTITUDE_TARGET over UDP to the plant's PX4-like peer")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
     b.add_argument("--logs", help="graph: keep every process's output in this folder "
-                   "(<logs>/<config>/<process>.log)")
+                   "(<logs>/<run number>_<config>/<process>.log)")
     b.add_argument("--json", help="write the figures to this JSON file")
 
     r = sub.add_parser("record", help="record topics into a rosbag2-compatible MCAP bag "

@@ -37,6 +37,7 @@ so a hang anywhere shows where it is.
 from __future__ import annotations
 
 import faulthandler
+import gc
 import os
 import signal
 import sys
@@ -298,6 +299,18 @@ def run_node(node_cls, args=None) -> int:
                      teardown_limit_s=getattr(node_cls, "TEARDOWN_LIMIT_S", TEARDOWN_LIMIT_S))
 
 
+def settle_garbage_collector() -> float:
+    """Collect the start-up's garbage once and freeze what survives (``gc.freeze``: never
+    scanned again), so the collector's passes in the loop scan only what the loop allocates.
+    A node process holds some 60 000 objects after its imports; a full collection of them
+    took 48 ms on an idle machine, and the first one otherwise comes at an arbitrary moment
+    of the flight. Returns the collection's duration [s]."""
+    t0 = time.perf_counter()
+    gc.collect()
+    gc.freeze()
+    return time.perf_counter() - t0
+
+
 def run_graph(name: str, build, make_executor, args=None,
               teardown_limit_s: float = TEARDOWN_LIMIT_S) -> int:
     """:func:`run_node` for one or several nodes on one executor (the composed process):
@@ -318,6 +331,7 @@ def run_graph(name: str, build, make_executor, args=None,
                 executor = make_executor(nodes[0].context)
                 for n in nodes:
                     executor.add_node(n)
+                settle_garbage_collector()
                 stop.spin(executor)
         except StartupError as exc:
             # Bad parameters: refuse to start, naming the parameter.
