@@ -94,6 +94,7 @@ def test_autostart_gate_waits_for_a_steady_state_and_the_estimator():
     assert g.update(1.5, True, 1.45).startswith("the UAV state steady for 0.00")
     assert g.update(2.5, True, None) == "the target estimator (target/detected)"
     assert g.update(2.5, True, 2.3) == "the target estimator (target/detected)"   # 0.2 s old
+    assert g.update(2.5, True, 2.45, "guidance/arm") == "a subscriber of guidance/arm"
     assert g.update(2.5, True, 2.45) == ""
     assert AutostartGate(0.0, 0.1).update(7.0, True, 6.99) == ""
     with pytest.raises(ValueError, match="steady_s -1"):

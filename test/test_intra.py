@@ -54,7 +54,7 @@ def test_composed_pair_is_delivered_once_in_the_publishing_call():
             ex.add_node(n)
         try:
             # The outside subscriber is matched over the middleware before the count below.
-            assert spin_until(ex, lambda: talker.pub.get_subscription_count() == 1)
+            assert spin_until(ex, lambda: talker.pub._pub.get_subscription_count() == 1)
             for i in range(5):
                 talker.pub.publish(_msg(i))
                 assert listener.got == list(range(i + 1))    # in the call, no spin needed
@@ -63,6 +63,8 @@ def test_composed_pair_is_delivered_once_in_the_publishing_call():
             assert listener.got == [0, 1, 2, 3, 4]            # never twice
             assert seen_outside == [0, 1, 2, 3, 4]
             assert talker.pub.delivered == 5 and talker.pub.written == 5
+            # Both listeners count: the one in the process and the one outside.
+            assert talker.pub.get_subscription_count() == 2
         finally:
             ex.shutdown()
             for n in (talker, listener, outside):
@@ -144,7 +146,7 @@ def test_subscription_after_the_seal_is_served_by_the_middleware():
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(late)
         try:
-            assert spin_until(ex, lambda: talker.pub.get_subscription_count() == 1)
+            assert spin_until(ex, lambda: talker.pub._pub.get_subscription_count() == 1)
             talker.pub.publish(_msg(3))
             assert spin_until(ex, lambda: late.got == [3])
             assert talker.pub.written == 1

@@ -413,3 +413,35 @@ def test_sigterm_stops_the_whole_graph_as_ctrl_c_does():
         if "/termtest" in cmd and "mpc_landing" in cmd:
             left.append(cmd)
     assert not left, left
+
+
+def test_realtime_starts_the_plant_once_the_onboard_nodes_are_up(monkeypatch):
+    """Real time: sim_plant starts last, after the others are in the graph (started with
+    them, it stalled 0.33 s mid-take-off in about half the separate-process runs)."""
+    import io
+
+    from mpc_landing.cli import orchestrate
+
+    events = []
+
+    class FakeProc:
+        def __init__(self, cmd, **_kw):
+            self.cmd, self.stdout, self.returncode = cmd, io.StringIO(""), 0
+            events.append(("start", next(a for a in cmd if "mpc_landing.nodes." in a)
+                           .rsplit(".", 1)[1]))
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(orchestrate.subprocess, "Popen", FakeProc)
+    nodes = orchestrate.start("sim", timing="realtime",
+                              wait_for_nodes=lambda names: events.append(("wait", names)))
+    assert events == [("start", "mocap_bridge"), ("start", "target_estimator"),
+                      ("start", "guidance"), ("start", "mpc_controller"),
+                      ("wait", ["mocap_bridge", "target_estimator", "guidance",
+                                "mpc_controller"]),
+                      ("start", "sim_plant")]
+    assert [n.name for n in nodes][-1] == "sim_plant"
+    events.clear()
+    orchestrate.start("sim", wait_for_nodes=lambda names: events.append(("wait", names)))
+    assert events[0] == ("start", "sim_plant") and all(e[0] == "start" for e in events)

@@ -209,17 +209,32 @@ def _commands(composed: bool, executor: str | None, scenario: str,
                                       "target_component:=1"])
         nodes.append("px4_bridge")
     plant = node_command("sim_plant", False, extra_params=plant_params)
-    cmds = [("sim_plant", plant)]
+    # The plant (the vehicle and the clock) starts last, as on hardware the onboard nodes
+    # are up before the vehicle flies: its discovery of the others then happens before
+    # anything flies (started first, it stalled for 0.32-0.35 s about 3 s in, when the
+    # last node process joined, in about half the separate-process runs: mid-take-off).
+    cmds = []
     if not composed:
         for node in nodes:
             cmds.append((node, node_command(node, False, extra_params=over.get(node, ()),
                                             executor=executor)))
-        return cmds
-    # The scenario's camera reaches mocap_bridge alone, in a /** params-file block.
-    cmds.append(("onboard", composed_command(nodes, False, "", over,
-                                             tempfile.mkdtemp(prefix="bench_graph_"),
-                                             executor, transport)))
+    else:
+        # The scenario's camera reaches mocap_bridge alone, in a /** params-file block.
+        cmds.append(("onboard", composed_command(nodes, False, "", over,
+                                                 tempfile.mkdtemp(prefix="bench_graph_"),
+                                                 executor, transport)))
+    cmds.append(("sim_plant", plant))
     return cmds
+
+
+def _wait_for_nodes(probe, names, deadline: float) -> bool:
+    """Until every node of ``names`` is in the graph (its participant discovered by the
+    probe's) or ``deadline`` [monotonic s]; whether they all are."""
+    while time.monotonic() < deadline:
+        if set(names) <= set(probe.node.get_node_names()):
+            return True
+        time.sleep(0.05)
+    return False
 
 
 def fly(name: str, composed: bool, executor: str | None, scenario: str = "default",
@@ -233,6 +248,10 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
     try:
         t_start = time.monotonic()
         for label, cmd in _commands(composed, executor, scenario, transport, link):
+            if label == "sim_plant":
+                _wait_for_nodes(probe, [n for n in FLIGHT + ("px4_bridge",)
+                                        if link == "mavlink" or n != "px4_bridge"],
+                                t_start + 60.0)
             out = subprocess.DEVNULL
             if logs:
                 os.makedirs(logs, exist_ok=True)

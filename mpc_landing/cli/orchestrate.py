@@ -218,11 +218,16 @@ def _pump(name: str, stream, out) -> None:
 def start(profile: str, namespace: str = "", record: str | None = None,
           overrides: dict | None = None,
           mavlink_ports: tuple[int, int] | None = None, composed: bool = False,
-          timing: str = "lockstep", executor: str | None = None) -> list[NodeProcess]:
+          timing: str = "lockstep", executor: str | None = None,
+          wait_for_nodes=None) -> list[NodeProcess]:
     """Start every node of ``profile``; ``overrides`` maps node -> ["name:=value", ...];
     ``mavlink_ports`` see :func:`profile_params`. ``composed``: the flight nodes in one
     ``onboard`` process; ``timing`` ``realtime``: sim_plant steps on the wall clock without
-    ``/clock`` and every node runs on the system clock, as on hardware."""
+    ``/clock`` and every node runs on the system clock, as on hardware; then, with
+    ``wait_for_nodes(names)`` (blocks until those nodes are in the graph), sim_plant starts
+    once the others are up: started with them, it stalled for 0.32-0.35 s about 3 s in
+    (discovery of the late node processes) in about half the separate-process runs of
+    ``mpc-landing bench graph``, mid-take-off; started after them, 3 of 3 landed."""
     if timing not in TIMINGS:
         raise ValueError(f"timing '{timing}' is not one of {', '.join(TIMINGS)}")
     if profile in PLANNED_PROFILES:
@@ -266,8 +271,14 @@ def start(profile: str, namespace: str = "", record: str | None = None,
         cmds.append((node, node_command(node, sim_time, namespace, per_node[node],
                                         None if node in ("recorder", "sim_plant")
                                         else executor)))
+    if timing == "realtime" and wait_for_nodes is not None:
+        # The plant (the vehicle, the clock) last: see the docstring.
+        cmds = ([c for c in cmds if c[0] != "sim_plant"]
+                + [c for c in cmds if c[0] == "sim_plant"])
     try:
         for node, cmd in cmds:
+            if node == "sim_plant" and timing == "realtime" and wait_for_nodes is not None:
+                wait_for_nodes([n for n, _ in nodes if n not in ("sim_plant", "recorder")])
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True, env=env, start_new_session=True)
             started.append(NodeProcess(node, proc, cmd))
@@ -404,6 +415,18 @@ class _ModeMonitor:
                           tuple(p[0] for p in self._poses["pad"]),
                           self.node.get_clock().now().nanoseconds * 1e-9, self.px4, self.mode)
 
+    def wait_for_nodes(self, names, timeout_s: float = 60.0) -> bool:
+        """Until every node of ``names`` is in the graph, at most ``timeout_s`` [s; wall]
+        (then the caller goes on: a node that never comes is reported by its exit)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if set(names) <= set(self.node.get_node_names()):
+                return True
+            self.spin_once(0.05)
+        print(f"[orchestrator] not every node is up after {timeout_s:g} s: "
+              f"{sorted(set(names) - set(self.node.get_node_names()))}", flush=True)
+        return False
+
     def pace_line(self) -> str | None:
         """How fast the graph flew from take-off on: the UAV pose stamps' time (sim time in
         lockstep) over the wall time, or None before a take-off."""
@@ -500,13 +523,19 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     ``hardware`` profile 2 when its pre-flight gate did not pass (nothing was armed)."""
     from rclpy.executors import ExternalShutdownException
 
-    nodes = start(profile, namespace, record, overrides, mavlink_ports, composed, timing,
-                  executor)
-    monitor = None
+    monitor = _ModeMonitor(namespace) if timing == "realtime" and "sim_plant" in [
+        n for n, _ in PROFILES.get(profile, ())] else None
+    try:
+        nodes = start(profile, namespace, record, overrides, mavlink_ports, composed, timing,
+                      executor, monitor.wait_for_nodes if monitor is not None else None)
+    except BaseException:
+        if monitor is not None:
+            monitor.close()
+        raise
     outcome, why = 1, "time limit"
     reported_failsafe = ""
     try:
-        monitor = _ModeMonitor(namespace)
+        monitor = monitor if monitor is not None else _ModeMonitor(namespace)
         deadline = time.monotonic() + time_limit_s
         if profile == "hardware":
             ok, why = _hardware_start(monitor, nodes, preflight_timeout_s, takeoff)

@@ -38,9 +38,9 @@ its age is ``now - time_ref`` of ``target/last_measurement`` (see
 detected, so the core falls back to its own prediction and loss handling.
 
 Parameters: :class:`core.flight.node_params.GuidanceParams` (node level: ``rate_hz``,
-``frame_id``, ``autostart`` (once the UAV state has been fresh for ``autostart_steady_s``
-and the target estimator streams: a graph still starting stalls, and a node joining the
-graph late brings a discovery burst), the live ``stale_timeout_s`` and ``target_timeout_s``,
+``frame_id``, ``autostart`` (once the UAV state has been fresh for ``autostart_steady_s``,
+the target estimator streams and ``guidance/arm`` and the reference have subscribers: a
+graph still starting stalls, and discovery between processes can take seconds), the live ``stale_timeout_s`` and ``target_timeout_s``,
 ``sim_wait_ticks`` (on sim time, ticks to wait on a stale UAV state before
 FAILSAFE_DESCEND: the lockstep pacing), ``diagnostics_period_s``) and ``guidance.*``,
 the core's ``GuidanceConfig`` (read-only); units and ranges in ``docs/parameters.md``
@@ -308,7 +308,12 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
                 self._publish_state(out.mode, out.armed, out.reason)
             return
         if self.params["autostart"] and not self._started:
-            waits = self._autostart.update(now, True, self._estimator_heard)
+            # The arm request must reach the vehicle side and the reference a controller:
+            # a run took off 2.1 s before the plant had matched guidance/arm.
+            unheard = ", ".join(name for name, pub in (("guidance/arm", self.pub_arm),
+                                                       ("guidance/reference", self.pub_ref_pose))
+                                if pub.get_subscription_count() == 0)
+            waits = self._autostart.update(now, True, self._estimator_heard, unheard)
             if not waits:
                 self._start(now, "autostart: UAV state steady, target estimator streaming")
             else:

@@ -105,6 +105,10 @@ class IntraPublisher:
     def __getattr__(self, name):
         return getattr(self._pub, name)
 
+    def get_subscription_count(self) -> int:
+        """Subscribers in the process (fed directly) and outside it (the middleware's)."""
+        return len(self._targets) + self._pub.get_subscription_count()
+
     def publish(self, msg) -> None:
         if self._latched:
             self._last = msg

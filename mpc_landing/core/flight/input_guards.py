@@ -159,8 +159,11 @@ class AutostartGate:
         self.heard_within_s = float(heard_within_s)
         self._steady_since: float | None = None
 
-    def update(self, now: float, state_fresh: bool, estimator_heard: float | None) -> str:
-        """'' when the take-off may start now, else what it waits for."""
+    def update(self, now: float, state_fresh: bool, estimator_heard: float | None,
+               unheard: str = "") -> str:
+        """'' when the take-off may start now, else what it waits for. ``unheard``: the
+        outputs nobody listens to yet (e.g. the arm request before the vehicle side has
+        matched it: discovery between processes can take seconds), '' when all are heard."""
         if not state_fresh:
             self._steady_since = None
             return "the UAV state is stale"
@@ -171,4 +174,6 @@ class AutostartGate:
             return f"the UAV state steady for {steady:.2f} of {self.steady_s:g} s"
         if estimator_heard is None or float(now) - estimator_heard > self.heard_within_s:
             return "the target estimator (target/detected)"
+        if unheard:
+            return f"a subscriber of {unheard}"
         return ""
