@@ -81,3 +81,19 @@ def test_bench_refuses_a_configuration_of_the_other_benchmark(what, config, kind
     assert main(["bench", what, "--config", config]) == 2
     out = capsys.readouterr().out
     assert f"--config {config} is not a {kind} configuration" in out
+
+
+def test_plot_budget_draws_every_deployment(tmp_path):
+    from mpc_landing.cli.plots import plot_budget
+
+    lat = {"sent_to_published": {"p50": 1.8, "p99": 5.7, "max": 9.0, "n": 800}}
+    res = {"ros_free": {"cpu_s_per_sim_s": 0.09},
+           "runs": [{"config": "composed/events", "end_mode": "LANDED",
+                     "nodes": {"onboard": {"cpu_percent": 29.6}, "sim_plant": {"cpu_percent": 25}},
+                     "latency_ms": lat},
+                    {"config": "processes/events/mavlink", "end_mode": "LANDED",
+                     "nodes": {"guidance": {"cpu_percent": 18.7}, "px4_bridge": {"cpu_percent": 19}},
+                     "latency_ms": dict(lat, sent_to_wire={"p50": 7.7, "p99": 16.3})}]}
+    out = tmp_path / "budget.png"
+    plot_budget(res, str(out))
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000

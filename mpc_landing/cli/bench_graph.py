@@ -417,6 +417,11 @@ def main(args) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
+    if getattr(args, "plot", None):
+        from mpc_landing.cli.plots import plot_budget
+
+        plot_budget(res, args.plot)
+        print(f"wrote {args.plot}")
     return 0
 
 

@@ -251,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(/dds: through the middleware); /mavlink: px4_bridge in the graph, "
                    "SET_ATTITUDE_TARGET over UDP to the plant's PX4-like peer")
     b.add_argument("--steps", type=int, default=3000, help="closed-loop steps per block (>= 3000)")
+    b.add_argument("--plot", help="graph: write the CPU and latency figure to this PNG")
     b.add_argument("--logs", help="graph: keep every process's output in this folder "
                    "(<logs>/<run number>_<config>/<process>.log)")
     b.add_argument("--json", help="write the figures to this JSON file")

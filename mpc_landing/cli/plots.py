@@ -182,3 +182,48 @@ def plot_speed_boxes(rows, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_budget(res: dict, path: str) -> None:
+    """``bench graph`` results: each deployment's onboard CPU [% of one core] stacked by
+    process (left), and its latency from the mocap sample's publication to the setpoint's
+    step and to the SET_ATTITUDE_TARGET, p50 and p99 [ms] (right)."""
+    plt = _plt()
+    runs = res["runs"]
+    names = [f"{r['config']}\n({r['end_mode']})" for r in runs]
+    fig, (ax_cpu, ax_lat) = plt.subplots(1, 2, figsize=(12, 0.6 * len(runs) + 3.2),
+                                         sharey=True)
+    labels = sorted({k for r in runs for k in r["nodes"] if k != "sim_plant"})
+    left = [0.0] * len(runs)
+    for label in labels:
+        vals = [r["nodes"].get(label, {}).get("cpu_percent", 0.0) for r in runs]
+        ax_cpu.barh(names, vals, left=left, label=label)
+        left = [a + b for a, b in zip(left, vals)]
+    base = 100.0 * res["ros_free"]["cpu_s_per_sim_s"]
+    ax_cpu.axvline(base, color="k", ls="--", lw=1, label=f"ROS-free runner ({base:.1f} %)")
+    ax_cpu.axvline(3 * base, color="r", ls=":", lw=1, label="3x the ROS-free runner")
+    ax_cpu.set_xlabel("onboard nodes, % of one core (take-off to end)")
+    ax_cpu.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
+    y = range(len(runs))
+    for key, marker, what in (("sent_to_published", "o", "mocap -> setpoint"),
+                              ("sent_to_wire", "s", "mocap -> SET_ATTITUDE_TARGET")):
+        for q, fill in (("p50", True), ("p99", False)):
+            xs = [r["latency_ms"].get(key, {}).get(q) for r in runs]
+            pts = [(x, yy) for x, yy in zip(xs, y) if x is not None]
+            if pts:
+                ax_lat.scatter([p[0] for p in pts], [p[1] for p in pts], marker=marker,
+                               facecolors=None if fill else "none",
+                               edgecolors="C3" if key == "sent_to_wire" else "C0",
+                               color="C3" if key == "sent_to_wire" else "C0",
+                               label=f"{what} {q}")
+    for goal, what in ((1.0, "goal p99 composed"), (3.0, "goal p99 processes")):
+        ax_lat.axvline(goal, color="k", ls=":", lw=1)
+        ax_lat.text(goal, len(runs) - 0.45, f" {what}", fontsize=7, va="top")
+    ax_lat.set_xscale("log")
+    ax_lat.set_xlabel("latency from the mocap sample's publication [ms]")
+    ax_lat.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
+    ax_lat.grid(True, which="both", axis="x", alpha=0.3)
+    fig.suptitle("mpc-landing bench graph: the onboard graph in real time")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
