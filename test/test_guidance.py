@@ -193,6 +193,21 @@ def test_takeoff_aborts_named_when_the_controller_never_streams():
     assert tr.reason == (f"the controller sent no setpoint within {w.cfg.takeoff_timeout:g} s "
                          f"of the take-off request")
     assert tr.t == pytest.approx(0.2 + w.cfg.takeoff_timeout, abs=2 * DT)
+    # Nothing ever flew it and it has not moved: motors off at once, the mission over.
+    assert not w.out.armed and w.g.finished
+    assert w.g.end_reason.startswith("take-off cancelled, never left the ground")
+
+
+def test_takeoff_without_controller_keeps_the_motors_on_if_the_vehicle_moved():
+    # The vehicle rose although no setpoint came (something else flies it): no motor cut;
+    # the ABORT lands it in place as every abort does.
+    w = World(visible=lambda t, u, p: False)
+    w.controller_silent = True
+    w.follow = False
+    w.run_for(1.0)
+    w.p[2] += 0.5
+    w.run_until(in_mode(Mode.ABORT), t_max=w.cfg.takeoff_timeout + 1.0)
+    assert w.out.armed and not w.g.finished
 
 
 def test_full_mission_lands_on_moving_platform():

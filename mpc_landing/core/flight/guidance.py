@@ -117,6 +117,9 @@ from mpc_landing.core.flight.types import (
 )
 
 #: Modes in which the geofence applies (the safety modes hold inside it by construction).
+#: A vehicle within this of its height at the take-off request [m] never left the ground.
+TAKEOFF_NEVER_LEFT_M = 0.05
+
 MISSION_MODES = frozenset({Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING})
 
 
@@ -246,6 +249,7 @@ class Guidance:
         self._z_cmd = 0.0
         self._hold_since: float | None = None
         self._climb_since: float | None = None    # the take-off climb started at [s]
+        self._takeoff_z = 0.0                       # UAV height at the take-off request [m]
         # patrol
         #: Radius of the camera footprint on the pad top at z_track [m] (patrol_tilt_margin_deg
         #: given up for a body camera's tilt), and the spiral pitch it gives [m] (None: the
@@ -575,6 +579,7 @@ class Guidance:
             self.armed = True
             self._home = p[:2].copy()
             self._z_cmd = float(p[2])
+            self._takeoff_z = float(p[2])
             self._hold_since = None
             self._climb_since = None
         elif to == Mode.PATROL:
@@ -767,8 +772,15 @@ class Guidance:
             self._z_cmd = float(p[2])
             self._hold_since = None
             if t - self._t_entry > c.takeoff_timeout:
-                self._switch(t, Mode.ABORT, f"the controller sent no setpoint within "
-                                            f"{c.takeoff_timeout:g} s of the take-off request", p)
+                why = (f"the controller sent no setpoint within {c.takeoff_timeout:g} s of "
+                       f"the take-off request")
+                self._switch(t, Mode.ABORT, why, p)
+                # No setpoint ever reached the vehicle and it has not moved: it is where it
+                # stood at the request, on the ground. Nothing to land: motors off now (the
+                # land detector could never confirm, it needs the controller's thrust).
+                if (abs(float(p[2]) - self._takeoff_z) <= TAKEOFF_NEVER_LEFT_M
+                        and float(np.linalg.norm(v)) <= c.join_speed):
+                    self._motors_off(t, f"take-off cancelled, never left the ground: {why}")
             return (Reference(t, np.array([self._home[0], self._home[1], float(p[2])])),
                     "waiting for the controller's setpoints")
         if ap is not None and not self._ap_ready_seen:
