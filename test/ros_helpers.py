@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import re
-import socket
 import time
 import warnings
 
@@ -24,6 +23,8 @@ from rclpy.clock import ClockType
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+
+from mpc_landing.io.mavlink import free_udp_port  # noqa: F401  (re-exported for the tests)
 
 #: Wall-clock hang guard [s]: far beyond what any wait takes on a loaded machine.
 HANG_S = 120.0
@@ -41,13 +42,6 @@ def private_context(args=None):
     finally:
         rclpy.try_shutdown(context=ctx)
 
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that is free now (the OS picks it: never 14540/14580 unless
-    free and chosen by the OS from its ephemeral range)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
-        so.bind(("127.0.0.1", 0))
-        return so.getsockname()[1]
 
 
 def spin_ready(executor: SingleThreadedExecutor, until=None, limit: int = 1_000_000) -> int:

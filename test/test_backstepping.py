@@ -5,10 +5,17 @@ import math
 import numpy as np
 import pytest
 
-from mpc_landing.core.evaluation.backstepping import BacksteppingController, BacksteppingSettings
+from mpc_landing.core.evaluation.backstepping import (
+    BacksteppingController,
+    BacksteppingSettings,
+)
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.types import Reference
-from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
+from mpc_landing.core.sim.linear_plant import (
+    LinearPlant,
+    LinearPlantParams,
+    run_closed_loop,
+)
 
 GOAL = np.array([1.0, -0.5, 2.0])
 

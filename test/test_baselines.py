@@ -15,7 +15,11 @@ from mpc_landing.core.evaluation.baselines import (
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.mpc import Status
 from mpc_landing.core.flight.types import Reference, VehicleState
-from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
+from mpc_landing.core.sim.linear_plant import (
+    LinearPlant,
+    LinearPlantParams,
+    run_closed_loop,
+)
 
 PLANT = LinearPlantParams(tau_s=0.165, delay_s=0.08, thrust_scale=0.97)
 

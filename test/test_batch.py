@@ -13,7 +13,11 @@ from mpc_landing.core.evaluation import batch as B
 from mpc_landing.core.evaluation.mission import MissionConfig, run_mission
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.sim.randomize import Distribution, draw_values, parse_block
-from mpc_landing.core.sim.scenarios import list_scenarios, load_scenario, scenario_from_mapping
+from mpc_landing.core.sim.scenarios import (
+    list_scenarios,
+    load_scenario,
+    scenario_from_mapping,
+)
 from mpc_landing.core.sim.simulator import build_trajectory
 
 #: A mission that is over in 4 simulated seconds (take-off, no landing): cheap and still

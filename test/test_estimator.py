@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from mpc_landing.core.flight.config import ConfigError, from_mapping
-from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator, extrapolate
+from mpc_landing.core.flight.estimator import (
+    EstimatorConfig,
+    TargetEstimator,
+    extrapolate,
+)
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 
 DT = 0.02

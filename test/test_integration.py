@@ -18,7 +18,11 @@ from rclpy.parameter import Parameter
 from ros_helpers import DrivenWall, private_context, spin_ready
 from std_msgs.msg import String
 
-from mpc_landing.core.evaluation.mission import camera_params, guidance_params, run_mission
+from mpc_landing.core.evaluation.mission import (
+    camera_params,
+    guidance_params,
+    run_mission,
+)
 from mpc_landing.core.flight.config import config_dir
 from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.nodes.guidance import GuidanceNode

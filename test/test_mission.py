@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from mpc_landing.core.evaluation.batch import summarize, wilson_interval
-from mpc_landing.core.evaluation.mission import MissionConfig, MissionRunner, run_mission
+from mpc_landing.core.evaluation.mission import (
+    MissionConfig,
+    MissionRunner,
+    run_mission,
+)
 from mpc_landing.core.flight.types import Mode
 from mpc_landing.core.sim.scenarios import load_scenario
 
@@ -118,7 +122,11 @@ def test_flight_default_step_in_the_full_simulator():
 def test_scenario_camera_and_arena_reach_the_nodes():
     """detection.axis and min_range_m reach the camera; the arena sets the guidance's fence
     and patrol region; the camera cone and pad height the guidance's footprint."""
-    from mpc_landing.core.evaluation.mission import camera_config, camera_params, guidance_config
+    from mpc_landing.core.evaluation.mission import (
+        camera_config,
+        camera_params,
+        guidance_config,
+    )
 
     sc = load_scenario("default").with_overrides({"detection.axis": "world",
                                                   "detection.min_range_m": 0.4,

@@ -12,7 +12,11 @@ from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import ConfigError, from_mapping
 from mpc_landing.core.flight.mpc import MPCSettings, PositionMPC, Status, load_settings
 from mpc_landing.core.flight.types import Reference, VehicleState
-from mpc_landing.core.sim.linear_plant import LinearPlant, LinearPlantParams, run_closed_loop
+from mpc_landing.core.sim.linear_plant import (
+    LinearPlant,
+    LinearPlantParams,
+    run_closed_loop,
+)
 
 PAPER = load_settings("paper")
 DEFAULT = load_settings("default")

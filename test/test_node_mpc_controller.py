@@ -12,7 +12,12 @@ import pytest
 import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (
+    PoseStamped,
+    QuaternionStamped,
+    TwistStamped,
+    Vector3Stamped,
+)
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import SIM_TIME, SimClock, private_context, spin_ready, spin_until
 from std_msgs.msg import Bool, String
@@ -20,7 +25,12 @@ from std_msgs.msg import Bool, String
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import config_dir
 from mpc_landing.core.flight.mpc import PositionMPC, load_settings
-from mpc_landing.core.flight.types import PoseSample, Reference, TwistSample, VehicleState
+from mpc_landing.core.flight.types import (
+    PoseSample,
+    Reference,
+    TwistSample,
+    VehicleState,
+)
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.mpc_controller import MpcController
 from mpc_landing.nodes.params import StartupError

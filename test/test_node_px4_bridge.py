@@ -9,7 +9,12 @@ naming the parameter."""
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import PoseStamped, QuaternionStamped, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import (
+    PoseStamped,
+    QuaternionStamped,
+    TwistStamped,
+    Vector3Stamped,
+)
 from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import (
     SIM_TIME,
@@ -25,7 +30,11 @@ from std_srvs.srv import Trigger
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.offboard import Px4Status
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint, PoseSample, TwistSample
+from mpc_landing.core.flight.types import (
+    AttitudeThrustSetpoint,
+    PoseSample,
+    TwistSample,
+)
 from mpc_landing.core.sim.px4_peer import Px4Peer
 from mpc_landing.nodes import conversions as conv
 from mpc_landing.nodes.params import StartupError

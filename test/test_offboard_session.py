@@ -13,7 +13,12 @@ from hypothesis import strategies as st
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight import offboard as ob
-from mpc_landing.core.flight.offboard import Command, OffboardSession, Px4Status, SessionSettings
+from mpc_landing.core.flight.offboard import (
+    Command,
+    OffboardSession,
+    Px4Status,
+    SessionSettings,
+)
 
 DT = 0.02
 TILT = frames.quat_from_euler(0.3, -0.2, 0.8)     # a 35 deg-class setpoint, yaw 0.8 rad

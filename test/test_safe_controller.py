@@ -10,7 +10,12 @@ from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.mocap import MocapConfig, MocapProcessor
 from mpc_landing.core.flight.mpc import PositionMPC, Status, load_settings
 from mpc_landing.core.flight.safe_controller import Action, SafeController
-from mpc_landing.core.flight.types import AttitudeThrustSetpoint, Reference, Trust, VehicleState
+from mpc_landing.core.flight.types import (
+    AttitudeThrustSetpoint,
+    Reference,
+    Trust,
+    VehicleState,
+)
 from mpc_landing.core.sim.scenarios import load_scenario
 from mpc_landing.core.sim.simulator import Simulator
 

@@ -7,7 +7,11 @@ import pytest
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import ConfigError
-from mpc_landing.core.flight.state_monitor import FailsafeSettings, Predictor, StateMonitor
+from mpc_landing.core.flight.state_monitor import (
+    FailsafeSettings,
+    Predictor,
+    StateMonitor,
+)
 from mpc_landing.core.flight.types import Trust, VehicleState
 
 DT = 0.02

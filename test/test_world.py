@@ -19,7 +19,11 @@ from mpc_landing.core.sim.platform_paths import (
 )
 from mpc_landing.core.sim.quadrotor import QuadrotorPlant, QuadState
 from mpc_landing.core.sim.quadrotor_params import QuadrotorParams
-from mpc_landing.core.sim.scenarios import list_scenarios, load_scenario, scenario_from_mapping
+from mpc_landing.core.sim.scenarios import (
+    list_scenarios,
+    load_scenario,
+    scenario_from_mapping,
+)
 from mpc_landing.core.sim.simulator import Simulator
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import tempfile
 import threading
@@ -35,7 +34,9 @@ from mpc_landing.cli.orchestrate import (
     composed_command,
     node_command,
     sim_overrides,
+    wait_for_nodes,
 )
+from mpc_landing.io.mavlink import free_udp_port
 
 #: Configurations: name -> (composed?, executor, transport between the composed nodes,
 #: link to the plant: "topics" (the setpoint topics) or "mavlink" (px4_bridge in the graph,
@@ -188,19 +189,13 @@ class _Probe:
         self._rclpy.try_shutdown(context=self.ctx)
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
-        so.bind(("127.0.0.1", 0))
-        return so.getsockname()[1]
-
-
 def _commands(composed: bool, executor: str | None, scenario: str,
               transport: str | None = None, link: str = "topics") -> list[tuple[str, list]]:
     over = sim_overrides(scenario)
     nodes = list(FLIGHT)
     plant_params = over["sim_plant"] + ["mode:=realtime", "publish_clock:=false"]
     if link == "mavlink":
-        listen, send = _free_udp_port(), _free_udp_port()
+        listen, send = free_udp_port(), free_udp_port()
         plant_params += ["link:=mavlink", f"mavlink_listen_port:={listen}",
                          f"mavlink_send_port:={send}"]
         # In real time each setpoint leaves in its own callback (send_on_setpoint, the
@@ -227,16 +222,6 @@ def _commands(composed: bool, executor: str | None, scenario: str,
     return cmds
 
 
-def _wait_for_nodes(probe, names, deadline: float) -> bool:
-    """Until every node of ``names`` is in the graph (its participant discovered by the
-    probe's) or ``deadline`` [monotonic s]; whether they all are."""
-    while time.monotonic() < deadline:
-        if set(names) <= set(probe.node.get_node_names()):
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def fly(name: str, composed: bool, executor: str | None, scenario: str = "default",
         time_limit_s: float = 60.0, transport: str | None = None,
         link: str = "topics", logs: str | None = None) -> dict:
@@ -249,9 +234,8 @@ def fly(name: str, composed: bool, executor: str | None, scenario: str = "defaul
         t_start = time.monotonic()
         for label, cmd in _commands(composed, executor, scenario, transport, link):
             if label == "sim_plant":
-                _wait_for_nodes(probe, [n for n in FLIGHT + ("px4_bridge",)
-                                        if link == "mavlink" or n != "px4_bridge"],
-                                t_start + 60.0)
+                wait_for_nodes(probe.node, [n for n in FLIGHT + ("px4_bridge",)
+                                            if link == "mavlink" or n != "px4_bridge"], 60.0)
             out = subprocess.DEVNULL
             if logs:
                 os.makedirs(logs, exist_ok=True)

@@ -416,16 +416,8 @@ class _ModeMonitor:
                           self.node.get_clock().now().nanoseconds * 1e-9, self.px4, self.mode)
 
     def wait_for_nodes(self, names, timeout_s: float = 60.0) -> bool:
-        """Until every node of ``names`` is in the graph, at most ``timeout_s`` [s; wall]
-        (then the caller goes on: a node that never comes is reported by its exit)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if set(names) <= set(self.node.get_node_names()):
-                return True
-            self.spin_once(0.05)
-        print(f"[orchestrator] not every node is up after {timeout_s:g} s: "
-              f"{sorted(set(names) - set(self.node.get_node_names()))}", flush=True)
-        return False
+        """:func:`wait_for_nodes` with this monitor's node, spinning it meanwhile."""
+        return wait_for_nodes(self.node, names, timeout_s, self.spin_once)
 
     def pace_line(self) -> str | None:
         """How fast the graph flew from take-off on: the UAV pose stamps' time (sim time in
@@ -590,6 +582,21 @@ def run(profile: str = "sim", namespace: str = "", time_limit_s: float = 300.0,
     print(f"[orchestrator] {why}; exit codes: "
           + ", ".join(f"{k}={v}" for k, v in codes.items()), flush=True)
     return outcome
+
+
+def wait_for_nodes(node, names, timeout_s: float, pause=time.sleep) -> bool:
+    """Until every node of ``names`` is in the graph ``node`` sees, at most ``timeout_s``
+    [s; wall], calling ``pause(0.05)`` between looks (a spin, or a sleep when the node is
+    spun elsewhere); whether they all came. A missing one is printed: the caller goes on,
+    a node that never comes is reported by its exit."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if set(names) <= set(node.get_node_names()):
+            return True
+        pause(0.05)
+    print(f"[orchestrator] not every node is up after {timeout_s:g} s: "
+          f"{sorted(set(names) - set(node.get_node_names()))}", flush=True)
+    return False
 
 
 def touchdown_summary(event: dict | None, landed_poses: tuple | None) -> str | None:

@@ -52,6 +52,14 @@ _UINT16_MAX = 65535
 UDP_MAX_PACKET = 65535
 
 
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that is free now (the OS picks it from its ephemeral range:
+    never PX4 SITL's 14540/14580 unless free and chosen)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
 def command_long_params(cmd: Command) -> tuple[int, tuple[float, ...]]:
     """(MAV_CMD, params 1..7) of a bridge command."""
     if cmd is Command.SET_MODE_OFFBOARD:

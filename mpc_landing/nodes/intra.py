@@ -27,8 +27,8 @@ Only pairs the middleware would have matched go in-process: the same message typ
 compatible QoS (a best-effort publisher never feeds a reliable subscription, a volatile one
 never a transient-local subscription); anything else stays on the middleware. A topic with an
 in-process publisher is heard only from it: a second publisher of, say, ``uav/pose`` outside
-the process is not delivered to the composed nodes (:meth:`Bus.foreign_publishers` counts
-them, and the nodes' owner reports it). Topics published outside the process (``mocap/*``,
+the process is not delivered to the composed nodes (one vehicle, one publisher per topic).
+Topics published outside the process (``mocap/*``,
 ``/clock``, ``px4/state`` from a separate bridge) stay on the middleware. Subscriptions
 created after the seal stay on the middleware too, and the publisher writes to it for them.
 
@@ -173,15 +173,6 @@ class Bus:
                     for callback in p._targets:
                         callback(p._last)
         return self.routes
-
-    def foreign_publishers(self, node: Node) -> dict[str, int]:
-        """Per routed topic, publishers outside the process (not heard by its nodes)."""
-        out = {}
-        for topic in self.routes:
-            n = node.count_publishers(topic) - len(self._pubs[topic])
-            if n > 0:
-                out[topic] = n
-        return out
 
     def counts(self) -> dict[str, tuple[int, int]]:
         """topic -> (messages delivered in-process, messages written to the middleware)."""
