@@ -196,4 +196,6 @@ def assert_clean_exits(log: str, nodes, summary: str | None = None) -> None:
             hung = [ln for ln in log.splitlines() if f"[{node}] teardown hung:" in ln][0]
             warnings.warn(f"{hung} (known Fast DDS teardown deadlock; stacks in the log)")
             continue
-        assert codes[node] == "0", f"{node} exited {codes[node]}: {line}"
+        own = [ln for ln in log.splitlines() if ln.startswith(f"[{node}]")]
+        assert codes[node] == "0", (f"{node} exited {codes[node]}: {line}\n{node}'s last "
+                                    f"lines:\n" + "\n".join(own[-60:]))
