@@ -97,3 +97,27 @@ def test_plot_budget_draws_every_deployment(tmp_path):
     out = tmp_path / "budget.png"
     plot_budget(res, str(out))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_mission_plot_has_every_guidance_mode_on_its_axis(tmp_path):
+    """The mission figure's mode axis lists every Mode (it had no FAILSAFE_*: the plot of a
+    mission that failed safe raised ValueError after the mission had flown), and a log
+    through the failsafe modes draws."""
+    from types import SimpleNamespace
+
+    from mpc_landing.cli.plots import MODE_ORDER, plot_mission
+    from mpc_landing.core.flight.types import Mode
+
+    assert set(MODE_ORDER) == {m.value for m in Mode}
+    modes = ["TAKEOFF"] * 3 + ["LANDING"] * 3 + ["FAILSAFE_DESCEND"] * 2 + ["FAILSAFE_HOLD"] * 2
+    n = len(modes)
+    log = SimpleNamespace(t=[0.02 * k for k in range(n)], uav=[[0.0, 0.0, 1.0]] * n,
+                          platform=[[0.0, 0.0, 0.3]] * n, reference=[[0.0, 0.0, 1.0]] * n,
+                          target=[[0.0, 0.0, 0.3]] * n, mode=modes, tilt_deg=[1.0] * n,
+                          detected=[True] * n, thrust=[0.5] * n)
+    res = SimpleNamespace(scenario="default", controller="mpc", seed=0, landed=False,
+                          failure="failsafe", touchdown_error_m=None,
+                          relative_touchdown_speed_mps=None)
+    out = tmp_path / "mission.png"
+    plot_mission(log, res, str(out))
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

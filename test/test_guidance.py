@@ -13,6 +13,7 @@ import pytest
 from mpc_landing.core.flight.config import ConfigError, from_mapping
 from mpc_landing.core.flight.guidance import Guidance, clip_to_geofence
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.land_detector import LandStage
 from mpc_landing.core.flight.patrol import Spiral
 from mpc_landing.core.flight.types import (
     AutopilotState,
@@ -1233,3 +1234,34 @@ def test_touchdown_gate_loss_while_holding_backs_up_instead_of_landing_on_the_pr
     w.run_for(0.5)
     assert w.g.mode == Mode.LANDING and "climbing to wait" in w.out.reason
     assert "out of view" in w.out.reason and gear_height(w) > h0 + 0.05
+
+
+def test_gate_closing_at_the_touchdown_hold_climbs_to_keep_the_pad_in_view():
+    """Holding at the touchdown gate (0.12 m above the pad: a footprint of a few cm), the
+    pad brakes away, 0.3 m off (beyond hacc_rad): the landing gate closes and the UAV
+    climbs until a level camera's cone covers the error, in LANDING, the pad still in view.
+    It used to hold 0.12 m, lose the pad, and search again from z_track (braking_corners:
+    four such cycles, then the time limit). Once in ground contact it never climbs."""
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0, gate_climb_after=1.0))
+    c = w.cfg
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    w.run_for(0.5)
+    h0 = gear_height(w)
+    assert h0 < c.final_approach_height and w.g._may_back_up(h0)
+    w.offset = np.array([0.3, 0.0])
+    w.run_for(0.1)
+    # 0.3 m less the 6 mm the pad moves in the tick the World's UAV trails it by.
+    assert "horizontal error 0.29 > 0.20 m" in w.out.reason
+    assert "climbing to wait" in w.out.reason
+    w.run_for(2.0)
+    want = w.g._view_height(0.294) - c.gear_height
+    assert w.g.mode == Mode.LANDING
+    assert gear_height(w) == pytest.approx(want, abs=0.02) and want > h0 + 0.3
+    # The rule's own limits: not below the hold (the judged flare has begun), not in
+    # contact, not with the touchdown gate off.
+    assert not w.g._may_back_up(c.touchdown_gate_height - 0.05)
+    w.g._land.stage = LandStage.GROUND_CONTACT
+    assert not w.g._may_back_up(c.touchdown_gate_height)
+    off = Guidance(GuidanceConfig(touchdown_gate_height=0.0))
+    assert not off._may_back_up(0.12)

@@ -212,6 +212,28 @@ def test_a_one_sample_outlier_of_a_noisy_mocap_is_dropped_not_a_jump():
     assert verdict.level is Trust.NONE and f.mon.counts["jump"] == 1
 
 
+def test_an_outlier_in_the_last_good_sample_is_no_jump():
+    """The last good sample 1.5 cm low on x (noise at the top of a 3 mm camera's range),
+    the next two 0.8 cm high: both step 2.3 cm from it, beyond the 2 cm gate, yet both sit
+    on the filtered prediction, which barely followed the outlier. Not a jump (it was, in
+    eval, seven failsafes in one flight); a real 2.3 cm jump that stays still is."""
+    f = Flight(v0=(0.3, 0.0, 0.0), noise=0.0)
+    for _ in range(50):
+        f.step()
+    assert f.step(offset=(-0.015, 0.0, 0.0))[0].level is Trust.TRUSTED
+    for _ in range(2):
+        assert f.step(offset=(0.008, 0.0, 0.0))[0].level is Trust.TRUSTED
+    for _ in range(20):
+        assert f.step()[0].level is Trust.TRUSTED
+    assert f.mon.counts["jump"] == 0 and f.mon.unconfirmed_steps == 1
+    jump = Flight(v0=(0.3, 0.0, 0.0), noise=0.0)
+    for _ in range(50):
+        jump.step()
+    jump.step(offset=(0.023, 0.0, 0.0))
+    verdict, _ = jump.step(offset=(0.023, 0.0, 0.0))
+    assert verdict.level is Trust.NONE and jump.mon.counts["jump"] == 1
+
+
 def test_a_vehicle_that_does_not_follow_its_commands_is_not_trusted():
     """Commanded hover, but thrown sideways at 25 m/s^2 (an impact): within 0.1 s the move
     per sample leaves the prediction's by more than the step gate (NONE); the smooth

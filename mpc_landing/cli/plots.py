@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-MODE_ORDER = ("IDLE", "TAKEOFF", "PATROL", "TRACKING", "LANDING", "LANDED", "ABORT")
+#: Every guidance mode, in the order of the mission plot's mode axis (a mode missing here
+#: crashed the plot of a mission that went through FAILSAFE_DESCEND).
+MODE_ORDER = ("IDLE", "TAKEOFF", "PATROL", "TRACKING", "LANDING", "LANDED", "ABORT",
+              "FAILSAFE_HOLD", "FAILSAFE_DESCEND")
 
 
 def _plt():

@@ -208,6 +208,10 @@ def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
 #: Margin [m] added to the horizontal error for the height that keeps the pad in view.
 VIEW_PAD_MARGIN_M = 0.1
 
+#: How far below ``touchdown_gate_height`` the UAV still counts as holding at the touchdown
+#: gate (its height noise and the hold's own tracking error) [m].
+TD_HOLD_TOLERANCE_M = 0.03
+
 PATROL_TRANSIT = "transit"
 PATROL_SPIRAL = "spiral"
 PATROL_SEARCH = "search"
@@ -719,6 +723,21 @@ class Guidance:
         tilt = self._view_tilt(p)
         return out if tilt is None else dataclasses.replace(out, tilt_max=tilt)
 
+    def _may_back_up(self, h_uav: float) -> bool:
+        """Below ``final_approach_height``, whether a closed gate may climb to keep the pad
+        in view: the UAV is at or above the touchdown gate's hold height (it has not
+        started the flare the gate judged) and the land detector has seen no contact. A pad
+        that brakes or turns under the hold leaves the footprint of a camera 0.12 m above
+        it within a tenth of a second; held there, the UAV loses it and the search starts
+        over from the tracking height (braking_corners: four such cycles to the time
+        limit). The known-surface detector decides (the pad's height is known here); the
+        unknown-surface one sees "contact" in any standstill, a UAV braking with its pad
+        included."""
+        c = self.cfg
+        return (c.touchdown_gate_height > 0.0
+                and h_uav >= c.touchdown_gate_height - TD_HOLD_TOLERANCE_M
+                and self._land.stage is LandStage.AIRBORNE)
+
     def _view_height(self, err: float) -> float:
         """Camera height above the pad [m] at which a level camera's cone (less
         ``view_margin_deg``) reaches ``err`` [m] plus ``VIEW_PAD_MARGIN_M``."""
@@ -1088,11 +1107,12 @@ class Guidance:
                 vz_ref += c.vz_track
                 climbing = True
         elif (not self._gate_open and c.gate_climb_after > 0.0
-              and h_uav >= c.final_approach_height):
+              and (h_uav >= c.final_approach_height or self._may_back_up(h_uav))):
             # Keep the pad in view while waiting: high enough that the footprint covers
             # the horizontal error plus a margin (a pad that brakes under a low UAV leaves
-            # its footprint at once). Not in the final approach: there the touchdown is
-            # finished on the prediction, and climbing would bounce the gear off the pad.
+            # its footprint at once). In the final approach only from the touchdown gate's
+            # hold, before any contact: below it the touchdown is finished on the
+            # prediction, and climbing would bounce the gear off the pad.
             err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
             h_view = min(self._view_height(err) - c.gear_height,
                          c.z_track - float(tp[2]) - c.gear_height)

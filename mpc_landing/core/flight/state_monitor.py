@@ -22,7 +22,9 @@ linear drag). Each new sample is judged:
 - jumped: the position moved from the previous sample by more than ``step_gate_m`` beyond
   what the prediction moved it (a velocity step no vehicle makes in one period), confirmed
   by the next sample judged from the same last good sample (a jump stays; a one-sample
-  outlier of a noisy mocap does not, and is dropped) -> NONE, one sample later.
+  outlier of a noisy mocap does not, and is dropped), and beyond the gate from the good
+  sample before the last good one as well (if the last good sample was itself the outlier,
+  both later samples step from it, but not from the one before) -> NONE, one sample later.
   The mocap bridge already drops single-sample ghosts (its ``max_speed``), so a step that
   reaches here is a real fault;
 - diverged: without such a step, the position drifted further from the prediction than
@@ -274,6 +276,9 @@ class StateMonitor:
         self._prev_t: float | None = None
         # (predicted position at the last good sample, the predictor, that sample's time)
         self._suspect: tuple | None = None
+        # (the good sample before the last good one, the predicted move from it to the last
+        # good one, the predictor, the last good sample's time)
+        self._prev2: tuple | None = None
         self._same = 0
         self._has_moved = False           # moved since the reset (arming): has flown
         self._first_z: float | None = None
@@ -477,6 +482,21 @@ class StateMonitor:
             was_suspect, self._suspect = self._suspect is not None, None
             if was_suspect and step <= step_gate:
                 self.unconfirmed_steps += 1     # an outlier: dropped
+            moved = [pr.p[i] - before[i] for i in range(3)]
+            p2 = self._prev2
+            if (was_suspect and step > step_gate and p2 is not None and p2[2] is pr
+                    and p2[3] == prev_t):
+                # Both samples stepped from the last good one: judged once more from the
+                # good one before it. A jump stays beyond the gate from that one too; if
+                # both sit where it predicts them, the last good sample was the outlier
+                # (top-of-range noise). Seen in eval: a 2.9 mm mocap gave false 2.1-2.9 cm
+                # "jumps" seven times in one flight, each a failsafe.
+                step2 = math.sqrt(sum((pos[i] - p2[0][i] - moved[i] - p2[1][i]) ** 2
+                                      for i in range(3)))
+                if step2 <= step_gate:
+                    self.unconfirmed_steps += 1
+                    step = 0.0
+            self._prev2 = (prev, moved, pr, float(s.t)) if prev is not None else None
             if step > step_gate:
                 self.counts["jump"] += 1
                 self._lose(s.t, f"jump: the position stepped {step:.3f} m beyond the predicted "
