@@ -30,8 +30,11 @@
       patrol_radius_min: 0.0        # [m] smallest spiral radius, at most patrol_radius_max [choice]; in [0, 50]
       # Most of a 10 m x 10 m arena inside the geofence.
       patrol_radius_max: 3.5        # [m] largest spiral radius [choice]; in (0, 50]
-      # Faster than the fastest platform swept (1.5 m/s).
-      patrol_speed_max: 1.5         # [m/s] bound on the patrol reference speed [choice]; in (0, 5]
+      # Faster than the fastest platform swept (1.5 m/s). 2.5 m/s (was 1.5): a 15 deg
+      # camera's spiral over a 14 m arena took longer than patrol_timeout to cover it
+      # (narrow_cone_far: 65 % found the robot, 100 % at 2.5 over seeds 0-19); in the default
+      # 8 m arena the spiral reaches it only on its outer turns.
+      patrol_speed_max: 2.5         # [m/s] bound on the patrol reference speed [choice]; in (0, 5]
       patrol_alternate: true        # reverse the sense of rotation at every bounce of the radius [choice: beyond the paper; see Spiral]
       patrol_timeout: 120.0         # [s] time in one PATROL visit before ABORT [choice: battery]; in (0, 3600]
       # The spiral's turns a camera footprint apart (minus the overlap): a 15 deg cone gets a
