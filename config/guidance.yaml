@@ -72,7 +72,10 @@
       # PX4 MPC_LAND_CRWL is 0.3; 0.15 measured softer and more accurate (touchdown error p95
       # 9.6 -> 5.8 cm in stop_and_go).
       flare_speed: 0.15             # [m/s] final descent speed, at most descent_speed [PX4 MPC_LAND_CRWL = 0.3]; in (0, 1.5]
-      touchdown_gate_height: 0.12   # [m] gear height above the pad below which the descent goes on only while the touchdown it leads to is predicted inside touchdown_gate_error and touchdown_gate_speed; else the UAV holds that height above the pad until it is (a pad that turns or brakes under the flare); 0 = off [choice: the tracking lag under the pad's acceleration is what sets the touchdown error]; in [0, 1]
+      # 0.06 m (was 0.12): the judged drop lasts 0.4 s instead of 0.8 s, less time for a
+      # turning pad to surprise it (twisty_random, seeds 0-19: touchdown error p95 16.5 ->
+      # 10.7 cm, relative speed p95 0.40 -> 0.30 m/s; all scenarios p95 8.3 -> 6.7 cm).
+      touchdown_gate_height: 0.06   # [m] gear height above the pad below which the descent goes on only while the touchdown it leads to is predicted inside touchdown_gate_error and touchdown_gate_speed; else the UAV holds that height above the pad until it is (a pad that turns or brakes under the flare); 0 = off [choice: the tracking lag under the pad's acceleration is what sets the touchdown error]; in [0, 1]
       touchdown_gate_error: 0.03    # [m] predicted horizontal error at contact (error + relative velocity x time to contact - the pad's acceleration term) allowed by the touchdown gate [choice: below the 5 cm goal]; in (0, 1]
       touchdown_gate_speed: 0.1     # [m/s] relative horizontal speed allowed by the touchdown gate [choice]; in (0, 2]
       touchdown_gate_patience: 2.0  # [s] the touchdown gate's limits grow by their own value every this many seconds of holding (a platform that never runs straight gets the best moment within a few seconds, not a wait until the time limit); 0 = never [choice]; in [0, 60]
