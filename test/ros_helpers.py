@@ -183,10 +183,13 @@ class SimClock:
 
 
 def assert_clean_exits(log: str, nodes, summary: str | None = None) -> None:
-    """Every node in the orchestrator's "exit codes:" line exited 0. The one tolerated
-    exception is 3 with the teardown watchdog's line in the log (``runtime.TeardownWatchdog``:
-    the mission was over and the node's DDS teardown hung, a known Fast DDS deadlock): a
-    warning naming it, never a pass in silence. Any other code fails."""
+    """Every node in the orchestrator's "exit codes:" line exited 0. The tolerated
+    exceptions are the two ends of a hung teardown (the mission was over and the node's DDS
+    teardown hung, a known Fast DDS deadlock; ``runtime.TeardownWatchdog``): 3 with the
+    watchdog's "teardown hung:" line, and 1 with faulthandler's backstop line ("Timeout
+    (0:00:06)!", the hang held the interpreter lock so the watchdog thread could not run)
+    and no Python traceback. Each is a warning naming it, never a pass in silence. Any other
+    code fails, with the node's last lines."""
     line = summary if summary is not None else [ln for ln in log.splitlines()
                                                 if "exit codes:" in ln][-1]
     codes = dict(re.findall(r"(\w+)=(-?\d+)", line.split("exit codes:", 1)[1]))
@@ -197,5 +200,13 @@ def assert_clean_exits(log: str, nodes, summary: str | None = None) -> None:
             warnings.warn(f"{hung} (known Fast DDS teardown deadlock; stacks in the log)")
             continue
         own = [ln for ln in log.splitlines() if ln.startswith(f"[{node}]")]
+        backstop = [ln for ln in own if re.fullmatch(rf"\[{node}\] Timeout \(\d+:\d\d:\d\d\)!",
+                                                     ln.strip())]
+        if (codes[node] == "1" and backstop
+                and not any(ln.startswith(f"[{node}] Traceback") for ln in own)):
+            warnings.warn(f"{node}: teardown ended by the faulthandler backstop ({backstop[0]}; "
+                          f"known Fast DDS teardown deadlock holding the interpreter lock; "
+                          f"stacks in the log)")
+            continue
         assert codes[node] == "0", (f"{node} exited {codes[node]}: {line}\n{node}'s last "
                                     f"lines:\n" + "\n".join(own[-60:]))

@@ -401,6 +401,17 @@ def test_assert_clean_exits_tolerates_only_a_reported_teardown_hang():
         assert_clean_exits(line, ("sim_plant", "guidance"))
     with pytest.raises(AssertionError, match="px4_bridge missing"):
         assert_clean_exits(line, ("px4_bridge",))
+    # 1 with faulthandler's backstop (a hang holding the interpreter lock): a warning; 1
+    # with a traceback, or without the backstop's line, fails with the node's own lines.
+    one = line.replace("guidance=3", "guidance=1")
+    stack = "[guidance] Timeout (0:00:06)!\n[guidance] Thread 0x7f (most recent call first):\n"
+    with pytest.warns(UserWarning, match="guidance: teardown ended by the faulthandler"):
+        assert_clean_exits(stack + one, ("sim_plant", "guidance"))
+    trace = "[guidance] Traceback (most recent call last):\n[guidance] RuntimeError: boom\n"
+    with pytest.raises(AssertionError, match="(?s)guidance exited 1.*RuntimeError: boom"):
+        assert_clean_exits(stack + trace + one, ("sim_plant", "guidance"))
+    with pytest.raises(AssertionError, match="guidance exited 1"):
+        assert_clean_exits(one, ("sim_plant", "guidance"))
 
 
 def test_a_node_refuses_unknown_arguments_and_a_bad_executor():
