@@ -1265,3 +1265,25 @@ def test_gate_closing_at_the_touchdown_hold_climbs_to_keep_the_pad_in_view():
     assert not w.g._may_back_up(c.touchdown_gate_height)
     off = Guidance(GuidanceConfig(touchdown_gate_height=0.0))
     assert not off._may_back_up(0.12)
+
+
+def test_touchdown_gate_patience_counts_only_the_time_held():
+    """Held 1 s at a 6 cm offset (limits x1.5), then 0.3 m off for 1.5 s (the landing gate
+    closes, the UAV climbs away), then back at 6 cm: the limits are still x1.5, not x2.25
+    (the old clock ran from the first judgment and passed the second attempt at once), and
+    the gate passes once 1.6 s have been held in all, (5.4 / 3 - 1) x 2 s."""
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=2.0, gate_climb_after=1.0))
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    w.run_for(1.0)
+    assert w.g._td_held_s == pytest.approx(1.0, abs=0.03)
+    w.offset = np.array([0.3, 0.0])
+    w.run_for(1.5)
+    assert "waiting at 0.6" in w.out.reason and gear_height(w) > 0.5   # climbed to view it
+    held = w.g._td_held_s
+    assert held == pytest.approx(1.0, abs=0.05)         # the climb and wait did not count
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    w.run_until(lambda w: not w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    assert w.g._td_held_s == pytest.approx(2.0 * (0.054 / 0.03 - 1.0), abs=0.05)
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)

@@ -279,7 +279,9 @@ class Guidance:
         self._gate_open = False
         self._gate_pass = 0
         self._td_open = False       # touchdown gate (final approach) open
-        self._td_hold_since: float | None = None   # first judged in this approach [s]
+        # Time held by the touchdown gate in this LANDING [s], and the last tick it judged.
+        self._td_held_s = 0.0
+        self._td_judged_t: float | None = None
         self._td_holding = False    # the touchdown gate's last verdict was: hold
         # land detectors: known surface (pad, floor) and unknown height
         self._land = LandDetector(c.touchdown_ticks, c.maybe_landed_time, c.landed_time)
@@ -597,7 +599,8 @@ class Guidance:
             self._gate_open = False
             self._gate_pass = 0
             self._td_open = False
-            self._td_hold_since = None
+            self._td_held_s = 0.0
+            self._td_judged_t = None
             self._td_holding = False
             self._gate_closed_since = None
             self._reset_land()
@@ -1012,12 +1015,18 @@ class Guidance:
                 # gate's own limits, and restarting them made it wait to the time limit).
                 self._td_open = False
             self._td_holding = False
+            self._td_judged_t = None
             return ""
-        if self._td_hold_since is None:
-            self._td_hold_since = self._t
+        # The patience counts the time actually held, summed over this LANDING's attempts;
+        # not the time since the gate first judged, which also grew while the UAV climbed,
+        # waited or tracked elsewhere: a second attempt 10 s later met limits 6x wide and
+        # touched down 9-16 cm off (twisty_random).
+        if self._td_holding and self._td_judged_t is not None:
+            self._td_held_s += self._t - self._td_judged_t
+        self._td_judged_t = self._t
         k = c.gate_hysteresis if self._td_open else 1.0
         if c.touchdown_gate_patience > 0.0:
-            k *= 1.0 + (self._t - self._td_hold_since) / c.touchdown_gate_patience
+            k *= 1.0 + self._td_held_s / c.touchdown_gate_patience
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
         t_c = max(h_uav, 0.0) / c.flare_speed
