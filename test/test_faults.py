@@ -22,6 +22,7 @@ from mpc_landing.core.evaluation.faults import (
 )
 from mpc_landing.core.evaluation.mission import MissionRunner
 from mpc_landing.core.sim.scenarios import load_scenario
+from mpc_landing.core.sim.simulator import Simulator
 
 BY_NAME = {f.name: f for f in FAULTS}
 
@@ -35,7 +36,10 @@ def matrix():
 def test_every_fault_ends_safely(matrix, name):
     r = matrix[name]
     assert r.safe, f"{name}: {r.problems}"
-    assert r.setpoints > 100                         # it flew
+    if name == "controller dead from the start":
+        assert r.setpoints == 0                      # nothing ever flew it
+    else:
+        assert r.setpoints > 100                     # it flew
     assert r.max_excursion_m <= ARENA_MARGIN_M
     assert r.motors_off_height_m is not None and r.motors_off_height_m <= MOTORS_OFF_HEIGHT_M
     assert r.reason                                  # the operator is told why
@@ -141,3 +145,27 @@ def test_fault_specs_are_checked():
         Fault("x", "frozen", "setpoints")
     with pytest.raises(ValueError, match="kind"):
         Fault("x", "melt", "qp")
+
+
+def test_a_controller_that_never_streams_cancels_the_take_off_on_the_ground(matrix):
+    """The one motor cut that is not a land detector's confirmation: the take-off with a
+    controller that never sent a setpoint. With the autopilot's report (the matrix row)
+    PX4's offboard-loss failsafe lands and disarms the vehicle that never left the ground;
+    without one (the sim topic link: no autopilot to report), guidance cuts the motors
+    itself after takeoff_timeout, on the ground, the reason named."""
+    r = matrix["controller dead from the start"]
+    assert r.motors_off_height_m == pytest.approx(0.0, abs=0.01)
+    assert r.transitions[-1][2] == "FAILSAFE_HOLD" and "left OFFBOARD" in r.transitions[-1][3]
+    fault = BY_NAME["controller dead from the start"]
+    sc = load_scenario("default").with_overrides(time_limit_s=200.0)
+    runner = MissionRunner(sc, faults=(fault,))
+    runner.sim = Simulator(sc, offboard_failsafe=False)   # no autopilot failsafe ...
+    runner.sim.autopilot_state = lambda: None             # ... and no report of it
+    watch = Watch(sc.arena, sc.platform.height_m, sc.plant.gear_height)
+    runner.run(watch=lambda t, truth: watch.tick(runner.sim, truth))
+    res = judge(fault.name, runner, watch)
+    assert res.safe, res.problems
+    assert res.setpoints == 0 and res.motors_off_height_m == pytest.approx(0.0, abs=0.01)
+    assert res.final_mode == "ABORT" and runner.guidance.finished
+    assert res.reason.startswith("take-off cancelled, never left the ground: the controller "
+                                 "sent no setpoint within 15 s")

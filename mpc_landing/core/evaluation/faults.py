@@ -73,6 +73,9 @@ FAULTS = (
           mode="TRACKING"),
     Fault("controller restart (3 s dead)", "restart", "controller", 0.5, 3.0,
           mode="TRACKING"),
+    # Never streams: the take-off is cancelled on the ground, the motors off at once (the
+    # land detector could never confirm without the controller's thrust).
+    Fault("controller dead from the start", "restart", "controller", 0.0, INF),
     Fault("offboard link lost 2 s", "drop", "setpoints", 0.5, 2.0, mode="TRACKING"),
     Fault("offboard link lost for good", "drop", "setpoints", 0.5, INF, mode="TRACKING"),
     Fault("QP raises 2 s", "raise", "qp", 0.5, 2.0, mode="TRACKING"),
