@@ -116,10 +116,10 @@ from mpc_landing.core.flight.types import (
     TwistSample,
 )
 
-#: Modes in which the geofence applies (the safety modes hold inside it by construction).
 #: A vehicle within this of its height at the take-off request [m] never left the ground.
 TAKEOFF_NEVER_LEFT_M = 0.05
 
+#: Modes in which the geofence applies (the safety modes hold inside it by construction).
 MISSION_MODES = frozenset({Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING})
 
 
@@ -730,8 +730,8 @@ class Guidance:
         """Below ``final_approach_height``, whether a closed gate may climb to keep the pad
         in view: the UAV is at or above the touchdown gate's hold height (it has not
         started the flare the gate judged) and the land detector has seen no contact. A pad
-        that brakes or turns under the hold leaves the footprint of a camera 0.12 m above
-        it within a tenth of a second; held there, the UAV loses it and the search starts
+        that brakes or turns under the hold leaves the few-centimetre footprint of a camera
+        that low within a tenth of a second; held there, the UAV loses it and the search starts
         over from the tracking height (braking_corners: four such cycles to the time
         limit). The known-surface detector decides (the pad's height is known here); the
         unknown-surface one sees "contact" in any standstill, a UAV braking with its pad
