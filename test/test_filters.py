@@ -155,3 +155,25 @@ def test_constant_input_is_a_fixed_point(fc, zeta, value):
     for k in range(1, 20):
         y = filt.update(k * 0.013, value)
     assert y[0] == pytest.approx(value, abs=1e-9 * max(1.0, abs(value)))
+
+
+@pytest.mark.parametrize("zeta", [0.05, 0.3, BUTTERWORTH_DAMPING, 1.0, 1.0 + 1e-9, 1.5, 4.0])
+def test_closed_form_transition_equals_the_matrix_exponential(zeta):
+    """foh_transition (closed form, series for short intervals) against expm of the
+    augmented [x; u; du/dt] system, from 0.1 us to 1 s and 0.5 to 200 Hz."""
+    from scipy.linalg import expm
+
+    from mpc_landing.core.flight.filters import foh_transition
+
+    for fc in (0.5, 5.0, 30.0, 200.0):
+        wn = 2 * math.pi * fc
+        aug = np.zeros((4, 4))
+        aug[0:2, 0:2] = [[0.0, 1.0], [-wn * wn, -2 * zeta * wn]]
+        aug[0:2, 2] = [0.0, wn * wn]
+        aug[2, 3] = 1.0
+        for dt in (1e-7, 1e-6, 1e-4, 1e-3, 0.0101, 0.05, 0.2, 1.0):
+            e = expm(aug * dt)
+            phi, g_u, g_du = foh_transition(wn, zeta, dt)
+            for got, want in ((phi, e[0:2, 0:2]), (g_u, e[0:2, 2]), (g_du, e[0:2, 3])):
+                scale = max(np.abs(want).max(), 1e-3)
+                assert np.max(np.abs(np.array(got) - want)) <= 1e-9 * scale, (fc, dt)

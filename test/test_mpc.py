@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import ConfigError, from_mapping
+from mpc_landing.core.flight.model import zoh
 from mpc_landing.core.flight.mpc import MPCSettings, PositionMPC, Status, load_settings
 from mpc_landing.core.flight.types import Reference, VehicleState
 from mpc_landing.core.sim.linear_plant import (
@@ -363,8 +364,9 @@ def _predict_by_segments(c, t, t_meas, x, d):
         off = hist[k + 1][0] + delay if k + 1 < len(hist) else math.inf
         lo, hi = max(on, tcur), min(off, t_end)
         if hi - lo > 1e-6:
-            a, b, bd = c.model.discretize(hi - lo)
-            x = a @ x + b @ u + bd @ d
+            m = c.model
+            a, bb = zoh(m.ac, np.hstack([m.bc, m.bdc]), hi - lo)   # exact, not cached
+            x = a @ x + bb[:, :m.nu] @ u + bb[:, m.nu:] @ d
             tcur = hi
     return x
 
@@ -406,3 +408,28 @@ def test_delay_prediction_in_one_product_equals_the_segment_by_segment_flight():
         np.testing.assert_allclose(got, _predict_by_segments(c, now, now - 0.01, x, d),
                                    rtol=1e-10, atol=1e-12)
     assert len(c._windows) == 1
+
+
+@pytest.mark.parametrize("model, tau", [("paper", 0.165), ("attitude_lag", 0.165),
+                                        ("attitude_lag", 0.005)])
+def test_window_predictor_equals_exact_zoh_segments_for_any_durations(model, tau):
+    """The tabulated exponential (grid + Taylor remainder) against exact ZOH per segment,
+    on random durations, also a 5 ms attitude lag (a stiff generator: finer grid)."""
+    from mpc_landing.core.flight.mpc import WindowPredictor
+
+    s = dataclasses.replace(DEFAULT, model=model, tau_attitude_s=tau)
+    c = PositionMPC(s)
+    m = c.model
+    w = WindowPredictor(m, 0.45)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        k = int(rng.integers(1, 12))
+        durations = rng.uniform(1e-4, 0.4 / k, size=k)
+        inputs = [rng.normal(size=m.nu) for _ in range(k)]
+        x, d = rng.normal(size=m.nx), rng.normal(size=m.nd)
+        want = x.copy()
+        for dt, u in zip(durations, inputs):
+            a, bb = zoh(m.ac, np.hstack([m.bc, m.bdc]), dt)
+            want = a @ want + bb[:, :m.nu] @ u + bb[:, m.nu:] @ d
+        np.testing.assert_allclose(w.predict(x, d, list(durations), inputs), want,
+                                   rtol=1e-9, atol=1e-11)

@@ -85,6 +85,7 @@ from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 
 #: The target estimate's parts: target/pose, target/twist, target/accel (one stamp).
@@ -214,14 +215,14 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
             self._trust = conv.trust_from_msg(msg)
         except ValueError as exc:
             self.guard.rejected["state_trust.malformed"] += 1
-            self.get_logger().warn(str(exc), throttle_duration_sec=1.0)
+            throttled(self).warn(str(exc), 1.0)
 
     def _on_px4_state(self, msg: String) -> None:
         try:
             self._autopilot = conv.autopilot_from_msg(msg, self._now())
         except ValueError as exc:
             self.guard.rejected["px4_state.malformed"] += 1
-            self.get_logger().warn(str(exc), throttle_duration_sec=1.0)
+            throttled(self).warn(str(exc), 1.0)
 
 
     def _add_target_part(self, part: str, msg) -> None:
@@ -240,8 +241,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
             # The estimator fell silent: its last word says nothing about "now".
             if detected:
                 self.counts["target_stale"] += 1
-                self.get_logger().warn("target estimate stale: treated as not detected",
-                                       throttle_duration_sec=1.0)
+                throttled(self).warn("target estimate stale: treated as not detected", 1.0)
             detected = False
         return conv.target_from_msgs(p, tw, a, detected, self._t_meas, now)
 
@@ -276,15 +276,13 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
             self._tick()
         except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
             self.counts["callback_error"] += 1
-            self.get_logger().error(f"guidance tick failed: {type(exc).__name__}: {exc}",
-                                    throttle_duration_sec=1.0)
+            throttled(self).error(f"guidance tick failed: {type(exc).__name__}: {exc}", 1.0)
 
     def _tick(self) -> None:
         now = self._now()
         if self._pose is None or self._twist is None:
             self.counts["waiting_for_uav"] += 1
-            self.get_logger().info("waiting for uav/pose and uav/twist",
-                                   throttle_duration_sec=5.0)
+            throttled(self).info("waiting for uav/pose and uav/twist", 5.0)
             return
         # Judged by arrival (Freshness): a hop late by the pipeline's latency is not stale.
         stale = [name for name, fr in (("uav/pose", self.pose_fresh),
@@ -301,7 +299,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
             # Never a reference from stale state; in flight the core goes FAILSAFE_DESCEND.
             self.counts["skipped_stale"] += 1
             why = f"stale {', '.join(stale)}"
-            self.get_logger().warn(f"no reference: {why}", throttle_duration_sec=1.0)
+            throttled(self).warn(f"no reference: {why}", 1.0)
             if self._mode is not None:
                 out = self.guidance.state_lost(now, why)
                 self._log_transitions()
@@ -318,8 +316,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
                 self._start(now, "autostart: UAV state steady, target estimator streaming")
             else:
                 self.counts["autostart_waits"] += 1
-                self.get_logger().info(f"autostart: waiting for {waits}",
-                                       throttle_duration_sec=5.0)
+                throttled(self).info(f"autostart: waiting for {waits}", 5.0)
         thrust = (self._thrust[1] if self._thrust is not None
                   and self._thrust_fresh.fresh(now) else None)
         # The controller's verdict counts while the controller speaks (its thrust is fresh).
@@ -330,7 +327,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
         except ValueError as exc:
             # Only a clock going back can get here (inputs are guarded): skip the tick.
             self.counts["update_error"] += 1
-            self.get_logger().error(f"no reference: {exc}", throttle_duration_sec=1.0)
+            throttled(self).error(f"no reference: {exc}", 1.0)
             return
         self._log_transitions()
         heading = frames.yaw_from_quat(frames.quat_normalize(self._pose.orientation))

@@ -50,6 +50,7 @@ from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import pipeline_qos, sensor_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 
 
 class MocapBridge(IntraNode):
@@ -121,15 +122,14 @@ class MocapBridge(IntraNode):
             f"{self.camera_cfg.half_angle_deg:g} deg, range {self.camera_cfg.max_range:g} m")
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.now_s()
 
     def _push(self, proc: MocapProcessor, msg: PoseStamped, frame: int | None = None):
         """The processor's 50 Hz output due at this sample, or None (rejected / off grid)."""
         s = conv.pose_from_msg(msg)
         res = proc.push(s.t, s.position, s.orientation, t_now=self._now(), frame=frame)
         if not res.accepted:
-            self.get_logger().warn(f"mocap sample rejected ({res.reason}): {res.detail}",
-                                   throttle_duration_sec=1.0)
+            throttled(self).warn(f"mocap sample rejected ({res.reason}): {res.detail}", 1.0)
             return None
         return res.output
 

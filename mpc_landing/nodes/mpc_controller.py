@@ -64,6 +64,7 @@ from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 from mpc_landing.nodes.vehicle_inputs import VehicleStateInputs
 
 
@@ -223,8 +224,7 @@ class MpcController(VehicleStateInputs, IntraNode):
             self._tick()
         except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
             self.counts["callback_error"] += 1
-            self.get_logger().error(f"control step failed: {type(exc).__name__}: {exc}",
-                                    throttle_duration_sec=1.0)
+            throttled(self).error(f"control step failed: {type(exc).__name__}: {exc}", 1.0)
 
     def _tick(self) -> None:
         if not self._armed:
@@ -258,7 +258,7 @@ class MpcController(VehicleStateInputs, IntraNode):
         out = self.safe.step(now, state, ref, state_age_s=state_age if state else None)
         self._publish_trust(out.trust)
         if out.action.value != "NOMINAL":
-            self.get_logger().warn(f"{out.action.value}: {out.detail}", throttle_duration_sec=1.0)
+            throttled(self).warn(f"{out.action.value}: {out.detail}", 1.0)
         cmd = out.command
         if cmd is None:
             self.counts["no_setpoint"] += 1
@@ -266,13 +266,12 @@ class MpcController(VehicleStateInputs, IntraNode):
         self._last_status = cmd.status.value
         if cmd.status is Status.INVALID_INPUT:
             self.counts["invalid_input"] += 1
-            self.get_logger().error(f"no setpoint: {cmd.detail}", throttle_duration_sec=1.0)
+            throttled(self).error(f"no setpoint: {cmd.detail}", 1.0)
             return
         if cmd.status in (Status.FALLBACK_QP_FAILED, Status.FALLBACK_SOLVER_ERROR):
             self.counts["qp_fallback" if cmd.status is Status.FALLBACK_QP_FAILED
                         else "solver_error"] += 1
-            self.get_logger().warn(f"QP failed ({cmd.detail}), bounded fallback sent",
-                                   throttle_duration_sec=1.0)
+            throttled(self).warn(f"QP failed ({cmd.detail}), bounded fallback sent", 1.0)
         self._solve_us.append(cmd.step_time_s * 1e6)
         att, thr = conv.setpoint_to_msgs(AttitudeThrustSetpoint(now, cmd.orientation, cmd.thrust),
                                          self.frame_id)

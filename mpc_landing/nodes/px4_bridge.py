@@ -63,6 +63,7 @@ from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 
 _PAIR_DEPTH = 10
 
@@ -143,7 +144,7 @@ class Px4Bridge(IntraNode):
                                f"{'on' if key is not None else 'off'}")
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.now_s()
 
     # --- inputs --------------------------------------------------------------------------
 
@@ -157,7 +158,7 @@ class Px4Bridge(IntraNode):
             self.counts["setpoints_paired"] += 1
         except ValueError as exc:
             self.counts["setpoints_rejected"] += 1
-            self.get_logger().warn(f"setpoint rejected: {exc}", throttle_duration_sec=1.0)
+            throttled(self).warn(f"setpoint rejected: {exc}", 1.0)
             return
         if self.params["send_on_setpoint"]:
             sent = self._tick_now(self._now())       # the setpoint leaves at once
@@ -201,8 +202,7 @@ class Px4Bridge(IntraNode):
                 self.link.send_odometry(fields)
             except OSError as exc:
                 self.counts["send_errors"] += 1
-                self.get_logger().warn(f"MAVLink send (ODOMETRY): {exc}",
-                                       throttle_duration_sec=1.0)
+                throttled(self).warn(f"MAVLink send (ODOMETRY): {exc}", 1.0)
 
     # --- the loop ------------------------------------------------------------------------
 
@@ -211,7 +211,7 @@ class Px4Bridge(IntraNode):
             self.link.receive(self.session, now)
         except OSError as exc:
             self.counts["receive_errors"] += 1
-            self.get_logger().warn(f"MAVLink receive: {exc}", throttle_duration_sec=1.0)
+            throttled(self).warn(f"MAVLink receive: {exc}", 1.0)
 
     def _on_receive(self) -> None:
         self._receive(self._now())
@@ -237,7 +237,7 @@ class Px4Bridge(IntraNode):
             sent = tick.send_setpoint
         except OSError as exc:
             self.counts["send_errors"] += 1
-            self.get_logger().warn(f"MAVLink send: {exc}", throttle_duration_sec=1.0)
+            throttled(self).warn(f"MAVLink send: {exc}", 1.0)
         if tick.command is not None:
             # Each new command at once, its repeats at most once a second (a throttle on the
             # call site would hide an arm sent right after the mode request).

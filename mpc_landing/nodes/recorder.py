@@ -55,6 +55,7 @@ from mpc_landing.io import bag
 from mpc_landing.io.bag.node_params import RecorderParams
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 
 # --- ROS <-> bag conversions (shared with the replayer) -----------------------------------
 
@@ -230,8 +231,7 @@ class Recorder(Node):
         if now_ns <= 0:
             # use_sim_time before the first /clock: a t = 0 log time would corrupt the span.
             self.counts["dropped_before_clock"] += 1
-            self.get_logger().warn("sim time not started: dropping messages",
-                                   throttle_duration_sec=5.0)
+            throttled(self).warn("sim time not started: dropping messages", 5.0)
             return
         offers = None
         if topic not in self._announced:
@@ -243,8 +243,7 @@ class Recorder(Node):
         with self._cv:
             if len(self._queue) >= self.params["queue_size"]:
                 self.counts["dropped_queue_full"] += 1
-                self.get_logger().error("writer queue full: dropping messages",
-                                        throttle_duration_sec=1.0)
+                throttled(self).error("writer queue full: dropping messages", 1.0)
                 if offers is not None:
                     self._announced.discard(topic)
                 return
@@ -276,7 +275,7 @@ class Recorder(Node):
             self.counts["recorded"] += 1
         except (bag.BagError, OSError, ValueError, KeyError) as exc:
             self.counts["write_failed"] += 1
-            self.get_logger().error(f"{topic}: not recorded: {exc}", throttle_duration_sec=1.0)
+            throttled(self).error(f"{topic}: not recorded: {exc}", 1.0)
 
     def _stop_writer(self) -> None:
         """Let the thread write out what is queued, then end it."""
@@ -307,7 +306,7 @@ class Recorder(Node):
             self.writer.flush()
         except (bag.BagError, OSError) as exc:
             self.counts["flush_failed"] += 1
-            self.get_logger().error(f"bag flush: {exc}", throttle_duration_sec=5.0)
+            throttled(self).error(f"bag flush: {exc}", 5.0)
 
     @property
     def dropped(self) -> dict[str, int]:

@@ -140,6 +140,7 @@ from mpc_landing.nodes.diagnostics import DiagnosticsPublisher
 from mpc_landing.nodes.params import StartupError, declare
 from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 
 #: A setpoint stamp may lead the plant's sim time by this much [ns]: none in lockstep (the
 #: senders follow /clock), a little clock skew when the senders are on the wall clock.
@@ -314,7 +315,7 @@ class SimPlant(Node):
         problem = self._apply(stamp_ns - self._t0_ns, att, thr)
         if problem:
             self.rejected[problem] += 1
-            self.get_logger().warn(f"setpoint rejected: {problem}", throttle_duration_sec=1.0)
+            throttled(self).warn(f"setpoint rejected: {problem}", 1.0)
             return
         self.counts["setpoints_applied"] += 1
         if self.mode == "lockstep":
@@ -420,9 +421,8 @@ class SimPlant(Node):
             return
         if steps > MAX_CATCH_UP:
             self.counts["realtime_reanchored"] += 1
-            self.get_logger().warn(f"real time: {behind:.3f} s behind the wall clock, more "
-                                   f"than {MAX_CATCH_UP} steps: pacing from now",
-                                   throttle_duration_sec=1.0)
+            throttled(self).warn(f"real time: {behind:.3f} s behind the wall clock, more "
+                                 f"than {MAX_CATCH_UP} steps: pacing from now", 1.0)
             jump = behind - self.step_ns * 1e-9
             self._wall0 += jump
             if not self.params["publish_clock"]:

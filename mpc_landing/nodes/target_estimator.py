@@ -59,6 +59,7 @@ from mpc_landing.nodes.intra import IntraNode
 from mpc_landing.nodes.params import declare
 from mpc_landing.nodes.qos import pipeline_qos
 from mpc_landing.nodes.runtime import run_node
+from mpc_landing.nodes.throttle import throttled
 
 #: Measurements kept between two ticks at most (a stalled timer must not grow a backlog).
 MAX_PENDING = 10
@@ -94,13 +95,13 @@ class TargetEstimatorNode(IntraNode):
                                f"{self.cfg.lost_timeout:g} s, {self.params['rate_hz']:g} Hz")
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.now_s()
 
     def _on_measurement(self, msg: PoseStamped) -> None:
         sample = conv.pose_from_msg(msg)
         if not self.guard.accept("platform_pose", sample, self._now()):
-            self.get_logger().warn("platform/pose rejected (non-finite, zero quaternion, "
-                                   "time going back or future stamp)", throttle_duration_sec=1.0)
+            throttled(self).warn("platform/pose rejected (non-finite, zero quaternion, "
+                                 "time going back or future stamp)", 1.0)
             return
         if len(self._pending) >= MAX_PENDING:
             self.counts["dropped_backlog"] += 1
@@ -123,7 +124,7 @@ class TargetEstimatorNode(IntraNode):
         except ValueError as exc:
             # The node clock went back (e.g. a restarted simulation on sim time).
             self.counts["update_error"] += 1
-            self.get_logger().error(f"no estimate: {exc}", throttle_duration_sec=1.0)
+            throttled(self).error(f"no estimate: {exc}", 1.0)
             return
         if self._last is not None and est.detected != self._last.detected:
             if est.detected:

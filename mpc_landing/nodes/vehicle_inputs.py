@@ -32,7 +32,7 @@ class VehicleStateInputs:
 
     def _now(self) -> float:
         """Node clock [s] (sim time when ``use_sim_time``)."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.now_s()
 
     def _on_pose(self, msg: PoseStamped) -> None:
         sample = conv.pose_from_msg(msg)

@@ -11,7 +11,8 @@ frames). The continuous prototype is
     H(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2),   wn = 2 pi cutoff_hz,
 
 discretised *exactly* for each actual ``dt`` with the input taken as linear between two
-samples (first-order hold), via the matrix exponential of the augmented system. With the
+samples (first-order hold): the blocks of the matrix exponential of the augmented system, in
+closed form (:func:`foh_transition`). With the
 default damping 1/sqrt(2) this is a Butterworth filter and ``cutoff_hz`` is its -3 dB
 frequency; with any other damping ``cutoff_hz`` is the natural frequency.
 """
@@ -21,7 +22,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 #: Butterworth damping: maximally flat pass band, -3 dB at the natural frequency.
 BUTTERWORTH_DAMPING = 1.0 / math.sqrt(2.0)
@@ -48,6 +48,54 @@ def lowpass_step_response(t: np.ndarray, cutoff_hz: float,
     s = math.sqrt(z * z - 1.0)
     p1, p2 = -wn * (z - s), -wn * (z + s)
     return 1.0 + (p2 * np.exp(p1 * t) - p1 * np.exp(p2 * t)) / (p1 - p2)
+
+
+def foh_transition(wn: float, zeta: float, dt: float):
+    """Exact first-order-hold transition of the prototype over ``dt`` [s], in closed form.
+
+    For ``x = (y, dy/dt)``, ``x' = A x + b u``, ``A = [[0, 1], [-wn^2, -2 zeta wn]]``,
+    ``b = (0, wn^2)`` and ``u`` linear over the interval: returns ``(phi, g_u, g_du)`` with
+    ``x(dt) = phi x(0) + g_u u(0) + g_du du/dt``, i.e. ``phi = e^(A dt)``,
+    ``g_u = A^-1 (phi - I) b`` and ``g_du = A^-1 (g_u - dt b)``: the blocks of the matrix
+    exponential of the augmented system ``[x; u; du/dt]`` (``test_filters`` checks them
+    against ``scipy.linalg.expm``), from a few floating-point operations instead of an
+    ``expm`` per jittered interval.
+    """
+    a = zeta * wn                          # e^(A t) = e^(-a t) (c I + s (A + a I))
+    w2 = wn * wn
+    q2 = a * a - w2                        # (eigenvalue spread / 2)^2
+    if q2 < 0.0:
+        q = math.sqrt(-q2)
+        e = math.exp(-a * dt)
+        ec, es = e * math.cos(q * dt), e * math.sin(q * dt) / q
+    elif q2 * dt * dt > 1e-12:
+        q = math.sqrt(q2)                  # e^(-a t) cosh, sinh: as sums, no overflow
+        lo, hi = math.exp((q - a) * dt), math.exp(-(q + a) * dt)
+        ec, es = 0.5 * (lo + hi), 0.5 * (lo - hi) / q
+    else:                                  # critically damped (to the series)
+        e = math.exp(-a * dt)
+        ec, es = e * (1.0 + 0.5 * q2 * dt * dt), e * dt * (1.0 + q2 * dt * dt / 6.0)
+    p00, p01 = ec + a * es, es
+    p10, p11 = -w2 * es, ec - a * es
+    if (wn + 2.0 * a) * dt < 0.5:
+        # Short interval: the closed forms below cancel; the series of
+        # g_u = sum A^k b dt^(k+1)/(k+1)!, g_du = sum A^k b dt^(k+2)/(k+2)! instead.
+        v0, v1 = 0.0, w2                   # A^k b
+        f = dt                             # dt^(k+1)/(k+1)!
+        gu0 = gu1 = gd0 = gd1 = 0.0
+        for k in range(24):
+            fd = f * dt / (k + 2)
+            gu0, gu1 = gu0 + f * v0, gu1 + f * v1
+            gd0, gd1 = gd0 + fd * v0, gd1 + fd * v1
+            v0, v1 = v1, -w2 * v0 - 2.0 * a * v1
+            f = fd
+        return ((p00, p01), (p10, p11)), (gu0, gu1), (gd0, gd1)
+    # A^-1 = [[-2 a / w2, -1 / w2], [1, 0]]; b = (0, w2)
+    v0, v1 = p01 * w2, (p11 - 1.0) * w2    # (phi - I) b
+    g_u = ((-2.0 * a * v0 - v1) / w2, v0)
+    r0, r1 = g_u[0], g_u[1] - dt * w2      # g_u - dt b
+    g_du = ((-2.0 * a * r0 - r1) / w2, r0)
+    return ((p00, p01), (p10, p11)), g_u, g_du
 
 
 def _float_list(u, who: str) -> list:
@@ -96,13 +144,8 @@ class SecondOrderLowPass:
             raise ValueError(f"damping: must be a finite number > 0, got {damping!r}")
         self.cutoff_hz = float(cutoff_hz)
         self.damping = float(damping)
-        wn = 2.0 * math.pi * self.cutoff_hz
-        # Augmented continuous system [x; u; du/dt] so that one expm gives the exact
-        # first-order-hold transition for any dt.
-        self._aug = np.zeros((4, 4))
-        self._aug[0:2, 0:2] = [[0.0, 1.0], [-wn * wn, -2.0 * self.damping * wn]]
-        self._aug[0:2, 2] = [0.0, wn * wn]
-        self._aug[2, 3] = 1.0
+        # The exact first-order-hold transition for any dt: foh_transition.
+        self._wn = 2.0 * math.pi * self.cutoff_hz
         self._cached_dt: float | None = None
         # Transition of one interval: x+ = phi x + g0 u0 + g1 u1 (see _matrices).
         self._phi = np.eye(2)
@@ -136,16 +179,14 @@ class SecondOrderLowPass:
 
     def _matrices(self, dt: float) -> None:
         # Stamps jitter at the 1e-9 s level only through float rounding; reuse the
-        # exponential when dt is effectively the same as last time (the usual case).
+        # transition when dt is effectively the same as last time (the usual case).
         if self._cached_dt is not None and abs(dt - self._cached_dt) <= 1e-9 * max(dt, 1e-3):
             return
-        e = expm(self._aug * dt)
-        self._phi = e[0:2, 0:2]
-        g_u, g_du = e[0:2, 2], e[0:2, 3]
+        phi, g_u, g_du = foh_transition(self._wn, self.damping, dt)
+        self._phi = np.array(phi)
         # x+ = phi x + g_u u0 + g_du (u1 - u0)/dt
-        g1 = g_du / dt
-        g0 = g_u - g1
-        self._g = (float(g0[0]), float(g0[1]), float(g1[0]), float(g1[1]))
+        g1 = (g_du[0] / dt, g_du[1] / dt)
+        self._g = (g_u[0] - g1[0], g_u[1] - g1[1], g1[0], g1[1])
         self._cached_dt = dt
 
     def update(self, t: float, u) -> np.ndarray:

@@ -318,6 +318,8 @@ class PositionMPC:
         self._zero_d = np.zeros(nd)
         self._windows: collections.OrderedDict = collections.OrderedDict()
         self._seen: collections.OrderedDict = collections.OrderedDict()   # keys seen once
+        self._window = WindowPredictor(self.model, MAX_PREDICTION_AGE_S + s.input_delay_s
+                                       + s.ts_s)
         #: Steps by fallback status (diagnostics): FALLBACK_QP_FAILED, FALLBACK_SOLVER_ERROR.
         self.fallbacks: collections.Counter = collections.Counter()
         self.observer = None
@@ -546,11 +548,8 @@ class PositionMPC:
         key = tuple(round(dt, 5) for dt in durations)
         if key not in self._windows and not self._seen_once(key):
             # A pattern seen for the first time (on the wall clock the stamps jitter and
-            # most are): segment by segment, cheaper than composing it.
-            for dt, u in zip(key, inputs):
-                a_dt, b_dt, bd_dt = self.model.discretize(dt)
-                x = a_dt @ x + b_dt @ u + bd_dt @ d
-            return x
+            # most are): from the tabulated exponential, not composed.
+            return self._window.predict(x, d, durations, inputs)
         mx, mu, md = self._window_matrices(key)
         return mx @ x + mu @ np.concatenate(inputs) + md @ d
 
@@ -635,6 +634,83 @@ class PositionMPC:
                           orientation=frames.quat_from_euler(0.0, 0.0, yaw),
                           thrust=self.settings.hover_thrust,
                           step_time_s=time.perf_counter() - t0, detail=problem)
+
+
+class WindowPredictor:
+    """The delay window over segments of any durations, in a fixed number of array operations.
+
+    With the augmented generator ``Z = [[Ac, Bc, Bdc], [0, 0, 0]]`` and ``Phi(tau) =
+    expm(Z tau) = [[Ad, Bu, Bdd], [0, I]]``, an input ``u_j`` acting from ``tau_j`` to
+    ``tau_(j+1)`` before the window's end contributes ``(Bu(tau_j) - Bu(tau_(j+1))) u_j``, so
+
+        x_end = Ad(T) x + sum_j (Bu(tau_j) - Bu(tau_(j+1))) u_j + Bdd(T) d,  T = tau_0.
+
+    ``Phi(tau)`` is ``Phi(k h) Phi(r)``: ``Phi(k h)`` from a table on the grid ``h`` (built on
+    first use by repeated products of the exact ``Phi(h)``), ``Phi(r)``, ``r < h``, from its
+    Taylor series to an order whose remainder is below 1e-16. Measured against the exact
+    segment-by-segment flight: agrees to 1e-10 (``test_mpc``); a jittered wall-clock window of
+    9 segments costs one table lookup and a handful of batched products instead of 9
+    matrix exponentials.
+    """
+
+    def __init__(self, model: LinearModel, max_tau_s: float):
+        self._model = model
+        self._max_tau = max_tau_s
+        self._table = None
+
+    def _build(self) -> None:
+        m = self._model
+        n, nu, nd = m.nx, m.nu, m.nd
+        size = n + nu + nd
+        z = np.zeros((size, size))
+        z[:n, :n] = m.ac
+        z[:n, n:n + nu] = m.bc
+        z[:n, n + nu:] = m.bdc
+        norm = float(np.abs(z).sum(axis=0).max())
+        h = min(m.ts / 20.0, 0.05 / max(norm, 1e-9))
+        nu_h = norm * h
+        order, term = 1, nu_h
+        while order < 20:
+            term *= nu_h / (order + 1)
+            if term < 1e-17:
+                break
+            order += 1
+        k = int(math.ceil(self._max_tau / h)) + 2
+        from scipy.linalg import expm
+
+        step = expm(z * h)
+        table = np.empty((k, n, size))
+        full = np.eye(size)
+        for i in range(k):
+            table[i] = full[:n]
+            full = full @ step
+        # Phi(r) = sum_i (Z^i / i!) r^i: the powers flattened, so Phi of every r is one product.
+        powers = np.empty((order + 1, size * size))
+        zi = np.eye(size)
+        for i in range(order + 1):
+            powers[i] = (zi / math.factorial(i)).ravel()
+            zi = zi @ z
+        self._h, self._table, self._powers = h, table, powers
+        self._exponents = np.arange(order + 1)
+
+    def predict(self, x: np.ndarray, d: np.ndarray, durations, inputs) -> np.ndarray:
+        """x at the end of the segments ``durations`` [s] flown with ``inputs``."""
+        if self._table is None:
+            self._build()
+        n, nu = self._model.nx, self._model.nu
+        taus = np.cumsum(np.asarray(durations, dtype=float)[::-1])[::-1]
+        kk = np.minimum((taus / self._h).astype(np.intp), len(self._table) - 1)
+        r = taus - kk * self._h
+        size = self._table.shape[2]
+        phi_r = (np.power.outer(r, self._exponents) @ self._powers).reshape(-1, size, size)
+        top = self._table[kk] @ phi_r
+        bu = top[:, :, n:n + nu]
+        dbu = bu.copy()
+        dbu[:-1] -= bu[1:]
+        # sum_j dBu_j u_j as one product: [dBu_0 ... dBu_k] [u_0; ...; u_k]
+        u = np.concatenate(inputs)
+        return (top[0, :, :n] @ x + dbu.transpose(1, 0, 2).reshape(n, -1) @ u
+                + top[0, :, n + nu:] @ d)
 
 
 def attitude_thrust(thrust_n: float, phi: float, theta: float, yaw: float, mg: float,
