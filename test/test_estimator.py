@@ -257,3 +257,16 @@ def test_ct_follows_a_turning_platform_better_than_cv_and_ca():
     assert v_ct < 0.6 * v_cv and v_ct <= v_ca
     assert a_ct < 0.5 * a_ca and a_cv == pytest.approx(1.0 / 1.5, rel=0.01)
     assert v_ct < 0.05 and a_ct < 0.12
+
+
+@pytest.mark.parametrize("model", ["cv", "ca", "ct"])
+def test_process_noise_equals_filterpys_white_noise_model(model):
+    """Q written out in dt equals filterpy's Q_continuous_white_noise (ordered by
+    derivative, 3 axes), for the jittered intervals of a wall-clock tick."""
+    from filterpy.common import Q_continuous_white_noise
+
+    est = TargetEstimator(EstimatorConfig(model=model, process_noise=1.7))
+    order = 3 if model == "ca" else 2
+    for dt in (0.02, 0.0213, 0.0187, 0.5):
+        want = Q_continuous_white_noise(order, dt, 1.7, block_size=3, order_by_dim=False)
+        np.testing.assert_allclose(est._process_noise(dt), want, rtol=1e-13, atol=1e-18)

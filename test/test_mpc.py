@@ -263,7 +263,7 @@ def test_unknown_and_nested_keys_are_named():
 @pytest.mark.parametrize("bad", [
     dict(p=(np.nan, 0.0, 1.0)), dict(v=(0.0, np.inf, 0.0)), dict(rp=(0.0, np.nan, 1.0)),
     dict(rv=(np.inf, 0.0, 0.0)), dict(q=(0.0, 0.0, 0.0, 0.0)), dict(q=(np.nan, 0.0, 0.0, 1.0)),
-    dict(t=np.nan), dict(yaw=np.nan), dict(p=(1.0, 2.0)),
+    dict(t=np.nan), dict(yaw=np.nan), dict(p=(1.0, 2.0)), dict(p=(1e200, 0.0, 1.0)),
 ])
 def test_non_finite_input_gives_bounded_fallback(bad):
     c = PositionMPC(DEFAULT)
@@ -277,6 +277,18 @@ def test_non_finite_input_gives_bounded_fallback(bad):
     assert np.all(np.isfinite(cmd.orientation)) and cmd.thrust == DEFAULT.hover_thrust
     _, _, yaw = frames.euler_from_quat(cmd.orientation)
     assert math.isclose(yaw, frames.yaw_from_quat(good.orientation), abs_tol=1e-9)
+    # The message names the input that was wrong.
+    where = {"p": "state.position", "v": "state.velocity", "rp": "reference.position",
+             "rv": "reference.velocity", "q": "state.orientation", "t": "t",
+             "yaw": "reference.yaw"}[next(iter(bad))]
+    assert cmd.detail.startswith(where), cmd.detail
+
+
+def test_integer_inputs_are_accepted_as_numbers():
+    c = PositionMPC(DEFAULT)
+    s = dataclasses.replace(state(), position=np.array([0, 0, 1]))
+    cmd = c.step(0.0, s, ref((0.0, 0.0, 1.0)))
+    assert cmd.status is Status.OK, cmd.detail
 
 
 def test_qp_failure_falls_back_to_bounded_closed_form():
@@ -285,7 +297,7 @@ def test_qp_failure_falls_back_to_bounded_closed_form():
 
     def failing(*args, **kwargs):
         res = real(*args, **kwargs)
-        return dataclasses.replace(res, success=False, status="PROXQP_MAX_ITER_REACHED")
+        return res._replace(success=False, status="PROXQP_MAX_ITER_REACHED")
 
     c.backend.solve = failing
     cmd = c.step(0.0, state(), ref((5.0, 0.0, 1.0)))

@@ -253,6 +253,7 @@ def test_state_trigger_steps_once_per_new_state_and_the_timer_covers_a_stall():
             assert conv.stamp_to_sec(origin) == pytest.approx(t, abs=1e-9)
             assert rig.node.counts["steps_state"] == steps["steps_state"] + 1
             assert rig.node.counts["steps_timer"] == steps.get("steps_timer", 0)
+            assert rig.node._timer.is_canceled()     # no timer wake-ups while states flow
             rig.feed(t + 0.01)                       # 0.5 period later: decimated
             spin_ready(rig.ex)
             assert len(rig.att) == n + 1 and rig.node.counts["state_decimated"] >= 1
@@ -261,6 +262,7 @@ def test_state_trigger_steps_once_per_new_state_and_the_timer_covers_a_stall():
             timer0, n2 = rig.node.counts["steps_timer"], len(rig.att)
             rig.run(0.2)
             assert rig.node.counts["steps_timer"] - timer0 == 10   # every tick
+            assert rig.node.counts["state_watchdog"] == 1 and not rig.node._timer.is_canceled()
             assert len(rig.att) == n2 + 10           # the failsafe streams on the timer
         finally:
             rig.close()

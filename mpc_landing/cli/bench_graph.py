@@ -86,7 +86,6 @@ class _Probe:
     def __init__(self):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import Vector3Stamped
         from std_msgs.msg import String
 
         from mpc_landing.nodes.qos import diagnostics_qos, latched_qos, pipeline_qos
@@ -97,9 +96,9 @@ class _Probe:
         self.node = rclpy.create_node("bench_probe", context=self.ctx)
         self.mode, self.setpoint_times, self.diag = None, [], {}
         self.node.create_subscription(String, "guidance/mode", self._on_mode, latched_qos())
-        self.node.create_subscription(Vector3Stamped, "mpc/thrust_setpoint",
-                                      lambda _m: self.setpoint_times.append(time.monotonic()),
-                                      pipeline_qos())
+        # Setpoint times from mpc/setpoint_origin (one per setpoint computed from a UAV
+        # state, published right after it): a reader of mpc/thrust_setpoint here would make
+        # the controller write every setpoint to one more subscriber than in flight.
         from sensor_msgs.msg import TimeReference
 
         self.latency: list[tuple[float, float]] = []    # (compute, end-to-end) [s]
@@ -136,6 +135,7 @@ class _Probe:
         stamp) and to its arrival here; stamps on the system clock (realtime, no /clock)."""
         ref = msg.time_ref.sec + 1e-9 * msg.time_ref.nanosec
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.setpoint_times.append(time.monotonic())
         now = self.node.get_clock().now().nanoseconds * 1e-9
         self.latency.append((stamp - ref, now - ref))
         key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

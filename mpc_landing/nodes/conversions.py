@@ -6,6 +6,8 @@ ROS quaternions are (x, y, z, w) fields; the core uses (w, x, y, z) arrays. Stam
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import (
@@ -15,13 +17,17 @@ from geometry_msgs.msg import (
     TwistStamped,
     Vector3Stamped,
 )
+from sensor_msgs.msg import TimeReference
+from std_msgs.msg import Bool, String
 
+from mpc_landing.core.flight.frames import quat_from_euler, yaw_from_quat
 from mpc_landing.core.flight.types import (
     AttitudeThrustSetpoint,
     AutopilotState,
     PoseSample,
     Reference,
     StateTrust,
+    TargetEstimate,
     Trust,
     TwistSample,
     VehicleState,
@@ -92,12 +98,11 @@ def vehicle_state(pose: PoseSample, twist: TwistSample) -> VehicleState:
 def reference_from_msgs(pose: PoseStamped, twist: TwistStamped,
                         accel: np.ndarray | None = None) -> Reference:
     """``guidance/reference/{pose,twist}`` (+ optional accel) -> Reference; yaw from the pose."""
-    from mpc_landing.core.flight.frames import yaw_from_quat
-
     ps = pose_from_msg(pose)
     tw = twist_from_msg(twist)
     q = ps.orientation
-    yaw = yaw_from_quat(q / np.linalg.norm(q)) if np.linalg.norm(q) > 1e-9 else None
+    n2 = float(q @ q)
+    yaw = yaw_from_quat(q / math.sqrt(n2)) if n2 > 1e-18 else None
     return Reference(ps.t, ps.position, tw.linear,
                      np.zeros(3) if accel is None else accel, yaw)
 
@@ -148,8 +153,6 @@ def reference_to_msgs(ref: Reference, frame_id: str, hold_yaw: float
     ``hold_yaw`` [rad] when the core says "hold the heading" (``ref.yaw is None``), since a
     quaternion cannot say "hold" (``reference_from_msgs`` reads the yaw back).
     """
-    from mpc_landing.core.flight.frames import quat_from_euler
-
     yaw = hold_yaw if ref.yaw is None else ref.yaw
     pose = pose_to_msg(PoseSample(ref.t, ref.position, quat_from_euler(0.0, 0.0, yaw)), frame_id)
     twist = twist_to_msg(TwistSample(ref.t, ref.velocity), frame_id)
@@ -170,11 +173,6 @@ def target_to_msgs(est, frame_id: str):
     measurement; before the first one (``age`` infinite) there is none and the fifth
     element is None.
     """
-    import math
-
-    from sensor_msgs.msg import TimeReference
-    from std_msgs.msg import Bool
-
     pose = pose_to_msg(PoseSample(est.t, est.position), frame_id)
     twist = twist_to_msg(TwistSample(est.t, est.velocity), frame_id)
     accel = accel_to_msg(est.t, est.acceleration, frame_id)
@@ -196,10 +194,6 @@ def target_from_msgs(pose: PoseStamped, twist: TwistStamped, accel: AccelStamped
     none has been received), so it keeps growing if the estimator falls silent.
     ``detected`` is passed through, but never true without a measurement time.
     """
-    import math
-
-    from mpc_landing.core.flight.types import TargetEstimate
-
     ps = pose_from_msg(pose)
     age = math.inf if last_measurement_t is None else max(0.0, now - last_measurement_t)
     return TargetEstimate(ps.t, ps.position, twist_from_msg(twist).linear, accel_from_msg(accel),
@@ -228,8 +222,6 @@ def touchdown_to_msg(event, index: int, stamp_offset_s: float = 0.0):
     """
     import json
 
-    from std_msgs.msg import String
-
     payload = {
         "index": int(index),
         "t": float(event.t) + stamp_offset_s,
@@ -249,8 +241,6 @@ def trust_to_msg(trust: StateTrust):
     JSON ``{"t", "level", "reason", "since"}``: times [s] on the controller's clock, level
     one of TRUSTED | VELOCITY_ONLY | NONE)."""
     import json
-
-    from std_msgs.msg import String
 
     return String(data=json.dumps({"t": float(trust.t), "level": trust.level.value,
                                    "reason": trust.reason, "since": float(trust.since)}))

@@ -118,7 +118,14 @@ class MpcController(VehicleStateInputs, IntraNode):
         self._event_trigger = self.params["trigger"] == "state"
         self._last_step_stamp: float | None = None     # stamp of the state last stepped on
         self._last_event_now: float | None = None      # node clock of the last state step
-        self.create_timer(self._period, self._on_timer)
+        # trigger state: the period timer runs only while no state steps (before the first,
+        # and from 1.5 periods after the last, when the watchdog starts it); the state steps
+        # cancel it, so a flowing pipeline costs no timer wake-ups. trigger timer: it runs.
+        self._timer = self.create_timer(self._period, self._on_timer)
+        self._watchdog = None
+        if self._event_trigger:
+            self._watchdog = self.create_timer(1.5 * self._period, self._on_watchdog)
+            self._watchdog.cancel()
         self._state_waits_clock = False
         self._clock_jump = None
         if self._sim_time:
@@ -214,10 +221,21 @@ class MpcController(VehicleStateInputs, IntraNode):
                 return
         self._step("timer")
 
+    def _on_watchdog(self) -> None:
+        """``trigger: state``: 1.5 periods without a state step: step now, then on every
+        tick of the period timer until states come again."""
+        self._watchdog.cancel()
+        self._timer.reset()
+        self.counts["state_watchdog"] += 1
+        self._step("timer")
+
     def _step(self, source: str) -> None:
         try:
             if source == "state":
                 self._last_event_now = self._now()
+                self._watchdog.reset()
+                if not self._timer.is_canceled():
+                    self._timer.cancel()
             if self._pose is not None:
                 self._last_step_stamp = self._pose.t
             self.counts[f"steps_{source}"] += 1

@@ -41,6 +41,8 @@ MODEL_CT = "ct"
 #: Below this turn angle per prediction the coordinated-turn model uses its Taylor series [rad].
 _SERIES_BELOW = 1e-4
 
+_EYE3 = np.eye(3)
+
 
 @dataclass(frozen=True)
 class EstimatorConfig:
@@ -291,17 +293,26 @@ class TargetEstimator:
         return f
 
     def _process_noise(self, dt: float) -> np.ndarray:
-        """Q of the white-noise acceleration (cv) or jerk (ca) model on each axis: filterpy's
-        ``Q_continuous_white_noise`` with the state ordered by derivative ([p(3), v(3), a(3)]).
+        """Q of the white-noise acceleration (cv) or jerk (ca) model on each axis, with the
+        state ordered by derivative ([p(3), v(3), a(3)]): filterpy's
+        ``Q_continuous_white_noise(order, dt, q, block_size=3, order_by_dim=False)``, written
+        out (its polynomials in dt; ``test_estimator`` checks they agree) because the wall-clock
+        ticks give a new dt every tick and filterpy's builder costs 31 us a call here.
 
-        The last (dt, Q) is kept: ticks are periodic, so dt nearly always repeats.
+        The last (dt, Q) is kept: on a regular clock dt repeats.
         """
         if self._q_cache is not None and self._q_cache[0] == dt:
             return self._q_cache[1]
-        from filterpy.common import Q_continuous_white_noise
-
-        q = Q_continuous_white_noise(self._order, dt, self.cfg.process_noise, block_size=3,
-                                     order_by_dim=False)
+        d2, d3 = dt * dt, dt * dt * dt
+        if self._order == 2:
+            axis = ((d3 / 3.0, d2 / 2.0), (d2 / 2.0, dt))
+        else:
+            d4, d5 = d3 * dt, d3 * d2
+            axis = ((d5 / 20.0, d4 / 8.0, d3 / 6.0), (d4 / 8.0, d3 / 3.0, d2 / 2.0),
+                    (d3 / 6.0, d2 / 2.0, dt))
+        o = self._order
+        q = (np.array(axis)[:, None, :, None] * (self.cfg.process_noise * _EYE3)[None, :, None, :]
+             ).reshape(3 * o, 3 * o)
         self._q_cache = (dt, q)
         return q
 

@@ -210,9 +210,10 @@ class Status(str, enum.Enum):
     FAILSAFE = "FAILSAFE"
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class MPCCommand:
-    """One controller output.
+    """One controller output (a plain slotted record: built once per step, a frozen
+    dataclass cost 4.4 us of the ~40 us step here; nothing downstream modifies it).
 
     u: [u N, phi rad, theta rad, psi rad] the paper's input, phi/theta in the heading frame,
     psi the yaw setpoint [rad; map]; orientation: (w, x, y, z) desired FLU -> map; thrust:
@@ -300,7 +301,8 @@ class PositionMPC:
         self.u_lo = np.array(s.u_min) * s.u_scale
         self.lb = np.tile(self.u_lo, n_c)
         self.ub = np.tile(self.u_hi, n_c)
-        self._lb_tol, self._ub_tol = self.lb + 1e-7, self.ub - 1e-7   # "at the bound"
+        # "At the bound": within 1e-7 of lb or ub, as |z - mid| >= half - 1e-7.
+        self._mid, self._half_tol = 0.5 * (self.ub + self.lb), 0.5 * (self.ub - self.lb) - 1e-7
         self.du_hi = None if s.du_max is None else np.array(s.du_max) * s.u_scale
         self.backend = None
         if s.solver != "unconstrained":
@@ -398,8 +400,9 @@ class PositionMPC:
 
     def _step(self, t: float, state: VehicleState, ref: Reference, t0: float) -> MPCCommand:
         s = self.settings
-        roll_m, pitch_m, yaw_meas = frames.euler_from_quat(state.orientation / math.sqrt(
-            float(state.orientation @ state.orientation)))
+        qw, qx, qy, qz = state.orientation.tolist()
+        qn = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        roll_m, pitch_m, yaw_meas = frames.euler_from_quat((qw * qn, qx * qn, qy * qn, qz * qn))
         if ref.yaw is not None:
             yaw = frames.wrap_angle(ref.yaw)
         else:
@@ -477,18 +480,19 @@ class PositionMPC:
             qp_dt = time.perf_counter() - t_qp
             if res is not None:
                 iters, solve_dt = res.iterations, res.solve_time_s
-            if res is not None and res.success and np.isfinite(res.z).all():
-                z = np.minimum(np.maximum(res.z, self.lb), self.ub)
-                active = int(np.count_nonzero((z <= self._lb_tol) | (z >= self._ub_tol)))
+            if res is not None and res.success and math.isfinite(res.z @ res.z):
+                z = np.minimum(np.maximum(res.z, self.lb, out=res.z), self.ub, out=res.z)
+                active = int(np.count_nonzero(np.abs(z - self._mid) >= self._half_tol))
             else:
                 z = np.minimum(np.maximum(-self._h_inv @ g, self.lb), self.ub)
                 if res is not None:
                     status = Status.FALLBACK_QP_FAILED
                     detail = f"{self.backend.name}: {res.status}"
-            self.fallbacks[status.value] += status is not Status.OK
+            if status is not Status.OK:
+                self.fallbacks[status.value] += 1
             u0 = z[:self.nu]
         self._z_prev = z
-        tilt_now = (x[6], x[7]) if self.nx == 8 else None
+        tilt_now = (float(x[6]), float(x[7])) if self.nx == 8 else None
         tilt_max = (self._tilt_max if ref.tilt_max is None
                     else min(self._tilt_max, float(ref.tilt_max)))
         cmd = self._output(t, u0, yaw, status, detail, active, iters, solve_dt, d, t0, tilt_now,
@@ -513,26 +517,26 @@ class PositionMPC:
         t_end = t + delay
         # The commands acting over (t_start, t_end): the newest one issued before the
         # window opened, then each later one from its arrival time on.
-        acts = []
-        for ti, u in reversed(self._history):
-            acts.append((ti + delay, u))
-            if ti + delay <= t_start:
-                break
-        acts.reverse()
+        hist = self._history
+        k = len(hist) - 1
+        while k > 0 and hist[k][0] + delay > t_start:
+            k -= 1
         # The window as segments (duration, input) ...
         durations, inputs = [], []
         tcur = t_start
         u_act = None
-        for t_on, u in acts:
+        for j in range(k, len(hist)):
+            ti, u = hist[j]
+            t_on = ti + delay
             if t_on <= tcur:
                 u_act = u
                 continue
             if u_act is not None:
-                dt = min(t_on, t_end) - tcur
+                dt = (t_on if t_on < t_end else t_end) - tcur
                 if dt > 1e-6:
                     durations.append(dt)
                     inputs.append(u_act)
-            tcur = min(t_on, t_end)
+            tcur = t_on if t_on < t_end else t_end
             if tcur >= t_end:
                 u_act = None
                 break
@@ -545,7 +549,7 @@ class PositionMPC:
         # ... flown in one product: x_end = Mx x + Mu [u_1; ...; u_k] + Md d, the matrices
         # composed once per pattern of segment durations (on a regular grid, as in lockstep
         # and the ROS-free runner, the pattern repeats every step).
-        key = tuple(round(dt, 5) for dt in durations)
+        key = tuple([round(dt, 5) for dt in durations])
         if key not in self._windows and not self._seen_once(key):
             # A pattern seen for the first time (on the wall clock the stamps jitter and
             # most are): from the tabulated exponential, not composed.
@@ -601,23 +605,28 @@ class PositionMPC:
 
     def _output(self, t, u0, yaw, status, detail, active, iters, solve_dt, d, t0,
                 tilt_now=None, tilt_max=None, qp_dt=0.0) -> MPCCommand:
-        thrust_n = float(u0[0])
+        thrust_n, u_phi, u_theta, u_psi = u0.tolist()
         tilt_act = None
         if tilt_now is not None:
             # The thrust acts at once, the attitude only through the lag: compensate the tilt
             # the vehicle will have on average over the coming step, not the commanded one.
             k = self._lag_mean
-            goal = (float(u0[1]) + d[3], float(u0[2]) + d[4])   # where the lag converges
+            goal = (u_phi + float(d[3]), u_theta + float(d[4]))   # where the lag converges
             tilt_act = (goal[0] + k * (tilt_now[0] - goal[0]), goal[1] + k * (tilt_now[1] - goal[1]))
-        phi, theta, q, thrust = attitude_thrust(thrust_n, float(u0[1]), float(u0[2]), yaw,
+        phi, theta, q, thrust = attitude_thrust(thrust_n, u_phi, u_theta, yaw,
                                                 self._mg, self.settings.hover_thrust,
                                                 self._tilt_max if tilt_max is None
                                                 else tilt_max, tilt_act)
-        applied = np.array([thrust_n, phi, theta, float(u0[3])])
+        applied = np.array((thrust_n, phi, theta, u_psi))
         self._u_prev = applied
         self._history.append((t, applied))
-        d_map = frames.rotate_z(d[:3], yaw) if self.nd else np.zeros(3)
-        cmd = MPCCommand(t=t, status=status, u=np.array([thrust_n, phi, theta, yaw]),
+        if self.nd:
+            dx, dy, dz = d[:3].tolist()
+            c, sn = math.cos(yaw), math.sin(yaw)
+            d_map = np.array((c * dx - sn * dy, sn * dx + c * dy, dz))
+        else:
+            d_map = np.zeros(3)
+        cmd = MPCCommand(t=t, status=status, u=np.array((thrust_n, phi, theta, yaw)),
                          orientation=q, thrust=thrust, active_constraints=active,
                          iterations=iters, solve_time_s=solve_dt,
                          step_time_s=time.perf_counter() - t0, qp_time_s=qp_dt,
@@ -768,11 +777,14 @@ def invalid_input(t: float, state: VehicleState, ref: Reference) -> str:
     if tm is not None and not (isinstance(tm, (int, float)) and 0.0 < tm <= math.pi / 2):
         return f"reference.tilt_max: {tm!r} is not in (0, pi/2] rad"
     try:
-        flat = np.concatenate([[t, state.t], state.position, state.velocity,
-                               state.orientation, ref.position, ref.velocity,
-                               ref.acceleration]).astype(float)
-        if flat.size == 21 and np.isfinite(flat).all() and (ref.yaw is None or math.isfinite(ref.yaw)) \
-                and flat[8:12] @ flat[8:12] > 1e-12:
+        # Fast path: a sum of squares is finite only if every entry is (NaN and inf
+        # propagate; an overflow of absurd values falls through to the named checks).
+        q = state.orientation
+        flat = np.concatenate(((t, state.t), state.position, state.velocity, q,
+                               ref.position, ref.velocity, ref.acceleration))
+        if (flat.size == 21 and flat.dtype.kind == "f" and math.isfinite(flat @ flat)
+                and (ref.yaw is None or math.isfinite(ref.yaw))
+                and flat[8:12] @ flat[8:12] > 1e-12):
             return ""
     except (TypeError, ValueError):
         pass
@@ -789,6 +801,11 @@ def invalid_input(t: float, state: VehicleState, ref: Reference) -> str:
             return f"{name}: expected {size} values, got {arr.size}"
         if not np.all(np.isfinite(arr)):
             return f"{name}: non-finite value {arr.tolist()}"
+        if np.abs(arr).max() > 1e154:
+            return f"{name}: value out of range {arr.tolist()}"
     if ref.yaw is not None and not math.isfinite(ref.yaw):
         return f"reference.yaw: non-finite value {ref.yaw!r}"
-    return "state.orientation: zero quaternion"
+    q = np.asarray(state.orientation, dtype=float)
+    if q @ q <= 1e-12:
+        return "state.orientation: zero quaternion"
+    return ""

@@ -13,15 +13,15 @@ warm start with the duality-gap check did not (see README, "MPC").
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 
-@dataclass(frozen=True)
-class QPResult:
+class QPResult(NamedTuple):
     """Outcome of one solve: ``z`` primal solution, ``success``, solver ``status`` text,
-    ``iterations``, ``solve_time_s`` [s] (wall time of the solver call alone)."""
+    ``iterations``, ``solve_time_s`` [s] (wall time of the solver call alone). A named
+    tuple: built once per control step, a third of a frozen dataclass's cost."""
 
     z: np.ndarray
     success: bool
