@@ -466,7 +466,9 @@ class PositionMPC:
         else:
             t_qp = time.perf_counter()
             g = self._g @ w
-            z_warm = np.concatenate([self._z_prev[self.nu:], self._z_prev[-self.nu:]])
+            # The shifted previous solution (daqp keeps its own active set instead).
+            z_warm = (np.concatenate([self._z_prev[self.nu:], self._z_prev[-self.nu:]])
+                      if getattr(self.backend, "warm_start", True) else None)
             try:
                 if self.du_hi is not None:
                     cl, cu = self._move_bounds(self._u_prev)

@@ -44,6 +44,7 @@ class ProxsuiteBackend:
     """
 
     name = "proxsuite"
+    warm_start = True       #: takes the caller's shifted previous solution
 
     def __init__(self, h, lb, ub, c=None, cl=None, cu=None, eps_abs: float = 1e-9,
                  max_iter: int = 1000):
@@ -85,6 +86,7 @@ class DaqpBackend:
     """daqp ``Model``: workspace allocated once, active set carried to the next solve."""
 
     name = "daqp"
+    warm_start = False      #: carries its active set itself; ``z_warm`` is not needed
 
     def __init__(self, h, lb, ub, c=None, cl=None, cu=None):
         import daqp
