@@ -6,7 +6,7 @@
 /**/mpc_controller:
   ros__parameters:
     rate_hz: 50.0                   # [Hz] control rate; must equal 1/mpc.ts_s; in [1, 1000]
-    trigger: state                  # 'state': one control step per new UAV state (the uav/twist completing the uav/pose of the same stamp, stamps at least 0.8/rate_hz apart), so a setpoint leaves as soon as its mocap sample is in, and the rate_hz timer steps only when no state came for 1.5 periods (the failsafe); 'timer': one step per rate_hz tick from the newest state (latency up to a period more); one of state, timer
+    trigger: state                  # 'state': one control step per new UAV state (the uav/twist completing the uav/pose of the same stamp, stamps at least 0.8/rate_hz apart), so a setpoint leaves as soon as its mocap sample is in, and the rate_hz timer runs only when no state came for 1.5 periods (the failsafe; stopped while states step, no idle wake-ups); 'timer': one step per rate_hz tick from the newest state (latency up to a period more); one of state, timer
     stale_timeout_s: 0.1            # [s] reference arrived longer ago than this: the guidance is silent (hold, then descend in place); the UAV state's age since its arrival is judged by mpc.failsafe.stale_timeout_s; in [0.005, 5]
     max_latency_s: 0.25             # [s] an input older than this when it arrived is stale although it just came (a backlog after a stall); staleness is otherwise judged by the time since the arrival [measured pipeline ~30 ms, README]; ignored on sim time (the stamp rule); in [0, 2]
     diagnostics_period_s: 1.0       # [s] diagnostics publishing period; in [0.1, 60]

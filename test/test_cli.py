@@ -83,6 +83,16 @@ def test_bench_refuses_a_configuration_of_the_other_benchmark(what, config, kind
     assert f"--config {config} is not a {kind} configuration" in out
 
 
+@pytest.mark.parametrize("argv,named", [(["mpc", "--plot", "x.png"], "--plot"),
+                                        (["plumbing", "--config", "composed/events"], "--config"),
+                                        (["mission", "--steps", "5000"], "--steps"),
+                                        (["lockstep", "--logs", "L"], "--logs")])
+def test_bench_refuses_options_of_another_benchmark(argv, named, capsys):
+    assert main(["bench", *argv]) == 2
+    out = capsys.readouterr().out
+    assert f"{named} does not apply to this benchmark" in out
+
+
 def test_plot_budget_draws_every_deployment(tmp_path):
     from mpc_landing.cli.plots import plot_budget
 

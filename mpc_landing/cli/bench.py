@@ -143,7 +143,22 @@ def mission_main(args) -> int:
 
 
 def cli_main(args) -> int:
-    """``mpc-landing bench mpc|mission|graph|lockstep``."""
+    """``mpc-landing bench mpc|mission|graph|lockstep|plumbing``."""
+    # Options of one benchmark given to another are named, not ignored.
+    takes = {"mpc": {"steps", "json"}, "mission": {"json"}, "plumbing": {"json"},
+             "graph": {"config", "plot", "logs", "json"}, "lockstep": {"config", "json"}}
+    given = {name for name, default in (("config", None), ("plot", None), ("logs", None),
+                                        ("json", None), ("steps", STEPS))
+             if getattr(args, name, default) != default}
+    unused = sorted(given - takes[args.what])
+    if unused:
+        print(f"mpc-landing bench {args.what}: error: "
+              f"{', '.join('--' + u for u in unused)} does not apply to this benchmark")
+        return 2
+    if args.what == "plumbing":
+        from mpc_landing.cli import bench_plumbing
+
+        return bench_plumbing.main(args)
     if args.what in ("graph", "lockstep"):
         from mpc_landing.cli import bench_graph
 

@@ -233,12 +233,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks that print figures",
                        description="Benchmarks that print figures (not timed tests).")
-    b.add_argument("what", choices=("mpc", "mission", "graph", "lockstep"),
+    b.add_argument("what", choices=("mpc", "mission", "graph", "lockstep", "plumbing"),
                    help="mpc: controller step and QP timings; mission: sim-seconds per "
                    "wall-second of the ROS-free runner; graph: the onboard nodes in real time "
                    "against sim_plant, CPU and memory per node, latency, setpoint rate and "
                    "jitter, as processes and composed; lockstep: the lockstep graph in one "
-                   "executor, sim-seconds per wall-second")
+                   "executor, sim-seconds per wall-second; plumbing: CPU per message "
+                   "received, written and per timer tick on this machine, and the floor they "
+                   "put under the composed graph")
     b.add_argument("--config", action="append", choices=("processes/single",
                    "processes/events", "composed/single", "composed/events",
                    "composed/events/dds", "processes/events/mavlink",

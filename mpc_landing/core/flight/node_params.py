@@ -126,8 +126,9 @@ class MpcControllerParams:
     trigger: str = param("state", "", "'state': one control step per new UAV state (the "
                          "uav/twist completing the uav/pose of the same stamp, stamps at "
                          "least 0.8/rate_hz apart), so a setpoint leaves as soon as its mocap "
-                         "sample is in, and the rate_hz timer steps only when no state came "
-                         "for 1.5 periods (the failsafe); 'timer': one step per rate_hz tick "
+                         "sample is in, and the rate_hz timer runs only when no state came "
+                         "for 1.5 periods (the failsafe; stopped while states step, no idle "
+                         "wake-ups); 'timer': one step per rate_hz tick "
                          "from the newest state (latency up to a period more)",
                          choices=("state", "timer"))
     stale_timeout_s: float = param(0.1, "s", "reference arrived longer ago than this: the "
