@@ -3,6 +3,7 @@ mpc_landing onboard` builds them, fly the default mission against sim_plant in l
 
 import json
 
+import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import Vector3Stamped
@@ -38,6 +39,11 @@ def _fly_composed(executor_kind: str, transport: str = "intra",
         routes = dict(bus.routes) if bus is not None else {}
         assert [n.get_name() for n in nodes] == ["mocap_bridge", "target_estimator",
                                                  "guidance", "mpc_controller"]
+        # One tick for the estimator and guidance (same rate, same clock).
+        assert nodes[1].tick_timer is nodes[2].tick_timer
+        est_ticks = []
+        orig = nodes[1]._on_timer
+        nodes[1]._on_timer = lambda: (est_ticks.append(nodes[1].now_s()), orig())[1]
         probe = rclpy.create_node("probe", context=ctx)
         modes, touchdowns, thrusts = [], [], []
         # A plain node, outside the bus: what a recorder or `ros2 topic echo` sees.
@@ -62,7 +68,7 @@ def _fly_composed(executor_kind: str, transport: str = "intra",
             counts = bus.counts() if bus is not None else {}
             intra.disable(ctx)
     return {"modes": modes, "touchdowns": touchdowns, "routes": routes, "counts": counts,
-            "thrusts": thrusts}
+            "thrusts": thrusts, "est_ticks": est_ticks}
 
 
 @pytest.mark.parametrize("kind,transport", [("events", "intra"), ("single", "intra"),
@@ -70,6 +76,9 @@ def _fly_composed(executor_kind: str, transport: str = "intra",
 def test_composed_flight_nodes_land_the_default_mission(kind, transport):
     r = _fly_composed(kind, transport)
     assert r["modes"][-1] == "LANDED", r["modes"]
+    # The shared tick ran the estimator at its 50 Hz on sim time (a tick per 20 ms).
+    gaps = np.diff(r["est_ticks"])
+    assert len(gaps) > 400 and np.median(gaps) == pytest.approx(0.02, abs=1e-6)
     if transport == "intra":
         # Every hop between the flight nodes in-process; the plant and probe stay outside.
         assert {"/uav/pose", "/uav/twist", "/target/pose", "/guidance/reference/pose",

@@ -155,7 +155,7 @@ class GuidanceNode(VehicleStateInputs, IntraNode):
         self.create_service(Trigger, "guidance/land", self._on_land)
         # The timeouts are live (`ros2 param set`); the descriptors have checked the range.
         self.add_post_set_parameters_callback(self._on_params_set)
-        self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+        self.tick_timer = self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         # Mode and arm are latched only once a UAV state has been seen: a guidance that
         # starts while the vehicle flies must never send "disarmed" first.

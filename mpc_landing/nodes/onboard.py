@@ -38,6 +38,7 @@ from mpc_landing.nodes.mocap_bridge import MocapBridge
 from mpc_landing.nodes.mpc_controller import MpcController
 from mpc_landing.nodes.runtime import EXECUTORS, make_executor, run_graph
 from mpc_landing.nodes.target_estimator import TargetEstimatorNode
+from mpc_landing.nodes.throttle import throttled
 
 #: How messages between the composed nodes travel (``--transport``).
 TRANSPORTS = ("intra", "dds")
@@ -76,12 +77,46 @@ def compose(classes, context=None, parameter_overrides=(), per_node=None,
             routes = bus.seal()
             nodes[0].get_logger().info(
                 f"in-process delivery of {len(routes)} topics: {', '.join(sorted(routes))}")
+        share_tick(nodes)
     except BaseException:
         for n in nodes:
             n.destroy_node()
         intra.disable(ctx)
         raise
     return nodes
+
+
+def share_tick(nodes) -> bool:
+    """One timer for target_estimator and guidance when both are composed at the same rate on
+    the same clock: each tick runs the estimator, then guidance, so guidance plans with the
+    estimate of this tick (two timers fired in either order, up to a period apart) and the
+    process wakes once per period instead of twice (``mpc-landing bench plumbing``: a timer
+    tick costs about as much as a message). True if shared."""
+    est = next((n for n in nodes if isinstance(n, TargetEstimatorNode)), None)
+    guid = next((n for n in nodes if isinstance(n, GuidanceNode)), None)
+    if est is None or guid is None:
+        return False
+    same_clock = (est.get_parameter("use_sim_time").value
+                  == guid.get_parameter("use_sim_time").value)
+    if est.params["rate_hz"] != guid.params["rate_hz"] or not same_clock:
+        guid.get_logger().info("target_estimator and guidance keep their own timers (rates "
+                               "or clocks differ)")
+        return False
+    est.destroy_timer(est.tick_timer)
+    guid.destroy_timer(guid.tick_timer)
+
+    def tick() -> None:
+        try:
+            est._on_timer()
+        except Exception as exc:  # noqa: BLE001 - the guidance tick must still run
+            est.counts["callback_error"] += 1
+            throttled(est).error(f"estimator tick failed: {type(exc).__name__}: {exc}", 1.0)
+        guid._on_timer()
+
+    est.tick_timer = guid.tick_timer = guid.create_timer(1.0 / guid.params["rate_hz"], tick)
+    guid.get_logger().info(f"one {guid.params['rate_hz']:g} Hz tick: target_estimator, then "
+                           f"guidance")
+    return True
 
 
 def parse_args(argv) -> argparse.Namespace:

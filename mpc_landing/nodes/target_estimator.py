@@ -88,7 +88,7 @@ class TargetEstimatorNode(IntraNode):
         self.pub_detected = self.create_publisher(Bool, "target/detected", qos)
         self.diag = DiagnosticsPublisher(self)
         self._health = Health()
-        self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+        self.tick_timer = self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
         self.create_timer(self.params["diagnostics_period_s"], self._publish_diagnostics)
         extra = f", model {self.cfg.model}" if self.cfg.method == "kalman" else ""
         self.get_logger().info(f"estimator '{self.cfg.method}'{extra}, lost after "
