@@ -22,7 +22,8 @@
     source_component: 191           # [-] own component id (191: onboard computer); in [1, 255]
     rate_hz: 50.0                   # [Hz] setpoint streaming and session tick rate; in [5, 500]
     send_on_setpoint: true          # tick the session and send in the callback that completes a setpoint pair, so a setpoint reaches PX4 as soon as the controller published it; the rate_hz timer then ticks only when none came for 0.9 period (the failsafe stream, the disarm); false: send on the timer only (up to a period more latency)
-    receive_rate_hz: 250.0          # [Hz] how often the link is read (PX4's TIMESYNC is answered on receipt: PX4 uses only round trips under 10 ms); in [50, 2000]
+    receive_rate_hz: 250.0          # [Hz] how often the link is read at most (PX4's TIMESYNC is answered on receipt: PX4 uses only round trips under 10 ms); in [50, 2000]
+    receive_mode: arrival           # 'arrival': a reader thread waits on the UDP socket and wakes the executor when datagrams are in (at most receive_rate_hz times a second; no wake-ups while PX4 is silent); 'poll': a receive_rate_hz timer reads the link (serial links always poll); one of arrival, poll
     heartbeat_period_s: 1.0         # [s] own HEARTBEAT period; in [0.1, 5]
     signing_key_file: ""            # MAVLink 2 signing key file (32 raw bytes or 64 hex digits); empty: no signing. When set, every frame sent is signed and unsigned frames are refused (PX4 needs the same key, MAV_SIGN_CFG and MAV_PROTO_VER = 2)
     signing_link_id: 0              # [-] MAVLink 2 signing link id of this link; in [0, 255]

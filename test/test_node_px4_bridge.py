@@ -48,7 +48,8 @@ def test_bridge_gets_peer_to_offboard_and_armed():
     px4_port, comp_port = free_udp_port(), free_udp_port()
     peer = Px4Peer(px4_port, comp_port)
     q = frames.quat_from_euler(0.1, 0.0, 0.5)
-    args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}"]
+    # The link read at the test's ticks only (poll mode, its timer taken over): deterministic.
+    args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}", "-p", "receive_mode:=poll"]
     with private_context(args) as ctx:
         node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
         tick = take_over_timer(node, node._on_tick)     # the 50 Hz steady tick
@@ -173,7 +174,8 @@ def test_a_setpoint_is_sent_in_its_own_callback_and_the_timer_does_not_repeat_it
     setpoints the timer ticks again (the failsafe stream)."""
     px4_port, comp_port = free_udp_port(), free_udp_port()
     peer = Px4Peer(px4_port, comp_port)
-    args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}"]
+    # The link read at the test's ticks only (poll mode, its timer taken over): deterministic.
+    args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}", "-p", "receive_mode:=poll"]
     with private_context(args) as ctx:
         node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
         tick = take_over_timer(node, node._on_tick)
@@ -232,3 +234,40 @@ def test_a_setpoint_is_sent_in_its_own_callback_and_the_timer_does_not_repeat_it
             node.destroy_node()
             helper.destroy_node()
             peer.close()
+
+
+def test_arrival_mode_reads_the_link_when_datagrams_come_and_sleeps_otherwise():
+    """receive_mode arrival (the default): no receive timer; the reader thread wakes the
+    executor when PX4's datagrams are in, the bridge reads them (PX4's HEARTBEAT makes it
+    known), and while PX4 is silent nothing wakes. Waits are bounded conditions on what was
+    read, never a timing assertion."""
+    import time
+
+    px4_port, comp_port = free_udp_port(), free_udp_port()
+    peer = Px4Peer(px4_port, comp_port)
+    args = ["--ros-args", "-p", f"url:=udpin:127.0.0.1:{comp_port}"]
+    with private_context(args) as ctx:
+        node = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME)
+        assert node._reader is not None
+        assert not any(getattr(t.callback, "__name__", "") == "_on_receive"
+                       for t in node.timers)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        try:
+            spin_ready(ex)
+            assert node.counts["receive_wakes"] == 0          # PX4 has said nothing yet
+            peer.poll(0.0)                                    # HEARTBEAT and the rest
+            deadline = time.monotonic() + 10.0
+            while (not node.session.px4_known(node._now()) and time.monotonic() < deadline):
+                ex.spin_once(timeout_sec=0.05)
+            assert node.session.px4_known(node._now())
+            assert node.counts["receive_wakes"] >= 1
+            wakes = node._reader.wakes
+            for _ in range(10):                              # silence: no wake-ups
+                ex.spin_once(timeout_sec=0.02)
+            assert node._reader.wakes == wakes
+        finally:
+            ex.shutdown()
+            node.destroy_node()
+            peer.close()
+        assert not node._reader._thread.is_alive()           # stopped with the node

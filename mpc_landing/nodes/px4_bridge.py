@@ -39,6 +39,8 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import select
+import threading
 
 from geometry_msgs.msg import (
     PoseStamped,
@@ -79,6 +81,55 @@ def battery_msg(voltage_v: float, current_a: float, remaining: float) -> Battery
                              else BatteryState.POWER_SUPPLY_STATUS_UNKNOWN)
     m.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO
     return m
+
+
+class ArrivalReader:
+    """Waits on the link's socket in its own thread and wakes the executor when datagrams
+    are in, at most once per ``min_interval_s``; the executor reads them (the session and
+    the link stay single-threaded) and calls :meth:`drained`. Instead of a receive_rate_hz
+    timer: a timer tick costs about as much as a message here (``mpc-landing bench
+    plumbing``), and PX4 sends far fewer datagrams than 250 a second unless it streams
+    ATTITUDE and friends, which the bridge does not read."""
+
+    def __init__(self, sock, wake_timer, min_interval_s: float):
+        self._sock = sock
+        self._wake = wake_timer
+        self._min = float(min_interval_s)
+        self._drained = threading.Event()
+        self._drained.set()
+        self._stop = threading.Event()
+        self.wakes = 0
+        self._thread = threading.Thread(target=self._run, name="px4_bridge_rx", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._sock], [], [], 0.2)
+            except (OSError, ValueError):
+                return                              # the socket was closed
+            if not ready:
+                continue
+            self._drained.clear()
+            self.wakes += 1
+            try:
+                self._wake.reset()
+            except Exception:  # noqa: BLE001 - the timer is gone: the node is shutting down
+                return
+            while not self._drained.wait(0.2):      # until the executor has read them
+                if self._stop.is_set():
+                    return
+            self._stop.wait(self._min)
+
+    def drained(self) -> None:
+        self._drained.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._drained.set()
+        self._thread.join(timeout=1.0)
 
 
 class Px4Bridge(IntraNode):
@@ -135,7 +186,17 @@ class Px4Bridge(IntraNode):
         self._last_event_tick: float | None = None     # steady time of a setpoint's tick
         self._cmd_logged: tuple | None = None           # (command, time) last logged
         self.create_timer(1.0 / p["rate_hz"], self._on_tick, clock=steady)
-        self.create_timer(1.0 / p["receive_rate_hz"], self._on_receive, clock=steady)
+        sock = getattr(self.mav_link, "sock", None)
+        self._reader: ArrivalReader | None = None
+        if p["receive_mode"] == "arrival" and sock is not None:
+            # Woken by the reader thread (timer.reset() is the one cross-thread wake-up both
+            # executors take: rclpy 7.1's EventsExecutor has no guard conditions).
+            self._rx_wake = self.create_timer(1e-4, self._on_arrival, clock=steady)
+            self._rx_wake.cancel()
+            self._reader = ArrivalReader(sock, self._rx_wake, 1.0 / p["receive_rate_hz"])
+            self._reader.start()
+        else:
+            self.create_timer(1.0 / p["receive_rate_hz"], self._on_receive, clock=steady)
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat, clock=steady)
         self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
         self.get_logger().info(f"MAVLink {url}: target {p['target_system']}/"
@@ -215,6 +276,15 @@ class Px4Bridge(IntraNode):
 
     def _on_receive(self) -> None:
         self._receive(self._now())
+
+    def _on_arrival(self) -> None:
+        """``receive_mode: arrival``: datagrams are waiting (the reader thread said so)."""
+        self._rx_wake.cancel()
+        self.counts["receive_wakes"] += 1
+        try:
+            self._receive(self._now())
+        finally:
+            self._reader.drained()
 
     def _on_tick(self) -> None:
         """The rate_hz timer: the session's tick, unless a setpoint ticked it within 0.9
@@ -319,6 +389,8 @@ class Px4Bridge(IntraNode):
         self.diag.publish([Report("link", level, message, values)])
 
     def destroy_node(self):
+        if self._reader is not None:
+            self._reader.stop()
         try:
             self.mav_link.close()
         except (AttributeError, OSError):

@@ -177,9 +177,14 @@ class Px4BridgeParams(SessionSettings):
                                    "ticks only when none came for 0.9 period (the failsafe "
                                    "stream, the disarm); false: send on the timer only (up to "
                                    "a period more latency)")
-    receive_rate_hz: float = param(250.0, "Hz", "how often the link is read (PX4's TIMESYNC "
-                                   "is answered on receipt: PX4 uses only round trips under "
-                                   "10 ms)", "[50, 2000]")
+    receive_rate_hz: float = param(250.0, "Hz", "how often the link is read at most (PX4's "
+                                   "TIMESYNC is answered on receipt: PX4 uses only round trips "
+                                   "under 10 ms)", "[50, 2000]")
+    receive_mode: str = param("arrival", "", "'arrival': a reader thread waits on the UDP "
+                              "socket and wakes the executor when datagrams are in (at most "
+                              "receive_rate_hz times a second; no wake-ups while PX4 is "
+                              "silent); 'poll': a receive_rate_hz timer reads the link (serial "
+                              "links always poll)", choices=("arrival", "poll"))
     heartbeat_period_s: float = param(1.0, "s", "own HEARTBEAT period", "[0.1, 5]")
     signing_key_file: str = param("", "", "MAVLink 2 signing key file (32 raw bytes or 64 hex "
                                   "digits); empty: no signing. When set, every frame sent is "
