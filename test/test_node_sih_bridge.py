@@ -120,3 +120,14 @@ def test_bad_parameters_refuse_to_start():
         with pytest.raises(StartupError, match="scenario"):
             SihBridge(context=ctx, parameter_overrides=[
                 Parameter("instance", value=INSTANCE), Parameter("scenario", value="nope")])
+
+
+def test_a_display_port_taken_by_the_ros_domain_is_named(monkeypatch):
+    """ROS_DOMAIN_ID 48 puts Fast DDS on UDP 19400-19649, PX4 SIH's 19410 among them: the
+    start-up error says so instead of a bare 'address in use'."""
+    from mpc_landing.nodes.sih_bridge import dds_port_hint
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", "48")
+    assert "ROS_DOMAIN_ID 48" in dds_port_hint(19410) and "19400-19649" in dds_port_hint(19410)
+    monkeypatch.setenv("ROS_DOMAIN_ID", "5")
+    assert dds_port_hint(19410) == ""

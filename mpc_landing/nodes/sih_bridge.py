@@ -33,6 +33,7 @@ from __future__ import annotations
 import collections
 import json
 import math
+import os
 import socket
 
 import numpy as np
@@ -71,6 +72,20 @@ class _Out:
             self.sock.sendto(bytes(buf), self.dest)
         except OSError:
             self.failed += 1
+
+
+def dds_port_hint(port: int) -> str:
+    """A note when ``port`` lies in the UDP range of this process's ROS domain: Fast DDS
+    takes 7400 + 250 d .. + 249 for ROS_DOMAIN_ID d (d = 48 covers PX4 SIH's 19410)."""
+    try:
+        domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    except ValueError:
+        return ""
+    lo = 7400 + 250 * domain
+    if lo <= port < lo + 250:
+        return (f" (ROS_DOMAIN_ID {domain}: the middleware uses UDP {lo}-{lo + 249}, this "
+                f"port among them; pick another ROS_DOMAIN_ID)")
+    return ""
 
 
 class SihBridge(Node):
@@ -123,7 +138,8 @@ class SihBridge(Node):
             self.sock.bind(("127.0.0.1", sih.SIH_DISPLAY_PORT + i))
         except OSError as exc:
             raise StartupError(f"sih_bridge: cannot bind UDP {sih.SIH_DISPLAY_PORT + i} "
-                               f"(instance {i}): {exc}") from None
+                               f"(instance {i}): {exc}{dds_port_hint(sih.SIH_DISPLAY_PORT + i)}"
+                               ) from None
         self.out = _Out(self.sock, ("127.0.0.1", sih.SIH_PX4_PORT + i))
         self.mav = mavlink2.MAVLink(self.out, srcSystem=SOURCE_SYSTEM,
                                     srcComponent=SOURCE_COMPONENT)
