@@ -297,7 +297,8 @@ def test_mavlink_mode_flies_through_px4_bridge_and_auto_lands_on_offboard_loss(t
     with private_context(args) as ctx:
         rig = Rig(ctx)
         bridge = Px4Bridge(context=ctx, parameter_overrides=SIM_TIME + [
-            Parameter("url", value=f"udpin:127.0.0.1:{send}")])
+            Parameter("url", value=f"udpin:127.0.0.1:{send}"),
+            Parameter("receive_mode", value="poll")])    # the link read at the test's ticks
         rig.ex.add_node(bridge)
         bridge_tick = take_over_timer(bridge, bridge._on_tick)
         take_over_timer(bridge, bridge._on_receive)      # the link is read at the tick only
