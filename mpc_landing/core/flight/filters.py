@@ -12,9 +12,9 @@ frames). The continuous prototype is
 
 discretised *exactly* for each actual ``dt`` with the input taken as linear between two
 samples (first-order hold): the blocks of the matrix exponential of the augmented system, in
-closed form (:func:`foh_transition`). With the
-default damping 1/sqrt(2) this is a Butterworth filter and ``cutoff_hz`` is its -3 dB
-frequency; with any other damping ``cutoff_hz`` is the natural frequency.
+closed form (:func:`foh_transition`). With the default damping 1/sqrt(2) this is a
+Butterworth filter and ``cutoff_hz`` is its -3 dB frequency; with any other damping
+``cutoff_hz`` is the natural frequency.
 """
 
 from __future__ import annotations
