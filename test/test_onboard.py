@@ -68,7 +68,9 @@ def _fly_composed(executor_kind: str, transport: str = "intra",
             counts = bus.counts() if bus is not None else {}
             intra.disable(ctx)
     return {"modes": modes, "touchdowns": touchdowns, "routes": routes, "counts": counts,
-            "thrusts": thrusts, "est_ticks": est_ticks}
+            "thrusts": thrusts, "est_ticks": est_ticks,
+            "ticks_on_state": nodes[2].counts["ticks_on_state"],
+            "steps_state": nodes[3].counts["steps_state"]}
 
 
 @pytest.mark.parametrize("kind,transport", [("events", "intra"), ("single", "intra"),
@@ -79,6 +81,12 @@ def test_composed_flight_nodes_land_the_default_mission(kind, transport):
     # The shared tick ran the estimator at its 50 Hz on sim time (a tick per 20 ms).
     gaps = np.diff(r["est_ticks"])
     assert len(gaps) > 400 and np.median(gaps) == pytest.approx(0.02, abs=1e-6)
+    if transport == "intra":
+        # In flight the tick runs in the controller's state step (the runner's order):
+        # once per state step, none on the timer meanwhile.
+        assert r["ticks_on_state"] == r["steps_state"] > 400
+    else:
+        assert r["ticks_on_state"] == 0          # through DDS: its own timer
     if transport == "intra":
         # Every hop between the flight nodes in-process; the plant and probe stay outside.
         assert {"/uav/pose", "/uav/twist", "/target/pose", "/guidance/reference/pose",

@@ -122,6 +122,10 @@ class MpcController(VehicleStateInputs, IntraNode):
         # and from 1.5 periods after the last, when the watchdog starts it); the state steps
         # cancel it, so a flowing pipeline costs no timer wake-ups. trigger timer: it runs.
         self._timer = self.create_timer(self._period, self._on_timer)
+        #: Composed process (onboard.share_tick): called after each state step (its setpoint
+        #: is out), and when the watchdog finds the states stopped; None as a separate process.
+        self.after_state_step = None
+        self.on_state_watchdog = None
         self._watchdog = None
         if self._event_trigger:
             self._watchdog = self.create_timer(1.5 * self._period, self._on_watchdog)
@@ -227,6 +231,8 @@ class MpcController(VehicleStateInputs, IntraNode):
         self._watchdog.cancel()
         self._timer.reset()
         self.counts["state_watchdog"] += 1
+        if self.on_state_watchdog is not None:
+            self.on_state_watchdog()
         self._step("timer")
 
     def _step(self, source: str) -> None:
@@ -240,6 +246,8 @@ class MpcController(VehicleStateInputs, IntraNode):
                 self._last_step_stamp = self._pose.t
             self.counts[f"steps_{source}"] += 1
             self._tick()
+            if source == "state" and self.after_state_step is not None:
+                self.after_state_step()
         except Exception as exc:  # noqa: BLE001 - a flight node must not die of it
             self.counts["callback_error"] += 1
             throttled(self).error(f"control step failed: {type(exc).__name__}: {exc}", 1.0)

@@ -77,7 +77,7 @@ def compose(classes, context=None, parameter_overrides=(), per_node=None,
             routes = bus.seal()
             nodes[0].get_logger().info(
                 f"in-process delivery of {len(routes)} topics: {', '.join(sorted(routes))}")
-        share_tick(nodes)
+        share_tick(nodes, chain=bus is not None)
     except BaseException:
         for n in nodes:
             n.destroy_node()
@@ -86,14 +86,22 @@ def compose(classes, context=None, parameter_overrides=(), per_node=None,
     return nodes
 
 
-def share_tick(nodes) -> bool:
-    """One timer for target_estimator and guidance when both are composed at the same rate on
-    the same clock: each tick runs the estimator, then guidance, so guidance plans with the
-    estimate of this tick (two timers fired in either order, up to a period apart) and the
-    process wakes once per period instead of twice (``mpc-landing bench plumbing``: a timer
-    tick costs about as much as a message). True if shared."""
+def share_tick(nodes, chain: bool = True) -> bool:
+    """One tick for target_estimator and guidance when both are composed at the same rate on
+    the same clock: the estimator, then guidance, so guidance plans with the estimate of this
+    tick (two timers fired in either order, up to a period apart). With mpc_controller
+    composed too (``trigger: state``, the same rate), the tick runs right after the
+    controller's state step, once its setpoint is out: mocap sample -> controller ->
+    estimator -> guidance, all in one callback, so the next sample never waits behind a
+    guidance tick and the controller's reference is always one step old (the ROS-free runner
+    ticks guidance before the controller; measured, putting the tick before the step here
+    added 1.7 ms to the setpoint latency, p50 1.5 -> 3.2 ms). The tick's timer is cancelled
+    while states step and restarted by the controller's watchdog (before arming, and when
+    the states stop, guidance ticks on it). Fewer wake-ups either way (``mpc-landing bench
+    plumbing``: a timer tick costs about as much as a message). True if shared."""
     est = next((n for n in nodes if isinstance(n, TargetEstimatorNode)), None)
     guid = next((n for n in nodes if isinstance(n, GuidanceNode)), None)
+    ctl = next((n for n in nodes if isinstance(n, MpcController)), None)
     if est is None or guid is None:
         return False
     same_clock = (est.get_parameter("use_sim_time").value
@@ -113,9 +121,29 @@ def share_tick(nodes) -> bool:
             throttled(est).error(f"estimator tick failed: {type(exc).__name__}: {exc}", 1.0)
         guid._on_timer()
 
-    est.tick_timer = guid.tick_timer = guid.create_timer(1.0 / guid.params["rate_hz"], tick)
-    guid.get_logger().info(f"one {guid.params['rate_hz']:g} Hz tick: target_estimator, then "
-                           f"guidance")
+    rate = guid.params["rate_hz"]
+    timer = guid.create_timer(1.0 / rate, tick)
+    est.tick_timer = guid.tick_timer = timer
+    # Chained only with in-process delivery: every node has this sample's state when the
+    # controller steps (it subscribed last); through the middleware guidance's copy may
+    # still be on its way.
+    chained = (chain and ctl is not None and ctl._event_trigger
+               and ctl.params["rate_hz"] == rate
+               and ctl.get_parameter("use_sim_time").value
+               == guid.get_parameter("use_sim_time").value)
+    if chained:
+        def on_state() -> None:
+            if not timer.is_canceled():
+                timer.cancel()
+            guid.counts["ticks_on_state"] += 1
+            tick()
+
+        ctl.after_state_step = on_state
+        ctl.on_state_watchdog = timer.reset
+    guid.get_logger().info(
+        f"one {rate:g} Hz tick: target_estimator, then guidance"
+        + (", after each mpc_controller state step (on the timer while no state steps)"
+           if chained else ""))
     return True
 
 
