@@ -41,12 +41,13 @@ def test_each_problem_is_named(kwargs, fragment):
 
 
 def test_the_gate_needs_the_conditions_to_hold_in_a_row():
+    # The times are the test's own (the gate takes the caller's steady clock); no clock is read.
     gate = hardware.Gate(healthy_for_s=1.0)
-    assert not gate.update(_inputs(), wall=0.0)
-    assert not gate.update(_inputs(), wall=0.9)
-    assert not gate.update(_inputs(age_s=1.0), wall=1.0)         # a stall restarts it
+    assert not gate.update(_inputs(), t_steady=0.0)
+    assert not gate.update(_inputs(), t_steady=0.9)
+    assert not gate.update(_inputs(age_s=1.0), t_steady=1.0)         # a stall restarts it
     assert gate.problems and "old" in gate.problems[0]
-    assert not gate.update(_inputs(), wall=1.1)
-    assert not gate.update(_inputs(), wall=2.0)
-    assert gate.update(_inputs(), wall=2.1)
+    assert not gate.update(_inputs(), t_steady=1.1)
+    assert not gate.update(_inputs(), t_steady=2.0)
+    assert gate.update(_inputs(), t_steady=2.1)
     assert gate.problems == []

@@ -26,7 +26,7 @@ import dataclasses
 MIN_MOCAP_RATE_HZ = 30.0
 #: Newest UAV pose no older than this at the gate [s; stamps vs the node clock].
 MAX_MOCAP_AGE_S = 0.2
-#: The gate's conditions must hold this long in a row [s; wall].
+#: The gate's conditions must hold this long in a row [s; steady clock].
 HEALTHY_FOR_S = 1.0
 #: Longest wait for PX4's disarm after the land request [s; wall].
 LAND_WAIT_S = 90.0
@@ -86,18 +86,20 @@ def preflight_problems(g: GateInputs) -> list[str]:
 
 class Gate:
     """The pre-flight gate over time: passes once :func:`preflight_problems` stayed empty
-    for ``HEALTHY_FOR_S`` of wall time in a row."""
+    for ``HEALTHY_FOR_S`` of steady-clock time in a row."""
 
     def __init__(self, healthy_for_s: float = HEALTHY_FOR_S):
         self.healthy_for_s = float(healthy_for_s)
         self._since: float | None = None
         self.problems: list[str] = ["not checked yet"]
 
-    def update(self, inputs: GateInputs, wall: float) -> bool:
+    def update(self, inputs: GateInputs, t_steady: float) -> bool:
+        """One check at ``t_steady`` [s], the caller's steady clock (the orchestrator passes
+        ``time.monotonic()``, tests pass the times they choose)."""
         self.problems = preflight_problems(inputs)
         if self.problems:
             self._since = None
             return False
         if self._since is None:
-            self._since = wall
-        return wall - self._since >= self.healthy_for_s
+            self._since = t_steady
+        return t_steady - self._since >= self.healthy_for_s
