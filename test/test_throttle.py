@@ -67,3 +67,14 @@ def test_throttled_is_made_once_per_node():
     throttled(node).warn("x", 1.0)
     throttled(node).warn("x", 1.0)             # a second call site: logged too
     assert node.logger.lines == [("warn", "x"), ("warn", "x")]
+
+
+def test_every_severity_through_a_real_rclpy_logger():
+    """rclpy keys a logger's state by the calling line and refuses a second severity from
+    one line: each severity must call it from its own line (a shared emit line raised
+    "Logger severity cannot be changed between calls" in the node tests)."""
+    from rclpy.logging import get_logger
+
+    th = ThrottledLogger(get_logger("test_throttle"), Clock())
+    assert th.info("i", 0.0) and th.warn("w", 0.0) and th.error("e", 0.0)
+    assert th.warn("w again", 0.0) and th.info("i again", 0.0)

@@ -41,8 +41,9 @@ Parameters: :class:`core.flight.node_params.GuidanceParams` (node level: ``rate_
 ``frame_id``, ``autostart`` (once the UAV state has been fresh for ``autostart_steady_s``,
 the target estimator streams and ``guidance/arm`` and the reference have subscribers: a
 graph still starting stalls, and discovery between processes can take seconds), the live
-``stale_timeout_s`` and ``target_timeout_s``, ``sim_wait_ticks`` (on sim time, ticks to wait on a stale UAV state before
-FAILSAFE_DESCEND: the lockstep pacing), ``diagnostics_period_s``) and ``guidance.*``,
+``stale_timeout_s`` and ``target_timeout_s``, ``sim_wait_ticks`` (on sim time, ticks to
+wait on a stale UAV state before FAILSAFE_DESCEND: the lockstep pacing),
+``diagnostics_period_s``) and ``guidance.*``,
 the core's ``GuidanceConfig`` (read-only); units and ranges in ``docs/parameters.md``
 and ``config/guidance.yaml``.
 

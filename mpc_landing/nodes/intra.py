@@ -188,7 +188,7 @@ class IntraNode(Node):
         """The node clock [s] (sim time when ``use_sim_time``), as ``get_clock().now()``
         without building an ``rclpy.time.Time`` per call (0.5 instead of 3.2 us here; the
         flight nodes read it several times per sample)."""
-        return self._clock.handle.get_now().nanoseconds * 1e-9
+        return self.get_clock().handle.get_now().nanoseconds * 1e-9
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)

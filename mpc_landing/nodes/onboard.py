@@ -104,9 +104,14 @@ def share_tick(nodes, chain: bool = True) -> bool:
     ctl = next((n for n in nodes if isinstance(n, MpcController)), None)
     if est is None or guid is None:
         return False
-    same_clock = (est.get_parameter("use_sim_time").value
-                  == guid.get_parameter("use_sim_time").value)
-    if est.params["rate_hz"] != guid.params["rate_hz"] or not same_clock:
+    rate = guid.params["rate_hz"]
+
+    def in_step(node) -> bool:
+        """Same rate and same clock (sim time or not) as guidance."""
+        return (node.params["rate_hz"] == rate and node.get_parameter("use_sim_time").value
+                == guid.get_parameter("use_sim_time").value)
+
+    if not in_step(est):
         guid.get_logger().info("target_estimator and guidance keep their own timers (rates "
                                "or clocks differ)")
         return False
@@ -121,16 +126,12 @@ def share_tick(nodes, chain: bool = True) -> bool:
             throttled(est).error(f"estimator tick failed: {type(exc).__name__}: {exc}", 1.0)
         guid._on_timer()
 
-    rate = guid.params["rate_hz"]
     timer = guid.create_timer(1.0 / rate, tick)
     est.tick_timer = guid.tick_timer = timer
     # Chained only with in-process delivery: every node has this sample's state when the
     # controller steps (it subscribed last); through the middleware guidance's copy may
     # still be on its way.
-    chained = (chain and ctl is not None and ctl._event_trigger
-               and ctl.params["rate_hz"] == rate
-               and ctl.get_parameter("use_sim_time").value
-               == guid.get_parameter("use_sim_time").value)
+    chained = chain and ctl is not None and ctl._event_trigger and in_step(ctl)
     if chained:
         def on_state() -> None:
             if not timer.is_canceled():

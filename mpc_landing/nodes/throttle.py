@@ -37,6 +37,9 @@ class ThrottledLogger:
         self._last[key] = now
         return True
 
+    # Each severity calls the logger from its own line: rclpy keys a logger's state by the
+    # calling line and refuses a second severity from one line ("Logger severity cannot be
+    # changed between calls"), so one shared emitting line would break on the second kind.
     def info(self, message: str, period_s: float) -> bool:
         if self._ready(period_s):
             self._logger.info(message)
