@@ -119,12 +119,13 @@ def quat_from_rotmat(r: np.ndarray) -> np.ndarray:
 
 
 def rotate_z(v: np.ndarray, angle: float) -> np.ndarray:
-    """Rotate the x, y components of a vector by ``angle`` [rad] about z (z untouched)."""
+    """Rotate the x, y components of a vector by ``angle`` [rad] about z (z untouched); a
+    new float array (the arithmetic on Python floats: the controller calls it every step)."""
+    vals = np.asarray(v, dtype=float).tolist()
     c, s = math.cos(angle), math.sin(angle)
-    out = np.array(v, dtype=float, copy=True)
-    out[0] = c * v[0] - s * v[1]
-    out[1] = s * v[0] + c * v[1]
-    return out
+    x, y = vals[0], vals[1]
+    vals[0], vals[1] = c * x - s * y, s * x + c * y
+    return np.array(vals)
 
 
 def wrap_angle(a: float) -> float:

@@ -622,12 +622,7 @@ class PositionMPC:
         applied = np.array((thrust_n, phi, theta, u_psi))
         self._u_prev = applied
         self._history.append((t, applied))
-        if self.nd:
-            dx, dy, dz = d[:3].tolist()
-            c, sn = math.cos(yaw), math.sin(yaw)
-            d_map = np.array((c * dx - sn * dy, sn * dx + c * dy, dz))
-        else:
-            d_map = np.zeros(3)
+        d_map = frames.rotate_z(d[:3], yaw) if self.nd else np.zeros(3)
         cmd = MPCCommand(t=t, status=status, u=np.array((thrust_n, phi, theta, yaw)),
                          orientation=q, thrust=thrust, active_constraints=active,
                          iterations=iters, solve_time_s=solve_dt,
@@ -679,6 +674,8 @@ class WindowPredictor:
         z[:n, n + nu:] = m.bdc
         norm = float(np.abs(z).sum(axis=0).max())
         h = min(m.ts / 20.0, 0.05 / max(norm, 1e-9))
+        # On the 1e-5 s grid that LinearModel.discretize caches (and rounds) by.
+        h = max(math.floor(h * 1e5) / 1e5, 1e-5)
         nu_h = norm * h
         order, term = 1, nu_h
         while order < 20:
@@ -687,9 +684,9 @@ class WindowPredictor:
                 break
             order += 1
         k = int(math.ceil(self._max_tau / h)) + 2
-        from scipy.linalg import expm
-
-        step = expm(z * h)
+        # Phi(h) from the model's own exact ZOH: [[Ad, B, Bd], [0, I]].
+        step = np.eye(size)
+        step[:n] = np.hstack(m.discretize(h))
         table = np.empty((k, n, size))
         full = np.eye(size)
         for i in range(k):
