@@ -186,7 +186,7 @@ class IntraNode(Node):
 
     def now_s(self) -> float:
         """The node clock [s] (sim time when ``use_sim_time``), as ``get_clock().now()``
-        without building an ``rclpy.time.Time`` per call (0.5 instead of 3.2 us here; the
+        without building an ``rclpy.time.Time`` per call (0.6 instead of 2.2 us here, ``scripts/bench_micro.py``; the
         flight nodes read it several times per sample)."""
         return self.get_clock().handle.get_now().nanoseconds * 1e-9
 

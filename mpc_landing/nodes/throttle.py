@@ -2,9 +2,9 @@
 
 rclpy's ``logger.warn(..., throttle_duration_sec=P)`` identifies its call site with
 ``inspect`` on *every* call, also the ones its filter then suppresses: measured on this
-machine, 0.21 ms per suppressed call (``inspect.getframeinfo`` stats the source file). A node
-warning once per 20 ms step while it holds a failsafe spent about 1 % of a core on messages
-it did not print. :func:`throttled` keeps the same behaviour (the first message of a call
+machine, 160-183 us per suppressed call, 0.34-0.36 us here (``scripts/bench_micro.py``). A
+node warning once per 20 ms step while it holds a failsafe spent 0.8-0.9 % of a core on
+messages it did not print. :func:`throttled` keeps the same behaviour (the first message of a call
 site is logged, then at most one per period, on the steady clock) for the cost of one frame
 lookup and one dict access.
 """

@@ -297,7 +297,8 @@ class TargetEstimator:
         state ordered by derivative ([p(3), v(3), a(3)]): filterpy's
         ``Q_continuous_white_noise(order, dt, q, block_size=3, order_by_dim=False)``, written
         out (its polynomials in dt; ``test_estimator`` checks they agree) because the wall-clock
-        ticks give a new dt every tick and filterpy's builder costs 31 us a call here.
+        ticks give a new dt every tick: 3.3-3.5 us instead of filterpy's 19-22 us here
+        (``scripts/bench_micro.py``).
 
         The last (dt, Q) is kept: on a regular clock dt repeats.
         """

@@ -213,7 +213,8 @@ class Status(str, enum.Enum):
 @dataclass(slots=True)
 class MPCCommand:
     """One controller output (a plain slotted record: built once per step, a frozen
-    dataclass cost 4.4 us of the ~40 us step here; nothing downstream modifies it).
+    dataclass took 1.7-1.8 us to build, this 0.4-0.6, ``scripts/bench_micro.py``; nothing
+    downstream modifies it).
 
     u: [u N, phi rad, theta rad, psi rad] the paper's input, phi/theta in the heading frame,
     psi the yaw setpoint [rad; map]; orientation: (w, x, y, z) desired FLU -> map; thrust:

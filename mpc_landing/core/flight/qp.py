@@ -21,7 +21,7 @@ import numpy as np
 class QPResult(NamedTuple):
     """Outcome of one solve: ``z`` primal solution, ``success``, solver ``status`` text,
     ``iterations``, ``solve_time_s`` [s] (wall time of the solver call alone). A named
-    tuple: built once per control step, a third of a frozen dataclass's cost."""
+    tuple: built once per control step, 0.25 instead of 0.7 us (``scripts/bench_micro.py``)."""
 
     z: np.ndarray
     success: bool
