@@ -98,7 +98,8 @@ def share_tick(nodes, chain: bool = True) -> bool:
     added 1.7 ms to the setpoint latency, p50 1.5 -> 3.2 ms). The tick's timer is cancelled
     while states step and restarted by the controller's watchdog (before arming, and when
     the states stop, guidance ticks on it). Fewer wake-ups either way (``mpc-landing bench
-    plumbing``: a timer tick costs about as much as a message). True if shared."""
+    plumbing``: a timer tick costs 124-133 us of CPU here, a received message 335-376).
+    True if shared."""
     est = next((n for n in nodes if isinstance(n, TargetEstimatorNode)), None)
     guid = next((n for n in nodes if isinstance(n, GuidanceNode)), None)
     ctl = next((n for n in nodes if isinstance(n, MpcController)), None)

@@ -87,9 +87,9 @@ class ArrivalReader:
     """Waits on the link's socket in its own thread and wakes the executor when datagrams
     are in, at most once per ``min_interval_s``; the executor reads them (the session and
     the link stay single-threaded) and calls :meth:`drained`. Instead of a receive_rate_hz
-    timer: a timer tick costs about as much as a message here (``mpc-landing bench
-    plumbing``), and PX4 sends far fewer datagrams than 250 a second unless it streams
-    ATTITUDE and friends, which the bridge does not read."""
+    timer: a timer tick costs 124-133 us of CPU here (``mpc-landing bench plumbing``), and
+    the PX4-like peer sends about 22 datagrams a second (real PX4 streams ATTITUDE and
+    friends as well, which the bridge does not read; then the wakes reach the cap)."""
 
     def __init__(self, sock, wake_timer, min_interval_s: float):
         self._sock = sock
