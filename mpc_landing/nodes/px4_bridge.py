@@ -88,8 +88,9 @@ class ArrivalReader:
     are in, at most once per ``min_interval_s``; the executor reads them (the session and
     the link stay single-threaded) and calls :meth:`drained`. Instead of a receive_rate_hz
     timer: a timer tick costs 124-133 us of CPU here (``mpc-landing bench plumbing``), and
-    the PX4-like peer sends about 22 datagrams a second (real PX4 streams ATTITUDE and
-    friends as well, which the bridge does not read; then the wakes reach the cap)."""
+    the PX4-like peer streams 22 messages a second (its periods in px4_peer.py); real PX4
+    streams ATTITUDE and friends as well, which the bridge does not read, and then the
+    wakes reach the cap."""
 
     def __init__(self, sock, wake_timer, min_interval_s: float):
         self._sock = sock
