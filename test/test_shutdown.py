@@ -370,8 +370,12 @@ def test_ctrl_c_in_run_record_stops_every_node_with_0_and_keeps_the_bag(tmp_path
     lines = []
     reader = threading.Thread(target=lambda: lines.extend(p.stdout), daemon=True)
     reader.start()
-    _wait_for(lambda: any("-> PATROL" in ln for ln in lines) or p.poll() is not None,
-              "the flight", limit_s=150.0)
+    # In flight, and the recorder subscribed to guidance/mode (discovery between processes
+    # takes its time: a CI run once interrupted before the recorder had found the topic and
+    # its bag held no mode). Conditions on the logs, never a time.
+    _wait_for(lambda: (any("-> PATROL" in ln for ln in lines)
+                       and any("subscribed /guidance/mode" in ln for ln in lines))
+              or p.poll() is not None, "the flight", limit_s=150.0)
     p.send_signal(signal.SIGINT)
     p.wait(timeout=120)
     reader.join(timeout=10)
