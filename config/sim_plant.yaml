@@ -11,6 +11,9 @@
     mode: lockstep                  # lockstep (waits for each step's setpoint; deterministic, faster than real time) or realtime (steps on the wall clock); one of lockstep, realtime
     step_s: 0.02                    # [s] sim time per step = the control period (paper Ts = 0.02 s, 50 Hz); in [0.001, 1]
     watchdog_s: 0.2                 # [s, wall] lockstep: step anyway after this long without a setpoint (before arming nobody sends one); in [0.001, 10]
+    lockstep_followers: ["guidance/reference/pose", "target/pose"]  # lockstep: PoseStamped topics of the nodes on sim time that the plant waits for as well as for the setpoint (each stamped at its node's tick): a step is taken once each has a stamp at most follower_lag_steps steps (a slower node: its own period less a step) before the plant's time, so that no node falls behind on a busy machine; empty = the setpoint alone paces
+    follower_lag_steps: 1           # [-] lockstep: how many steps a follower's newest stamp may trail the plant's sim time; in [0, 100]
+    follower_timeout_s: 1.0         # [s, wall] lockstep: a follower whose stamps have not advanced for this long is not waited for (a stopped or dead node; the graph's failsafes then see its silence) until they advance again; in [0.01, 60]
     publish_clock: true             # publish /clock after every step (required in lockstep; false only with mode realtime)
     frame_id: map                   # world frame of the ground truth and of the attitude setpoints (REP-103, Z up)
     mocap_prefix: mocap             # mocap topics are <mocap_prefix>/uav/pose and <mocap_prefix>/platform/pose

@@ -163,6 +163,75 @@ def test_watchdog_paces_idle_lockstep_and_mocap_follows_sim_time(tmp_path):
             rig.close()
 
 
+def test_lockstep_waits_for_a_lagging_follower_and_gives_up_on_a_silent_one(tmp_path):
+    """A follower ("test/ref", as the guidance's reference): while it answers each /clock
+    the plant runs on setpoints alone; stopped, the plant stands (the wall clock stands
+    still, so only the follower can release it) and goes on the moment it publishes;
+    silent for follower_timeout_s of the plant's wall time, it is given up on (counted)."""
+    follow = {"on": True, "stamps": []}
+
+    def answer(rig, stamp):
+        hover_answer(rig, stamp)
+        if follow["on"]:
+            msg = PoseStamped()
+            msg.header.stamp = stamp
+            rig.pub_ref.publish(msg)
+            follow["stamps"].append(conv.stamp_to_ns(stamp))
+
+    params = _params(tmp_path, scenario=_hover_scenario(tmp_path),
+                     lockstep_followers=["test/ref"], follower_lag_steps=1,
+                     follower_timeout_s=1.0)
+    with private_context(params) as ctx:
+        rig = Rig(ctx, answer=answer)
+        rig.pub_ref = rig.helper.create_publisher(PoseStamped, "test/ref", pipeline_qos())
+        try:
+            node, pacer = rig.node, rig.node.pacer
+            wall = DrivenWall(node)
+            heard = lambda: pacer.newest("test/ref") is not None and len(follow["stamps"]) > 3  # noqa: E731,E501
+            for _ in range(20):
+                if spin_ready(rig.ex, until=heard) or heard():
+                    break
+                wall.t += pacer.watchdog_s * 1.05
+                wall.tick()
+            assert heard()
+            watchdog_steps = pacer.steps["watchdog"]
+            start = rig.sim_s()
+            spin_ready(rig.ex, until=lambda: rig.sim_s() >= start + 1.0)
+            assert rig.sim_s() == pytest.approx(start + 1.0)
+            # Stopped but not yet silent: the step from t to t + 1 needs a stamp >= t - 1 step
+            # (its lag), so the plant stands at most 2 steps past the last one, however long.
+            follow["on"] = False
+            spin_ready(rig.ex, until=lambda: pacer.waits["test/ref"] >= 1)
+            stood = rig.sim_s()
+            last = max(follow["stamps"]) * 1e-9
+            spin_ready(rig.ex)
+            assert pacer.waits["test/ref"] >= 1
+            assert rig.sim_s() == stood and stood == pytest.approx(last + 0.04)
+            # It publishes again: the waiting step goes at once, and the graph runs on.
+            follow["on"] = True
+            msg = PoseStamped()
+            msg.header.stamp = conv.ns_to_stamp(pacer.t_ns)
+            rig.pub_ref.publish(msg)
+            spin_ready(rig.ex, until=lambda: rig.sim_s() >= stood + 1.0)
+            assert rig.sim_s() == pytest.approx(stood + 1.0) and not pacer.given_up
+            # Silent: after follower_timeout_s of the plant's wall time it is given up on.
+            follow["on"] = False
+            spin_ready(rig.ex, until=lambda: pacer.waits["test/ref"] >= 2)
+            stood = rig.sim_s()
+            wall.t += 0.5
+            wall.tick()
+            assert rig.sim_s() == stood and not pacer.given_up
+            wall.t += 0.55
+            wall.tick()
+            assert pacer.given_up == {"test/ref": 1}
+            spin_ready(rig.ex, until=lambda: rig.sim_s() >= stood + 1.0)
+            assert rig.sim_s() == pytest.approx(stood + 1.0)
+            assert pacer.given_up == {"test/ref": 1}      # stays given up: no wait per step
+            assert pacer.steps["watchdog"] == watchdog_steps    # every step on a setpoint
+        finally:
+            rig.close()
+
+
 def test_lockstep_steps_once_per_setpoint_never_on_the_watchdog_and_hovers(tmp_path):
     with private_context(_params(tmp_path, scenario=_hover_scenario(tmp_path))) as ctx:
         rig = Rig(ctx, answer=hover_answer)
@@ -440,3 +509,116 @@ def test_pacer_steps_on_a_current_setpoint_or_the_watchdog():
     assert pacer.steps == {"watchdog": 1, "setpoint": 1}
     with pytest.raises(ValueError, match="step_ns"):
         LockstepPacer(0, 0.2)
+
+
+STEP = 20_000_000
+
+
+def _ready_pacer(**kw):
+    """A pacer with followers "ref" and "est" that has a current setpoint at t = 0."""
+    pacer = LockstepPacer(STEP, watchdog_s=0.2, followers=("ref", "est"), **kw)
+    pacer.start(0.0)
+    pacer.setpoint(0)
+    return pacer
+
+
+def test_pacer_waits_for_a_follower_behind_by_more_than_the_lag():
+    pacer = _ready_pacer(follower_lag_steps=1, follower_timeout_s=1.0)
+    # Never heard: not waited for (before the nodes start, or a follower not in this graph).
+    assert pacer.due(0.0) == "setpoint"
+    pacer.stepped("setpoint", 0.0)                                  # t = 1 step
+    pacer.setpoint(STEP)
+    # One stamp: its period is unknown, not waited for yet (it might tick at any rate).
+    pacer.follower("ref", -STEP, 0.0)
+    pacer.follower("est", -STEP, 0.0)
+    assert pacer.due(0.0) == "setpoint"
+    pacer.stepped("setpoint", 0.0)                                  # t = 2 steps
+    pacer.setpoint(2 * STEP)
+    pacer.follower("ref", 0, 0.0)
+    pacer.follower("est", 0, 0.0)
+    assert pacer.due(0.0) is None                                   # 2 steps behind
+    pacer.follower("ref", STEP, 0.0)
+    pacer.follower("est", STEP, 0.0)
+    assert pacer.due(0.01) == "setpoint"                            # both 1 step behind: ok
+    pacer.waits.clear()
+    pacer.stepped("setpoint", 0.01)                                 # t = 3 steps
+    pacer.setpoint(3 * STEP)
+    pacer.follower("ref", 0, 0.0)
+    pacer.follower("est", 0, 0.0)
+    # Both 2 steps behind: the step waits, however long the watchdog has been due.
+    assert pacer.due(0.5) is None
+    assert pacer.waits == {"ref": 1, "est": 1}
+    pacer.follower("ref", 2 * STEP, 0.6)
+    assert pacer.due(0.6) is None                                   # est still behind
+    pacer.follower("est", 3 * STEP, 0.7)
+    assert pacer.due(0.7) == "setpoint"
+    assert pacer.waits == {"ref": 1, "est": 1} and not pacer.given_up   # one wait per step
+    pacer.stepped("setpoint", 0.7)
+    pacer.setpoint(4 * STEP)
+    # A repeated (or older) stamp is no progress.
+    pacer.follower("ref", 2 * STEP, 0.71)
+    pacer.follower("ref", STEP, 0.71)
+    assert pacer.due(0.72) is None and pacer.newest("ref") == 2 * STEP
+
+
+def test_pacer_gives_up_on_a_silent_follower_until_it_advances():
+    pacer = _ready_pacer(follower_lag_steps=0, follower_timeout_s=1.0)
+    for name in ("ref", "est"):
+        pacer.follower(name, -STEP, 0.0)
+        pacer.follower(name, 0, 0.0)
+    pacer.stepped("setpoint", 5.0)     # the plant itself stood still for 5 s before this step
+    pacer.setpoint(STEP)
+    pacer.follower("est", STEP, 5.1)
+    # "ref" last advanced 5 s ago, but the wait only began now: it gets its full second.
+    assert pacer.due(5.2) is None
+    assert pacer.due(6.1) is None
+    assert pacer.due(6.25) == "setpoint"
+    assert pacer.given_up == {"ref": 1}
+    pacer.stepped("setpoint", 6.25)
+    # Given up: the next steps do not wait for it (each would cost a second otherwise).
+    pacer.setpoint(2 * STEP)
+    pacer.follower("est", 2 * STEP, 6.26)
+    assert pacer.due(6.26) == "setpoint"
+    pacer.stepped("setpoint", 6.26)
+    # It advances again (still behind): waited for again, and given up again only after a
+    # second without progress.
+    pacer.follower("ref", STEP, 6.3)
+    pacer.setpoint(3 * STEP)
+    pacer.follower("est", 3 * STEP, 6.3)
+    assert pacer.due(6.3) is None
+    pacer.follower("ref", 3 * STEP, 6.4)
+    assert pacer.due(6.4) == "setpoint" and pacer.given_up == {"ref": 1}
+
+
+def test_pacer_allows_a_slower_follower_its_own_period():
+    """A follower at 10 Hz (5 steps) with a lag of 1 step: between its ticks it trails by
+    up to 5 steps and is not waited for (it could not tick before the plant steps)."""
+    pacer = LockstepPacer(STEP, watchdog_s=0.2, followers=("slow",), follower_lag_steps=1)
+    pacer.start(0.0)
+    pacer.follower("slow", -5 * STEP, 0.0)
+    wall = 0.0
+    for k in range(30):
+        if k % 5 == 0:
+            pacer.follower("slow", k * STEP, wall)
+        pacer.setpoint(k * STEP)
+        assert pacer.due(wall) == "setpoint", k
+        pacer.stepped("setpoint", wall)
+        wall += 0.001
+    assert not pacer.waits
+    # Without its tick at 30 steps it is waited for.
+    pacer.setpoint(31 * STEP)
+    pacer.stepped("setpoint", wall)
+    pacer.setpoint(32 * STEP)
+    assert pacer.due(wall) is None and pacer.waits == {"slow": 1}
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"follower_lag_steps": -1}, "follower_lag_steps"),
+    ({"follower_timeout_s": 0.0}, "follower_timeout_s"),
+    ({"followers": ("a", "a")}, "repeated"),
+])
+def test_pacer_refuses_bad_follower_settings(kw, match):
+    with pytest.raises(ValueError, match=match):
+        LockstepPacer(STEP, 0.2, **kw)
+    with pytest.raises(KeyError, match="not one of"):
+        LockstepPacer(STEP, 0.2, followers=("a",)).follower("b", 0, 0.0)

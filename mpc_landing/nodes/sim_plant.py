@@ -28,6 +28,8 @@ Topics (names relative, so a namespace holds a whole vehicle; ``/clock`` is glob
 - sub ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> ``frame_id``) and
   ``mpc/thrust_setpoint`` (Vector3Stamped, ``z`` = collective thrust 0..1).
 - sub ``guidance/arm`` (std_msgs/Bool, latched): motors on / off, through the link delay.
+- sub each of ``lockstep_followers`` (PoseStamped; lockstep only; by default
+  ``guidance/reference/pose`` and ``target/pose``): only their stamps are read, see below.
 
 The ``sim/`` topics are for evaluation only; no control node may read them. All stamps are
 sim time (plus the wall-clock start time when ``publish_clock`` is false, see below).
@@ -51,6 +53,16 @@ Timing modes (``mode``)
   to the new time and the controller answers with the setpoint stamped t_{k+1}. Nothing
   blocks, so it runs with every node in one executor and across processes; with a
   responsive graph it is deterministic and faster than real time.
+  The setpoint alone would let the other nodes fall behind: on a busy machine the guidance
+  of a CI run trailed the plant by over a second of wall time, its timer on sim time skipped
+  ticks, the controller held for want of a reference and the take-off timed out. So the
+  step also waits for the ``lockstep_followers``: each must have published a stamp no more
+  than ``follower_lag_steps`` steps (a slower node: its shortest stamp interval less a
+  step) before t_k; their message's arrival takes the waiting step at once. A follower is
+  waited for from its second stamp on (its period known); one whose stamps did not
+  advance for ``follower_timeout_s`` of wall time (a stopped or dead node, or the guidance
+  after landing) is given up on, logged and counted in the diagnostics,
+  until its stamps advance again, so that the graph's failsafes see its silence.
 - ``realtime``: a steady-clock timer every ``step_s`` steps the plant, as hardware would;
   setpoints are applied whenever they arrive. A step that runs late makes sim time fall
   behind (the real-time factor is in the diagnostics).
@@ -91,7 +103,8 @@ start plus sim time, so nodes not on sim time can use them.
 Parameters (:class:`core.sim.sim_plant_params.SimPlantParams`, shipped values in
 ``config/sim_plant.yaml``, units and ranges in ``docs/parameters.md``; all read-only):
 ``scenario`` (name or YAML path), ``seed`` (-1 = the scenario's), ``mode`` (lockstep |
-realtime), ``step_s``, ``watchdog_s``, ``publish_clock``, ``frame_id``, ``mocap_prefix``,
+realtime), ``step_s``, ``watchdog_s``, ``lockstep_followers``, ``follower_lag_steps``,
+``follower_timeout_s``, ``publish_clock``, ``frame_id``, ``mocap_prefix``,
 ``mocap_frame_id``, ``truth_rate_hz``, ``max_setpoint_age_s``, ``diagnostics_period_s``,
 ``link`` (topics | mavlink), ``mavlink_listen_port``, ``mavlink_send_port``. A bad value
 refuses to start the node with a message naming it (exit code 2).
@@ -100,6 +113,7 @@ refuses to start the node with a message naming it (exit code 2).
 from __future__ import annotations
 
 import collections
+import functools
 import math
 
 from geometry_msgs.msg import (
@@ -180,7 +194,10 @@ class SimPlant(Node):
         self.frame_id = p["frame_id"]
         self.mocap_frame_id = p["mocap_frame_id"]
         self.step_ns = _ns(p["step_s"])
-        self.pacer = LockstepPacer(self.step_ns, p["watchdog_s"])
+        followers = tuple(p["lockstep_followers"]) if self.mode == "lockstep" else ()
+        self.pacer = LockstepPacer(self.step_ns, p["watchdog_s"], followers,
+                                   p["follower_lag_steps"], p["follower_timeout_s"])
+        self._given_up_logged: collections.Counter = collections.Counter()
         self.pairer = SetpointPairer()
         self.counts: collections.Counter = collections.Counter()
         self.rejected: collections.Counter = collections.Counter()
@@ -237,6 +254,13 @@ class SimPlant(Node):
             self._autoland = AutoLand()
             self._events_logged = 0
 
+        for topic in followers:
+            try:
+                self.create_subscription(PoseStamped, topic,
+                                         functools.partial(self._on_follower, topic), qos)
+            except InvalidTopicNameException:
+                raise StartupError(f"parameter 'lockstep_followers': {topic!r} is not a valid "
+                                   f"topic name") from None
         if self.mode == "lockstep":
             # Only the watchdog needs polling (a complete setpoint steps at once); a tenth
             # of the watchdog keeps its error under 10 % without a busy 1 kHz timer.
@@ -322,6 +346,12 @@ class SimPlant(Node):
             self.pacer.setpoint(stamp_ns - self._t0_ns)
             self._on_tick()
 
+    def _on_follower(self, topic: str, msg: PoseStamped) -> None:
+        """A follower's message: the step it held back may go now."""
+        self.pacer.follower(topic, conv.stamp_to_ns(msg.header.stamp) - self._t0_ns,
+                            self._wall())
+        self._on_tick()
+
     def _apply(self, sim_ns: int, att: QuaternionStamped, thr: Vector3Stamped) -> str:
         """Hand a complete pair to the simulator's link; '' or the reason it was refused."""
         if att.header.frame_id != self.frame_id:
@@ -360,6 +390,15 @@ class SimPlant(Node):
             self._step("autopilot")
             return
         reason = self.pacer.due(self._wall())
+        for topic, n in self.pacer.given_up.items():
+            if n > self._given_up_logged[topic]:
+                self._given_up_logged[topic] = n
+                # INFO: at the end of a mission the guidance stops its reference for good.
+                self.get_logger().info(
+                    f"lockstep: {topic} has not advanced for {self.pacer.follower_timeout_s} s "
+                    f"of wall time (newest stamp {self.pacer.newest(topic) * 1e-9:.3f} s, "
+                    f"plant at {self.pacer.t_ns * 1e-9:.3f} s): stepping without it until "
+                    f"it does")
         if reason is not None:
             self._step(reason)
 
@@ -509,6 +548,8 @@ class SimPlant(Node):
             "armed": truth.armed,
             "touchdowns": len(truth.touchdowns),
             **{f"steps.{k}": v for k, v in sorted(self.pacer.steps.items())},
+            **{f"follower_waits.{k}": v for k, v in sorted(self.pacer.waits.items())},
+            **{f"follower_given_up.{k}": v for k, v in sorted(self.pacer.given_up.items())},
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"rejected.{k}": v for k, v in sorted(self.rejected.items())},
             **{f"half_discarded.{k}": v for k, v in sorted(self.pairer.discarded.items())},

@@ -30,6 +30,20 @@ class SimPlantParams:
                           "0.02 s, 50 Hz)", "[0.001, 1]")
     watchdog_s: float = param(0.2, "s, wall", "lockstep: step anyway after this long without "
                               "a setpoint (before arming nobody sends one)", "[0.001, 10]")
+    lockstep_followers: tuple[str, ...] = param(
+        ("guidance/reference/pose", "target/pose"), "", "lockstep: PoseStamped topics of the "
+        "nodes on sim time that the plant waits for as well as for the setpoint (each stamped "
+        "at its node's tick): a step is taken once each has a stamp at most "
+        "follower_lag_steps steps (a slower node: its own period less a step) before the "
+        "plant's time, so that no node falls behind on a busy machine; empty = the setpoint "
+        "alone paces")
+    follower_lag_steps: int = param(1, "-", "lockstep: how many steps a follower's newest "
+                                    "stamp may trail the plant's sim time", "[0, 100]")
+    follower_timeout_s: float = param(1.0, "s, wall", "lockstep: a follower whose stamps "
+                                      "have not advanced for this long is not waited for "
+                                      "(a stopped or dead node; the graph's failsafes then "
+                                      "see its silence) until they advance again",
+                                      "[0.01, 60]")
     publish_clock: bool = param(True, "", "publish /clock after every step (required in "
                                 "lockstep; false only with mode realtime)")
     frame_id: str = param("map", "", "world frame of the ground truth and of the attitude "
@@ -60,5 +74,8 @@ class SimPlantParams:
             raise ConfigError("publish_clock: lockstep needs /clock (the other nodes stamp "
                               "their setpoints with it); false is allowed with mode realtime "
                               "only")
+        if len(set(self.lockstep_followers)) != len(self.lockstep_followers):
+            raise ConfigError(f"lockstep_followers: a topic is listed twice in "
+                              f"{list(self.lockstep_followers)}")
         if self.link == "mavlink" and self.mavlink_listen_port == self.mavlink_send_port:
             raise ConfigError("mavlink_send_port: must differ from mavlink_listen_port")
