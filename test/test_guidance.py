@@ -1287,3 +1287,169 @@ def test_touchdown_gate_patience_counts_only_the_time_held():
     w.run_until(lambda w: not w.out.reason.startswith("holding"), t_max=w.t + 10.0)
     assert w.g._td_held_s == pytest.approx(2.0 * (0.054 / 0.03 - 1.0), abs=0.05)
     w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
+
+
+# --- the final touch: gentle flare, ramped push, the hold's feed-forward, flare lead ----------
+
+class AccelWorld(World):
+    """The estimate carries the pad's acceleration ``pad_accel(t)`` (World reports zero)."""
+
+    def __init__(self, *a, pad_accel=None, **kw):
+        self.pad_accel = pad_accel
+        super().__init__(*a, **kw)
+
+    def estimate(self):
+        est = super().estimate()
+        if est.detected and self.pad_accel is not None:
+            est = TargetEstimate(est.t, est.position, est.velocity, self.pad_accel(self.t),
+                                 True, 0.0)
+        return est
+
+
+def circle_pad(speed, radius, z=0.2):
+    """A pad on a circle about the origin at ``speed`` [m/s]: (pose, velocity), accel."""
+    w = speed / radius
+
+    def pad(t):
+        c, s = math.cos(w * t), math.sin(w * t)
+        return np.array([radius * c, radius * s, z]), np.array([-speed * s, speed * c, 0.0])
+
+    def accel(t):
+        return -w * w * pad(t)[0] * np.array([1.0, 1.0, 0.0])
+    return pad, accel
+
+
+def _flare_profile(w):
+    """(gear height the tick judged, the reference's vertical speed relative to the pad) for
+    every "flare" tick of the landing, up to the land detector's contact stage."""
+    rows = []
+    t_max = w.t + 30.0
+    while w.g.mode == Mode.LANDING and w.g._land.stage < LandStage.GROUND_CONTACT:
+        assert w.t < t_max, f"no contact by t = {w.t:.2f} s: {w.out.reason}"
+        h = gear_height(w)
+        _, pv = w.pad(w.t)
+        out = w.step()
+        if out.reason == "flare":
+            rows.append((h, float(out.reference.velocity[2] - pv[2])))
+    return rows
+
+
+@pytest.mark.parametrize("kind, gentle", [
+    ("slow line 0.3 m/s", True),
+    ("fast circle 0.8 m/s, r 2 m", False),      # faster than gentle_pad_speed 0.55
+    ("slow circle 0.5 m/s, r 0.35 m", False),   # 0.71 m/s^2 > gentle_pad_accel 0.6
+    ("slow circle 0.5 m/s, r 2 m", True),       # 0.125 m/s^2
+])
+def test_gentle_flare_below_gentle_height_over_a_slow_smooth_platform_only(kind, gentle):
+    # The flare alone, never held; this World lands 2.6 s after TRACKING began.
+    c = GuidanceConfig(touchdown_gate_height=0.0, gentle_window=1.0)
+    if kind.startswith("slow line"):
+        w = AccelWorld(c, pad=moving_pad((0.3, 0.0, 0.0)))
+    else:
+        pad, accel = circle_pad(0.8 if kind.startswith("fast") else 0.5,
+                                0.35 if "0.35" in kind else 2.0)
+        w = AccelWorld(c, pad=pad, pad_accel=accel)
+    w.run_until(in_mode(Mode.LANDING))
+    rows = _flare_profile(w)
+    high = [vz for h, vz in rows if c.gentle_height + 0.005 < h < c.flare_height - 0.005]
+    low = [vz for h, vz in rows if 0.0 < h < c.gentle_height - 0.005]
+    assert len(high) > 20 and len(low) > 5
+    assert high == pytest.approx([-c.flare_speed] * len(high))
+    want = c.gentle_flare_speed if gentle else c.flare_speed
+    assert low == pytest.approx([-want] * len(low))
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 20.0)
+
+
+def test_gentle_flare_needs_the_platform_gentle_for_its_window():
+    """Gentle for less than its window (TRACKING to the last 10 cm, 2.6 s here): not yet."""
+    c = GuidanceConfig(touchdown_gate_height=0.0, gentle_window=3.0)
+    w = AccelWorld(c, pad=moving_pad((0.3, 0.0, 0.0)))
+    w.run_until(in_mode(Mode.LANDING))
+    low = [vz for h, vz in _flare_profile(w) if 0.0 < h < c.gentle_height - 0.005]
+    assert low and low == pytest.approx([-c.flare_speed] * len(low))
+
+
+@pytest.mark.parametrize("rate, window, ramped", [
+    (0.15, 0.5, True),       # a gentle platform (0.3 m/s, straight, gentle for 0.5 s)
+    (0.0, 0.5, False),       # no ramp configured: at once
+    (0.15, 30.0, False),     # not gentle (long enough): at once, the turning pads' rule
+])
+def test_contact_ramps_the_push_over_a_gentle_platform_only(rate, window, ramped):
+    c = GuidanceConfig(touchdown_push_rate=rate, gentle_window=window)
+    w = landing_world(c)
+    w.run_until(lambda w: w.g._land.stage >= LandStage.GROUND_CONTACT, t_max=w.t + 20.0)
+    pp, _ = w.pad(w.t)
+    top = pp[2] + c.gear_height            # the gear on the pad
+    zs = []
+    while w.g.mode == Mode.LANDING:
+        zs.append(float(w.step().reference.position[2]))
+    zs = np.array(zs)
+    # The World holds the UAV on the pad: the command goes down from there, never below the
+    # push depth (the ramp need not reach it: LANDED comes once the thrust is low).
+    assert zs.min() >= top - c.touchdown_push - 1e-9
+    if ramped:
+        steps = -np.diff(zs)
+        assert steps.max() == pytest.approx(rate * DT, rel=1e-6)
+        # From the command or the UAV's height, whichever is lower (the flare's command
+        # runs up to flare_lead below the UAV): no step. zs[0] is the second tick in
+        # contact (run_until's last step was the first).
+        assert zs[0] >= top - c.flare_lead - 2 * rate * DT - 1e-9
+    else:
+        assert zs[0] == pytest.approx(top - c.touchdown_push)
+    assert w.g.mode == Mode.LANDED
+
+
+@pytest.mark.parametrize("gentle", [True, False])
+def test_touchdown_hold_feeds_forward_the_commands_own_rate_over_a_gentle_platform(gentle):
+    """Holding at the touchdown gate over a gentle platform: the reference's vertical speed
+    is what the height command does this tick (a millimetre's correction is no 0.5 m/s
+    climb). Otherwise the full climb speed while the command rises (the turning pads'
+    tuning)."""
+    c = GuidanceConfig(touchdown_gate_patience=0.0, gentle_window=0.0,
+                       gentle_flare_speed=0.08 if gentle else 0.0)
+    w = gate_world(c)
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    rows = []
+    for _ in range(100):
+        h_before = w.g._h_cmd
+        out = w.step()
+        assert out.reason.startswith("holding")
+        rows.append((out.reference.velocity[2], (w.g._h_cmd - h_before) / DT))
+    vz, dh = np.array(rows).T
+    if gentle:
+        np.testing.assert_allclose(vz, dh, atol=1e-9)
+        assert np.all(vz <= c.vz_track + 1e-9) and np.all(vz >= -c.flare_speed - 1e-9)
+        assert abs(vz[-1]) < 1e-9 and abs(dh[-1]) < 1e-9     # steady at its height
+    else:
+        # Only the full speeds, also for a step of under a millimetre: the chatter that
+        # bounced the UAV (here +0.5 / -0.3 m/s on alternate ticks).
+        assert set(np.round(vz, 9).tolist()) <= {0.0, c.vz_track, -c.flare_speed}
+        assert ((np.abs(dh) * DT < 1e-3) & (np.abs(vz) > 0.1)).sum() > 10
+
+
+@pytest.mark.parametrize("gentle", [True, False])
+def test_flare_command_runs_at_most_flare_lead_below_the_uav_over_a_gentle_platform(gentle):
+    c = GuidanceConfig(touchdown_gate_height=0.0, gentle_window=0.0,
+                       gentle_flare_speed=0.08 if gentle else 0.0)
+    w = landing_world(c, pad=moving_pad((0.0, 0.0, 0.0)))
+    w.run_until(lambda w: w.out.reason == "flare")
+    w.follow = False            # the UAV stops above the pad (it lags its command)
+    leads = []
+    for _ in range(100):
+        out = w.step()
+        assert out.reason == "flare"
+        leads.append(w.p[2] - out.reference.position[2])
+        assert out.reference.velocity[2] == pytest.approx(-c.flare_speed)
+    assert max(leads) == pytest.approx(c.flare_lead if gentle else c.descent_lead)
+
+
+@pytest.mark.parametrize("changes, key", [
+    ({"flare_lead": 0.5, "descent_lead": 0.3}, "flare_lead"),
+    ({"gentle_flare_speed": 0.2, "flare_speed": 0.15}, "gentle_flare_speed"),
+    ({"gentle_height": 0.0}, "gentle_height"),
+    ({"touchdown_push_rate": -0.1}, "touchdown_push_rate"),
+])
+def test_final_touch_settings_are_validated_by_name(changes, key):
+    with pytest.raises(ConfigError, match=key):
+        GuidanceConfig(**changes)

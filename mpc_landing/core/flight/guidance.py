@@ -283,6 +283,8 @@ class Guidance:
         self._td_held_s = 0.0
         self._td_judged_t: float | None = None
         self._td_holding = False    # the touchdown gate's last verdict was: hold
+        # Since when the platform has been gentle (slow, smooth: the gentle flare), or None.
+        self._pad_slow_since: float | None = None
         # land detectors: known surface (pad, floor) and unknown height
         self._land = LandDetector(c.touchdown_ticks, c.maybe_landed_time, c.landed_time)
         self._land_unknown = LandDetector(c.touchdown_ticks, c.unknown_surface_time,
@@ -592,6 +594,7 @@ class Guidance:
             self._enter_patrol(t, p)
         elif to == Mode.TRACKING:
             self._settle_since = None
+            self._pad_slow_since = None
             self._z_cmd = self._current_z_cmd(p)
         elif to == Mode.LANDING:
             tgt = self._last_good
@@ -944,6 +947,7 @@ class Guidance:
                                  f"measurement)", p)
                 return self._last_ref, "target lost"
         tp, tv, ta = self._target_now(t, target)
+        self._note_pad_speed(t, tv, ta)
         z_ref, vz_ref = self._climb(dt)
         ref = Reference(t, np.array([tp[0], tp[1], z_ref]), np.array([tv[0], tv[1], vz_ref]),
                         np.array([ta[0], ta[1], 0.0]))
@@ -994,6 +998,40 @@ class Guidance:
                     f"{c.hacc_rad * k:.2f} m")
         return ""
 
+    def _feedforward(self, dh: float, dt: float, full: float) -> float:
+        """The vertical feed-forward [m/s] of a height command that moved by ``dh`` [m] this
+        tick: over a gentle platform its rate; else ``full`` (the climb or descent speed,
+        whatever the step: bouncier, but what the turning platforms were tuned with)."""
+        if not self._gentle():
+            return full
+        return dh / dt if dt > 0.0 else 0.0
+
+    def _note_pad_speed(self, t: float, tv, ta) -> None:
+        """Since when the platform has been slower than gentle_pad_speed and accelerating
+        less than gentle_pad_accel (or None)."""
+        c = self.cfg
+        if (math.hypot(float(tv[0]), float(tv[1])) < c.gentle_pad_speed
+                and math.hypot(float(ta[0]), float(ta[1])) < c.gentle_pad_accel):
+            if self._pad_slow_since is None:
+                self._pad_slow_since = t
+        else:
+            self._pad_slow_since = None
+
+    def _gentle(self) -> bool:
+        """The gentle touchdown is on (gentle_flare_speed > 0) and the platform has been
+        gentle (slow, smooth) for gentle_window."""
+        c = self.cfg
+        return (c.gentle_flare_speed > 0.0 and self._pad_slow_since is not None
+                and self._t is not None and self._t - self._pad_slow_since >= c.gentle_window)
+
+    def _flare_speed(self, h_uav: float) -> float:
+        """The flare's speed at gear height ``h_uav`` [m]: flare_speed, or below
+        gentle_height over a gentle platform gentle_flare_speed."""
+        c = self.cfg
+        if h_uav < c.gentle_height and self._gentle():
+            return c.gentle_flare_speed
+        return c.flare_speed
+
     def _touchdown_gate(self, p, v, tp, tv, ta, h_uav: float) -> str:
         """'' if the final descent may go on, else why not (and the gate's state updated).
 
@@ -1029,7 +1067,7 @@ class Guidance:
             k *= 1.0 + self._td_held_s / c.touchdown_gate_patience
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
-        t_c = max(h_uav, 0.0) / c.flare_speed
+        t_c = max(h_uav, 0.0) / self._flare_speed(h_uav)
         e_pred = math.hypot(ex + rvx * t_c - 0.5 * float(ta[0]) * t_c * t_c,
                             ey + rvy * t_c - 0.5 * float(ta[1]) * t_c * t_c)
         vrel = math.hypot(rvx, rvy)
@@ -1047,6 +1085,7 @@ class Guidance:
         c = self.cfg
         tp, tv, ta = self._target_now(t, target)
         h_uav = float(p[2] - tp[2] - c.gear_height)  # gear above the pad top [m]
+        self._note_pad_speed(t, tv, ta)
         on_prediction = False
         out_of_view = False        # lost, and not in the final approach: wait, climb
         if self._lost:
@@ -1080,9 +1119,14 @@ class Guidance:
         if stage is LandStage.LANDED:
             self._switch(t, Mode.LANDED, f"touchdown on the {surface}: {detail}", p)
             return self._hold_here(t, p), "motors off"
-        if self._land.stage >= LandStage.GROUND_CONTACT:
+        pressing = self._land.stage >= LandStage.GROUND_CONTACT
+        if pressing:
             # In contact: press the gear onto the pad so the thrust comes down.
-            self._h_cmd = -c.touchdown_push
+            if c.touchdown_push_rate > 0.0 and self._gentle():
+                self._h_cmd = max(-c.touchdown_push,
+                                  min(self._h_cmd, h_uav) - c.touchdown_push_rate * dt)
+            else:
+                self._h_cmd = -c.touchdown_push
 
         why_not = self._gate(p, v, tp, tv, ta)
         if out_of_view:
@@ -1112,8 +1156,9 @@ class Guidance:
             # until the gate opens again (other closures hold the height reached).
             h_track = c.z_track - float(tp[2]) - c.gear_height
             if self._h_cmd < h_track:
-                self._h_cmd = min(h_track, self._h_cmd + c.vz_track * dt)
-                vz_ref += c.vz_track
+                new = min(h_track, self._h_cmd + c.vz_track * dt)
+                vz_ref += self._feedforward(new - self._h_cmd, dt, c.vz_track)
+                self._h_cmd = new
                 climbing = True
         elif (not self._gate_open and c.gate_climb_after > 0.0
               and (h_uav >= c.final_approach_height or self._may_back_up(h_uav))):
@@ -1126,8 +1171,9 @@ class Guidance:
             h_view = min(self._view_height(err) - c.gear_height,
                          c.z_track - float(tp[2]) - c.gear_height)
             if self._h_cmd < h_view:
-                self._h_cmd = min(h_view, self._h_cmd + c.vz_track * dt)
-                vz_ref += c.vz_track
+                new = min(h_view, self._h_cmd + c.vz_track * dt)
+                vz_ref += self._feedforward(new - self._h_cmd, dt, c.vz_track)
+                self._h_cmd = new
                 climbing = True
         td_wait = ""
         if self._gate_open and self._land.stage < LandStage.GROUND_CONTACT:
@@ -1144,24 +1190,32 @@ class Guidance:
             h_gate = max(c.touchdown_gate_height,
                          min(self._view_height(err) - c.gear_height,
                              c.touchdown_gate_height + c.descent_lead - 0.02))
+            # The command's own rate as the feed-forward (a centimetre's correction is no
+            # 0.5 m/s climb); a climb starts from the UAV's height, not from below it.
             if self._h_cmd < h_gate:
-                self._h_cmd = min(h_gate, max(self._h_cmd, h_uav) + c.vz_track * dt)
-                vz_ref += c.vz_track
+                base = max(self._h_cmd, h_uav)
+                new = min(h_gate, base + c.vz_track * dt)
+                vz_ref += self._feedforward(max(new - base, 0.0), dt, c.vz_track)
+                self._h_cmd = new
             elif self._h_cmd > h_gate:
-                self._h_cmd = max(h_gate, self._h_cmd - c.flare_speed * dt)
-                vz_ref -= c.flare_speed
+                new = max(h_gate, self._h_cmd - self._flare_speed(h_uav) * dt)
+                vz_ref += self._feedforward(new - self._h_cmd, dt, -self._flare_speed(h_uav))
+                self._h_cmd = new
             status = f"holding at {h_uav:.2f} m above the pad: {td_wait}"
         elif self._gate_open:
-            speed = c.flare_speed if h_uav < c.flare_height else c.descent_speed
+            speed = self._flare_speed(h_uav) if h_uav < c.flare_height else c.descent_speed
             if self._h_cmd > -c.touchdown_push:
                 vz_ref -= speed
             # Ramp the height command down, never below the push depth, and never more
             # than descent_lead below the UAV (anti-windup when the vehicle lags); above the
             # touchdown gate never below its height until the gate has judged.
-            lower = max(-c.touchdown_push, h_uav - c.descent_lead)
+            lead = (c.flare_lead if h_uav < c.flare_height and self._gentle()
+                    else c.descent_lead)
+            lower = max(-c.touchdown_push, h_uav - lead)
             if c.touchdown_gate_height > 0.0 and not self._td_open:
                 lower = max(lower, min(c.touchdown_gate_height, self._h_cmd))
-            self._h_cmd = max(self._h_cmd - speed * dt, min(self._h_cmd, lower))
+            if not pressing:
+                self._h_cmd = max(self._h_cmd - speed * dt, min(self._h_cmd, lower))
             status = "flare" if h_uav < c.flare_height else "descending"
         elif why_not:
             status = (f"{'climbing to wait' if climbing else 'waiting'} at {h_uav:.2f} m: "

@@ -140,6 +140,41 @@ class GuidanceConfig:
                                            "[0, 60]")
     descent_lead: float = param(0.3, "m", "how far the height command may run ahead of the UAV "
                                 "[anti-windup choice]", "(0, 2]")
+    # --- the gentle touchdown: over a platform slower than gentle_pad_speed and
+    # accelerating less than gentle_pad_accel for gentle_window (estimated), the last
+    # gentle_height of the flare at gentle_flare_speed, the height command at most
+    # flare_lead below the UAV, the push ramped at touchdown_push_rate, and the holds'
+    # feed-forward the command's own rate. Elsewhere the turning and braking platforms'
+    # tuning: with all of it everywhere twisty_random waited out its time limit 4 times
+    # in 91 (1 without).
+    gentle_flare_speed: float = param(0.08, "m/s", "gentle touchdown: the speed of the last "
+                                      "gentle_height of the flare, at most flare_speed; 0 = "
+                                      "no gentle touchdown [choice: the touchdown goal over "
+                                      "platforms <= 0.5 m/s is 0.15 m/s relative]", "[0, 1.5]")
+    gentle_height: float = param(0.10, "m", "gentle touchdown: gear height above the pad "
+                                 "below which gentle_flare_speed applies [choice: the whole "
+                                 "0.4 m flare cost 4-8 s a landing]", "(0, 3]")
+    gentle_pad_speed: float = param(0.55, "m/s", "gentle touchdown: platform speed "
+                                    "(estimated) under which the platform is gentle "
+                                    "[choice]", "(0, 5]")
+    gentle_pad_accel: float = param(0.6, "m/s^2", "gentle touchdown: platform acceleration "
+                                    "(estimated) under which the platform is gentle [choice: "
+                                    "a slow pad turning hard is not]", "(0, 10]")
+    gentle_window: float = param(3.0, "s", "gentle touchdown: how long the platform must "
+                                 "have been gentle, in TRACKING and LANDING [choice: a "
+                                 "stop-and-go robot that paused is not]", "[0, 30]")
+    flare_lead: float = param(0.03, "m", "gentle touchdown: below flare_height, how far the "
+                              "height command may run ahead of the UAV, at most descent_lead "
+                              "(elsewhere descent_lead): the controller closes a height error "
+                              "by descending faster than the flare [choice: 0.3 m let a UAV "
+                              "that bounced up after the touchdown gate's hold touch down at "
+                              "0.24 m/s under a 0.15 m/s flare]", "(0, 2]")
+    touchdown_push_rate: float = param(0.15, "m/s", "gentle touchdown: in ground contact (the "
+                                       "land detector's first stage, from touchdown_height "
+                                       "above the pad) the height command goes down from the "
+                                       "UAV's height to -touchdown_push at this rate "
+                                       "(elsewhere at once); 0 = at once [choice: at once made "
+                                       "the last 2 cm a 27 cm step]", "[0, 5]")
     final_approach_height: float = param(0.3, "m", "height above the pad below which a brief "
                                          "loss does not abort [PX4 PLD_FAPPR_ALT = 0.1, raised: "
                                          "the camera cone's footprint under 0.3 m is smaller "
@@ -267,3 +302,5 @@ class GuidanceConfig:
         check_range("search_radial_speed", self.search_radial_speed, 0.0,
                     self.reference_speed_max, lo_open=True, hi_open=True)
         check_range("flare_speed", self.flare_speed, 0.0, self.descent_speed, lo_open=True)
+        check_range("flare_lead", self.flare_lead, 0.0, self.descent_lead, lo_open=True)
+        check_range("gentle_flare_speed", self.gentle_flare_speed, 0.0, self.flare_speed)
