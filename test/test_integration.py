@@ -124,8 +124,9 @@ def test_graph_lands_on_the_moving_pad(graph_run):
 
 def test_graph_matches_the_ros_free_runner(graph_run):
     """What is measured ROS-free is what flies: same scenario, same params files, same
-    outcome. Measured: graph touchdown at 12.91 s, 3.6 cm, 0.17 m/s; ROS-free 12.60 s
-    (motors off), 3.5 cm, 0.16 m/s (message order and arming latency differ slightly)."""
+    outcome. Measured (seventh session, the gentle touchdown): graph touchdown at 15.17 s,
+    1.3 cm, 0.14 m/s; ROS-free motors off at 15.84 s, 0.8 cm, 0.10 m/s (message order and
+    arming latency differ slightly)."""
     res, _ = run_mission("default", "mpc")
     assert res.landed
     td = graph_run["touchdowns"][0]

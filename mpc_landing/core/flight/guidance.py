@@ -1067,7 +1067,7 @@ class Guidance:
             k *= 1.0 + self._td_held_s / c.touchdown_gate_patience
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
-        t_c = max(h_uav, 0.0) / self._flare_speed(h_uav)
+        t_c = max(h_uav, 0.0) / c.flare_speed
         e_pred = math.hypot(ex + rvx * t_c - 0.5 * float(ta[0]) * t_c * t_c,
                             ey + rvy * t_c - 0.5 * float(ta[1]) * t_c * t_c)
         vrel = math.hypot(rvx, rvy)
