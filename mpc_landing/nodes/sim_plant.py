@@ -28,7 +28,7 @@ Topics (names relative, so a namespace holds a whole vehicle; ``/clock`` is glob
 - sub ``mpc/attitude_setpoint`` (QuaternionStamped, FLU -> ``frame_id``) and
   ``mpc/thrust_setpoint`` (Vector3Stamped, ``z`` = collective thrust 0..1).
 - sub ``guidance/arm`` (std_msgs/Bool, latched): motors on / off, through the link delay.
-- sub each of ``lockstep_followers`` (PoseStamped; lockstep only; by default
+- sub each of ``lockstep_followers`` (PoseStamped; lockstep only; by default ``uav/pose``,
   ``guidance/reference/pose`` and ``target/pose``): only their stamps are read, see below.
 
 The ``sim/`` topics are for evaluation only; no control node may read them. All stamps are

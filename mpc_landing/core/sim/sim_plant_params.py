@@ -31,9 +31,10 @@ class SimPlantParams:
     watchdog_s: float = param(0.2, "s, wall", "lockstep: step anyway after this long without "
                               "a setpoint (before arming nobody sends one)", "[0.001, 10]")
     lockstep_followers: tuple[str, ...] = param(
-        ("guidance/reference/pose", "target/pose"), "", "lockstep: PoseStamped topics of the "
-        "nodes on sim time that the plant waits for as well as for the setpoint (each stamped "
-        "at its node's tick): a step is taken once each has a stamp at most "
+        ("uav/pose", "guidance/reference/pose", "target/pose"), "", "lockstep: PoseStamped "
+        "topics of the nodes on sim time (mocap_bridge, guidance, target_estimator) "
+        "that the plant waits for as well as for the setpoint (each stamped at its node's "
+        "tick or sample): a step is taken once each has a stamp at most "
         "follower_lag_steps steps (a slower node: its own period less a step) before the "
         "plant's time, so that no node falls behind on a busy machine; empty = the setpoint "
         "alone paces")
