@@ -574,6 +574,7 @@ def test_pacer_gives_up_on_a_silent_follower_until_it_advances():
     assert pacer.due(6.1) is None
     assert pacer.due(6.25) == "setpoint"
     assert pacer.given_up == {"ref": 1}
+    assert pacer.take_given_up() == ["ref"] and pacer.take_given_up() == []   # once
     pacer.stepped("setpoint", 6.25)
     # Given up: the next steps do not wait for it (each would cost a second otherwise).
     pacer.setpoint(2 * STEP)
@@ -596,20 +597,21 @@ def test_pacer_allows_a_slower_follower_its_own_period():
     pacer = LockstepPacer(STEP, watchdog_s=0.2, followers=("slow",), follower_lag_steps=1)
     pacer.start(0.0)
     pacer.follower("slow", -5 * STEP, 0.0)
-    wall = 0.0
+    # The pacer's clock is passed in: here the test's own, a millisecond per step.
+    now = 0.0
     for k in range(30):
         if k % 5 == 0:
-            pacer.follower("slow", k * STEP, wall)
+            pacer.follower("slow", k * STEP, now)
         pacer.setpoint(k * STEP)
-        assert pacer.due(wall) == "setpoint", k
-        pacer.stepped("setpoint", wall)
-        wall += 0.001
+        assert pacer.due(now) == "setpoint", k
+        pacer.stepped("setpoint", now)
+        now += 0.001
     assert not pacer.waits
     # Without its tick at 30 steps it is waited for.
     pacer.setpoint(31 * STEP)
-    pacer.stepped("setpoint", wall)
+    pacer.stepped("setpoint", now)
     pacer.setpoint(32 * STEP)
-    assert pacer.due(wall) is None and pacer.waits == {"slow": 1}
+    assert pacer.due(now) is None and pacer.waits == {"slow": 1}
 
 
 @pytest.mark.parametrize("kw, match", [

@@ -338,7 +338,8 @@ def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
                                         "/hwtest", "--preflight-timeout", "60",
                                         "--time-limit", "400"])
     try:
-        deadline = time.monotonic() + 300           # a hang guard, not a timing assertion
+        # No deadline of our own: the run ends itself (--preflight-timeout, --time-limit),
+        # and its exit is caught below.
         # Interrupt while the vehicle climbs (PX4 armed in OFFBOARD, guidance in TAKEOFF):
         # early, so that no failsafe of a machine too busy for real time ended it first.
         while not any("[px4_bridge]" in ln and "command arm" in ln for ln in lines):
@@ -349,7 +350,6 @@ def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
                 pytest.skip("the real-time stand-in vehicle could not keep up with the wall "
                             "clock here (stale mocap: the gate refused, as it must)")
             assert run.poll() is None, "".join(lines)[-3000:]
-            assert time.monotonic() < deadline, "".join(lines)[-3000:]
             time.sleep(0.05)
         time.sleep(1.5)                              # PX4 (the peer) armed, climbing
         run.send_signal(signal.SIGINT)
@@ -388,10 +388,10 @@ def test_sigterm_stops_the_whole_graph_as_ctrl_c_does():
     run, lines, reader = _start_logged([str(exe), "run", "--namespace", "/termtest",
                                         "--time-limit", "300"])
     try:
-        deadline = time.monotonic() + 300           # a hang guard, not a timing assertion
+        # No deadline of our own: the run ends itself (--preflight-timeout, --time-limit),
+        # and its exit is caught below.
         while not any("IDLE -> TAKEOFF" in ln for ln in lines):
             assert run.poll() is None, "".join(lines)[-3000:]
-            assert time.monotonic() < deadline, "".join(lines)[-3000:]
             time.sleep(0.05)
         run.send_signal(signal.SIGTERM)
         run.wait(timeout=120)

@@ -197,7 +197,6 @@ class SimPlant(Node):
         followers = tuple(p["lockstep_followers"]) if self.mode == "lockstep" else ()
         self.pacer = LockstepPacer(self.step_ns, p["watchdog_s"], followers,
                                    p["follower_lag_steps"], p["follower_timeout_s"])
-        self._given_up_logged: collections.Counter = collections.Counter()
         self.pairer = SetpointPairer()
         self.counts: collections.Counter = collections.Counter()
         self.rejected: collections.Counter = collections.Counter()
@@ -390,15 +389,13 @@ class SimPlant(Node):
             self._step("autopilot")
             return
         reason = self.pacer.due(self._wall())
-        for topic, n in self.pacer.given_up.items():
-            if n > self._given_up_logged[topic]:
-                self._given_up_logged[topic] = n
-                # INFO: at the end of a mission the guidance stops its reference for good.
-                self.get_logger().info(
-                    f"lockstep: {topic} has not advanced for {self.pacer.follower_timeout_s} s "
-                    f"of wall time (newest stamp {self.pacer.newest(topic) * 1e-9:.3f} s, "
-                    f"plant at {self.pacer.t_ns * 1e-9:.3f} s): stepping without it until "
-                    f"it does")
+        for topic in self.pacer.take_given_up():
+            # INFO: at the end of a mission the guidance stops its reference for good.
+            self.get_logger().info(
+                f"lockstep: {topic} has not advanced for {self.pacer.follower_timeout_s} s "
+                f"of wall time (newest stamp {self.pacer.newest(topic) * 1e-9:.3f} s, "
+                f"plant at {self.pacer.t_ns * 1e-9:.3f} s): stepping without it until it "
+                f"does")
         if reason is not None:
             self._step(reason)
 

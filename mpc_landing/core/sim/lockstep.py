@@ -69,6 +69,7 @@ class LockstepPacer:
         self._held: set[str] = set()     # followers the pending step is waiting for
         self._silent: set[str] = set()   # given up on, until their stamps advance again
         self._wait_since: float | None = None   # wall time the pending step began to wait
+        self._newly_given_up: list[str] = []     # since the last take_given_up()
 
     @property
     def t_ns(self) -> int:
@@ -100,12 +101,17 @@ class LockstepPacer:
             entry[0], entry[1] = stamp_ns, wall_s
             self._silent.discard(name)
 
+    def take_given_up(self) -> list[str]:
+        """The followers given up on since the last call (for the caller to log once)."""
+        names, self._newly_given_up = self._newly_given_up, []
+        return names
+
     def newest(self, name: str) -> int | None:
         """Follower ``name``'s newest stamp [ns], None before its first message."""
         entry = self._followers[name]
         return None if entry is None else entry[0]
 
-    def lagging(self, wall_s: float) -> list[str]:
+    def _lagging(self, wall_s: float) -> list[str]:
         """The live followers behind the current sim time by more than the allowed lag (at
         least the follower's own period less a step, so that a slower node is not waited
         for between its ticks; not waited for until two stamps gave that period); one that made no progress for ``follower_timeout_s`` is given up on
@@ -123,6 +129,7 @@ class LockstepPacer:
             if wall_s - since >= self.follower_timeout_s:
                 self._silent.add(name)
                 self.given_up[name] += 1
+                self._newly_given_up.append(name)
                 continue
             behind.append(name)
         return behind
@@ -134,7 +141,7 @@ class LockstepPacer:
                 return "setpoint"
             if self._wait_since is None:
                 self._wait_since = wall_s
-            behind = self.lagging(wall_s)
+            behind = self._lagging(wall_s)
             if not behind:
                 return "setpoint"
             for name in behind:
