@@ -1241,14 +1241,14 @@ def test_gate_closing_at_the_touchdown_hold_climbs_to_keep_the_pad_in_view():
     pad brakes away, 0.3 m off (beyond hacc_rad): the landing gate closes and the UAV
     climbs until a level camera's cone covers the error, in LANDING, the pad still in view.
     It used to hold 0.12 m, lose the pad, and search again from z_track (braking_corners:
-    four such cycles, then the time limit). Once in ground contact it never climbs."""
+    four such cycles, then the time limit). From MAYBE_LANDED on it never climbs."""
     w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0, gate_climb_after=1.0))
     c = w.cfg
     w.offset = np.array([0.06, 0.0])
     w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
     w.run_for(0.5)
     h0 = gear_height(w)
-    assert h0 < c.final_approach_height and w.g._may_back_up(h0)
+    assert h0 < c.final_approach_height and w.g._may_back_up()
     w.offset = np.array([0.3, 0.0])
     w.run_for(0.1)
     # 0.3 m less the 6 mm the pad moves in the tick the World's UAV trails it by.
@@ -1258,13 +1258,48 @@ def test_gate_closing_at_the_touchdown_hold_climbs_to_keep_the_pad_in_view():
     want = w.g._view_height(0.294) - c.gear_height
     assert w.g.mode == Mode.LANDING
     assert gear_height(w) == pytest.approx(want, abs=0.02) and want > h0 + 0.3
-    # The rule's own limits: not below the hold (the judged flare has begun), not in
-    # contact, not with the touchdown gate off.
-    assert not w.g._may_back_up(c.touchdown_gate_height - 0.05)
+    # The rule's own limits: at a first contact still, not once the detector is nearly
+    # sure (MAYBE_LANDED, LANDED), not with the touchdown gate off.
     w.g._land.stage = LandStage.GROUND_CONTACT
-    assert not w.g._may_back_up(c.touchdown_gate_height)
+    assert w.g._may_back_up()
+    for stage in (LandStage.MAYBE_LANDED, LandStage.LANDED):
+        w.g._land.stage = stage
+        assert not w.g._may_back_up()
     off = Guidance(GuidanceConfig(touchdown_gate_height=0.0))
-    assert not off._may_back_up(0.12)
+    assert not off._may_back_up()
+
+
+def test_pad_braking_under_the_gear_at_first_contact_climbs_away_instead_of_pressing_on():
+    """The gear a few millimetres above the pad (the detector's first contact), the pad
+    brakes: 0.4 m/s relative speed, beyond rel_speed_max. The UAV used to hold there and
+    press on (the first contact's push, 0.25 m below the pad), so the pad ran under it and
+    took it 10-20 cm off at 0.5 m/s (braking_corners, 4 of 91 runs). Now the push waits for
+    the landing gate, and the UAV climbs away from its own height (not from the push's
+    command) and lands once the relative motion is gone."""
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0, gate_climb_after=1.0))
+    c = w.cfg
+    w.run_until(lambda w: w.g._land.stage is LandStage.GROUND_CONTACT, t_max=w.t + 30.0)
+    h0 = gear_height(w)
+    assert -1e-9 <= h0 <= 0.02
+    w.extra_v = np.array([0.4, 0.0])      # the pad brakes under the gear
+    w.run_for(0.1)
+    assert w.g.mode == Mode.LANDING and "relative speed 0.40 > 0.30 m/s" in w.out.reason
+    assert w.g._land.stage <= LandStage.GROUND_CONTACT
+    # No push: the command never goes below the UAV's own height while the gate is closed.
+    assert w.g._h_cmd >= h0 - 1e-9
+    w.run_for(0.5)
+    # Up to where a level camera's cone covers the error plus its margin, and waiting there.
+    assert w.out.reason.startswith("waiting at") and "relative speed 0.40" in w.out.reason
+    pp, _ = w.pad(w.t)
+    err = math.hypot(w.p[0] - pp[0], w.p[1] - pp[1])
+    assert gear_height(w) == pytest.approx(w.g._view_height(err) - c.gear_height, abs=0.005)
+    assert gear_height(w) > h0 + 0.1
+    assert w.g._land.stage is LandStage.AIRBORNE and w.g.mode == Mode.LANDING
+    w.extra_v = np.zeros(2)               # the pad runs straight again
+    t_calm = w.t
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 20.0)
+    last = w.g.transitions[-1]
+    assert last.t > t_calm and "touchdown on the platform" in last.reason
 
 
 def test_touchdown_gate_patience_counts_only_the_time_held():

@@ -208,10 +208,6 @@ def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
 #: Margin [m] added to the horizontal error for the height that keeps the pad in view.
 VIEW_PAD_MARGIN_M = 0.1
 
-#: How far below ``touchdown_gate_height`` the UAV still counts as holding at the touchdown
-#: gate (its height noise and the hold's own tracking error) [m].
-TD_HOLD_TOLERANCE_M = 0.03
-
 PATROL_TRANSIT = "transit"
 PATROL_SPIRAL = "spiral"
 PATROL_SEARCH = "search"
@@ -729,20 +725,21 @@ class Guidance:
         tilt = self._view_tilt(p)
         return out if tilt is None else dataclasses.replace(out, tilt_max=tilt)
 
-    def _may_back_up(self, h_uav: float) -> bool:
-        """Below ``final_approach_height``, whether a closed gate may climb to keep the pad
-        in view: the UAV is at or above the touchdown gate's hold height (it has not
-        started the flare the gate judged) and the land detector has seen no contact. A pad
-        that brakes or turns under the hold leaves the few-centimetre footprint of a camera
-        that low within a tenth of a second; held there, the UAV loses it and the search starts
-        over from the tracking height (braking_corners: four such cycles to the time
-        limit). The known-surface detector decides (the pad's height is known here); the
-        unknown-surface one sees "contact" in any standstill, a UAV braking with its pad
-        included."""
+    def _may_back_up(self) -> bool:
+        """Below ``final_approach_height``, whether a closed landing gate may climb to keep
+        the pad in view: the touchdown gate is on and the land detector has seen no more
+        than a first contact (GROUND_CONTACT, which it also sees in the last 2 cm above the
+        pad). A pad that brakes or turns under the hold leaves the few-centimetre footprint
+        of a camera that low within a tenth of a second; held there, the UAV loses it and
+        the search starts over from the tracking height (braking_corners: four such cycles
+        to the time limit). A pad that brakes with the gear a centimetre above it, held
+        there (and pressed on: the first contact's push), ran 10-20 cm under the gear and
+        took it at 0.5-0.6 m/s (braking_corners, 4 of 91 runs): climbing away and judging
+        the next drop afresh lands it centred. From MAYBE_LANDED on the detector is nearly
+        sure and the UAV stays down."""
         c = self.cfg
         return (c.touchdown_gate_height > 0.0
-                and h_uav >= c.touchdown_gate_height - TD_HOLD_TOLERANCE_M
-                and self._land.stage is LandStage.AIRBORNE)
+                and self._land.stage <= LandStage.GROUND_CONTACT)
 
     def _view_height(self, err: float) -> float:
         """Camera height above the pad [m] at which a level camera's cone (less
@@ -1120,17 +1117,18 @@ class Guidance:
             self._switch(t, Mode.LANDED, f"touchdown on the {surface}: {detail}", p)
             return self._hold_here(t, p), "motors off"
         pressing = self._land.stage >= LandStage.GROUND_CONTACT
-        if pressing:
-            # In contact: press the gear onto the pad so the thrust comes down.
+        why_not = self._gate(p, v, tp, tv, ta)
+        if out_of_view:
+            why_not = why_not or "the pad is out of view (flying on the prediction)"
+        if pressing and not (why_not and self._land.stage is LandStage.GROUND_CONTACT):
+            # In contact: press the gear onto the pad so the thrust comes down. Not while
+            # the landing gate is closed at a first contact (the pad brakes or turns under
+            # the gear): the UAV climbs away instead (_may_back_up).
             if c.touchdown_push_rate > 0.0 and self._gentle():
                 self._h_cmd = max(-c.touchdown_push,
                                   min(self._h_cmd, h_uav) - c.touchdown_push_rate * dt)
             else:
                 self._h_cmd = -c.touchdown_push
-
-        why_not = self._gate(p, v, tp, tv, ta)
-        if out_of_view:
-            why_not = why_not or "the pad is out of view (flying on the prediction)"
         if why_not:
             if self._gate_open:
                 # Gate closes at once (safety first) and holds the height reached.
@@ -1156,21 +1154,24 @@ class Guidance:
             # until the gate opens again (other closures hold the height reached).
             h_track = c.z_track - float(tp[2]) - c.gear_height
             if self._h_cmd < h_track:
+                # From the UAV's height, not from a push's command below it.
+                self._h_cmd = max(self._h_cmd, min(h_uav, h_track))
                 new = min(h_track, self._h_cmd + c.vz_track * dt)
                 vz_ref += self._feedforward(new - self._h_cmd, dt, c.vz_track)
                 self._h_cmd = new
                 climbing = True
         elif (not self._gate_open and c.gate_climb_after > 0.0
-              and (h_uav >= c.final_approach_height or self._may_back_up(h_uav))):
+              and (h_uav >= c.final_approach_height or self._may_back_up())):
             # Keep the pad in view while waiting: high enough that the footprint covers
             # the horizontal error plus a margin (a pad that brakes under a low UAV leaves
-            # its footprint at once). In the final approach only from the touchdown gate's
-            # hold, before any contact: below it the touchdown is finished on the
-            # prediction, and climbing would bounce the gear off the pad.
+            # its footprint at once). In the final approach only with the touchdown gate on
+            # and no more than a first contact (_may_back_up).
             err = math.hypot(float(p[0] - tp[0]), float(p[1] - tp[1]))
             h_view = min(self._view_height(err) - c.gear_height,
                          c.z_track - float(tp[2]) - c.gear_height)
             if self._h_cmd < h_view:
+                # From the UAV's height, not from a push's command below it.
+                self._h_cmd = max(self._h_cmd, min(h_uav, h_view))
                 new = min(h_view, self._h_cmd + c.vz_track * dt)
                 vz_ref += self._feedforward(new - self._h_cmd, dt, c.vz_track)
                 self._h_cmd = new
