@@ -5,6 +5,7 @@ import csv
 import json
 import math
 import os
+import pathlib
 
 import numpy as np
 import pytest
@@ -235,6 +236,7 @@ def test_stamp_changes_with_every_configuration_and_not_otherwise():
                                                    "contiguous": True}
     text = B.format_stamp(a)
     assert a["batch"] in text and a["config_hashes"]["guidance"][:8] in text
+    assert a["config_hashes"]["code"][:8] in text
     if a["git"]:
         assert a["git"]["commit"][:10] in text
 
@@ -392,3 +394,24 @@ def test_sigterm_ends_a_batch_as_ctrl_c_does(tmp_path, jobs):
     kept = len(runs.read_text().splitlines()) - 1
     assert 1 <= kept < 40 and f"PARTIAL (interrupted): {kept} of 40" in out
     assert f"MISSING {40 - kept} missions" in out and "--resume" in out
+
+
+def test_code_hash_changes_with_the_source_and_not_with_caches(tmp_path):
+    """Two builds with the same parameter files share every config hash; the code hash
+    tells them apart (a file's bytes or its name), and a __pycache__ does not count."""
+    pkg = tmp_path / "mpc_landing"
+    (pkg / "core").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "core" / "guidance.py").write_text("FLARE = 0.15\n")
+    a = B.code_hash(pkg)
+    assert len(a) == 16 and B.code_hash(pkg) == a
+    (pkg / "core" / "__pycache__").mkdir()
+    (pkg / "core" / "__pycache__" / "guidance.cpython-311.pyc").write_bytes(b"\x00junk")
+    assert B.code_hash(pkg) == a
+    (pkg / "core" / "guidance.py").write_text("FLARE = 0.08\n")
+    b = B.code_hash(pkg)
+    assert b != a
+    (pkg / "core" / "guidance.py").rename(pkg / "core" / "guidance2.py")
+    assert B.code_hash(pkg) not in (a, b)
+    # The installed package hashes to the same value from wherever it is asked.
+    assert B.code_hash() == B.code_hash(pathlib.Path(B.__file__).resolve().parents[2])

@@ -499,6 +499,22 @@ def config_hash(obj: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def code_hash(root: pathlib.Path | None = None) -> str:
+    """16 hex digits of the SHA-256 of the ``mpc_landing`` package's Python sources (each
+    file's path relative to the package, then its bytes, in sorted path order): two builds
+    with the same parameter files but different code get different batch ids, also when
+    they run from a copy that is no git checkout. ``root``: the package directory (default:
+    the one this module is imported from)."""
+    root = pathlib.Path(root) if root is not None else pathlib.Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        if "__pycache__" in f.parts:
+            continue
+        h.update(f.relative_to(root).as_posix().encode() + b"\0")
+        h.update(f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def package_version() -> str:
     try:
         from importlib.metadata import version
@@ -556,8 +572,9 @@ def batch_stamp(jobs: Sequence[Job], spec: RunSpec, seeds: Sequence[int],
                 sweeps: Sequence[tuple[str, list]] = ()) -> dict:
     """What makes a batch reproducible and comparable: package version, git commit (when
     run from a checkout), a hash of each configuration (every scenario cell, the
-    controller's settings, guidance, estimator, mocap bridge) and of the seed list; the
-    ``batch`` id hashes all of them (not the version or commit)."""
+    controller's settings, guidance, estimator, mocap bridge), of the seed list and of the
+    package's source code (:func:`code_hash`); the ``batch`` id hashes all of them (not the
+    version or commit)."""
     config = spec.config or MissionConfig.shipped()
     cells = {}
     for job in jobs:
@@ -569,7 +586,8 @@ def batch_stamp(jobs: Sequence[Job], spec: RunSpec, seeds: Sequence[int],
               "guidance": config_hash(config.guidance),
               "estimator": config_hash(config.estimator),
               "mocap_bridge": config_hash({"mocap": config.mocap, "camera": config.camera}),
-              "seeds": config_hash(seeds)}
+              "seeds": config_hash(seeds),
+              "code": code_hash()}
     ident = {"hashes": hashes, "randomize": spec.randomize, "sweeps": _canon(list(sweeps)),
              "jobs": len(jobs)}
     return {"batch": config_hash(ident), "package_version": package_version(),
@@ -595,8 +613,8 @@ def format_stamp(stamp: dict) -> str:
             f"controller {stamp['controller']}, {seeds} (hash {h['seeds'][:8]}), "
             f"{'randomized' if stamp['randomize'] else 'nominal'}\n"
             f"config hashes: controller {h['controller'][:8]}, guidance {h['guidance'][:8]}, "
-            f"estimator {h['estimator'][:8]}, mocap_bridge {h['mocap_bridge'][:8]}; "
-            f"scenarios {scen}")
+            f"estimator {h['estimator'][:8]}, mocap_bridge {h['mocap_bridge'][:8]}"
+            f"{', code ' + h['code'][:8] if 'code' in h else ''}; scenarios {scen}")
 
 
 # --- statistics -----------------------------------------------------------------------------
