@@ -65,6 +65,10 @@
       platform_speed_max: 1.6       # [m/s; map] horizontal platform speed (norm) above which the descent waits [beyond the paper's per-axis vx_max, vy_max]; in (0, 5]
       rel_speed_max: 0.3            # [m/s] relative horizontal speed UAV - platform allowed for descending [beyond the paper: PX4 precland has no such gate]; in (0, 2]
       gate_horizon: 0.5             # [s] horizon of the predicted relative error of the landing gate [~the MPC horizon np Ts = 0.2 s plus the ~0.3 s attitude-loop lag]; in [0, 5]
+      # 0 (was 1): the MPC previews the pad's acceleration, so the UAV follows it; counting
+      # it as unfollowed for 0.5 s closed the gate whenever a twisty_random pad turned
+      # (seeds 0-59: 58 -> 60 of 60 landed, take-off to motors off median 49 -> 41 s).
+      gate_accel_weight: 0.0        # [-] weight of the pad's acceleration in the landing gate's predicted error (error + relative velocity x gate_horizon - weight x acceleration x gate_horizon^2 / 2): 1 = the UAV does not follow the pad's acceleration within gate_horizon, 0 = it does (the MPC previews it; what it does not follow shows in the error and the relative velocity); in [0, 1]
       gate_open_ticks: 3            # [-] consecutive passing updates to open the gate [hysteresis]; in [1, 1000]
       gate_hysteresis: 1.25         # [-] factor on the gate thresholds while it is open [hysteresis]; in [1, 3]
       descent_speed: 0.7            # [m/s] descent speed [PX4 MPC_LAND_SPEED = 0.7]; in (0, 3]

@@ -1488,3 +1488,31 @@ def test_flare_command_runs_at_most_flare_lead_below_the_uav_over_a_gentle_platf
 def test_final_touch_settings_are_validated_by_name(changes, key):
     with pytest.raises(ConfigError, match=key):
         GuidanceConfig(**changes)
+
+
+@pytest.mark.parametrize("weight, descends", [(1.0, False), (0.0, True), (0.5, True)])
+def test_landing_gate_counts_the_pads_acceleration_by_gate_accel_weight(weight, descends):
+    """A pad circling at 1 m/s on a 0.5 m radius (2 m/s^2 centripetal), the UAV on it: the
+    old prediction (weight 1) took the pad's acceleration as unfollowed for gate_horizon,
+    0.5 * 2 * 0.5^2 = 0.25 m > hacc_rad, and never let the UAV descend although it tracks
+    the pad exactly (a twisty_random pad closed the gate at every turn). Weight 0 judges the
+    error and relative velocity (what the UAV does not follow shows there); 0.5 predicts
+    0.125 m, inside the gate."""
+    pad, accel = circle_pad(1.0, 0.5)
+    c = GuidanceConfig(gate_accel_weight=weight, touchdown_gate_height=0.0)
+    w = AccelWorld(c, pad=pad, pad_accel=accel)
+    w.run_until(in_mode(Mode.LANDING))
+    h0 = gear_height(w)
+    w.run_for(2.0)
+    if descends:
+        assert gear_height(w) < h0 - 0.5
+    else:
+        assert abs(gear_height(w) - h0) < 0.02
+        assert "predicted error in 0.5 s 0.2" in w.out.reason and "> 0.20 m" in w.out.reason
+    assert w.g.mode == Mode.LANDING
+
+
+def test_gate_accel_weight_out_of_range_is_named():
+    for bad in (-0.1, 1.5, math.nan):
+        with pytest.raises(ConfigError, match="gate_accel_weight"):
+            GuidanceConfig(gate_accel_weight=bad)

@@ -988,8 +988,9 @@ class Guidance:
             return (f"relative speed {vrel:.2f} > "
                     f"{c.rel_speed_max * k:.2f} m/s")
         h = c.gate_horizon
-        e_pred = math.hypot(ex + rvx * h - 0.5 * float(ta[0]) * h * h,
-                            ey + rvy * h - 0.5 * float(ta[1]) * h * h)
+        w = 0.5 * c.gate_accel_weight     # 1: exactly the unweighted prediction's rounding
+        e_pred = math.hypot(ex + rvx * h - w * float(ta[0]) * h * h,
+                            ey + rvy * h - w * float(ta[1]) * h * h)
         if e_pred > c.hacc_rad * k:
             return (f"predicted error in {h:g} s {e_pred:.2f} > "
                     f"{c.hacc_rad * k:.2f} m")

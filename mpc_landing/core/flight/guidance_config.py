@@ -107,6 +107,13 @@ class GuidanceConfig:
     gate_horizon: float = param(0.5, "s", "horizon of the predicted relative error of the "
                                 "landing gate [~the MPC horizon np Ts = 0.2 s plus the ~0.3 s "
                                 "attitude-loop lag]", "[0, 5]")
+    gate_accel_weight: float = param(1.0, "-", "weight of the pad's acceleration in the "
+                                     "landing gate's predicted error (error + relative "
+                                     "velocity x gate_horizon - weight x acceleration x "
+                                     "gate_horizon^2 / 2): 1 = the UAV does not follow the "
+                                     "pad's acceleration within gate_horizon, 0 = it does (the "
+                                     "MPC previews it; what it does not follow shows in the "
+                                     "error and the relative velocity)", "[0, 1]")
     gate_open_ticks: int = param(3, "-", "consecutive passing updates to open the gate "
                                  "[hysteresis]", "[1, 1000]")
     gate_hysteresis: float = param(1.25, "-", "factor on the gate thresholds while it is open "
