@@ -208,6 +208,17 @@ def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
 #: Margin [m] added to the horizontal error for the height that keeps the pad in view.
 VIEW_PAD_MARGIN_M = 0.1
 
+def predicted_offset(ex: float, ey: float, rvx: float, rvy: float, ta, h: float,
+                     accel_weight: float = 1.0) -> float:
+    """Horizontal distance [m] of the UAV from the pad ``h`` [s] ahead: the offset (ex, ey)
+    [m; map] carried by the relative velocity (rvx, rvy) [m/s; map], less ``accel_weight``
+    times the pad's drift under its acceleration ``ta`` [m/s^2; map] (1: the UAV does not
+    follow it; 0: it does). Shared by the landing gate and the touchdown gate."""
+    w = 0.5 * accel_weight     # 1: exactly the unweighted prediction's rounding
+    return math.hypot(ex + rvx * h - w * float(ta[0]) * h * h,
+                      ey + rvy * h - w * float(ta[1]) * h * h)
+
+
 PATROL_TRANSIT = "transit"
 PATROL_SPIRAL = "spiral"
 PATROL_SEARCH = "search"
@@ -988,9 +999,7 @@ class Guidance:
             return (f"relative speed {vrel:.2f} > "
                     f"{c.rel_speed_max * k:.2f} m/s")
         h = c.gate_horizon
-        w = 0.5 * c.gate_accel_weight     # 1: exactly the unweighted prediction's rounding
-        e_pred = math.hypot(ex + rvx * h - w * float(ta[0]) * h * h,
-                            ey + rvy * h - w * float(ta[1]) * h * h)
+        e_pred = predicted_offset(ex, ey, rvx, rvy, ta, h, c.gate_accel_weight)
         if e_pred > c.hacc_rad * k:
             return (f"predicted error in {h:g} s {e_pred:.2f} > "
                     f"{c.hacc_rad * k:.2f} m")
@@ -1003,6 +1012,17 @@ class Guidance:
         if not self._gentle():
             return full
         return dh / dt if dt > 0.0 else 0.0
+
+    def _climb_to(self, target: float, h_uav: float, dt: float) -> float:
+        """Raise the height command [m of gear above the pad] towards ``target`` at vz_track,
+        from the UAV's height ``h_uav`` when the command is below it (a climb never starts
+        from a push's command under the gear); the vertical feed-forward [m/s] it adds. The
+        caller climbs only while the command is below ``target``."""
+        c = self.cfg
+        base = max(self._h_cmd, min(h_uav, target))
+        new = min(target, base + c.vz_track * dt)
+        self._h_cmd = new
+        return self._feedforward(new - base, dt, c.vz_track)
 
     def _note_pad_speed(self, t: float, tv, ta) -> None:
         """Since when the platform has been slower than gentle_pad_speed and accelerating
@@ -1066,8 +1086,7 @@ class Guidance:
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
         t_c = max(h_uav, 0.0) / c.flare_speed
-        e_pred = math.hypot(ex + rvx * t_c - 0.5 * float(ta[0]) * t_c * t_c,
-                            ey + rvy * t_c - 0.5 * float(ta[1]) * t_c * t_c)
+        e_pred = predicted_offset(ex, ey, rvx, rvy, ta, t_c)
         vrel = math.hypot(rvx, rvy)
         why = ""
         if vrel > c.touchdown_gate_speed * k:
@@ -1155,11 +1174,7 @@ class Guidance:
             # until the gate opens again (other closures hold the height reached).
             h_track = c.z_track - float(tp[2]) - c.gear_height
             if self._h_cmd < h_track:
-                # From the UAV's height, not from a push's command below it.
-                self._h_cmd = max(self._h_cmd, min(h_uav, h_track))
-                new = min(h_track, self._h_cmd + c.vz_track * dt)
-                vz_ref += self._feedforward(new - self._h_cmd, dt, c.vz_track)
-                self._h_cmd = new
+                vz_ref += self._climb_to(h_track, h_uav, dt)
                 climbing = True
         elif (not self._gate_open and c.gate_climb_after > 0.0
               and (h_uav >= c.final_approach_height or self._may_back_up())):
@@ -1171,11 +1186,7 @@ class Guidance:
             h_view = min(self._view_height(err) - c.gear_height,
                          c.z_track - float(tp[2]) - c.gear_height)
             if self._h_cmd < h_view:
-                # From the UAV's height, not from a push's command below it.
-                self._h_cmd = max(self._h_cmd, min(h_uav, h_view))
-                new = min(h_view, self._h_cmd + c.vz_track * dt)
-                vz_ref += self._feedforward(new - self._h_cmd, dt, c.vz_track)
-                self._h_cmd = new
+                vz_ref += self._climb_to(h_view, h_uav, dt)
                 climbing = True
         td_wait = ""
         if self._gate_open and self._land.stage < LandStage.GROUND_CONTACT:
@@ -1193,15 +1204,13 @@ class Guidance:
                          min(self._view_height(err) - c.gear_height,
                              c.touchdown_gate_height + c.descent_lead - 0.02))
             # The command's own rate as the feed-forward (a centimetre's correction is no
-            # 0.5 m/s climb); a climb starts from the UAV's height, not from below it.
+            # 0.5 m/s climb).
             if self._h_cmd < h_gate:
-                base = max(self._h_cmd, h_uav)
-                new = min(h_gate, base + c.vz_track * dt)
-                vz_ref += self._feedforward(max(new - base, 0.0), dt, c.vz_track)
-                self._h_cmd = new
+                vz_ref += self._climb_to(h_gate, h_uav, dt)
             elif self._h_cmd > h_gate:
-                new = max(h_gate, self._h_cmd - self._flare_speed(h_uav) * dt)
-                vz_ref += self._feedforward(new - self._h_cmd, dt, -self._flare_speed(h_uav))
+                fs = self._flare_speed(h_uav)
+                new = max(h_gate, self._h_cmd - fs * dt)
+                vz_ref += self._feedforward(new - self._h_cmd, dt, -fs)
                 self._h_cmd = new
             status = f"holding at {h_uav:.2f} m above the pad: {td_wait}"
         elif self._gate_open:
