@@ -413,5 +413,22 @@ def test_code_hash_changes_with_the_source_and_not_with_caches(tmp_path):
     assert b != a
     (pkg / "core" / "guidance.py").rename(pkg / "core" / "guidance2.py")
     assert B.code_hash(pkg) not in (a, b)
-    # The installed package hashes to the same value from wherever it is asked.
-    assert B.code_hash() == B.code_hash(pathlib.Path(B.__file__).resolve().parents[2])
+    # By default the package the code runs from: the directory of mpc_landing/__init__.py
+    # (not the repository around it, not its core/).
+    import mpc_landing
+
+    pkg_dir = pathlib.Path(mpc_landing.__file__).resolve().parent
+    assert B.code_hash() == B.code_hash(pkg_dir)
+    assert B.code_hash() != B.code_hash(pkg_dir / "core")
+
+
+def test_batch_id_changes_with_the_code_hash(monkeypatch):
+    jobs = B.plan(["default"], [0, 1])
+    spec = B.RunSpec("mpc", MissionConfig.shipped())
+    a = B.batch_stamp(jobs, spec, [0, 1])
+    assert a["config_hashes"]["code"] == B.code_hash()
+    monkeypatch.setattr(B, "code_hash", lambda root=None: "0123456789abcdef")
+    b = B.batch_stamp(jobs, spec, [0, 1])
+    assert b["config_hashes"]["code"] == "0123456789abcdef" and b["batch"] != a["batch"]
+    assert {k: v for k, v in b["config_hashes"].items() if k != "code"} == \
+        {k: v for k, v in a["config_hashes"].items() if k != "code"}
