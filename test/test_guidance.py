@@ -1191,10 +1191,33 @@ def test_touchdown_gate_waits_on_relative_speed_and_on_the_error_it_predicts():
     g._td_open = False
     towards = g._touchdown_gate(p, pv - np.array([0.02, 0.0, 0.0]), pp, pv, np.zeros(3), h)
     assert towards == ""
-    # The pad's acceleration: the UAV lags it, so a pad accelerating away is an error.
+    # The pad's acceleration, weighted by gate_accel_weight (1 here, the dataclass default:
+    # the UAV does not follow it): 1 cm + 0.5 x 0.5 m/s^2 x t_c^2 = 5 cm.
     g._td_open = False
     accel = g._touchdown_gate(p, pv, pp, pv, np.array([-0.5, 0.0, 0.0]), h)
-    assert accel.startswith("predicted touchdown error")
+    assert g.cfg.gate_accel_weight == 1.0
+    assert accel == f"predicted touchdown error {0.01 + 0.25 * t_c ** 2:.3f} > 0.030 m"
+
+
+@pytest.mark.parametrize("weight", [0.0, 0.25, 1.0])
+def test_touchdown_gate_counts_the_pads_acceleration_by_gate_accel_weight(weight):
+    """The touchdown gate's predicted error at contact carries weight x a t_c^2 / 2 of the
+    pad's acceleration (t_c = height / flare_speed): 1 cm off over a pad accelerating at
+    0.5 m/s^2 away from the UAV is 5 cm with weight 1 (holds), 2 cm with 0.25 and 1 cm with
+    0 (both pass the 3 cm gate)."""
+    c = GuidanceConfig(touchdown_gate_patience=0.0, gate_accel_weight=weight)
+    g = Guidance(c)
+    g._t = 10.0
+    h = c.touchdown_gate_height
+    pp, pv = np.array([1.0, 0.0, 0.2]), np.array([0.3, 0.0, 0.0])
+    p = np.array([pp[0] + 0.01, pp[1], pp[2] + c.gear_height + h])
+    why = g._touchdown_gate(p, pv, pp, pv, np.array([-0.5, 0.0, 0.0]), h)
+    t_c = h / c.flare_speed
+    e = 0.01 + weight * 0.5 * 0.5 * t_c ** 2
+    if e > c.touchdown_gate_error:
+        assert why == f"predicted touchdown error {e:.3f} > 0.030 m"
+    else:
+        assert why == "" and g._td_open
 
 
 def test_touchdown_gate_off_lands_with_the_offset():
@@ -1218,6 +1241,32 @@ def test_touchdown_gate_patience_lands_a_steady_offset_once_the_limits_have_grow
     w.run_until(lambda w: not w.out.reason.startswith("holding"), t_max=w.t + 10.0)
     assert w.t - t_hold == pytest.approx(2.0 * (0.054 / 0.03 - 1.0), abs=0.05)
     w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
+
+
+def test_touchdown_gate_patience_stops_growing_the_limits_at_its_cap():
+    """touchdown_gate_patience_max 1.5: the 3 cm gate grows to 4.5 cm and no further, so the
+    steady 5.4 cm offset the uncapped patience lands after 1.6 s (test above) is held for 4 s,
+    2.5x that (the UAV waits: a better moment or the mission's time limit ends it; the test
+    world's pad reaches the geofence after ~7 s); once the offset is 4 cm (3.4 cm judged,
+    under the grown 4.5 cm) the gate opens at once."""
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=2.0, touchdown_gate_patience_max=1.5))
+    w.offset = np.array([0.06, 0.0])
+    w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
+    for _ in range(200):
+        w.step()
+        assert w.out.reason.startswith("holding"), w.out.reason
+    assert w.g._td_held_s > 3.9
+    assert "predicted touchdown error 0.054 > 0.045 m" in w.out.reason
+    w.offset = np.array([0.04, 0.0])
+    w.run_for(0.1)
+    assert not w.out.reason.startswith("holding")
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
+
+
+@pytest.mark.parametrize("bad", [0.5, -1.0, 101.0, math.nan])
+def test_touchdown_gate_patience_max_that_would_shrink_the_limits_is_named(bad):
+    with pytest.raises(ConfigError, match="touchdown_gate_patience_max"):
+        GuidanceConfig(touchdown_gate_patience_max=bad)
 
 
 def test_touchdown_gate_loss_while_holding_backs_up_instead_of_landing_on_the_prediction():
@@ -1464,7 +1513,11 @@ def test_touchdown_hold_feeds_forward_the_commands_own_rate_over_a_gentle_platfo
 
 
 @pytest.mark.parametrize("gentle", [True, False])
-def test_flare_command_runs_at_most_flare_lead_below_the_uav_over_a_gentle_platform(gentle):
+def test_flare_command_runs_at_most_flare_lead_below_the_uav_over_every_platform(gentle):
+    """Below flare_height the command leads the UAV by at most flare_lead (3 cm), over a
+    gentle platform and over a turning one alike (with descent_lead's 0.3 m there, a UAV
+    coming down from a view-keeping climb crossed the touchdown gate's height at 0.4 m/s
+    under a 0.15 m/s flare)."""
     c = GuidanceConfig(touchdown_gate_height=0.0, gentle_window=0.0,
                        gentle_flare_speed=0.08 if gentle else 0.0)
     w = landing_world(c, pad=moving_pad((0.0, 0.0, 0.0)))
@@ -1476,7 +1529,8 @@ def test_flare_command_runs_at_most_flare_lead_below_the_uav_over_a_gentle_platf
         assert out.reason == "flare"
         leads.append(w.p[2] - out.reference.position[2])
         assert out.reference.velocity[2] == pytest.approx(-c.flare_speed)
-    assert max(leads) == pytest.approx(c.flare_lead if gentle else c.descent_lead)
+    assert max(leads) == pytest.approx(c.flare_lead)
+    assert c.flare_lead < c.descent_lead
 
 
 @pytest.mark.parametrize("changes, key", [

@@ -1082,11 +1082,14 @@ class Guidance:
         self._td_judged_t = self._t
         k = c.gate_hysteresis if self._td_open else 1.0
         if c.touchdown_gate_patience > 0.0:
-            k *= 1.0 + self._td_held_s / c.touchdown_gate_patience
+            grow = 1.0 + self._td_held_s / c.touchdown_gate_patience
+            if c.touchdown_gate_patience_max > 0.0:
+                grow = min(grow, c.touchdown_gate_patience_max)
+            k *= grow
         ex, ey = float(p[0] - tp[0]), float(p[1] - tp[1])
         rvx, rvy = float(v[0] - tv[0]), float(v[1] - tv[1])
         t_c = max(h_uav, 0.0) / c.flare_speed
-        e_pred = predicted_offset(ex, ey, rvx, rvy, ta, t_c)
+        e_pred = predicted_offset(ex, ey, rvx, rvy, ta, t_c, c.gate_accel_weight)
         vrel = math.hypot(rvx, rvy)
         why = ""
         if vrel > c.touchdown_gate_speed * k:
@@ -1220,8 +1223,7 @@ class Guidance:
             # Ramp the height command down, never below the push depth, and never more
             # than descent_lead below the UAV (anti-windup when the vehicle lags); above the
             # touchdown gate never below its height until the gate has judged.
-            lead = (c.flare_lead if h_uav < c.flare_height and self._gentle()
-                    else c.descent_lead)
+            lead = c.flare_lead if h_uav < c.flare_height else c.descent_lead
             lower = max(-c.touchdown_push, h_uav - lead)
             if c.touchdown_gate_height > 0.0 and not self._td_open:
                 lower = max(lower, min(c.touchdown_gate_height, self._h_cmd))

@@ -108,12 +108,13 @@ class GuidanceConfig:
                                 "landing gate [~the MPC horizon np Ts = 0.2 s plus the ~0.3 s "
                                 "attitude-loop lag]", "[0, 5]")
     gate_accel_weight: float = param(1.0, "-", "weight of the pad's acceleration in the "
-                                     "landing gate's predicted error (error + relative "
+                                     "predicted errors of the landing gate (error + relative "
                                      "velocity x gate_horizon - weight x acceleration x "
-                                     "gate_horizon^2 / 2): 1 = the UAV does not follow the "
-                                     "pad's acceleration within gate_horizon, 0 = it does (the "
-                                     "MPC previews it; what it does not follow shows in the "
-                                     "error and the relative velocity)", "[0, 1]")
+                                     "gate_horizon^2 / 2) and of the touchdown gate (the same "
+                                     "over the time to contact): 1 = the UAV does not follow "
+                                     "the pad's acceleration, 0 = it does (the MPC previews "
+                                     "it; what it does not follow shows in the error and the "
+                                     "relative velocity)", "[0, 1]")
     gate_open_ticks: int = param(3, "-", "consecutive passing updates to open the gate "
                                  "[hysteresis]", "[1, 1000]")
     gate_hysteresis: float = param(1.25, "-", "factor on the gate thresholds while it is open "
@@ -145,6 +146,13 @@ class GuidanceConfig:
                                            "gets the best moment within a few seconds, not "
                                            "a wait until the time limit); 0 = never [choice]",
                                            "[0, 60]")
+    touchdown_gate_patience_max: float = param(0.0, "-", "the largest factor the patience "
+                                               "grows the touchdown gate's limits by (2: at "
+                                               "most twice touchdown_gate_error and "
+                                               "touchdown_gate_speed, before the open gate's "
+                                               "gate_hysteresis); 0 = no cap [choice: uncapped, "
+                                               "4-6 s holds over a turning pad let touchdowns "
+                                               "through at 7-10 cm]; 0 or at least 1", "[0, 100]")
     descent_lead: float = param(0.3, "m", "how far the height command may run ahead of the UAV "
                                 "[anti-windup choice]", "(0, 2]")
     # --- the gentle touchdown: over a platform slower than gentle_pad_speed and
@@ -170,12 +178,14 @@ class GuidanceConfig:
     gentle_window: float = param(3.0, "s", "gentle touchdown: how long the platform must "
                                  "have been gentle, in TRACKING and LANDING [choice: a "
                                  "stop-and-go robot that paused is not]", "[0, 30]")
-    flare_lead: float = param(0.03, "m", "gentle touchdown: below flare_height, how far the "
-                              "height command may run ahead of the UAV, at most descent_lead "
-                              "(elsewhere descent_lead): the controller closes a height error "
-                              "by descending faster than the flare [choice: 0.3 m let a UAV "
-                              "that bounced up after the touchdown gate's hold touch down at "
-                              "0.24 m/s under a 0.15 m/s flare]", "(0, 2]")
+    flare_lead: float = param(0.03, "m", "below flare_height, how far the height command "
+                              "may run ahead of the UAV, at most descent_lead (above it "
+                              "descent_lead), over every platform: the controller closes a "
+                              "height error by descending faster than the flare [choice: 0.3 "
+                              "m let a UAV that bounced up after the touchdown gate's hold "
+                              "touch down at 0.24 m/s under a 0.15 m/s flare, and one that "
+                              "came down from a view-keeping climb pass the touchdown gate's "
+                              "height at 0.4 m/s]", "(0, 2]")
     touchdown_push_rate: float = param(0.15, "m/s", "gentle touchdown: in ground contact (the "
                                        "land detector's first stage, from touchdown_height "
                                        "above the pad) the height command goes down from the "
@@ -310,4 +320,7 @@ class GuidanceConfig:
                     self.reference_speed_max, lo_open=True, hi_open=True)
         check_range("flare_speed", self.flare_speed, 0.0, self.descent_speed, lo_open=True)
         check_range("flare_lead", self.flare_lead, 0.0, self.descent_lead, lo_open=True)
+        if 0.0 < self.touchdown_gate_patience_max < 1.0:
+            raise ConfigError(f"touchdown_gate_patience_max: {self.touchdown_gate_patience_max:g} "
+                              f"would shrink the limits; 0 (no cap) or at least 1")
         check_range("gentle_flare_speed", self.gentle_flare_speed, 0.0, self.flare_speed)
