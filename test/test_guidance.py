@@ -1351,32 +1351,6 @@ def test_pad_braking_under_the_gear_at_first_contact_climbs_away_instead_of_pres
     assert last.t > t_calm and "touchdown on the platform" in last.reason
 
 
-def test_touchdown_gate_holds_at_a_first_contact_instead_of_pressing_on_a_pad_running_off():
-    """The gear within touchdown_height of the pad (the detector's first contact), the pad
-    pulls away at 0.2 m/s relative: inside the landing gate's 0.3 m/s, beyond the open
-    touchdown gate's 0.125 m/s. The touchdown gate used to stop judging at the first
-    contact, so the push pressed the UAV on while the pad ran 10 cm under it (stop_and_go
-    seed 33: 1.7 cm off when the detector saw contact, 9.7 cm at the real one). Now it
-    holds: no push, back up to the gate's height, and lands once the relative motion is gone."""
-    w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0))
-    c = w.cfg
-    w.run_until(lambda w: w.g._land.stage is LandStage.GROUND_CONTACT, t_max=w.t + 30.0)
-    h0 = gear_height(w)
-    assert -1e-9 <= h0 <= c.touchdown_height
-    w.extra_v = np.array([0.2, 0.0])
-    w.run_for(0.1)
-    assert w.out.reason.startswith("holding") and "relative speed 0.20 > 0.1" in w.out.reason
-    assert w.g._h_cmd >= h0 - 1e-9                  # no push below the UAV's own height
-    w.run_for(1.0)
-    assert w.out.reason.startswith("holding") and w.g.mode == Mode.LANDING
-    assert gear_height(w) >= c.touchdown_gate_height - 0.005
-    assert w.g._land.stage is LandStage.AIRBORNE
-    w.extra_v = np.zeros(2)
-    t_calm = w.t
-    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 20.0)
-    assert w.g.transitions[-1].t > t_calm
-
-
 def test_touchdown_gate_patience_counts_only_the_time_held():
     """Held 1 s at a 6 cm offset (limits x1.5), then 0.3 m off for 1.5 s (the landing gate
     closes, the UAV climbs away), then back at 6 cm: the limits are still x1.5, not x2.25

@@ -1053,8 +1053,7 @@ class Guidance:
     def _touchdown_gate(self, p, v, tp, tv, ta, h_uav: float) -> str:
         """'' if the final descent may go on, else why not (and the gate's state updated).
 
-        Judged from ``touchdown_gate_height`` down to the land detector's first contact
-        (GROUND_CONTACT; not from MAYBE_LANDED on): the horizontal error the flare would
+        Judged from ``touchdown_gate_height`` down: the horizontal error the flare would
         touch down with, predicted over the time to contact at ``flare_speed`` from the
         error, the relative velocity and the pad's acceleration (which the UAV follows with
         a lag), and the relative speed. Once open it stays open unless the prediction grows
@@ -1193,10 +1192,7 @@ class Guidance:
                 vz_ref += self._climb_to(h_view, h_uav, dt)
                 climbing = True
         td_wait = ""
-        if self._gate_open and self._land.stage <= LandStage.GROUND_CONTACT:
-            # Also at a first contact (the detector sees it from touchdown_height above the
-            # pad): a hold there overrides the contact's push with its climb, from the UAV's
-            # height, so a pad that runs off under the gear is not pressed on.
+        if self._gate_open and self._land.stage < LandStage.GROUND_CONTACT:
             td_wait = self._touchdown_gate(p, v, tp, tv, ta, h_uav)
         if self._gate_open and td_wait:
             # The flare would end off the pad's centre (it turns or brakes under the UAV):
