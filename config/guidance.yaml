@@ -97,6 +97,7 @@
       gear_height: 0.05             # [m] body origin to the bottom of the landing gear [AR.Drone 2.0, ~5 cm; measure on the vehicle]; in [0, 0.5]
       # Motors off no more than 2 cm above the pad.
       touchdown_height: 0.02        # [m] gear height above the pad top counted as contact [choice]; in (0, 0.3]
+      contact_gap: 0.005            # [m] gear height above the pad top at or below which a first contact (the land detector's GROUND_CONTACT, seen from touchdown_height) is on the pad: with the landing gate closed the UAV climbs away only from higher, from here the contact's push goes on [choice: PX4 SIH has no pad body, its vehicle stops on the ground under the moving pad, and climbing away from every such contact kept a 0.5 m/s circle from ever landing; a gear 1 cm above a braking pad still climbs away]; in [0, 0.3]
       touchdown_vz: 0.15            # [m/s] relative vertical speed counted as stopped [choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame]; in (0, 1]
       touchdown_radius: 0.25        # [m] horizontal error allowed at touchdown [choice: pad radius]; in (0, 2]
       touchdown_ticks: 5            # [-] consecutive contact updates for the land detector's first stage (ground contact) [choice]; in [1, 500]

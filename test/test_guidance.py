@@ -1124,12 +1124,14 @@ class OffsetWorld(World):
 
     offset = np.zeros(2)
     extra_v = np.zeros(2)
+    lift = 0.0          # [m] the UAV's height above where the World puts it
 
     def step(self):
         out = super().step()
         if self.out.armed and self.follow:
             self.p[:2] += self.offset
             self.v[:2] += self.extra_v
+            self.p[2] += self.lift
         return out
 
 
@@ -1297,7 +1299,7 @@ def test_gate_closing_at_the_touchdown_hold_climbs_to_keep_the_pad_in_view():
     w.run_until(lambda w: w.out.reason.startswith("holding"), t_max=w.t + 10.0)
     w.run_for(0.5)
     h0 = gear_height(w)
-    assert h0 < c.final_approach_height and w.g._may_back_up()
+    assert h0 < c.final_approach_height and w.g._may_back_up(h0)
     w.offset = np.array([0.3, 0.0])
     w.run_for(0.1)
     # 0.3 m less the 6 mm the pad moves in the tick the World's UAV trails it by.
@@ -1307,15 +1309,17 @@ def test_gate_closing_at_the_touchdown_hold_climbs_to_keep_the_pad_in_view():
     want = w.g._view_height(0.294) - c.gear_height
     assert w.g.mode == Mode.LANDING
     assert gear_height(w) == pytest.approx(want, abs=0.02) and want > h0 + 0.3
-    # The rule's own limits: at a first contact still, not once the detector is nearly
-    # sure (MAYBE_LANDED, LANDED), not with the touchdown gate off.
+    # The rule's own limits: at a first contact still with the gear above contact_gap, not
+    # with it on the pad (at or below contact_gap), not once the detector is nearly sure
+    # (MAYBE_LANDED, LANDED), not with the touchdown gate off.
     w.g._land.stage = LandStage.GROUND_CONTACT
-    assert w.g._may_back_up()
+    assert w.g._may_back_up(c.contact_gap + 0.001)
+    assert not w.g._may_back_up(c.contact_gap) and not w.g._may_back_up(0.0)
     for stage in (LandStage.MAYBE_LANDED, LandStage.LANDED):
         w.g._land.stage = stage
-        assert not w.g._may_back_up()
+        assert not w.g._may_back_up(0.01)
     off = Guidance(GuidanceConfig(touchdown_gate_height=0.0))
-    assert not off._may_back_up()
+    assert not off._may_back_up(0.01)
 
 
 def test_pad_braking_under_the_gear_at_first_contact_climbs_away_instead_of_pressing_on():
@@ -1328,14 +1332,17 @@ def test_pad_braking_under_the_gear_at_first_contact_climbs_away_instead_of_pres
     w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0, gate_climb_after=1.0))
     c = w.cfg
     w.run_until(lambda w: w.g._land.stage is LandStage.GROUND_CONTACT, t_max=w.t + 30.0)
+    w.lift = 0.01                         # the gear 1 cm above the pad, beyond contact_gap
+    w.step()
     h0 = gear_height(w)
-    assert -1e-9 <= h0 <= 0.02
+    assert c.contact_gap < h0 <= 0.02 and w.g._land.stage is LandStage.GROUND_CONTACT
     w.extra_v = np.array([0.4, 0.0])      # the pad brakes under the gear
     w.run_for(0.1)
     assert w.g.mode == Mode.LANDING and "relative speed 0.40 > 0.30 m/s" in w.out.reason
     assert w.g._land.stage <= LandStage.GROUND_CONTACT
     # No push: the command never goes below the UAV's own height while the gate is closed.
     assert w.g._h_cmd >= h0 - 1e-9
+    w.lift = 0.0
     w.run_for(0.5)
     # Up to where a level camera's cone covers the error plus its margin, and waiting there.
     assert w.out.reason.startswith("waiting at") and "relative speed 0.40" in w.out.reason
@@ -1349,6 +1356,26 @@ def test_pad_braking_under_the_gear_at_first_contact_climbs_away_instead_of_pres
     w.run_until(in_mode(Mode.LANDED), t_max=w.t + 20.0)
     last = w.g.transitions[-1]
     assert last.t > t_calm and "touchdown on the platform" in last.reason
+
+
+def test_first_contact_on_the_pad_with_the_landing_gate_closed_presses_on():
+    """PX4 SIH has no pad body: its vehicle stops on the ground under the moving pad, so at
+    every touchdown the relative speed is the pad's (0.4-0.5 m/s on a 0.5 m/s circle) and
+    the landing gate closes. Climbing away from each such contact kept the circle from
+    landing in 300 s (120 touchdowns). With the gear at most contact_gap above the pad the
+    contact's push goes on and the land detector finishes; higher (the braking pad of the
+    test above) it still climbs away."""
+    w = gate_world(GuidanceConfig(touchdown_gate_patience=0.0, gate_climb_after=1.0))
+    c = w.cfg
+    w.run_until(lambda w: w.g._land.stage is LandStage.GROUND_CONTACT, t_max=w.t + 30.0)
+    assert gear_height(w) <= c.contact_gap
+    w.extra_v = np.array([-0.45, 0.0])            # measured as if stopped on the ground
+    k_contact = len(w.outs)
+    w.run_for(0.1)
+    assert "relative speed 0.45 > 0.30 m/s" in w.out.reason   # the landing gate is closed
+    assert w.g._h_cmd < -0.005        # and it presses on (the gentle push's ramp, 0.15 m/s)
+    w.run_until(in_mode(Mode.LANDED), t_max=w.t + 5.0)
+    assert not any(o.reason.startswith("climbing") for o in w.outs[k_contact:])
 
 
 def test_touchdown_gate_patience_counts_only_the_time_held():

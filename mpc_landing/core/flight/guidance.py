@@ -736,7 +736,7 @@ class Guidance:
         tilt = self._view_tilt(p)
         return out if tilt is None else dataclasses.replace(out, tilt_max=tilt)
 
-    def _may_back_up(self) -> bool:
+    def _may_back_up(self, h_uav: float) -> bool:
         """Below ``final_approach_height``, whether a closed landing gate may climb to keep
         the pad in view: the touchdown gate is on and the land detector has seen no more
         than a first contact (GROUND_CONTACT, which it also sees in the last 2 cm above the
@@ -746,11 +746,15 @@ class Guidance:
         to the time limit). A pad that brakes with the gear a centimetre above it, held
         there (and pressed on: the first contact's push), ran 10-20 cm under the gear and
         took it at 0.5-0.6 m/s (braking_corners, 4 of 91 runs): climbing away and judging
-        the next drop afresh lands it centred. From MAYBE_LANDED on the detector is nearly
-        sure and the UAV stays down."""
+        the next drop afresh lands it centred. A first contact with the gear at most
+        ``contact_gap`` above the pad (``h_uav`` [m]) is on it, and from MAYBE_LANDED on the
+        detector is nearly sure: the UAV stays down."""
         c = self.cfg
-        return (c.touchdown_gate_height > 0.0
-                and self._land.stage <= LandStage.GROUND_CONTACT)
+        if c.touchdown_gate_height <= 0.0:
+            return False
+        stage = self._land.stage
+        return (stage < LandStage.GROUND_CONTACT
+                or (stage is LandStage.GROUND_CONTACT and h_uav > c.contact_gap))
 
     def _view_height(self, err: float) -> float:
         """Camera height above the pad [m] at which a level camera's cone (less
@@ -1143,10 +1147,12 @@ class Guidance:
         why_not = self._gate(p, v, tp, tv, ta)
         if out_of_view:
             why_not = why_not or "the pad is out of view (flying on the prediction)"
-        if pressing and not (why_not and self._land.stage is LandStage.GROUND_CONTACT):
+        if pressing and not (why_not and self._land.stage is LandStage.GROUND_CONTACT
+                             and h_uav > c.contact_gap):
             # In contact: press the gear onto the pad so the thrust comes down. Not while
-            # the landing gate is closed at a first contact (the pad brakes or turns under
-            # the gear): the UAV climbs away instead (_may_back_up).
+            # the landing gate is closed at a first contact with the gear still above the
+            # pad (it brakes or turns under the gear): the UAV climbs away instead
+            # (_may_back_up).
             if c.touchdown_push_rate > 0.0 and self._gentle():
                 self._h_cmd = max(-c.touchdown_push,
                                   min(self._h_cmd, h_uav) - c.touchdown_push_rate * dt)
@@ -1180,7 +1186,7 @@ class Guidance:
                 vz_ref += self._climb_to(h_track, h_uav, dt)
                 climbing = True
         elif (not self._gate_open and c.gate_climb_after > 0.0
-              and (h_uav >= c.final_approach_height or self._may_back_up())):
+              and (h_uav >= c.final_approach_height or self._may_back_up(h_uav))):
             # Keep the pad in view while waiting: high enough that the footprint covers
             # the horizontal error plus a margin (a pad that brakes under a low UAV leaves
             # its footprint at once). In the final approach only with the touchdown gate on

@@ -206,6 +206,15 @@ class GuidanceConfig:
                                "[AR.Drone 2.0, ~5 cm; measure on the vehicle]", "[0, 0.5]")
     touchdown_height: float = param(0.05, "m", "gear height above the pad top counted as "
                                     "contact [choice]", "(0, 0.3]")
+    contact_gap: float = param(0.005, "m", "gear height above the pad top at or below which a "
+                               "first contact (the land detector's GROUND_CONTACT, seen from "
+                               "touchdown_height) is on the pad: with the landing gate closed "
+                               "the UAV climbs away only from higher, from here the contact's "
+                               "push goes on [choice: PX4 SIH has no pad body, its vehicle "
+                               "stops on the ground under the moving pad, and climbing away "
+                               "from every such contact kept a 0.5 m/s circle from ever "
+                               "landing; a gear 1 cm above a braking pad still climbs away]",
+                               "[0, 0.3]")
     touchdown_vz: float = param(0.15, "m/s", "relative vertical speed counted as stopped "
                                 "[choice; PX4 LNDMC_Z_VEL_MAX = 0.5 in world frame]", "(0, 1]")
     touchdown_radius: float = param(0.25, "m", "horizontal error allowed at touchdown [choice: "
