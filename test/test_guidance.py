@@ -1201,8 +1201,8 @@ def test_touchdown_gate_waits_on_relative_speed_and_on_the_error_it_predicts():
     assert accel == f"predicted touchdown error {0.01 + 0.25 * t_c ** 2:.3f} > 0.030 m"
 
 
-@pytest.mark.parametrize("weight", [0.0, 0.25, 1.0])
-def test_touchdown_gate_counts_the_pads_acceleration_by_gate_accel_weight(weight):
+@pytest.mark.parametrize("weight, holds", [(0.0, False), (0.25, False), (1.0, True)])
+def test_touchdown_gate_counts_the_pads_acceleration_by_gate_accel_weight(weight, holds):
     """The touchdown gate's predicted error at contact carries weight x a t_c^2 / 2 of the
     pad's acceleration (t_c = height / flare_speed): 1 cm off over a pad accelerating at
     0.5 m/s^2 away from the UAV is 5 cm with weight 1 (holds), 2 cm with 0.25 and 1 cm with
@@ -1216,7 +1216,8 @@ def test_touchdown_gate_counts_the_pads_acceleration_by_gate_accel_weight(weight
     why = g._touchdown_gate(p, pv, pp, pv, np.array([-0.5, 0.0, 0.0]), h)
     t_c = h / c.flare_speed
     e = 0.01 + weight * 0.5 * 0.5 * t_c ** 2
-    if e > c.touchdown_gate_error:
+    assert (e > c.touchdown_gate_error) == holds
+    if holds:
         assert why == f"predicted touchdown error {e:.3f} > 0.030 m"
     else:
         assert why == "" and g._td_open

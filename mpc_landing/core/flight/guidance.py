@@ -209,7 +209,7 @@ def footprint_radius(cfg: GuidanceConfig, z: float) -> float:
 VIEW_PAD_MARGIN_M = 0.1
 
 def predicted_offset(ex: float, ey: float, rvx: float, rvy: float, ta, h: float,
-                     accel_weight: float = 1.0) -> float:
+                     accel_weight: float) -> float:
     """Horizontal distance [m] of the UAV from the pad ``h`` [s] ahead: the offset (ex, ey)
     [m; map] carried by the relative velocity (rvx, rvy) [m/s; map], less ``accel_weight``
     times the pad's drift under its acceleration ``ta`` [m/s^2; map] (1: the UAV does not
@@ -749,12 +749,15 @@ class Guidance:
         the next drop afresh lands it centred. A first contact with the gear at most
         ``contact_gap`` above the pad (``h_uav`` [m]) is on it, and from MAYBE_LANDED on the
         detector is nearly sure: the UAV stays down."""
-        c = self.cfg
-        if c.touchdown_gate_height <= 0.0:
-            return False
-        stage = self._land.stage
-        return (stage < LandStage.GROUND_CONTACT
-                or (stage is LandStage.GROUND_CONTACT and h_uav > c.contact_gap))
+        return self.cfg.touchdown_gate_height > 0.0 and (
+            self._land.stage < LandStage.GROUND_CONTACT or self._first_contact_aloft(h_uav))
+
+    def _first_contact_aloft(self, h_uav: float) -> bool:
+        """The land detector's first contact (GROUND_CONTACT, seen from touchdown_height)
+        with the gear ``h_uav`` [m] still more than ``contact_gap`` above the pad top: not
+        on it yet, so a closed landing gate climbs away rather than pressing on (PX4 SIH's
+        vehicle, stopped on the ground under the moving pad, is at or below the gap)."""
+        return self._land.stage is LandStage.GROUND_CONTACT and h_uav > self.cfg.contact_gap
 
     def _view_height(self, err: float) -> float:
         """Camera height above the pad [m] at which a level camera's cone (less
@@ -1147,8 +1150,7 @@ class Guidance:
         why_not = self._gate(p, v, tp, tv, ta)
         if out_of_view:
             why_not = why_not or "the pad is out of view (flying on the prediction)"
-        if pressing and not (why_not and self._land.stage is LandStage.GROUND_CONTACT
-                             and h_uav > c.contact_gap):
+        if pressing and not (why_not and self._first_contact_aloft(h_uav)):
             # In contact: press the gear onto the pad so the thrust comes down. Not while
             # the landing gate is closed at a first contact with the gear still above the
             # pad (it brakes or turns under the gear): the UAV climbs away instead
