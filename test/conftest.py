@@ -54,3 +54,9 @@ _NO_WALL_CLOCK = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow
 settings.register_profile("local", **_NO_WALL_CLOCK)
 settings.register_profile("ci", derandomize=True, **_NO_WALL_CLOCK)
 settings.load_profile("ci" if os.environ.get("CI") else "local")
+
+
+def pytest_unconfigure(config):
+    """The domain is held until the run ends; closing the lock then releases it (and spares
+    the interpreter's unclosed-file warning at exit)."""
+    _DOMAIN_LOCK.close()

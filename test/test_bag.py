@@ -483,6 +483,55 @@ def test_typed_topic_is_subscribed_at_once_and_again_for_best_effort_publishers(
     assert md.topic("/mocap/pose").offered_qos_profiles[0].reliability == "best_effort"
 
 
+def _latched_before_clock(out, start_clock: bool):
+    """A latched flag published before the first /clock: what the recorder holds, then the
+    bag's metadata after close (with or without sim time having started)."""
+    with private_context() as ctx:
+        rec = Recorder(context=ctx, parameter_overrides=SIM_TIME + [
+            Parameter("out", value=str(out)),
+            Parameter("topics", value=["guidance/arm:std_msgs/msg/Bool"]),
+            Parameter("discovery_period_s", value=0.05)])
+        helper = rclpy.create_node("bag_test_early_latch", context=ctx)
+        pub = helper.create_publisher(Bool, "guidance/arm", latched_qos())
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(rec)
+        ex.add_node(helper)
+        try:
+            pub.publish(Bool(data=True))              # before any /clock: sim time reads 0
+            assert spin_until(ex, lambda: len(rec._before_clock) == 1)
+            held = len(rec._before_clock)
+            if start_clock:
+                clock = SimClock(ex, helper, [rec], start_s=42.0)
+                # Released by the discovery timer, with no other message to carry it.
+                assert spin_until(ex, lambda: rec.writer.message_count == 1)
+                assert clock.t_ns == 42_000_000_000
+            md = rec.close()
+        finally:
+            ex.shutdown()
+            rec.destroy_node()
+            helper.destroy_node()
+    return held, md, rec.dropped
+
+
+def test_a_latched_message_before_the_first_clock_is_held_and_logged_at_its_first_reading(
+        tmp_path):
+    """A transient-local sample is sent once, and may match before /clock does (seen in CI:
+    the run's bag held no /guidance/mode). Held, then logged at the first clock reading."""
+    held, md, dropped = _latched_before_clock(tmp_path / "early", start_clock=True)
+    assert held == 1 and md.topic("/guidance/arm").message_count == 1
+    assert dropped["dropped_before_clock"] == 0
+    with open(next((tmp_path / "early").glob("*.mcap")), "rb") as f:
+        (_, _, message), = list(make_reader(f).iter_messages())
+    assert message.log_time == 42_000_000_000
+    assert deserialize_message(message.data, Bool).data is True
+
+
+def test_a_message_held_for_a_clock_that_never_comes_is_counted_dropped(tmp_path):
+    held, md, dropped = _latched_before_clock(tmp_path / "never", start_clock=False)
+    assert held == 1 and md.message_count == 0
+    assert dropped["dropped_before_clock"] == 1
+
+
 def test_recorder_refuses_an_existing_folder(recorded):
     with private_context() as ctx:
         with pytest.raises(StartupError, match="already exists"):

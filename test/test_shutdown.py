@@ -370,11 +370,12 @@ def test_ctrl_c_in_run_record_stops_every_node_with_0_and_keeps_the_bag(tmp_path
     lines = []
     reader = threading.Thread(target=lambda: lines.extend(p.stdout), daemon=True)
     reader.start()
-    # In flight, and the recorder subscribed to guidance/mode (discovery between processes
-    # takes its time: a CI run once interrupted before the recorder had found the topic and
-    # its bag held no mode). Conditions on the logs, never a time.
+    # In flight, and the recorder has guidance/mode's first message (discovery between
+    # processes takes its time: CI runs interrupted before the recorder had found the topic,
+    # and once after it had subscribed but before the latched sample came, and the bag held
+    # no mode). Conditions on the logs, never a time.
     _wait_for(lambda: (any("-> PATROL" in ln for ln in lines)
-                       and any("subscribed /guidance/mode" in ln for ln in lines))
+                       and any("first message on /guidance/mode" in ln for ln in lines))
               or p.poll() is not None, "the flight", limit_s=150.0)
     p.send_signal(signal.SIGINT)
     p.wait(timeout=120)

@@ -1,8 +1,10 @@
 """recorder: records topics into a rosbag2-compatible MCAP bag (``ros2 bag record`` stand-in).
 
 Subscribes raw (``raw=True``), so every message is stored as the CDR bytes it arrived in,
-with log time = receive time on the node clock [ns] (sim time when ``use_sim_time``; while
-sim time has not started, messages are counted and dropped rather than logged at t = 0).
+with log time = receive time on the node clock [ns] (sim time when ``use_sim_time``; messages
+that arrive before sim time has started are held, up to ``queue_size``, and logged at the first
+clock reading rather than at t = 0: a latched sample comes once and may match before /clock).
+Each topic's first message is logged (``first message on /topic``).
 ``topics`` lists absolute or relative names, glob patterns matched against the graph every
 ``discovery_period_s`` (types discovered with ``get_topic_names_and_types``), or
 ``topic:pkg/msg/Type`` pairs subscribed at once. The subscription QoS follows the
@@ -24,9 +26,10 @@ it in a bounded queue (``queue_size``); one writer thread serialises every MCAP 
 executor and the subscriptions' queues (``depth``, 1 s at 100 Hz by default) do not
 overflow. Dropped messages are counted and reported at close (log, ``mpc-landing record``'s
 summary, and the MCAP metadata record ``mpc_landing.recorder``): before the first /clock (sim
-time), lost between the publisher and the recorder (gaps in the publication sequence number
-of a topic with one publisher: a full subscription queue, a lossy link), a full writer queue,
-failed writes, and messages after close.
+time; those held beyond ``queue_size``, or all held if it never comes), lost between the
+publisher and the recorder (gaps in the publication sequence number of a topic with one
+publisher: a full subscription queue, a lossy link), a full writer queue, failed writes, and
+messages after close.
 """
 
 from __future__ import annotations
@@ -147,6 +150,7 @@ class Recorder(Node):
                                                name="recorder-writer")
         self._writer_thread.start()
         self._announced: set[str] = set()       # topics whose first message went to the queue
+        self._before_clock: list[tuple[str, bytes, dict]] = []  # (topic, data, info) held
         self._discover()
         # Steady time: with use_sim_time, discovery must run before the first /clock.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -159,6 +163,7 @@ class Recorder(Node):
     # --- discovery ---------------------------------------------------------------------
 
     def _discover(self) -> None:
+        self._release_held()
         graph = dict(self.get_topic_names_and_types())
         for spec in self.specs:
             if spec.type is not None:
@@ -229,10 +234,34 @@ class Recorder(Node):
         self._count_gap(topic, info.get("publication_sequence_number"))
         now_ns = self.get_clock().now().nanoseconds
         if now_ns <= 0:
-            # use_sim_time before the first /clock: a t = 0 log time would corrupt the span.
-            self.counts["dropped_before_clock"] += 1
-            throttled(self).warn("sim time not started: dropping messages", 5.0)
+            # use_sim_time before the first /clock: a t = 0 log time would corrupt the span,
+            # and dropping would lose a latched message for good (a transient-local sample
+            # comes once, and may match before /clock does). Held, and logged at the first
+            # clock reading; beyond the queue's size, dropped and counted.
+            if len(self._before_clock) >= self.params["queue_size"]:
+                self.counts["dropped_before_clock"] += 1
+                throttled(self).warn("sim time not started: dropping messages", 5.0)
+            else:
+                self._before_clock.append((topic, data, info))
             return
+        self._release_held(now_ns)
+        self._enqueue(topic, data, info, now_ns)
+
+    def _release_held(self, now_ns: int | None = None) -> None:
+        """Queue the messages held before sim time started, logged at ``now_ns`` (the clock's
+        first reading; also from the discovery timer and at close, so a quiet topic's held
+        latched sample is not left waiting for another message)."""
+        if not self._before_clock:
+            return
+        if now_ns is None:
+            now_ns = self.get_clock().now().nanoseconds
+        if now_ns <= 0:
+            return
+        held, self._before_clock = self._before_clock, []
+        for args in held:
+            self._enqueue(*args, now_ns)
+
+    def _enqueue(self, topic: str, data: bytes, info: dict, now_ns: int) -> None:
         offers = None
         if topic not in self._announced:
             offers = self._offers(topic)        # a graph query: here, not in the thread
@@ -249,6 +278,8 @@ class Recorder(Node):
                 return
             self._queue.append(item)
             self._cv.notify()
+        if offers is not None:
+            self.get_logger().info(f"first message on {topic}")
 
     def _write_loop(self) -> None:
         """The writer thread: every MCAP access while recording, in queue order."""
@@ -329,6 +360,13 @@ class Recorder(Node):
         ``mpc_landing.recorder``."""
         if self._closed_metadata is not None:
             return self._closed_metadata
+        try:
+            self._release_held()
+        except Exception:                        # the clock going down with the context
+            pass
+        if self._before_clock:                  # sim time never started: nothing to log at
+            self.counts["dropped_before_clock"] += len(self._before_clock)
+            self._before_clock = []
         self._stop_writer()                     # everything queued is in the MCAP now
         try:
             alive = self.context.ok()
