@@ -1472,6 +1472,32 @@ def test_gentle_flare_below_gentle_height_over_a_slow_smooth_platform_only(kind,
     w.run_until(in_mode(Mode.LANDED), t_max=w.t + 20.0)
 
 
+def _spiky_accel(t):
+    """A gentle pad's noisy acceleration estimate: 0.2 m/s^2, every tenth 20 ms tick 0.9
+    (above gentle_pad_accel 0.6), as a fast-tuned filter's is."""
+    return np.array([0.9 if int(round(t / 0.02)) % 10 == 0 else 0.2, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("filter_s, accel, gentle", [
+    (0.0, _spiky_accel, False),                            # raw: each spike restarts the window
+    (0.5, _spiky_accel, True),                             # low-passed: ~0.27 m/s^2, gentle
+    (0.5, lambda t: np.array([0.7, 0.0, 0.0]), False),     # a real 0.7 m/s^2 stays 0.7
+])
+def test_gentle_judgment_low_passes_the_estimates_by_gentle_filter_s(filter_s, accel, gentle):
+    c = GuidanceConfig(touchdown_gate_height=0.0, gentle_window=1.0, gentle_filter_s=filter_s)
+    w = AccelWorld(c, pad=moving_pad((0.3, 0.0, 0.0)), pad_accel=accel)
+    w.run_until(in_mode(Mode.LANDING))
+    low = [vz for h, vz in _flare_profile(w) if 0.0 < h < c.gentle_height - 0.005]
+    want = c.gentle_flare_speed if gentle else c.flare_speed
+    assert len(low) > 5 and low == pytest.approx([-want] * len(low))
+
+
+def test_gentle_filter_s_bad_values_are_named():
+    for bad in (-0.1, 11.0, math.nan):
+        with pytest.raises(ConfigError, match="gentle_filter_s"):
+            GuidanceConfig(gentle_filter_s=bad)
+
+
 def test_gentle_flare_needs_the_platform_gentle_for_its_window():
     """Gentle for less than its window (TRACKING to the last 10 cm, 2.6 s here): not yet."""
     c = GuidanceConfig(touchdown_gate_height=0.0, gentle_window=3.0)

@@ -175,6 +175,12 @@ class GuidanceConfig:
     gentle_pad_accel: float = param(0.6, "m/s^2", "gentle touchdown: platform acceleration "
                                     "(estimated) under which the platform is gentle [choice: "
                                     "a slow pad turning hard is not]", "(0, 10]")
+    gentle_filter_s: float = param(0.0, "s", "gentle touchdown: time constant of the "
+                                   "first-order low-pass on the estimated platform speed "
+                                   "and acceleration magnitudes that gentle_pad_speed and "
+                                   "gentle_pad_accel judge; 0 = the raw estimates [choice: "
+                                   "one noisy estimate above either limit restarts "
+                                   "gentle_window]", "[0, 10]")
     gentle_window: float = param(3.0, "s", "gentle touchdown: how long the platform must "
                                  "have been gentle, in TRACKING and LANDING [choice: a "
                                  "stop-and-go robot that paused is not]", "[0, 30]")
