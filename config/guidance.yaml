@@ -80,9 +80,7 @@
       # turning pad to surprise it (twisty_random, seeds 0-19: touchdown error p95 16.5 ->
       # 10.7 cm, relative speed p95 0.40 -> 0.30 m/s; all scenarios p95 8.3 -> 6.7 cm).
       touchdown_gate_height: 0.06   # [m] gear height above the pad below which the descent goes on only while the touchdown it leads to is predicted inside touchdown_gate_error and touchdown_gate_speed; else the UAV holds that height above the pad until it is (a pad that turns or brakes under the flare); 0 = off [choice: the tracking lag under the pad's acceleration is what sets the touchdown error]; in [0, 1]
-      # 2.5 cm: with the faster estimator the waits are shorter, and at most twice this
-      # (touchdown_gate_patience_max) keeps the touchdowns inside the 5 cm goal.
-      touchdown_gate_error: 0.025   # [m] predicted horizontal error at contact (error + relative velocity x time to contact - the pad's acceleration term) allowed by the touchdown gate [choice: below the 5 cm goal]; in (0, 1]
+      touchdown_gate_error: 0.03    # [m] predicted horizontal error at contact (error + relative velocity x time to contact - the pad's acceleration term) allowed by the touchdown gate [choice: below the 5 cm goal]; in (0, 1]
       touchdown_gate_speed: 0.1     # [m/s] relative horizontal speed allowed by the touchdown gate [choice]; in (0, 2]
       touchdown_gate_patience: 2.0  # [s] the touchdown gate's limits grow by their own value every this many seconds of holding (a platform that never runs straight gets the best moment within a few seconds, not a wait until the time limit); 0 = never [choice]; in [0, 60]
       touchdown_gate_patience_max: 2.0  # [-] the largest factor the patience grows the touchdown gate's limits by (2: at most twice touchdown_gate_error and touchdown_gate_speed, before the open gate's gate_hysteresis); 0 = no cap [choice: uncapped, 4-6 s holds over a turning pad let touchdowns through at 7-10 cm]; 0 or at least 1; in [0, 100]
@@ -91,10 +89,12 @@
       gentle_height: 0.1            # [m] gentle touchdown: gear height above the pad below which gentle_flare_speed applies [choice: the whole 0.4 m flare cost 4-8 s a landing]; in (0, 3]
       gentle_pad_speed: 0.55        # [m/s] gentle touchdown: platform speed (estimated) under which the platform is gentle [choice]; in (0, 5]
       gentle_pad_accel: 0.6         # [m/s^2] gentle touchdown: platform acceleration (estimated) under which the platform is gentle [choice: a slow pad turning hard is not]; in (0, 10]
-      # 0.5 s: with the estimator's 2 mm measurement noise a raw estimate on a 0.5 m/s
-      # circle crosses gentle_pad_accel 0.6 in 1.2 % of the ticks (11 % with a jerk density
-      # of 3), and each restarts gentle_window; low-passed, its largest is 0.36 (0.48).
-      gentle_filter_s: 0.5          # [s] gentle touchdown: time constant of the first-order low-pass on the estimated platform speed and acceleration magnitudes that gentle_pad_speed and gentle_pad_accel judge; 0 = the raw estimates [choice: one noisy estimate above either limit restarts gentle_window]; in [0, 10]
+      # 0: the raw estimates (the shipped 5 mm filter's are quiet enough). A faster filter
+      # needs it: with 2 mm measurement noise a raw estimate on a 0.5 m/s circle crosses
+      # gentle_pad_accel 0.6 in 1.2 % of the ticks (11 % with a jerk density of 3), each
+      # restarting gentle_window, and the slow platforms lost the gentle flare (relative
+      # speed p95 0.19-0.21 m/s); low-passed 0.5 s the largest is 0.36 (0.48).
+      gentle_filter_s: 0.0          # [s] gentle touchdown: time constant of the first-order low-pass on the estimated platform speed and acceleration magnitudes that gentle_pad_speed and gentle_pad_accel judge; 0 = the raw estimates [choice: one noisy estimate above either limit restarts gentle_window]; in [0, 10]
       gentle_window: 3.0            # [s] gentle touchdown: how long the platform must have been gentle, in TRACKING and LANDING [choice: a stop-and-go robot that paused is not]; in [0, 30]
       flare_lead: 0.03              # [m] below flare_height, how far the height command may run ahead of the UAV, at most descent_lead (above it descent_lead), over every platform: the controller closes a height error by descending faster than the flare [choice: 0.3 m let a UAV that bounced up after the touchdown gate's hold touch down at 0.24 m/s under a 0.15 m/s flare, and one that came down from a view-keeping climb pass the touchdown gate's height at 0.4 m/s]; in (0, 2]
       touchdown_push_rate: 0.15     # [m/s] gentle touchdown: in ground contact (the land detector's first stage, from touchdown_height above the pad) the height command goes down from the UAV's height to -touchdown_push at this rate (elsewhere at once); 0 = at once [choice: at once made the last 2 cm a 27 cm step]; in [0, 5]

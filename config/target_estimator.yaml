@@ -17,13 +17,13 @@
       # 'ca': the MPC previews the acceleration.
       model: ca                     # [kalman] 'cv' constant velocity or 'ca' constant acceleration, per axis; 'ct' coordinated turn (horizontal velocity turning at an estimated rate, for platforms that steer); one of cv, ca, ct
       # Jerk spectral density (ca): 1.0 halves the acceleration error on a 1.5 m/s circle
-      # against 0.02 (0.15 vs 0.28 m/s^2). 3.0 (with 2 mm) followed twisty_random's turns
-      # sooner, but its noisier velocity kept the gentle platforms' touchdown gate closed.
+      # against 0.02 (0.15 vs 0.28 m/s^2).
       process_noise: 1.0            # [m^2/s^3 (cv), m^2/s^5 (ca)] [kalman] spectral density of the white acceleration (cv) or jerk (ca) driving each axis; 0.02 (cv): with 5 mm camera noise at 50 Hz the velocity error is 0.04 m/s rms on a line, a 1 m circle at 0.5 m/s and a 1 m/s^2 reversal, on par with the paper's 2 Hz filter; larger values follow manoeuvres faster and pass more noise; in (0, 100]
-      # 2 mm: the pad's camera positions in the simulator scatter 2.0 mm per axis (measured);
-      # set a lab's own (its mocap's jitter plus the detection's). Against 5 mm the filter
-      # follows a change of manoeuvre sooner (the guidance waits less for a good moment).
-      measurement_noise: 0.002      # [m] [kalman] standard deviation of one position measurement per axis; 5 mm for camera positions derived from mocap plus detection jitter; in (0, 1]
+      # 5 mm, although the simulator's camera positions scatter 2.0 mm: with 2 mm (tenth
+      # session, 752 missions of the 1001-mission batch) twisty_random's touchdowns were no
+      # better (error p95 5.4 cm) and narrow_cone_far lost 2 of 68 runs to the time limit
+      # (a 0.1 s glimpse of the pad extrapolated 0.5 m off within 1.5 s; README).
+      measurement_noise: 0.005      # [m] [kalman] standard deviation of one position measurement per axis; 5 mm for camera positions derived from mocap plus detection jitter; in (0, 1]
       gate: 4.0                     # [-] [kalman] reject a measurement whose Mahalanobis distance to the prediction exceeds this; 4.0 ~ the 99.9 % quantile for 3 degrees of freedom (sqrt 16.27); in [1, 100]
       gate_reset_count: 10          # [-] [kalman] after this many consecutive gated measurements the filter re-initialises on the measurement (the platform really is there; the prediction drifted, e.g. it stopped during a gap); in [1, 1000]
       initial_velocity_std: 1.0     # [m/s] [kalman] prior standard deviation of the velocity on the first measurement of a track; in (0, 10]
