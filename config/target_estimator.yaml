@@ -22,7 +22,7 @@
       # 5 mm, although the simulator's camera positions scatter 2.0 mm: with 2 mm (tenth
       # session, 752 missions of the 1001-mission batch) twisty_random's touchdowns were no
       # better (error p95 5.4 cm) and narrow_cone_far lost 2 of 68 runs to the time limit
-      # (a 0.1 s glimpse of the pad extrapolated 0.5 m off within 1.5 s; README).
+      # (after a 0.1 s glimpse the prediction was 0.54 m off 1.5 s later; README).
       measurement_noise: 0.005      # [m] [kalman] standard deviation of one position measurement per axis; 5 mm for camera positions derived from mocap plus detection jitter; in (0, 1]
       gate: 4.0                     # [-] [kalman] reject a measurement whose Mahalanobis distance to the prediction exceeds this; 4.0 ~ the 99.9 % quantile for 3 degrees of freedom (sqrt 16.27); in [1, 100]
       gate_reset_count: 10          # [-] [kalman] after this many consecutive gated measurements the filter re-initialises on the measurement (the platform really is there; the prediction drifted, e.g. it stopped during a gap); in [1, 1000]

@@ -44,6 +44,21 @@ def private_context(args=None):
 
 
 
+@contextlib.contextmanager
+def spinning(ctx, *nodes):
+    """A SingleThreadedExecutor on ``ctx`` with ``nodes`` added; afterwards it is shut down
+    and the nodes destroyed (a recorder's destroy_node closes its bag)."""
+    ex = SingleThreadedExecutor(context=ctx)
+    for node in nodes:
+        ex.add_node(node)
+    try:
+        yield ex
+    finally:
+        ex.shutdown()
+        for node in nodes:
+            node.destroy_node()
+
+
 def spin_ready(executor: SingleThreadedExecutor, until=None, limit: int = 1_000_000) -> int:
     """Run every callback that is ready now, and the ones they make ready, until a fresh
     wait without timeout finds nothing or ``until()`` holds; returns how many ran. Never

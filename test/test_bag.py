@@ -18,7 +18,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from ros_helpers import SIM_TIME, SimClock, private_context, spin_ready, spin_until
+from ros_helpers import SIM_TIME, SimClock, private_context, spin_ready, spin_until, spinning
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 
@@ -121,10 +121,7 @@ def test_recorder_writes_off_the_callback_and_counts_a_full_queue(tmp_path):
         rec.writer.write = stalled_write
         helper = rclpy.create_node("bag_test_stall_pub", context=ctx)
         pub = helper.create_publisher(PoseStamped, "uav/pose", pipeline_qos())
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(rec)
-        ex.add_node(helper)
-        try:
+        with spinning(ctx, rec, helper) as ex:
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
             clock = SimClock(ex, helper, [rec])
             for k in range(n_sent):
@@ -136,10 +133,6 @@ def test_recorder_writes_off_the_callback_and_counts_a_full_queue(tmp_path):
             dropped = rec.counts["dropped_queue_full"]
             disk.set()
             md = rec.close()
-        finally:
-            ex.shutdown()
-            rec.destroy_node()
-            helper.destroy_node()
     # One message in the stalled write plus a full queue went to the bag; the rest counted.
     assert md.message_count + dropped == n_sent
     assert md.message_count in (queue_size, queue_size + 1)
@@ -484,8 +477,8 @@ def test_typed_topic_is_subscribed_at_once_and_again_for_best_effort_publishers(
 
 
 def _latched_before_clock(out, start_clock: bool):
-    """A latched flag published before the first /clock: what the recorder holds, then the
-    bag's metadata after close (with or without sim time having started)."""
+    """A latched flag published before the first /clock (the recorder holds it), then the
+    bag's metadata and the dropped counts after close, with or without sim time started."""
     with private_context() as ctx:
         rec = Recorder(context=ctx, parameter_overrides=SIM_TIME + [
             Parameter("out", value=str(out)),
@@ -493,32 +486,24 @@ def _latched_before_clock(out, start_clock: bool):
             Parameter("discovery_period_s", value=0.05)])
         helper = rclpy.create_node("bag_test_early_latch", context=ctx)
         pub = helper.create_publisher(Bool, "guidance/arm", latched_qos())
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(rec)
-        ex.add_node(helper)
-        try:
+        with spinning(ctx, rec, helper) as ex:
             pub.publish(Bool(data=True))              # before any /clock: sim time reads 0
             assert spin_until(ex, lambda: len(rec._before_clock) == 1)
-            held = len(rec._before_clock)
             if start_clock:
-                clock = SimClock(ex, helper, [rec], start_s=42.0)
+                SimClock(ex, helper, [rec], start_s=42.0)
                 # Released by the discovery timer, with no other message to carry it.
                 assert spin_until(ex, lambda: rec.writer.message_count == 1)
-                assert clock.t_ns == 42_000_000_000
+                assert not rec._before_clock
             md = rec.close()
-        finally:
-            ex.shutdown()
-            rec.destroy_node()
-            helper.destroy_node()
-    return held, md, rec.dropped
+    return md, rec.dropped
 
 
 def test_a_latched_message_before_the_first_clock_is_held_and_logged_at_its_first_reading(
         tmp_path):
     """A transient-local sample is sent once, and may match before /clock does (seen in CI:
     the run's bag held no /guidance/mode). Held, then logged at the first clock reading."""
-    held, md, dropped = _latched_before_clock(tmp_path / "early", start_clock=True)
-    assert held == 1 and md.topic("/guidance/arm").message_count == 1
+    md, dropped = _latched_before_clock(tmp_path / "early", start_clock=True)
+    assert md.topic("/guidance/arm").message_count == 1
     assert dropped["dropped_before_clock"] == 0
     with open(next((tmp_path / "early").glob("*.mcap")), "rb") as f:
         (_, _, message), = list(make_reader(f).iter_messages())
@@ -527,8 +512,8 @@ def test_a_latched_message_before_the_first_clock_is_held_and_logged_at_its_firs
 
 
 def test_a_message_held_for_a_clock_that_never_comes_is_counted_dropped(tmp_path):
-    held, md, dropped = _latched_before_clock(tmp_path / "never", start_clock=False)
-    assert held == 1 and md.message_count == 0
+    md, dropped = _latched_before_clock(tmp_path / "never", start_clock=False)
+    assert md.message_count == 0
     assert dropped["dropped_before_clock"] == 1
 
 

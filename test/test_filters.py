@@ -11,6 +11,7 @@ from scipy.integrate import quad
 from mpc_landing.core.flight.filters import (
     BUTTERWORTH_DAMPING,
     FilteredDifferentiator,
+    FirstOrderLowPass,
     SecondOrderLowPass,
     lowpass_gain,
     lowpass_step_response,
@@ -177,3 +178,41 @@ def test_closed_form_transition_equals_the_matrix_exponential(zeta):
             for got, want in ((phi, e[0:2, 0:2]), (g_u, e[0:2, 2]), (g_du, e[0:2, 3])):
                 scale = max(np.abs(want).max(), 1e-3)
                 assert np.max(np.abs(np.array(got) - want)) <= 1e-9 * scale, (fc, dt)
+
+
+# --- first order -----------------------------------------------------------------------------
+
+def test_first_order_step_response_is_exact_at_irregular_stamps():
+    """A unit step held from t = 0: y(t) = 1 - exp(-t / tau) at every stamp, whatever the
+    intervals (the zero-order hold is exact for a held input)."""
+    lp = FirstOrderLowPass(0.5)
+    assert lp.update(0.0, [0.0, 2.0]) == [0.0, 2.0]          # initialised on the sample
+    t = 0.0
+    for dt in (0.02, 0.013, 0.3, 0.001, 0.2):
+        t += dt
+        y = lp.update(t, [1.0, 2.0])
+        assert y[0] == pytest.approx(1.0 - math.exp(-t / 0.5), rel=1e-12)
+        assert y[1] == pytest.approx(2.0, rel=1e-15)         # a constant stays put
+
+
+def test_first_order_repeated_stamp_changes_nothing_and_reset_restarts():
+    lp = FirstOrderLowPass(0.5)
+    lp.update(0.0, 0.0)
+    y = lp.update(0.1, 1.0)
+    assert lp.update(0.1, 5.0) == y                           # no time passed
+    lp.reset()
+    assert lp.update(0.2, 5.0) == [5.0]
+
+
+def test_first_order_bad_inputs_raise_naming_the_problem():
+    for tau in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="tau_s"):
+            FirstOrderLowPass(tau)
+    lp = FirstOrderLowPass(0.5)
+    lp.update(1.0, [0.0, 0.0])
+    with pytest.raises(ValueError, match="before"):
+        lp.update(0.5, [0.0, 0.0])
+    with pytest.raises(ValueError, match="shape"):
+        lp.update(2.0, [0.0])
+    with pytest.raises(ValueError, match="non-finite"):
+        lp.update(2.0, [math.nan, 0.0])

@@ -327,7 +327,7 @@ def test_recorder_counts_the_messages_lost_before_it_took_them(tmp_path):
     last one, and the gap in the publication sequence numbers is counted: recorded +
     dropped = published, exactly."""
     from rclpy.parameter import Parameter
-    from ros_helpers import spin_until
+    from ros_helpers import spin_until, spinning
 
     from mpc_landing.nodes.recorder import Recorder
 
@@ -337,10 +337,7 @@ def test_recorder_counts_the_messages_lost_before_it_took_them(tmp_path):
             Parameter("topics", value=["probe/fast:std_msgs/msg/Int32"])])
         node = rclpy.create_node("lossy_pub", context=ctx)
         pub = node.create_publisher(Int32, "probe/fast", pipeline_qos())
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(rec)
-        ex.add_node(node)
-        try:
+        with spinning(ctx, rec, node) as ex:
             assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 10.0)
             rec._discover()                              # the offer (one publisher) is known
             pub.publish(Int32(data=1))
@@ -350,10 +347,6 @@ def test_recorder_counts_the_messages_lost_before_it_took_them(tmp_path):
             assert spin_until(ex, lambda: rec.writer.message_count >= 2
                               and rec._seq.get("/probe/fast") == 50, 10.0)
             md = rec.close()
-        finally:
-            ex.shutdown()
-            rec.destroy_node()
-            node.destroy_node()
     dropped = rec.dropped["dropped_in_transport"]
     assert dropped > 0 and md.topic("/probe/fast").message_count + dropped == 50
 

@@ -360,10 +360,7 @@ class Recorder(Node):
         ``mpc_landing.recorder``."""
         if self._closed_metadata is not None:
             return self._closed_metadata
-        try:
-            self._release_held()
-        except Exception:                        # the clock going down with the context
-            pass
+        self._release_held()                    # the node clock reads after a shutdown too
         if self._before_clock:                  # sim time never started: nothing to log at
             self.counts["dropped_before_clock"] += len(self._before_clock)
             self._before_clock = []

@@ -1,4 +1,5 @@
-"""Second-order low-pass filter and the paper's "finite difference + low-pass" differentiator.
+"""Low-pass filters (second and first order) and the paper's "finite difference + low-pass"
+differentiator.
 
 Frames touched: none. The filters act component-wise on whatever vector they are given
 (positions [m; map], velocities [m/s; map], ...); they never mix components, so the frame
@@ -115,6 +116,45 @@ def _all_finite(vals: list) -> bool:
         if not math.isfinite(v):
             return False
     return True
+
+
+class FirstOrderLowPass:
+    """First-order low-pass ``dy/dt = (u - y) / tau_s`` with ``dt`` from the stamps, exact for
+    an input held over each interval at its newest sample (zero-order hold):
+    ``y+ = y + (1 - exp(-dt / tau_s)) (u - y)``. The first sample initialises it on that
+    value; a repeated stamp (no time passed) leaves it unchanged. Scalars or 1-D vectors,
+    component-wise; :meth:`update` returns a list of floats.
+    """
+
+    def __init__(self, tau_s: float) -> None:
+        if not (math.isfinite(tau_s) and tau_s > 0.0):
+            raise ValueError(f"tau_s: must be a finite number > 0, got {tau_s!r}")
+        self.tau_s = float(tau_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the state; the next sample re-initialises the filter on its value."""
+        self._t: float | None = None
+        self._y: list | None = None
+
+    def update(self, t: float, u) -> list:
+        """Feed sample ``u`` stamped ``t`` [s]; returns the filtered value. Raises ValueError
+        if ``u`` or ``t`` is not finite, ``u`` changes shape, or ``t`` goes backwards."""
+        u = _float_list(u, "FirstOrderLowPass.update")
+        if not (_all_finite(u) and math.isfinite(t)):
+            raise ValueError(f"FirstOrderLowPass.update: non-finite input {u} at {t!r}")
+        if self._y is None:
+            self._t, self._y = float(t), u
+            return list(u)
+        if len(u) != len(self._y):
+            raise ValueError(f"FirstOrderLowPass.update: input shape {(len(u),)} != "
+                             f"{(len(self._y),)}")
+        dt = float(t) - self._t
+        if dt < 0.0:
+            raise ValueError(f"FirstOrderLowPass.update: stamp {t!r} is before {self._t!r}")
+        k = 1.0 - math.exp(-dt / self.tau_s)
+        self._t, self._y = float(t), [y + k * (x - y) for y, x in zip(self._y, u)]
+        return list(self._y)
 
 
 class SecondOrderLowPass:

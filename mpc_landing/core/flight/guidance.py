@@ -95,6 +95,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight.estimator import extrapolate
+from mpc_landing.core.flight.filters import FirstOrderLowPass
 from mpc_landing.core.flight.guidance_config import MAX_STEP, GuidanceConfig
 from mpc_landing.core.flight.land_detector import (
     LandDetector,
@@ -292,9 +293,10 @@ class Guidance:
         self._td_holding = False    # the touchdown gate's last verdict was: hold
         # Since when the platform has been gentle (slow, smooth: the gentle flare), or None.
         self._pad_slow_since: float | None = None
-        # The low-passed platform speed and acceleration magnitudes it is judged on
-        # (gentle_filter_s) and the time of their last update, or None.
-        self._pad_gentle_f: tuple[float, float, float] | None = None
+        # The low-pass on the platform speed and acceleration magnitudes it is judged on
+        # (gentle_filter_s), or None for the raw estimates.
+        self._pad_gentle_lp = (FirstOrderLowPass(c.gentle_filter_s) if c.gentle_filter_s > 0.0
+                               else None)
         # land detectors: known surface (pad, floor) and unknown height
         self._land = LandDetector(c.touchdown_ticks, c.maybe_landed_time, c.landed_time)
         self._land_unknown = LandDetector(c.touchdown_ticks, c.unknown_surface_time,
@@ -605,7 +607,8 @@ class Guidance:
         elif to == Mode.TRACKING:
             self._settle_since = None
             self._pad_slow_since = None
-            self._pad_gentle_f = None
+            if self._pad_gentle_lp is not None:
+                self._pad_gentle_lp.reset()
             self._z_cmd = self._current_z_cmd(p)
         elif to == Mode.LANDING:
             tgt = self._last_good
@@ -1041,16 +1044,10 @@ class Guidance:
         c = self.cfg
         speed, accel = math.hypot(float(tv[0]), float(tv[1])), math.hypot(float(ta[0]),
                                                                          float(ta[1]))
-        if c.gentle_filter_s > 0.0:
+        if self._pad_gentle_lp is not None:
             # Low-passed magnitudes: a turning pad's centripetal acceleration stays whole
             # (a vector average would shrink it); the estimate's noise is averaged out.
-            if self._pad_gentle_f is not None and t > self._pad_gentle_f[0]:
-                k = 1.0 - math.exp(-(t - self._pad_gentle_f[0]) / c.gentle_filter_s)
-                _, fs, fa = self._pad_gentle_f
-                speed, accel = fs + k * (speed - fs), fa + k * (accel - fa)
-            elif self._pad_gentle_f is not None:
-                _, speed, accel = self._pad_gentle_f
-            self._pad_gentle_f = (t, speed, accel)
+            speed, accel = self._pad_gentle_lp.update(t, [speed, accel])
         if speed < c.gentle_pad_speed and accel < c.gentle_pad_accel:
             if self._pad_slow_since is None:
                 self._pad_slow_since = t
