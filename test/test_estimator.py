@@ -1,5 +1,6 @@
 """Target estimator: convergence (paper and Kalman), gating, gaps, loss, validation."""
 
+import functools
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from mpc_landing.core.flight.estimator import (
     EstimatorConfig,
     TargetEstimator,
     extrapolate,
+    gaussian_log_likelihood,
 )
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
 
@@ -270,3 +272,129 @@ def test_process_noise_equals_filterpys_white_noise_model(model):
     for dt in (0.02, 0.0213, 0.0187, 0.5):
         want = Q_continuous_white_noise(order, dt, 1.7, block_size=3, order_by_dim=False)
         np.testing.assert_allclose(est._process_noise(dt), want, rtol=1e-13, atol=1e-18)
+
+
+# --- imm: a steady and a manoeuvring constant-acceleration filter -------------------------
+
+IMM = dict(method="kalman", model="imm", process_noise=1.0, imm_process_noise=10.0)
+
+
+def run_step(cfg, seed, step=2.0, t_step=3.0, t_end=4.0):
+    """x at 0.5 m/s, then from t_step an acceleration of ``step`` m/s^2 along x; 5 mm noise
+    at 50 Hz. Rows (t, estimated x acceleration, manoeuvre probability)."""
+    rng = np.random.default_rng(seed)
+    est = TargetEstimator(cfg)
+    rows = []
+    for k in range(int(round(t_end / DT))):
+        t = k * DT
+        a = step if t >= t_step else 0.0
+        x = 0.5 * t + 0.5 * a * (t - t_step) ** 2
+        e = est.update(t, PoseSample(t, np.array([x, 0.2, 0.3]) + rng.normal(0.0, 0.005, 3)))
+        rows.append((t, e.acceleration[0], est.manoeuvre_probability))
+    return np.array(rows)
+
+
+@functools.lru_cache(maxsize=None)
+def step_figures(cfg, seeds=range(40)):
+    """Mean over seeds of (rms acceleration over the steady 1.5-3 s, mean |error| of the
+    acceleration over the 0.5 s after a 2 m/s^2 step, the largest manoeuvre probability
+    after the step, the mean manoeuvre probability while steady)."""
+    s, tr, mu_hi, mu_lo = [], [], [], []
+    for seed in seeds:
+        o = run_step(cfg, seed)
+        steady = (o[:, 0] >= 1.5) & (o[:, 0] < 3.0)
+        after = (o[:, 0] >= 3.0) & (o[:, 0] < 3.5)
+        s.append(math.sqrt(np.mean(o[steady, 1] ** 2)))
+        tr.append(np.mean(np.abs(o[after, 1] - 2.0)))
+        mu_hi.append(np.max(o[after, 2]))
+        mu_lo.append(np.mean(o[steady, 2]))
+    return np.mean(s), np.mean(tr), np.mean(mu_hi), np.mean(mu_lo)
+
+
+def test_imm_is_quieter_than_its_fast_filter_and_quicker_than_its_slow_one():
+    """Measured (40 seeds): steady acceleration rms ca q=1 0.167, imm 0.204, ca q=10 0.428
+    m/s^2; mean error over the 0.5 s after a 2 m/s^2 step ca q=1 0.830, imm 0.791, ca q=10
+    0.742 m/s^2. The imm sits between its two filters on both."""
+    slow = step_figures(EstimatorConfig(method="kalman", model="ca", process_noise=1.0))
+    fast = step_figures(EstimatorConfig(method="kalman", model="ca", process_noise=10.0))
+    imm = step_figures(EstimatorConfig(**IMM))
+    assert imm[0] < 0.6 * fast[0]
+    assert slow[0] < imm[0]
+    assert fast[1] < imm[1] < slow[1]
+    assert math.isnan(slow[2]) and math.isnan(fast[2])
+
+
+def test_imm_manoeuvre_probability_rises_at_a_step_and_stays_low_on_a_line():
+    """On the straight line the manoeuvring filter's probability stays under its time share
+    (0.2 / 1.2 = 0.167; measured 0.11); after a 2 m/s^2 step it more than doubles (0.40)."""
+    _, _, mu_hi, mu_lo = step_figures(EstimatorConfig(**IMM))
+    assert mu_lo < 0.2 / 1.2
+    assert mu_hi > 2.0 * mu_lo
+
+
+def test_imm_switching_keeps_each_mode_by_its_sojourn_time():
+    est = TargetEstimator(EstimatorConfig(**IMM, imm_steady_s=2.0, imm_manoeuvre_s=0.25))
+    for dt in (0.02, 0.1, 1.0):
+        m = est._imm_switching(dt)
+        assert m.sum(axis=1) == pytest.approx([1.0, 1.0], abs=1e-15)
+        assert m[0, 0] == pytest.approx(math.exp(-dt / 2.0), abs=1e-15)
+        assert m[1, 1] == pytest.approx(math.exp(-dt / 0.25), abs=1e-15)
+    assert est._imm_stationary() == pytest.approx([2.0 / 2.25, 0.25 / 2.25])
+
+
+def test_imm_outlier_leaves_no_trace():
+    """A 1 m outlier is gated and the imm's state (both filters, the mode probabilities) is
+    as if it never came: the estimates afterwards equal a twin's that never saw it."""
+    a, b = TargetEstimator(EstimatorConfig(**IMM)), TargetEstimator(EstimatorConfig(**IMM))
+    rng = np.random.default_rng(1)
+    for k in range(100):
+        t = k * DT
+        z = truth(t) + rng.normal(0.0, 0.005, 3)
+        a.update(t, PoseSample(t, z))
+        b.update(t, PoseSample(t, z))
+        if k == 60:
+            a.update(t + 0.01, PoseSample(t + 0.01, z + np.array([1.0, 0.0, 0.0])))
+    assert a.rejected_gate == 1 and b.rejected_gate == 0
+    ea, eb = a.estimate(2.0), b.estimate(2.0)
+    np.testing.assert_array_equal(ea.position, eb.position)
+    np.testing.assert_array_equal(ea.acceleration, eb.acceleration)
+    assert a.manoeuvre_probability == b.manoeuvre_probability
+    assert np.allclose(a.covariance, b.covariance, rtol=0, atol=0)
+
+
+def test_imm_tracks_a_line_and_restarts_after_a_loss():
+    est = TargetEstimator(EstimatorConfig(**IMM))
+    # Measured: 0.060 m/s, 5.3 mm (ca q=1: 0.053 m/s, 5.1 mm; ca q=10: 0.094 m/s, 5.9 mm).
+    e, v_rms, p_rms = run_line(est, 10.0)
+    assert v_rms < 0.07 and p_rms < 0.006
+    assert np.all(np.isfinite(est.covariance))
+    # A loss longer than lost_timeout: a new track, the modes back at their time shares.
+    t = 10.0 + est.cfg.lost_timeout + 0.1
+    est.update(t, PoseSample(t, truth(t)))
+    assert est.resets == 2
+    assert est.manoeuvre_probability == pytest.approx(0.2 / 1.2)
+
+
+@pytest.mark.parametrize("changes, key", [
+    (dict(imm_process_noise=1.0), "imm_process_noise"),          # not more than process_noise
+    (dict(imm_process_noise=0.5), "imm_process_noise"),
+    (dict(imm_process_noise=math.nan), "imm_process_noise"),
+    (dict(imm_steady_s=0.0), "imm_steady_s"),
+    (dict(imm_manoeuvre_s=-0.2), "imm_manoeuvre_s"),
+    (dict(imm_manoeuvre_s=math.inf), "imm_manoeuvre_s"),
+])
+def test_imm_bad_settings_are_named(changes, key):
+    with pytest.raises(ConfigError, match=key):
+        EstimatorConfig(**{**IMM, **changes})
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_gaussian_log_likelihood_equals_scipys(seed):
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(3, 3))
+    s = a @ a.T + 1e-4 * np.eye(3)
+    y = rng.normal(scale=0.01, size=(3, 1))
+    assert gaussian_log_likelihood(y, s) == pytest.approx(
+        multivariate_normal.logpdf(y.reshape(-1), cov=s), rel=1e-12, abs=1e-9)

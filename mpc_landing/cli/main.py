@@ -103,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "distributed scheduler (pip install 'mpc_landing[cluster]')")
     e.add_argument("--scheduler-file", help="run on the Dask cluster this scheduler file "
                    "names (dask-jobqueue, `dask scheduler --scheduler-file`)")
-    e.add_argument("--estimator", choices=("paper", "kalman-cv", "kalman-ca", "kalman-ct"),
+    e.add_argument("--estimator", choices=("paper", "kalman-cv", "kalman-ca", "kalman-ct",
+                                           "kalman-imm"),
                    help="target filter instead of the shipped one (config/target_estimator.yaml: "
                    "kalman-ca); the other estimator settings stay as shipped")
     e.add_argument("--speed", type=float, action="append", help="sweep: fly every scenario "

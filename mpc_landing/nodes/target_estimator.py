@@ -15,7 +15,7 @@ Topics (names relative):
 | pub | ``target/accel`` | geometry_msgs/AccelStamped | estimated acceleration [m/s^2; ``frame_id``] (zero for ``cv``/``paper``); an addition to docs/design.md, "Topics": the guidance's acceleration feed-forward |
 | pub | ``target/last_measurement`` | sensor_msgs/TimeReference | ``time_ref`` = stamp of the last accepted measurement; an addition to docs/design.md, "Topics": carries the estimate's age |
 | pub | ``target/detected`` | std_msgs/Bool | false once no measurement for ``estimator.lost_timeout`` |
-| pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray, "target_estimator: estimator" | accepted, gated, out-of-order, rejected inputs by reason |
+| pub | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray, "target_estimator: estimator" | accepted, gated, out-of-order, rejected inputs by reason, the imm's manoeuvre probability |
 
 The target topics are published together every tick (``rate_hz``; ``last_measurement``
 from the first measurement on); the stamped ones carry one stamp, the estimate time t =
@@ -162,6 +162,8 @@ class TargetEstimatorNode(IntraNode):
             "rejected_stale": e.rejected_stale,
             "resets": e.resets,
             "last_mahalanobis": f"{e.last_mahalanobis:.2f}",
+            # model 'imm': the manoeuvring filter's probability (nan for the other models).
+            "manoeuvre_probability": f"{e.manoeuvre_probability:.2f}",
             **{f"count.{k}": v for k, v in sorted(self.counts.items())},
             **{f"rejected.{k}": v for k, v in sorted(self.guard.rejected.items())},
         }

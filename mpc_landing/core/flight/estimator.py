@@ -15,7 +15,12 @@ Two methods (docs/design.md, "The paper", "Target velocity"):
   coordinated-turn model (an extended Kalman filter on the same filterpy object: state
   [x, y, z, vx, vy, vz, omega], the horizontal velocity turning at the turn rate omega
   [rad/s], z constant-velocity), whose prediction follows the arc a turning robot drives
-  and whose acceleration is the centripetal one (-omega vy, omega vx, 0).
+  and whose acceleration is the centripetal one (-omega vy, omega vx, 0); or ``imm``, an
+  interacting multiple model (filterpy ``IMMEstimator``) of two ``ca`` filters, a steady
+  one (jerk density ``process_noise``) and a manoeuvring one (``imm_process_noise``),
+  switching with mean sojourn times ``imm_steady_s`` and ``imm_manoeuvre_s``: the
+  acceleration follows a robot's new turn or speed within a few tenths of a second like
+  the fast filter, and is as quiet as the slow one in between.
 
 Both report ``detected = False`` once no measurement was accepted for ``lost_timeout``.
 The filter state lives at the stamp of the last measurement; every output is extrapolated
@@ -29,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
 from mpc_landing.core.flight.schema import param, validate
 from mpc_landing.core.flight.types import PoseSample, TargetEstimate
@@ -38,6 +44,7 @@ METHOD_KALMAN = "kalman"
 MODEL_CV = "cv"
 MODEL_CA = "ca"
 MODEL_CT = "ct"
+MODEL_IMM = "imm"
 #: Below this turn angle per prediction the coordinated-turn model uses its Taylor series [rad].
 _SERIES_BELOW = 1e-4
 
@@ -65,8 +72,9 @@ class EstimatorConfig:
                            "differentiator", "(0, 10]")
     model: str = param(MODEL_CV, "", "[kalman] 'cv' constant velocity or 'ca' constant "
                        "acceleration, per axis; 'ct' coordinated turn (horizontal velocity "
-                       "turning at an estimated rate, for platforms that steer)",
-                       choices=(MODEL_CV, MODEL_CA, MODEL_CT))
+                       "turning at an estimated rate, for platforms that steer); 'imm' an "
+                       "interacting multiple model of a steady and a manoeuvring 'ca' filter",
+                       choices=(MODEL_CV, MODEL_CA, MODEL_CT, MODEL_IMM))
     process_noise: float = param(0.02, "m^2/s^3 (cv), m^2/s^5 (ca)", "[kalman] spectral "
                                  "density of the white acceleration (cv) or jerk (ca) driving "
                                  "each axis; 0.02 (cv): with 5 mm camera noise at 50 Hz the "
@@ -87,8 +95,18 @@ class EstimatorConfig:
     initial_velocity_std: float = param(1.0, "m/s", "[kalman] prior standard deviation of the "
                                         "velocity on the first measurement of a track",
                                         "(0, 10]")
-    initial_acceleration_std: float = param(1.0, "m/s^2", "[kalman, ca] prior standard "
-                                            "deviation of the acceleration", "(0, 20]")
+    initial_acceleration_std: float = param(1.0, "m/s^2", "[kalman, ca, imm] prior "
+                                            "standard deviation of the acceleration",
+                                            "(0, 20]")
+    imm_process_noise: float = param(10.0, "m^2/s^5", "[kalman, imm] jerk density of the "
+                                     "manoeuvring filter (the steady one's is process_noise), "
+                                     "more than process_noise", "(0, 1000]")
+    imm_steady_s: float = param(1.0, "s", "[kalman, imm] mean time the platform keeps its "
+                                "acceleration before a manoeuvre (the steady filter's mean "
+                                "sojourn time; switching probability 1 - exp(-dt / this) per "
+                                "prediction of dt)", "(0, 600]")
+    imm_manoeuvre_s: float = param(0.2, "s", "[kalman, imm] mean duration of a manoeuvre (the "
+                                   "manoeuvring filter's mean sojourn time)", "(0, 600]")
 
     turn_rate_noise: float = param(0.5, "rad^2/s^3", "[kalman, ct] spectral density of the "
                                    "white noise driving the turn rate; 0.5: a ground robot "
@@ -99,6 +117,10 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.model == MODEL_IMM and not self.imm_process_noise > self.process_noise:
+            raise ConfigError(f"imm_process_noise: {self.imm_process_noise:g} m^2/s^5 must be "
+                              f"more than process_noise {self.process_noise:g} (the "
+                              f"manoeuvring filter is the faster one)")
 
 
 def ct_propagate(x: np.ndarray, dt: float) -> np.ndarray:
@@ -160,6 +182,39 @@ def extrapolate(est: TargetEstimate, t: float) -> tuple[np.ndarray, np.ndarray]:
     return p + v * dt + 0.5 * a * dt * dt, v + a * dt
 
 
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+def gaussian_log_likelihood(y: np.ndarray, s: np.ndarray) -> float:
+    """log N(y; 0, s) of an innovation ``y`` (k,) or (k, 1) with covariance ``s`` (k, k),
+    through the Cholesky factor: what filterpy's ``KalmanFilter.log_likelihood`` computes
+    with scipy.stats (~150 us a call here), in ~10 us."""
+    chol = np.linalg.cholesky(s)
+    w = np.linalg.solve(chol, np.asarray(y, dtype=float).reshape(-1))
+    return -0.5 * (float(w @ w) + len(w) * _LOG_2PI) - float(np.log(np.diag(chol)).sum())
+
+
+_FAST_FILTER = None
+
+
+def _fast_likelihood_filter(dim_x: int):
+    """A filterpy KalmanFilter (dim_z 3) whose ``log_likelihood`` is
+    :func:`gaussian_log_likelihood` of its innovation (the imm reads it every update)."""
+    global _FAST_FILTER
+    if _FAST_FILTER is None:
+        from filterpy.kalman import KalmanFilter
+
+        class FastLikelihoodKalmanFilter(KalmanFilter):
+            @property
+            def log_likelihood(self):
+                if self._log_likelihood is None:
+                    self._log_likelihood = gaussian_log_likelihood(self.y, self.S)
+                return self._log_likelihood
+
+        _FAST_FILTER = FastLikelihoodKalmanFilter
+    return _FAST_FILTER(dim_x=dim_x, dim_z=3)
+
+
 class TargetEstimator:
     """Platform estimator with the API ``update(t, measurement) -> TargetEstimate``.
 
@@ -171,8 +226,11 @@ class TargetEstimator:
     def __init__(self, cfg: EstimatorConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else EstimatorConfig()
         self._ct = self.cfg.model == MODEL_CT
-        self._order = 3 if self.cfg.model == MODEL_CA else 2  # states per axis (cv, ca)
+        self._is_imm = self.cfg.model == MODEL_IMM
+        # States per axis: 2 (cv), 3 (ca, and each filter of imm).
+        self._order = 3 if self.cfg.model in (MODEL_CA, MODEL_IMM) else 2
         self._q_cache: tuple[float, np.ndarray] | None = None
+        self._q_cache_hi: tuple[float, np.ndarray] | None = None
         self.accepted = 0
         self.rejected_gate = 0
         self.rejected_stale = 0
@@ -195,6 +253,18 @@ class TargetEstimator:
         self._kf = KalmanFilter(dim_x=n, dim_z=3)
         self._kf.H = np.hstack([np.eye(3), np.zeros((3, n - 3))])
         self._kf.R = np.eye(3) * self.cfg.measurement_noise ** 2
+        # imm: the two filters (steady, manoeuvring); self._kf then holds their combined
+        # state and covariance, which every output is extrapolated from.
+        self._imm = None
+        if self._is_imm:
+            from filterpy.kalman import IMMEstimator
+
+            modes = []
+            for _ in range(2):
+                f = _fast_likelihood_filter(n)
+                f.H, f.R = self._kf.H.copy(), self._kf.R.copy()
+                modes.append(f)
+            self._imm = IMMEstimator(modes, self._imm_stationary(), np.eye(2))
 
     # --- public ---------------------------------------------------------------------------
 
@@ -255,6 +325,12 @@ class TargetEstimator:
         return p, v
 
     @property
+    def manoeuvre_probability(self) -> float:
+        """[imm] Probability of the manoeuvring filter at the last measurement (NaN for the
+        other models)."""
+        return float(self._imm.mu[1]) if self._imm is not None else math.nan
+
+    @property
     def covariance(self) -> np.ndarray:
         """[kalman] State covariance at the last measurement (state order p, v[, a] x 3; ct:
         x, y, z, vx, vy, vz, omega)."""
@@ -292,7 +368,20 @@ class TargetEstimator:
                 f[k, k + 6] = dt2
         return f
 
-    def _process_noise(self, dt: float) -> np.ndarray:
+    def _imm_stationary(self) -> np.ndarray:
+        """[imm] The mode probabilities the switching settles to: each mode's share of the
+        time, [steady, manoeuvring]."""
+        ts, tm = self.cfg.imm_steady_s, self.cfg.imm_manoeuvre_s
+        return np.array([ts, tm]) / (ts + tm)
+
+    def _imm_switching(self, dt: float) -> np.ndarray:
+        """[imm] Mode transition matrix over a prediction of ``dt`` [s] (row: from, column:
+        to): each mode kept with probability exp(-dt / its mean sojourn time)."""
+        ks = math.exp(-dt / self.cfg.imm_steady_s)
+        km = math.exp(-dt / self.cfg.imm_manoeuvre_s)
+        return np.array([[ks, 1.0 - ks], [1.0 - km, km]])
+
+    def _process_noise(self, dt: float, density: float | None = None) -> np.ndarray:
         """Q of the white-noise acceleration (cv) or jerk (ca) model on each axis, with the
         state ordered by derivative ([p(3), v(3), a(3)]): filterpy's
         ``Q_continuous_white_noise(order, dt, q, block_size=3, order_by_dim=False)``, written
@@ -300,10 +389,14 @@ class TargetEstimator:
         ticks give a new dt every tick: 3.3-3.5 us instead of filterpy's 19-22 us here
         (``scripts/bench_micro.py``).
 
-        The last (dt, Q) is kept: on a regular clock dt repeats.
+        The last (dt, Q) is kept: on a regular clock dt repeats. ``density`` [imm]: the
+        manoeuvring filter's (``imm_process_noise``; its own cache), default process_noise.
         """
-        if self._q_cache is not None and self._q_cache[0] == dt:
-            return self._q_cache[1]
+        hi = density is not None
+        cache = self._q_cache_hi if hi else self._q_cache
+        if cache is not None and cache[0] == dt:
+            return cache[1]
+        density = self.cfg.process_noise if density is None else density
         d2, d3 = dt * dt, dt * dt * dt
         if self._order == 2:
             axis = ((d3 / 3.0, d2 / 2.0), (d2 / 2.0, dt))
@@ -312,9 +405,12 @@ class TargetEstimator:
             axis = ((d5 / 20.0, d4 / 8.0, d3 / 6.0), (d4 / 8.0, d3 / 3.0, d2 / 2.0),
                     (d3 / 6.0, d2 / 2.0, dt))
         o = self._order
-        q = (np.array(axis)[:, None, :, None] * (self.cfg.process_noise * _EYE3)[None, :, None, :]
+        q = (np.array(axis)[:, None, :, None] * (density * _EYE3)[None, :, None, :]
              ).reshape(3 * o, 3 * o)
-        self._q_cache = (dt, q)
+        if hi:
+            self._q_cache_hi = (dt, q)
+        else:
+            self._q_cache = (dt, q)
         return q
 
     def _ingest(self, m: PoseSample) -> None:
@@ -343,6 +439,9 @@ class TargetEstimator:
             self._accept(tm)
             return
         dt = tm - self._t_meas
+        if self._imm is not None:
+            self._ingest_imm(z, tm, dt)
+            return
         kf = self._kf
         x_prior, p_prior = kf.x.copy(), kf.P.copy()
         if self._ct:
@@ -371,6 +470,40 @@ class TargetEstimator:
         kf.update(z.reshape(3, 1))
         self._accept(tm)
 
+    def _ingest_imm(self, z: np.ndarray, tm: float, dt: float) -> None:
+        """[imm] Mix, predict both filters over ``dt``, gate on the combined prediction,
+        update (or leave no trace of an outlier)."""
+        imm = self._imm
+        saved = ([(f.x.copy(), f.P.copy()) for f in imm.filters], imm.mu.copy())
+        f_dt = self._transition(dt)
+        for f, q in zip(imm.filters, (None, self.cfg.imm_process_noise)):
+            f.F = f_dt
+            f.Q = self._process_noise(dt, q)
+        # The switching over this dt, and the mixing weights from it (filterpy computes them
+        # at the end of update() from the M of that time; the measurement gaps vary).
+        imm.M = self._imm_switching(dt)
+        imm._compute_mixing_probabilities()
+        imm.predict()
+        h = self._kf.H
+        innov = z.reshape(3, 1) - h @ imm.x
+        s = h @ imm.P @ h.T + self._kf.R
+        d = math.sqrt(float((innov.T @ np.linalg.solve(s, innov)).item()))
+        self.last_mahalanobis = d
+        if d > self.cfg.gate:
+            self._gated_in_row += 1
+            if self._gated_in_row < self.cfg.gate_reset_count:
+                for f, (x, p) in zip(imm.filters, saved[0]):
+                    f.x, f.P = x, p
+                imm.mu = saved[1]
+                self.rejected_gate += 1
+                return
+            self._init_kalman(z)
+            self._accept(tm)
+            return
+        imm.update(z.reshape(3, 1))
+        self._kf.x, self._kf.P = imm.x.copy(), imm.P.copy()
+        self._accept(tm)
+
     def _ct_process_noise(self, dt: float) -> np.ndarray:
         """[ct] White acceleration on each axis's (p, v) (the cv model's Q, spectral density
         ``process_noise``) and a random walk of the turn rate (``turn_rate_noise``)."""
@@ -395,6 +528,12 @@ class TargetEstimator:
         var = [self.cfg.measurement_noise ** 2, self.cfg.initial_velocity_std ** 2,
                self.cfg.initial_acceleration_std ** 2][: self._order]
         self._kf.P = np.diag(np.repeat(var, 3))
+        if self._imm is not None:
+            imm = self._imm
+            for f in imm.filters:
+                f.x, f.P = self._kf.x.copy(), self._kf.P.copy()
+            imm.mu = self._imm_stationary()
+            imm.x, imm.P = self._kf.x.copy(), self._kf.P.copy()
         self._gated_in_row = 0
         self.resets += 1
 
