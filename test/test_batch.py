@@ -432,3 +432,49 @@ def test_batch_id_changes_with_the_code_hash(monkeypatch):
     assert b["config_hashes"]["code"] == "0123456789abcdef" and b["batch"] != a["batch"]
     assert {k: v for k, v in b["config_hashes"].items() if k != "code"} == \
         {k: v for k, v in a["config_hashes"].items() if k != "code"}
+
+
+@pytest.mark.parametrize("n, ranks", [(20, (17, None)), (71, (63, None)), (72, (64, 72)),
+                                      (91, (82, 91)), (1001, (937, 965))])
+def test_quantile_interval_ranks_are_the_binomial_extremes(n, ranks):
+    """The ranks of the p95's 95 % interval on the values 1..n, checked against scipy's
+    binomial: the lower rank's P(B < l) <= 2.5 % and l + 1's is not; likewise above."""
+    from scipy.stats import binom
+
+    assert B.quantile_interval(range(1, n + 1)) == ranks
+    lo, hi = ranks
+    assert binom.cdf(lo - 1, n, 0.95) <= 0.025 < binom.cdf(lo, n, 0.95)
+    if hi is None:
+        assert binom.sf(n - 1, n, 0.95) > 0.025          # P(B >= n) = 0.95^n
+    else:
+        assert binom.sf(hi - 1, n, 0.95) <= 0.025 < binom.sf(hi - 2, n, 0.95)
+
+
+@pytest.mark.parametrize("n", [91, 300])
+def test_quantile_interval_covers_the_true_p95_at_least_95_percent_of_the_time(n):
+    rng = np.random.default_rng(n)
+    hits = 0
+    for _ in range(2000):
+        lo, hi = B.quantile_interval(rng.uniform(size=n))
+        hits += (lo is None or lo <= 0.95) and (hi is None or 0.95 <= hi)
+    assert 0.95 <= hits / 2000 < 0.995
+
+
+def test_quantile_interval_bad_input():
+    assert B.quantile_interval([]) == (None, None)
+    assert B.quantile_interval([None, None]) == (None, None)
+    for q, level in [(0.0, 0.95), (1.0, 0.95), (0.95, 1.0), (math.nan, 0.95)]:
+        with pytest.raises(ValueError, match="quantile_interval"):
+            B.quantile_interval([1.0, 2.0], q, level)
+
+
+def test_summary_gives_the_p95_intervals():
+    rows = [_row("a", k, True, 0.001 * (k + 1), 0.01 * (k + 1)) for k in range(91)]
+    s = B.summarize(rows)["a"]
+    assert s["p95_ci95"] == {"touchdown_error_m": [0.082, 0.091],
+                             "relative_touchdown_speed_mps": [0.82, 0.91]}
+    few = B.summarize(rows[:30])["a"]
+    assert few["p95_ci95"]["touchdown_error_m"] == [0.026, None]
+    assert "[8.2, 9.1]" in B.format_table(B.summarize(rows))
+    table = B.format_table(B.summarize(rows[:30]))
+    assert "[2.6, ?]" in table and "[0.26, ?]" in table

@@ -57,6 +57,41 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def quantile_interval(values, q: float = 0.95, level: float = 0.95):
+    """Distribution-free ``level`` confidence interval of the ``q`` quantile of the
+    distribution ``values`` were drawn from: the order statistics x_(l) <= x_(u) (1-based
+    ranks) with l the largest rank with P(B < l) <= (1 - level) / 2 and u the smallest with
+    P(B >= u) <= (1 - level) / 2, B ~ Binomial(n, q) the number of draws below the quantile.
+    Returns (lower, upper); either is None when the runs are too few to bound that side
+    (the interval reaches past the smallest or largest value: e.g. the upper end of a p95
+    from fewer than 72 runs at 95 %: 0.95^71 > 0.025)."""
+    x = sorted(float(v) for v in values if v is not None)
+    n = len(x)
+    if not 0.0 < q < 1.0 or not 0.0 < level < 1.0:
+        raise ValueError(f"quantile_interval: q {q!r} and level {level!r} must be in (0, 1)")
+    if n == 0:
+        return (None, None)
+    tail = 0.5 * (1.0 - level)
+    lq, lp = math.log(q), math.log1p(-q)
+    pmf = [math.exp(math.lgamma(n + 1) - math.lgamma(k + 1) - math.lgamma(n - k + 1)
+                    + k * lq + (n - k) * lp) for k in range(n + 1)]
+    # lower: P(B <= l - 1) <= tail, the largest such l (>= 1)
+    lo, below = None, 0.0
+    for rank in range(1, n + 1):
+        below += pmf[rank - 1]                 # P(B <= rank - 1)
+        if below > tail:
+            break
+        lo = rank
+    # upper: P(B >= u) <= tail, the smallest such u (<= n)
+    hi, above = None, 0.0
+    for rank in range(n, 0, -1):
+        above += pmf[rank]                     # P(B >= rank)
+        if above > tail:
+            break
+        hi = rank
+    return (None if lo is None else x[lo - 1], None if hi is None else x[hi - 1])
+
+
 def with_speed(scenario, speed: float):
     """``scenario`` with its platform's top speed set to ``speed`` [m/s], named
     ``<name>@<speed>``: ``speed`` for line/circle/figure8, the legs of a polyline scaled so the
@@ -652,6 +687,11 @@ def _summary_of(rs: list) -> dict:
         "touchdown_error_m": _stats([r["touchdown_error_m"] for r in ok]),
         "relative_touchdown_speed_mps": _stats([r["relative_touchdown_speed_mps"] for r in ok]),
         "time_to_land_s": _stats([r["mission_time_s"] for r in ok], ("median", "p95")),
+        # 95 % intervals of the two p95 (quantile_interval; None: too few runs for that end)
+        "p95_ci95": {
+            k: [None if b is None else round(b, 4) for b in
+                quantile_interval([r[k] for r in ok])]
+            for k in ("touchdown_error_m", "relative_touchdown_speed_mps")},
         # over every run that touched down (the pad for the error; anything for the speed)
         "worst_all_runs": {
             "touchdown_error_m": round(float(max(errs)), 4) if errs else None,
@@ -683,7 +723,8 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
     """A text table of :func:`summarize`'s output, with its stamp under it."""
     width = max([8] + [len(name) for name in summary])
     head = (f"{'scenario':<{width}} {'runs':>5} {'success':>8} {'95% CI':>12} {'err med':>8} "
-            f"{'err p95':>8} {'err max':>8} {'v p95':>5} {'v max':>5} {'worst err':>9} "
+            f"{'err p95':>8} {'p95 CI [cm]':>12} {'err max':>8} {'v p95':>5} "
+            f"{'p95 CI':>12} {'v max':>5} {'worst err':>9} "
             f"{'worst v':>7} {'T med':>6}  failures")
     lines = [head, "-" * len(head)]
 
@@ -693,20 +734,32 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
     def mps(x):
         return "-" if x is None else f"{x:.2f}"
 
+    def interval(pair, scale):
+        # an end the runs are too few to bound: '?'
+        lo, hi = pair if pair else (None, None)
+        if lo is None and hi is None:
+            return "-"
+        return "[" + ", ".join("?" if b is None else f"{scale * b:.{1 if scale > 1 else 2}f}"
+                               for b in (lo, hi)) + "]"
+
     for name, s in summary.items():
         e, v, t = s["touchdown_error_m"], s["relative_touchdown_speed_mps"], s["time_to_land_s"]
         w = s.get("worst_all_runs", {})
+        p95ci = s.get("p95_ci95", {})
         lo, hi = s["success_ci95"]
         ci = f"[{100 * lo:.1f}, {100 * hi:.1f}]"
         fails = ", ".join(f"{k} {n}" for k, n in s["failures"].items()) or "none"
         tm = "-" if t["median"] is None else f"{t['median']:.1f}s"
         lines.append(f"{name:<{width}} {s['runs']:>5} {100 * s['success_rate']:>7.1f}% {ci:>12} "
-                     f"{cm(e['median']):>8} {cm(e['p95']):>8} {cm(e.get('max')):>8} "
-                     f"{mps(v['p95']):>5} {mps(v.get('max')):>5} "
+                     f"{cm(e['median']):>8} {cm(e['p95']):>8} "
+                     f"{interval(p95ci.get('touchdown_error_m'), 100):>12} {cm(e.get('max')):>8} "
+                     f"{mps(v['p95']):>5} {interval(p95ci.get('relative_touchdown_speed_mps'), 1):>12} "
+                     f"{mps(v.get('max')):>5} "
                      f"{cm(w.get('touchdown_error_m')):>9} "
                      f"{mps(w.get('relative_touchdown_speed_mps')):>7} {tm:>6}  {fails}")
     lines.append("err, v (relative touchdown speed [m/s]), T (take-off to motors off): landed "
-                 "runs; worst: every run that touched down (the pad for err)")
+                 "runs; worst: every run that touched down (the pad for err); p95 CI: the "
+                 "p95's distribution-free 95 % interval ('?': too few runs to bound that end)")
     if stamp:
         lines.append(format_stamp(stamp))
     return "\n".join(lines)
