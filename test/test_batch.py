@@ -478,3 +478,4 @@ def test_summary_gives_the_p95_intervals():
     assert "[8.2, 9.1]" in B.format_table(B.summarize(rows))
     table = B.format_table(B.summarize(rows[:30]))
     assert "[2.6, ?]" in table and "[0.26, ?]" in table
+    assert "[?, ?]" in B.format_table(B.summarize(rows[:1]))

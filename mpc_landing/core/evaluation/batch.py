@@ -734,11 +734,11 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
     def mps(x):
         return "-" if x is None else f"{x:.2f}"
 
-    def interval(pair, scale):
-        # an end the runs are too few to bound: '?'
-        lo, hi = pair if pair else (None, None)
-        if lo is None and hi is None:
+    def interval(pair, scale, p95):
+        # no landed run: '-'; an end the runs are too few to bound: '?'
+        if p95 is None:
             return "-"
+        lo, hi = pair if pair else (None, None)
         return "[" + ", ".join("?" if b is None else f"{scale * b:.{1 if scale > 1 else 2}f}"
                                for b in (lo, hi)) + "]"
 
@@ -752,8 +752,8 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
         tm = "-" if t["median"] is None else f"{t['median']:.1f}s"
         lines.append(f"{name:<{width}} {s['runs']:>5} {100 * s['success_rate']:>7.1f}% {ci:>12} "
                      f"{cm(e['median']):>8} {cm(e['p95']):>8} "
-                     f"{interval(p95ci.get('touchdown_error_m'), 100):>12} {cm(e.get('max')):>8} "
-                     f"{mps(v['p95']):>5} {interval(p95ci.get('relative_touchdown_speed_mps'), 1):>12} "
+                     f"{interval(p95ci.get('touchdown_error_m'), 100, e['p95']):>12} {cm(e.get('max')):>8} "
+                     f"{mps(v['p95']):>5} {interval(p95ci.get('relative_touchdown_speed_mps'), 1, v['p95']):>12} "
                      f"{mps(v.get('max')):>5} "
                      f"{cm(w.get('touchdown_error_m')):>9} "
                      f"{mps(w.get('relative_touchdown_speed_mps')):>7} {tm:>6}  {fails}")
