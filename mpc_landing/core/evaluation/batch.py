@@ -750,11 +750,11 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
         ci = f"[{100 * lo:.1f}, {100 * hi:.1f}]"
         fails = ", ".join(f"{k} {n}" for k, n in s["failures"].items()) or "none"
         tm = "-" if t["median"] is None else f"{t['median']:.1f}s"
+        e_ci = interval(p95ci.get("touchdown_error_m"), 100, e["p95"])
+        v_ci = interval(p95ci.get("relative_touchdown_speed_mps"), 1, v["p95"])
         lines.append(f"{name:<{width}} {s['runs']:>5} {100 * s['success_rate']:>7.1f}% {ci:>12} "
-                     f"{cm(e['median']):>8} {cm(e['p95']):>8} "
-                     f"{interval(p95ci.get('touchdown_error_m'), 100, e['p95']):>12} {cm(e.get('max')):>8} "
-                     f"{mps(v['p95']):>5} {interval(p95ci.get('relative_touchdown_speed_mps'), 1, v['p95']):>12} "
-                     f"{mps(v.get('max')):>5} "
+                     f"{cm(e['median']):>8} {cm(e['p95']):>8} {e_ci:>12} {cm(e.get('max')):>8} "
+                     f"{mps(v['p95']):>5} {v_ci:>12} {mps(v.get('max')):>5} "
                      f"{cm(w.get('touchdown_error_m')):>9} "
                      f"{mps(w.get('relative_touchdown_speed_mps')):>7} {tm:>6}  {fails}")
     lines.append("err, v (relative touchdown speed [m/s]), T (take-off to motors off): landed "
