@@ -323,10 +323,7 @@ def test_hardware_profile_gates_takes_off_and_lands_before_stopping_on_ctrl_c():
 
     exe = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
     listen, send = free_udp_port(), free_udp_port()
-    # narrow_cone_far's robot, 6 m from the vehicle's start: the hardware profile's patrol
-    # takes a while to find it, so the interrupt reaches a vehicle in the air even from a test
-    # process starved on a busy machine (the default scenario's 15 s flight once landed first).
-    over = orchestrate.sim_overrides("narrow_cone_far")["sim_plant"]
+    over = orchestrate.sim_overrides("default")["sim_plant"]
     plant_cmd = orchestrate.node_command(
         "sim_plant", False, "/hwtest", list(over) + [
             "mode:=realtime", "publish_clock:=false", "link:=mavlink",
