@@ -16,10 +16,14 @@ def _start_logged(cmd):
     """``cmd`` started unbuffered, its output collected line by line by a reader thread:
     (process, the lines so far, the reader)."""
     import os
+    import signal
     import threading
 
+    # SIGINT back to its default in the child: a suite started in the background by a shell
+    # without job control inherits SIGINT ignored, and a Ctrl-C test's run flew on.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")),
                               daemon=True)
