@@ -67,6 +67,16 @@ def main() -> None:
     row("estimator Q of a new tick interval", us(lambda: Q_continuous_white_noise(
         3, 0.0203, 1.7, block_size=3, order_by_dim=False), 2000), us(q_new, 20000))
 
+    from filterpy.stats import logpdf
+
+    from mpc_landing.core.flight.estimator import gaussian_log_likelihood
+
+    innov = np.array([[0.004], [-0.002], [0.001]])
+    s_innov = np.diag([4e-5, 3e-5, 5e-5]) + 1e-6
+    row("imm: a filter's measurement log-likelihood", us(lambda: logpdf(x=innov, cov=s_innov),
+                                                          2000),
+        us(lambda: gaussian_log_likelihood(innov, s_innov), 20000))
+
     frozen = dataclasses.make_dataclass(
         "FrozenCommand", [(f.name, f.type, f) for f in dataclasses.fields(MPCCommand)],
         frozen=True)

@@ -359,7 +359,7 @@ def test_imm_outlier_leaves_no_trace():
     np.testing.assert_array_equal(ea.position, eb.position)
     np.testing.assert_array_equal(ea.acceleration, eb.acceleration)
     assert a.manoeuvre_probability == b.manoeuvre_probability
-    assert np.allclose(a.covariance, b.covariance, rtol=0, atol=0)
+    np.testing.assert_array_equal(a.covariance, b.covariance)
 
 
 def test_imm_tracks_a_line_and_restarts_after_a_loss():

@@ -734,24 +734,22 @@ def format_table(summary: dict, stamp: dict | None = None) -> str:
     def mps(x):
         return "-" if x is None else f"{x:.2f}"
 
-    def interval(pair, scale, p95):
+    def interval(pair, fmt, p95):
         # no landed run: '-'; an end the runs are too few to bound: '?'
         if p95 is None:
             return "-"
-        lo, hi = pair if pair else (None, None)
-        return "[" + ", ".join("?" if b is None else f"{scale * b:.{1 if scale > 1 else 2}f}"
-                               for b in (lo, hi)) + "]"
+        return "[" + ", ".join("?" if b is None else fmt(b) for b in pair) + "]"
 
     for name, s in summary.items():
         e, v, t = s["touchdown_error_m"], s["relative_touchdown_speed_mps"], s["time_to_land_s"]
         w = s.get("worst_all_runs", {})
-        p95ci = s.get("p95_ci95", {})
+        p95ci = s["p95_ci95"]
         lo, hi = s["success_ci95"]
         ci = f"[{100 * lo:.1f}, {100 * hi:.1f}]"
         fails = ", ".join(f"{k} {n}" for k, n in s["failures"].items()) or "none"
         tm = "-" if t["median"] is None else f"{t['median']:.1f}s"
-        e_ci = interval(p95ci.get("touchdown_error_m"), 100, e["p95"])
-        v_ci = interval(p95ci.get("relative_touchdown_speed_mps"), 1, v["p95"])
+        e_ci = interval(p95ci["touchdown_error_m"], lambda b: f"{100 * b:.1f}", e["p95"])
+        v_ci = interval(p95ci["relative_touchdown_speed_mps"], mps, v["p95"])
         lines.append(f"{name:<{width}} {s['runs']:>5} {100 * s['success_rate']:>7.1f}% {ci:>12} "
                      f"{cm(e['median']):>8} {cm(e['p95']):>8} {e_ci:>12} {cm(e.get('max')):>8} "
                      f"{mps(v['p95']):>5} {v_ci:>12} {mps(v.get('max')):>5} "

@@ -29,6 +29,7 @@ from it to the requested time, so a late measurement or an early tick never corr
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -188,31 +189,28 @@ _LOG_2PI = math.log(2.0 * math.pi)
 def gaussian_log_likelihood(y: np.ndarray, s: np.ndarray) -> float:
     """log N(y; 0, s) of an innovation ``y`` (k,) or (k, 1) with covariance ``s`` (k, k),
     through the Cholesky factor: what filterpy's ``KalmanFilter.log_likelihood`` computes
-    with scipy.stats (~150 us a call here), in ~10 us."""
+    through scipy.stats, in a sixth of the time (``scripts/bench_micro.py``, eleventh
+    session, a slow day of this machine: 291-383 us -> 60-65 us a call)."""
     chol = np.linalg.cholesky(s)
     w = np.linalg.solve(chol, np.asarray(y, dtype=float).reshape(-1))
     return -0.5 * (float(w @ w) + len(w) * _LOG_2PI) - float(np.log(np.diag(chol)).sum())
 
 
-_FAST_FILTER = None
+@functools.cache
+def _fast_likelihood_filter_class():
+    """A filterpy KalmanFilter subclass whose ``log_likelihood`` (which the imm reads every
+    update) is :func:`gaussian_log_likelihood` of its innovation; built on first use, so
+    that importing this module does not import filterpy."""
+    from filterpy.kalman import KalmanFilter
 
+    class FastLikelihoodKalmanFilter(KalmanFilter):
+        @property
+        def log_likelihood(self):
+            if self._log_likelihood is None:
+                self._log_likelihood = gaussian_log_likelihood(self.y, self.S)
+            return self._log_likelihood
 
-def _fast_likelihood_filter(dim_x: int):
-    """A filterpy KalmanFilter (dim_z 3) whose ``log_likelihood`` is
-    :func:`gaussian_log_likelihood` of its innovation (the imm reads it every update)."""
-    global _FAST_FILTER
-    if _FAST_FILTER is None:
-        from filterpy.kalman import KalmanFilter
-
-        class FastLikelihoodKalmanFilter(KalmanFilter):
-            @property
-            def log_likelihood(self):
-                if self._log_likelihood is None:
-                    self._log_likelihood = gaussian_log_likelihood(self.y, self.S)
-                return self._log_likelihood
-
-        _FAST_FILTER = FastLikelihoodKalmanFilter
-    return _FAST_FILTER(dim_x=dim_x, dim_z=3)
+    return FastLikelihoodKalmanFilter
 
 
 class TargetEstimator:
@@ -226,11 +224,9 @@ class TargetEstimator:
     def __init__(self, cfg: EstimatorConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else EstimatorConfig()
         self._ct = self.cfg.model == MODEL_CT
-        self._is_imm = self.cfg.model == MODEL_IMM
         # States per axis: 2 (cv), 3 (ca, and each filter of imm).
         self._order = 3 if self.cfg.model in (MODEL_CA, MODEL_IMM) else 2
-        self._q_cache: tuple[float, np.ndarray] | None = None
-        self._q_cache_hi: tuple[float, np.ndarray] | None = None
+        self._q_cache: tuple[float, np.ndarray] | None = None   # (dt, Q of unit density)
         self.accepted = 0
         self.rejected_gate = 0
         self.rejected_stale = 0
@@ -256,12 +252,12 @@ class TargetEstimator:
         # imm: the two filters (steady, manoeuvring); self._kf then holds their combined
         # state and covariance, which every output is extrapolated from.
         self._imm = None
-        if self._is_imm:
+        if self.cfg.model == MODEL_IMM:
             from filterpy.kalman import IMMEstimator
 
             modes = []
             for _ in range(2):
-                f = _fast_likelihood_filter(n)
+                f = _fast_likelihood_filter_class()(dim_x=n, dim_z=3)
                 f.H, f.R = self._kf.H.copy(), self._kf.R.copy()
                 modes.append(f)
             self._imm = IMMEstimator(modes, self._imm_stationary(), np.eye(2))
@@ -387,31 +383,26 @@ class TargetEstimator:
         ``Q_continuous_white_noise(order, dt, q, block_size=3, order_by_dim=False)``, written
         out (its polynomials in dt; ``test_estimator`` checks they agree) because the wall-clock
         ticks give a new dt every tick: 3.3-3.5 us instead of filterpy's 19-22 us here
-        (``scripts/bench_micro.py``).
+        (``scripts/bench_micro.py``). ``density``: the spectral density, default
+        process_noise (imm: each filter's own).
 
-        The last (dt, Q) is kept: on a regular clock dt repeats. ``density`` [imm]: the
-        manoeuvring filter's (``imm_process_noise``; its own cache), default process_noise.
+        The last dt's Q of unit density is kept (on a regular clock dt repeats), scaled by
+        the density.
         """
-        hi = density is not None
-        cache = self._q_cache_hi if hi else self._q_cache
-        if cache is not None and cache[0] == dt:
-            return cache[1]
         density = self.cfg.process_noise if density is None else density
-        d2, d3 = dt * dt, dt * dt * dt
-        if self._order == 2:
-            axis = ((d3 / 3.0, d2 / 2.0), (d2 / 2.0, dt))
-        else:
-            d4, d5 = d3 * dt, d3 * d2
-            axis = ((d5 / 20.0, d4 / 8.0, d3 / 6.0), (d4 / 8.0, d3 / 3.0, d2 / 2.0),
-                    (d3 / 6.0, d2 / 2.0, dt))
-        o = self._order
-        q = (np.array(axis)[:, None, :, None] * (density * _EYE3)[None, :, None, :]
-             ).reshape(3 * o, 3 * o)
-        if hi:
-            self._q_cache_hi = (dt, q)
-        else:
-            self._q_cache = (dt, q)
-        return q
+        if self._q_cache is None or self._q_cache[0] != dt:
+            d2, d3 = dt * dt, dt * dt * dt
+            if self._order == 2:
+                axis = ((d3 / 3.0, d2 / 2.0), (d2 / 2.0, dt))
+            else:
+                d4, d5 = d3 * dt, d3 * d2
+                axis = ((d5 / 20.0, d4 / 8.0, d3 / 6.0), (d4 / 8.0, d3 / 3.0, d2 / 2.0),
+                        (d3 / 6.0, d2 / 2.0, dt))
+            o = self._order
+            unit = (np.array(axis)[:, None, :, None] * _EYE3[None, :, None, :]
+                    ).reshape(3 * o, 3 * o)
+            self._q_cache = (dt, unit)
+        return density * self._q_cache[1]
 
     def _ingest(self, m: PoseSample) -> None:
         tm = float(m.t)
@@ -439,70 +430,62 @@ class TargetEstimator:
             self._accept(tm)
             return
         dt = tm - self._t_meas
-        if self._imm is not None:
-            self._ingest_imm(z, tm, dt)
-            return
-        kf = self._kf
-        x_prior, p_prior = kf.x.copy(), kf.P.copy()
-        if self._ct:
+        kf, imm = self._kf, self._imm
+        # The state before the prediction: an outlier leaves no trace.
+        saved = (kf.x.copy(), kf.P.copy(), None if imm is None else
+                 ([(f.x.copy(), f.P.copy()) for f in imm.filters], imm.mu.copy()))
+        if imm is not None:
+            self._predict_imm(dt)
+            x_pred, p_pred = imm.x, imm.P
+        elif self._ct:
             # The EKF prediction: the nonlinear mean, the covariance through the Jacobian.
             f = ct_jacobian(kf.x.reshape(-1), dt)
             kf.x = ct_propagate(kf.x.reshape(-1), dt).reshape(-1, 1)
             kf.P = f @ kf.P @ f.T + self._ct_process_noise(dt)
+            x_pred, p_pred = kf.x, kf.P
         else:
             kf.F = self._transition(dt)
             kf.Q = self._process_noise(dt)
             kf.predict()
-        innov = z.reshape(3, 1) - kf.H @ kf.x
-        s = kf.H @ kf.P @ kf.H.T + kf.R
+            x_pred, p_pred = kf.x, kf.P
+        innov = z.reshape(3, 1) - kf.H @ x_pred
+        s = kf.H @ p_pred @ kf.H.T + kf.R
         d = math.sqrt(float((innov.T @ np.linalg.solve(s, innov)).item()))
         self.last_mahalanobis = d
         if d > self.cfg.gate:
             self._gated_in_row += 1
             if self._gated_in_row < self.cfg.gate_reset_count:
                 # Keep the state at the old stamp so the outlier leaves no trace.
-                kf.x, kf.P = x_prior, p_prior
+                kf.x, kf.P = saved[0], saved[1]
+                if imm is not None:
+                    for f, (x, p) in zip(imm.filters, saved[2][0]):
+                        f.x, f.P = x, p
+                    imm.mu = saved[2][1]
                 self.rejected_gate += 1
                 return
             self._init_kalman(z)
             self._accept(tm)
             return
-        kf.update(z.reshape(3, 1))
+        if imm is not None:
+            imm.update(z.reshape(3, 1))
+            kf.x, kf.P = imm.x.copy(), imm.P.copy()
+        else:
+            kf.update(z.reshape(3, 1))
         self._accept(tm)
 
-    def _ingest_imm(self, z: np.ndarray, tm: float, dt: float) -> None:
-        """[imm] Mix, predict both filters over ``dt``, gate on the combined prediction,
-        update (or leave no trace of an outlier)."""
+    def _predict_imm(self, dt: float) -> None:
+        """[imm] Mix and predict both filters over ``dt``: the steady one with process_noise,
+        the manoeuvring one with imm_process_noise, the switching over this dt."""
         imm = self._imm
-        saved = ([(f.x.copy(), f.P.copy()) for f in imm.filters], imm.mu.copy())
         f_dt = self._transition(dt)
-        for f, q in zip(imm.filters, (None, self.cfg.imm_process_noise)):
+        for f, q in zip(imm.filters, (self.cfg.process_noise, self.cfg.imm_process_noise)):
             f.F = f_dt
             f.Q = self._process_noise(dt, q)
-        # The switching over this dt, and the mixing weights from it (filterpy computes them
-        # at the end of update() from the M of that time; the measurement gaps vary).
+        # The mixing weights from this dt's switching (filterpy computes them at the end of
+        # update() from the M of that time; the measurement gaps vary).
         imm.M = self._imm_switching(dt)
         imm._compute_mixing_probabilities()
         imm.predict()
-        h = self._kf.H
-        innov = z.reshape(3, 1) - h @ imm.x
-        s = h @ imm.P @ h.T + self._kf.R
-        d = math.sqrt(float((innov.T @ np.linalg.solve(s, innov)).item()))
-        self.last_mahalanobis = d
-        if d > self.cfg.gate:
-            self._gated_in_row += 1
-            if self._gated_in_row < self.cfg.gate_reset_count:
-                for f, (x, p) in zip(imm.filters, saved[0]):
-                    f.x, f.P = x, p
-                imm.mu = saved[1]
-                self.rejected_gate += 1
-                return
-            self._init_kalman(z)
-            self._accept(tm)
-            return
-        imm.update(z.reshape(3, 1))
-        self._kf.x, self._kf.P = imm.x.copy(), imm.P.copy()
-        self._accept(tm)
 
     def _ct_process_noise(self, dt: float) -> np.ndarray:
         """[ct] White acceleration on each axis's (p, v) (the cv model's Q, spectral density
