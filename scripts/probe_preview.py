@@ -11,8 +11,9 @@ guidance keys given with ``--guidance``.
 
 This information is not in the package's topic contract (DESIGN.md: the platform is known
 only through what the camera sees, ``platform/pose``): the probe measures what adding it
-would be worth (README, "Twelfth session"). Prints one JSON line per mission and a summary
-with each p95's distribution-free 95 % interval; asserts nothing.
+would be worth (README, "Twelfth session"). Prints one JSON line per mission and eval's table
+with each p95's distribution-free 95 % interval, then the mean over the runs of each run's
+rms horizontal distance to the pad in LANDING below 0.5 m (truth); asserts nothing.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/probe_preview.py \\
         --scenario twisty_random --seeds 30 --lead 0.3 --guidance touchdown_gate_error=0.02
@@ -23,15 +24,20 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 
 import numpy as np
 
-from mpc_landing.core.evaluation.batch import quantile_interval
+from mpc_landing.core.evaluation.batch import format_table, summarize
 from mpc_landing.core.evaluation.mission import MissionRunner
 from mpc_landing.core.flight.config import ConfigError
 from mpc_landing.core.flight.guidance import Guidance
+from mpc_landing.core.flight.types import Mode
 from mpc_landing.core.sim.scenarios import load_scenario
+
+#: Height of the UAV's body origin above the pad top [m] below which LANDING's distances count.
+LOW_M = 0.5
 
 
 def lead_value(text: str) -> float | None:
@@ -57,10 +63,12 @@ def guidance_setting(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{key}: {value!r} is not a number")
 
 
-def make_runner(scenario: str, seed: int, lead: float | None, settings: dict) -> MissionRunner:
+def make_runner(scenario: str, seed: int, lead: float | None, settings: dict):
     """The mission of ``scenario`` and ``seed`` (eval's draws), its guidance with
     ``settings``, its estimate replaced by the truth with the acceleration ``lead`` s ahead
-    (None: the shipped estimator)."""
+    (None: the shipped estimator's own). Returns (runner, distances): every estimator tick
+    in LANDING with the UAV's body origin less than 0.5 m above the pad top appends its
+    horizontal distance to the pad centre [m] (truth) to ``distances``."""
     sc, _ = load_scenario(scenario).with_overrides(seed=seed).realize()
     runner = MissionRunner(sc)
     if settings:
@@ -71,47 +79,34 @@ def make_runner(scenario: str, seed: int, lead: float | None, settings: dict) ->
         runner.guidance_config = cfg
         runner.guidance = Guidance(cfg)
         runner.guidances = [runner.guidance]
-    if lead is not None:
-        estimate = runner.estimator.update
+    estimate = runner.estimator.update
+    distances: list[float] = []
 
-        def update(t, measurement):
-            est = estimate(t, measurement)
-            if not est.detected:
-                return est
-            now = runner.sim.truth()
-            ahead = runner.sim.platform_state(now.t + lead)
-            return dataclasses.replace(
-                est, position=np.array(now.platform.position, dtype=float),
-                velocity=np.array(now.platform.velocity, dtype=float),
-                acceleration=np.array(ahead.acceleration, dtype=float))
+    def update(t, measurement):
+        est = estimate(t, measurement)
+        now = runner.sim.truth()
+        uav, pad = now.uav.position, now.platform.position
+        if runner.guidance.mode is Mode.LANDING and uav[2] - pad[2] < LOW_M:
+            distances.append(math.hypot(uav[0] - pad[0], uav[1] - pad[1]))
+        if lead is None or not est.detected:
+            return est
+        ahead = runner.sim.platform_state(now.t + lead)
+        return dataclasses.replace(
+            est, position=np.array(pad, dtype=float),
+            velocity=np.array(now.platform.velocity, dtype=float),
+            acceleration=np.array(ahead.acceleration, dtype=float))
 
-        runner.estimator.update = update
-    return runner
-
-
-def fly(scenario: str, seed: int, lead: float | None, settings: dict) -> dict:
-    """One mission's figures (:func:`make_runner`)."""
-    res = make_runner(scenario, seed, lead, settings).run()
-    return dict(seed=seed, landed=res.landed, cause=res.failure,
-                error_m=res.touchdown_error_m, speed_mps=res.relative_touchdown_speed_mps,
-                mission_time_s=res.mission_time_s)
+    runner.estimator.update = update
+    return runner, distances
 
 
-def summary(rows: list[dict]) -> str:
-    landed = [r for r in rows if r["landed"] and r["error_m"] is not None]
-    if not landed:
-        return f"0 of {len(rows)} landed"
-    err = [100.0 * r["error_m"] for r in landed]
-    spd = [r["speed_mps"] for r in landed]
-
-    def p95(values, fmt):
-        ends = ["?" if x is None else fmt.format(x) for x in quantile_interval(values, 0.95)]
-        return f"{fmt.format(float(np.percentile(values, 95)))} [{ends[0]}, {ends[1]}]"
-
-    t = float(np.median([r["mission_time_s"] for r in landed]))
-    return (f"{len(landed)} of {len(rows)} landed; touchdown error p95 {p95(err, '{:.1f}')} cm, "
-            f"max {max(err):.1f} cm; relative speed p95 {p95(spd, '{:.2f}')} m/s, "
-            f"max {max(spd):.2f} m/s; take-off to motors off median {t:.1f} s")
+def fly(scenario: str, seed: int, lead: float | None, settings: dict):
+    """One mission (:func:`make_runner`): its MissionResult and the rms of the distances
+    [m] (None: the UAV never got that low in LANDING)."""
+    runner, distances = make_runner(scenario, seed, lead, settings)
+    res = runner.run()
+    rms = math.sqrt(float(np.mean(np.square(distances)))) if distances else None
+    return res, rms
 
 
 def main(argv=None) -> None:
@@ -126,15 +121,23 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.seeds < 1:
         ap.error(f"--seeds: {args.seeds} is not a positive count")
-    rows = []
+    results, rms = [], []
     for seed in range(args.seed_offset, args.seed_offset + args.seeds):
-        row = fly(args.scenario, seed, args.lead, dict(args.guidance))
-        rows.append(row)
-        print(json.dumps(row), flush=True)
+        res, r = fly(args.scenario, seed, args.lead, dict(args.guidance))
+        results.append(res)
+        if r is not None:
+            rms.append(r)
+        print(json.dumps(dict(seed=seed, landed=res.landed, failure=res.failure,
+                              error_m=res.touchdown_error_m,
+                              speed_mps=res.relative_touchdown_speed_mps,
+                              mission_time_s=res.mission_time_s, rms_low_m=r)), flush=True)
     lead = "the shipped estimator" if args.lead is None else f"lead {args.lead:g} s"
     print(f"{args.scenario}, seeds {args.seed_offset}-{args.seed_offset + args.seeds - 1}, "
-          f"{lead}: {summary(rows)}")
-
+          f"{lead}, guidance {dict(args.guidance) or 'as shipped'}:")
+    print(format_table(summarize(results)))
+    if rms:
+        print(f"rms horizontal distance to the pad in LANDING below {LOW_M} m, mean over "
+              f"{len(rms)} runs: {100 * float(np.mean(rms)):.1f} cm")
 
 if __name__ == "__main__":
     main()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import re
+import signal
 import time
 import warnings
 
@@ -33,6 +34,14 @@ SIM_TIME = [Parameter("use_sim_time", value=True)]
 
 
 @contextlib.contextmanager
+def default_sigint() -> None:
+    """``preexec_fn`` for a child the test sends SIGINT to: SIGINT back to its default
+    action (Python then installs KeyboardInterrupt). A suite started in the background by a
+    shell without job control inherits SIGINT ignored, which Python keeps: a Ctrl-C test's
+    run flew on (docs/testing.md)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def private_context(args=None):
     """An initialised rclpy Context of its own, shut down afterwards."""
     ctx = rclpy.Context()

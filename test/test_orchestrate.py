@@ -7,7 +7,7 @@ import sys
 
 import pytest
 import yaml
-from ros_helpers import assert_clean_exits, free_udp_port
+from ros_helpers import assert_clean_exits, default_sigint, free_udp_port
 
 from mpc_landing.cli import orchestrate
 
@@ -16,14 +16,11 @@ def _start_logged(cmd):
     """``cmd`` started unbuffered, its output collected line by line by a reader thread:
     (process, the lines so far, the reader)."""
     import os
-    import signal
     import threading
 
-    # SIGINT back to its default in the child: a suite started in the background by a shell
-    # without job control inherits SIGINT ignored, and a Ctrl-C test's run flew on.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"),
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=default_sigint)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")),
                               daemon=True)

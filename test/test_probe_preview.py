@@ -42,7 +42,7 @@ def test_unknown_or_out_of_range_guidance_keys_are_named(probe):
 
 def test_the_estimate_is_the_truth_with_the_acceleration_lead_ahead_and_the_mission_lands(probe):
     lead = 0.3
-    runner = probe.make_runner("default", 0, lead, {"touchdown_gate_error": 0.02})
+    runner, distances = probe.make_runner("default", 0, lead, {"touchdown_gate_error": 0.02})
     assert runner.guidance.cfg.touchdown_gate_error == 0.02
     assert runner.guidance_config.touchdown_gate_error == 0.02
     oracle = runner.estimator.update
@@ -64,8 +64,21 @@ def test_the_estimate_is_the_truth_with_the_acceleration_lead_ahead_and_the_miss
     assert len(checked) > 100
     assert res.landed, res.failure
     assert res.touchdown_error_m < 0.05
+    # The distances of the low LANDING: within the pad's reach, ending at the touchdown's.
+    assert len(distances) > 10
+    assert max(distances) < 0.5
+    assert distances[-1] == pytest.approx(res.touchdown_error_m, abs=0.02)
 
 
 def test_no_lead_flies_the_shipped_estimator(probe):
-    runner = probe.make_runner("default", 0, None, {})
-    assert runner.estimator.update.__func__ is type(runner.estimator).update
+    from mpc_landing.core.evaluation.mission import MissionRunner
+    from mpc_landing.core.sim.scenarios import load_scenario
+
+    res, rms = probe.fly("default", 0, None, {})
+    sc, _ = load_scenario("default").with_overrides(seed=0).realize()
+    plain = MissionRunner(sc).run()
+    assert res.landed and plain.landed
+    assert res.touchdown_error_m == plain.touchdown_error_m
+    assert res.relative_touchdown_speed_mps == plain.relative_touchdown_speed_mps
+    assert res.mission_time_s == plain.mission_time_s
+    assert 0.0 < rms < 0.5

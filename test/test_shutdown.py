@@ -18,7 +18,7 @@ import pytest
 import rclpy
 from mcap.reader import make_reader
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import assert_clean_exits, private_context
+from ros_helpers import assert_clean_exits, default_sigint, private_context
 from std_msgs.msg import Bool, Int32, String
 
 from mpc_landing.io import bag
@@ -26,11 +26,6 @@ from mpc_landing.nodes.qos import latched_qos, pipeline_qos
 
 HERE = pathlib.Path(__file__).parent
 EXE = pathlib.Path(sys.prefix) / "bin" / "mpc-landing"
-
-
-def _default_sigint():
-    """preexec_fn: SIGINT to its default action (Python then installs KeyboardInterrupt)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for(cond, what, limit_s=60.0):
@@ -363,11 +358,9 @@ def test_ctrl_c_in_run_record_stops_every_node_with_0_and_keeps_the_bag(tmp_path
     """Ctrl-C to the orchestrator mid-flight: SIGINT to every node, each exits 0, the
     recorder's bag opens with the flight so far."""
     out = tmp_path / "run"
-    # SIGINT back to its default in the child: a suite started in the background by a shell
-    # without job control inherits SIGINT ignored, and so did the run (it flew on to LANDED).
     p = subprocess.Popen([str(EXE), "run", "--record", str(out), "--time-limit", "150"],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         preexec_fn=_default_sigint)
+                         preexec_fn=default_sigint)
     lines = []
     reader = threading.Thread(target=lambda: lines.extend(p.stdout), daemon=True)
     reader.start()

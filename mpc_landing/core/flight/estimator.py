@@ -432,35 +432,35 @@ class TargetEstimator:
         dt = tm - self._t_meas
         kf, imm = self._kf, self._imm
         # The state before the prediction: an outlier leaves no trace.
-        saved = (kf.x.copy(), kf.P.copy(), None if imm is None else
-                 ([(f.x.copy(), f.P.copy()) for f in imm.filters], imm.mu.copy()))
+        prior = (kf.x.copy(), kf.P.copy())
+        prior_imm = None if imm is None else (
+            [(f.x.copy(), f.P.copy()) for f in imm.filters], imm.mu.copy())
         if imm is not None:
+            # kf holds the combined prediction, as it holds the combined estimate.
             self._predict_imm(dt)
-            x_pred, p_pred = imm.x, imm.P
+            kf.x, kf.P = imm.x.copy(), imm.P.copy()
         elif self._ct:
             # The EKF prediction: the nonlinear mean, the covariance through the Jacobian.
             f = ct_jacobian(kf.x.reshape(-1), dt)
             kf.x = ct_propagate(kf.x.reshape(-1), dt).reshape(-1, 1)
             kf.P = f @ kf.P @ f.T + self._ct_process_noise(dt)
-            x_pred, p_pred = kf.x, kf.P
         else:
             kf.F = self._transition(dt)
             kf.Q = self._process_noise(dt)
             kf.predict()
-            x_pred, p_pred = kf.x, kf.P
-        innov = z.reshape(3, 1) - kf.H @ x_pred
-        s = kf.H @ p_pred @ kf.H.T + kf.R
+        innov = z.reshape(3, 1) - kf.H @ kf.x
+        s = kf.H @ kf.P @ kf.H.T + kf.R
         d = math.sqrt(float((innov.T @ np.linalg.solve(s, innov)).item()))
         self.last_mahalanobis = d
         if d > self.cfg.gate:
             self._gated_in_row += 1
             if self._gated_in_row < self.cfg.gate_reset_count:
                 # Keep the state at the old stamp so the outlier leaves no trace.
-                kf.x, kf.P = saved[0], saved[1]
-                if imm is not None:
-                    for f, (x, p) in zip(imm.filters, saved[2][0]):
+                kf.x, kf.P = prior
+                if prior_imm is not None:
+                    for f, (x, p) in zip(imm.filters, prior_imm[0]):
                         f.x, f.P = x, p
-                    imm.mu = saved[2][1]
+                    imm.mu = prior_imm[1]
                 self.rejected_gate += 1
                 return
             self._init_kalman(z)
