@@ -33,7 +33,6 @@ HANG_S = 120.0
 SIM_TIME = [Parameter("use_sim_time", value=True)]
 
 
-@contextlib.contextmanager
 def default_sigint() -> None:
     """``preexec_fn`` for a child the test sends SIGINT to: SIGINT back to its default
     action (Python then installs KeyboardInterrupt). A suite started in the background by a
@@ -42,6 +41,7 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@contextlib.contextmanager
 def private_context(args=None):
     """An initialised rclpy Context of its own, shut down afterwards."""
     ctx = rclpy.Context()
