@@ -428,3 +428,31 @@ def test_signing_key_files(tmp_path):
         ob.load_signing_key(str(tmp_path / "zero"))
     with pytest.raises(ValueError, match="missing"):
         ob.load_signing_key(str(tmp_path / "missing"))
+
+
+# --- no re-arm after PX4 disarmed --------------------------------------------------------------
+
+
+def test_px4_disarming_on_its_own_is_never_undone_by_a_standing_arm_request():
+    # PX4's land detector (COM_DISARM_LAND) or a failsafe landing disarms the vehicle while
+    # guidance/arm is still latched True (a dead guidance, fresh controller setpoints).
+    s, px4, t = flying_session()
+    px4.armed, px4.landed = False, ON_GROUND
+    ticks = run(s, px4, t, t + 5.0, sp=TILT)
+    assert commands(ticks) == []
+    assert all(not k.send_setpoint and k.phase == "disarmed_by_px4" for _, k in ticks)
+    assert s.counts["disarmed_by_px4"] == 1 and s.counts["sent.arm"] == 1   # the first arming
+    assert any("no re-arm" in text for _, text in s.events)
+    s.arm_request(t + 5.0, True)                  # the same latched value again: no new start
+    assert commands(run(s, px4, t + 5.0, t + 6.0, sp=TILT)) == []
+
+
+def test_a_new_arm_request_after_px4_disarmed_arms_again():
+    s, px4, t = flying_session()
+    px4.armed, px4.landed = False, ON_GROUND
+    run(s, px4, t, t + 1.0, sp=TILT)
+    s.arm_request(t + 1.0, False)                 # the operator's new, explicit start
+    run(s, px4, t + 1.0, t + 1.2)
+    s.arm_request(t + 1.2, True)
+    ticks = run(s, px4, t + 1.2, t + 3.0, sp=TILT)
+    assert Command.ARM in commands(ticks)

@@ -318,6 +318,7 @@ class OffboardSession:
         self._contact_made = False        # PX4's state was known once: joined decided
         self.joined_in_flight = False
         self._was_offboard = False        # PX4 seen armed in OFFBOARD in this flight
+        self._armed_seen = False          # PX4 seen armed under the current arm request
         self._left_offboard = False
         self._disarm_since: float | None = None
         self._disarm_yaw = 0.0
@@ -376,6 +377,7 @@ class OffboardSession:
         armed = bool(armed)
         if armed and not self._arm_request:
             self._disarm_since = None
+            self._armed_seen = False
             if self.px4_disarmed(t):
                 self._left_offboard = False
                 self._was_offboard = False
@@ -633,12 +635,29 @@ class OffboardSession:
                     if self._due(Command.SET_MODE_OFFBOARD, now):
                         cmd = Command.SET_MODE_OFFBOARD
             elif not self.px4_armed(now):
+                if self._armed_seen:
+                    return self._disarmed_by_px4(now)
                 phase = "arming"
                 if self._due(Command.ARM, now):
                     cmd = Command.ARM
             else:
                 phase = "offboard_armed"
+        if self.px4_known(now) and self.px4_armed(now):
+            self._armed_seen = True
         return Tick(True, q, thrust, cmd, phase)
+
+    def _disarmed_by_px4(self, now: float) -> Tick:
+        """PX4 disarmed on its own (its land detector, a failsafe landing, a pilot) while
+        the arm request that armed it still stands: the request is over. Nothing is sent,
+        and nothing re-arms PX4 until a new request (guidance/arm False, then True): a
+        latched True of a dead or old guidance is not a new start."""
+        if self._failsafe != "disarmed_by_px4":
+            self.counts["disarmed_by_px4"] += 1
+            self._set_failsafe(now, "disarmed_by_px4")
+            self._event(now, "PX4 disarmed while armed by this companion: no re-arm until "
+                             "a new arm request")
+        self._stream_since = None
+        return Tick(*_NOTHING, "disarmed_by_px4")
 
     def _tick_stale(self, now: float) -> Tick:
         """The stale chain: in flight, a level failsafe setpoint for failsafe_stream_s, then
