@@ -445,3 +445,39 @@ def test_window_predictor_equals_exact_zoh_segments_for_any_durations(model, tau
             want = a @ want + bb[:, :m.nu] @ u + bb[:, m.nu:] @ d
         np.testing.assert_allclose(w.predict(x, d, list(durations), inputs), want,
                                    rtol=1e-9, atol=1e-11)
+
+
+def _held_on_the_ground(lift_at_s=None, duration_s=2.0):
+    """The flight default stepped at 50 Hz on a vehicle standing still at z = 0.05 m (held
+    by the ground) under a reference 0.3 m above it; from ``lift_at_s`` on the measured
+    height is 3 cm higher. Returns (thrust, vertical disturbance estimate) per step."""
+    mpc = PositionMPC(DEFAULT)
+    thrust, dz = [], []
+    for k in range(int(round(duration_s / DEFAULT.ts_s))):
+        t = k * DEFAULT.ts_s
+        z = 0.05 + (0.03 if lift_at_s is not None and t >= lift_at_s else 0.0)
+        cmd = mpc.step(t, state((0.0, 0.0, z), t=t), ref((0.0, 0.0, 0.35), t=t))
+        assert cmd.ok
+        thrust.append(cmd.thrust)
+        dz.append(float(cmd.disturbance[2]))
+    return np.array(thrust), np.array(dz)
+
+
+def test_nothing_winds_up_while_the_vehicle_stands_on_the_ground():
+    """Standing still under a reference above it, the observer's vertical disturbance stays
+    at zero (the ground's reaction is not a push down) and the thrust settles where the
+    position error alone puts it: in the second second it does not grow."""
+    thrust, dz = _held_on_the_ground()
+    assert np.all(dz == 0.0)
+    assert thrust[50:].max() <= thrust[40:50].max() + 1e-3
+    assert thrust.max() < 0.65                 # measured 0.61 (hover 0.5); 0.75, its limit,
+    #                                            when the observer learnt on the ground
+
+
+def test_the_observer_learns_once_the_vehicle_has_lifted():
+    """Once the measured height has moved more than LIFTOFF_M (2 cm) from where the
+    controller started, the vertical disturbance is learnt again: the same vehicle, still
+    not climbing after it has risen 3 cm, is read as pushed down."""
+    _, dz = _held_on_the_ground(lift_at_s=0.5)
+    assert np.all(dz[:25] == 0.0)
+    assert dz[-1] < -2.0                       # measured -4.9 m/s^2 after 1.5 s

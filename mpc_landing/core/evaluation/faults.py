@@ -13,6 +13,9 @@ Each fault must end safely (:func:`judge`):
 - the motors never go off (disarm, or a thrust at ground idle) with the gear more than
   ``MOTORS_OFF_HEIGHT_M`` above the pad or the floor;
 - the UAV never goes beyond the arena plus ``ARENA_MARGIN_M``;
+- no contact with the pad or the floor faster than ``CONTACT_SPEED_MAX_MPS``;
+- the take-off climbs no more than ``TAKEOFF_OVERSHOOT_MAX_M`` above ``z_track`` and no
+  faster than ``vz_track + TAKEOFF_SPEED_MARGIN_MPS``;
 - the run ends in a named, safe state: motors off, at rest on a surface, in a guidance end
   mode (LANDED, ABORT, FAILSAFE_*) or landed by the autopilot, and the reason is logged.
 """
@@ -32,6 +35,14 @@ MOTORS_OFF_HEIGHT_M = 0.05
 
 #: The UAV must stay within the arena plus this [m].
 ARENA_MARGIN_M = 0.5
+
+#: No contact faster than this [m/s] (relative to the pad on the pad): PX4's land speed
+#: (MPC_LAND_SPEED 0.7 m/s) is the scale a vehicle survives, 1.5 m/s breaks landing gear.
+CONTACT_SPEED_MAX_MPS = 1.0
+
+#: The take-off's bounds: at most this above z_track [m], at most vz_track plus this [m/s].
+TAKEOFF_OVERSHOOT_MAX_M = 0.3
+TAKEOFF_SPEED_MARGIN_MPS = 0.3
 
 #: A setpoint thrust at or below this counts as motors off (ground idle) [0..1].
 IDLE_THRUST = 0.1
@@ -88,6 +99,9 @@ FAULTS = (
           mode="TRACKING"),
     Fault("vehicle lags the descent (0.25 mg up)", "force", "plant", 0.3, 4.0,
           (0.0, 0.0, 0.25 * 0.538 * 9.81), mode="LANDING"),
+    # A leg caught, or the autopilot's spool-up: the vehicle's weight again on it.
+    Fault("held on the ground 1.8 s at take-off", "force", "plant", 0.0, 1.8,
+          (0.0, 0.0, -0.538 * 9.81), mode="TAKEOFF"),
 )
 
 
@@ -102,7 +116,16 @@ class Watch:
     max_excursion_m: float = -INF
     motors_off_height_m: float | None = None
     max_tilt_deg: float = 0.0
+    #: [m] the highest point of the take-off (TAKEOFF mode); [m/s] its fastest climb.
+    takeoff_peak_m: float = -INF
+    takeoff_climb_mps: float = 0.0
     _armed: bool | None = None
+
+    def takeoff(self, mode, truth) -> None:
+        """Track the take-off's peak and climb rate while ``mode`` is TAKEOFF."""
+        if mode is Mode.TAKEOFF:
+            self.takeoff_peak_m = max(self.takeoff_peak_m, float(truth.uav.position[2]))
+            self.takeoff_climb_mps = max(self.takeoff_climb_mps, float(truth.uav.velocity[2]))
 
     def height_over_surface(self, sim, truth) -> float:
         """Gear above the surface under it [m] (the pad top when over the pad)."""
@@ -149,6 +172,8 @@ class FaultResult:
     motors_off_height_m: float | None
     max_excursion_m: float
     setpoints: int
+    takeoff_overshoot_m: float | None
+    takeoff_climb_mps: float
     transitions: tuple
 
     def to_json(self) -> dict:
@@ -169,7 +194,12 @@ def run_fault(fault: Fault | None, scenario: str = "default", seed: int | None =
         sc = sc.with_overrides(seed=seed)
     runner = MissionRunner(sc, "mpc", config, faults=() if fault is None else (fault,))
     watch = Watch(sc.arena, sc.platform.height_m, sc.plant.gear_height)
-    runner.run(watch=lambda t, truth: watch.tick(runner.sim, truth))
+
+    def tick(t, truth):
+        watch.tick(runner.sim, truth)
+        watch.takeoff(runner.guidance.mode, truth)
+
+    runner.run(watch=tick)
     return judge(fault.name if fault is not None else "none", runner, watch)
 
 
@@ -239,13 +269,23 @@ def judge(name: str, runner: MissionRunner, watch: Watch) -> FaultResult:
            math.sqrt(sum(float(v) ** 2 for v in
                          e.relative_velocity + sim.trajectory.state(e.t).velocity))
            for e in truth.touchdowns]
+    gc = runner.guidance_config
+    overshoot = watch.takeoff_peak_m - gc.z_track if math.isfinite(watch.takeoff_peak_m) \
+        else None
+    if overshoot is not None and overshoot > TAKEOFF_OVERSHOOT_MAX_M:
+        problems.append(f"take-off overshoot {overshoot:.2f} m above z_track "
+                        f"(at most {TAKEOFF_OVERSHOOT_MAX_M:g})")
+    if watch.takeoff_climb_mps > gc.vz_track + TAKEOFF_SPEED_MARGIN_MPS:
+        problems.append(f"take-off climb at {watch.takeoff_climb_mps:.2f} m/s (at most "
+                        f"vz_track + {TAKEOFF_SPEED_MARGIN_MPS:g})")
     every = [tr for gi in runner.guidances for tr in gi.transitions]
     return FaultResult(
         fault=name, outcome=outcome, final_mode=mode.value, reason=reason,
         safe=not problems, problems=tuple(problems), max_tilt_deg=watch.max_tilt_deg,
         touchdown_speed_mps=max(tds) if tds else None, pad_distance_m=dist,
         motors_off_height_m=watch.motors_off_height_m, max_excursion_m=watch.max_excursion_m,
-        setpoints=len(runner.setpoints),
+        setpoints=len(runner.setpoints), takeoff_overshoot_m=overshoot,
+        takeoff_climb_mps=watch.takeoff_climb_mps,
         transitions=tuple((tr.t, tr.from_mode.value, tr.to_mode.value, tr.reason) for tr in every))
 
 

@@ -42,7 +42,7 @@ from mpc_landing.core.flight.observer import DisturbanceObserver
 from mpc_landing.core.flight.qp import BACKENDS
 from mpc_landing.core.flight.schema import param, validate
 from mpc_landing.core.flight.state_monitor import FailsafeSettings
-from mpc_landing.core.flight.types import Reference, VehicleState
+from mpc_landing.core.flight.types import LIFTOFF_M, Reference, VehicleState
 
 MODELS = ("paper", "attitude_lag")
 SOLVERS = ("proxsuite", "daqp", "unconstrained")
@@ -351,8 +351,34 @@ class PositionMPC:
         # (t_issue [s], applied input), inputs in the current heading frame
         self._history: collections.deque = collections.deque(maxlen=64)
         self._last_cmd: MPCCommand | None = None
+        # [m; map] where the vehicle was at the first step after the reset, until it has
+        # moved LIFTOFF_M from there (then None): see _observe. A restart in the air
+        # (keep_disturbance) learns from its first step.
+        self._rest_p: np.ndarray | None = None
+        self._rest_pending = not keep_disturbance
         if self.observer is not None:
             self.observer.reset()
+
+    def _observe(self, position, x: np.ndarray, u_acting) -> np.ndarray:
+        """The observer's update with the measured heading-frame state ``x``; ``position``
+        [m; map] the measured position. Until the vehicle has moved ``LIFTOFF_M`` from where
+        it was at the first step after a fresh reset, the vertical disturbance is held at
+        zero: standing on the ground, the ground's reaction to a thrust above hover, or the
+        autopilot's motor spool-up, would read as a push down and wind the thrust up before
+        lift-off. A vehicle started in the air moves that far within a few tenths of a
+        second of any manoeuvre or model error; the horizontal channels learn from the
+        first step (a push in the air is learnt at once)."""
+        p = np.asarray(position, dtype=float)
+        if self._rest_pending:
+            self._rest_p, self._rest_pending = p.copy(), False
+        if self._rest_p is not None and float(np.linalg.norm(p - self._rest_p)) > LIFTOFF_M:
+            self._rest_p = None
+        obs = self.observer
+        d = obs.update(x, u_acting)
+        if self._rest_p is None:
+            return d
+        obs.xo[self.nx + 2] = 0.0
+        return obs.disturbance
 
     def _move_bounds(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         du = np.tile(self.du_hi, self.settings.n_c)
@@ -447,7 +473,7 @@ class PositionMPC:
                                          -yaw)[self.nx:]
                 self.observer.xo = np.concatenate([x, d_h])
                 self._d_restart = None
-            d = self.observer.update(x, self._acting_input(state.t))
+            d = self._observe(state.position, x, self._acting_input(state.t))
 
         x = self._predict_delay(t, state.t, x, d)
         # The state now stands at the time the command will act; the reference must be taken

@@ -120,6 +120,12 @@ class Mode(str, enum.Enum):
     FAILSAFE_DESCEND = "FAILSAFE_DESCEND"
 
 
+#: [m] a vehicle that has moved this far from where its take-off began has left
+#: the ground: five standard deviations of a noisy lab mocap (4 mm), the height an
+#: unmodelled 0.5 m/s^2 sag moves a vehicle in 0.3 s. The controller's observer learns the
+#: vertical disturbance, and the take-off's climb re-bases on the vehicle, from there on.
+LIFTOFF_M = 0.02
+
 #: Modes in which the guidance holds the motors on and flies.
 FLYING_MODES = frozenset({Mode.TAKEOFF, Mode.PATROL, Mode.TRACKING, Mode.LANDING, Mode.ABORT,
                           Mode.FAILSAFE_HOLD, Mode.FAILSAFE_DESCEND})
