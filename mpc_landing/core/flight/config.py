@@ -11,8 +11,10 @@ consumer.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
+import functools
 import math
 import pathlib
 import sys
@@ -167,11 +169,18 @@ def unknown_key_hint(key: Any, allowed, cls: type | None = None) -> str:
     return f"unknown key (allowed: {', '.join(names)}{guess})"
 
 
+@functools.lru_cache(maxsize=128)
+def _parse_yaml(text: str) -> Any:
+    """The parsed text (libyaml's loader where PyYAML has it; cached by content: an
+    evaluation reads the same parameter files for every mission)."""
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+
+
 def load_yaml(path: str | pathlib.Path) -> dict:
     """Read a YAML mapping; ConfigError naming the file on a parse error or a non-mapping."""
     path = pathlib.Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = copy.deepcopy(_parse_yaml(path.read_text()))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""

@@ -17,6 +17,7 @@ Shipped scenarios live in ``config/scenarios/<name>.yaml`` and load by name with
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import pathlib
 from dataclasses import dataclass, field
@@ -432,6 +433,29 @@ def _lab_plant() -> QuadrotorParams:
     return QuadrotorParams(**LAB_PLANT)
 
 
+@functools.lru_cache(maxsize=256)
+def _pad_leaves_arena(platform: "PlatformConfig", seed: int, half_x: float, half_y: float,
+                      time_limit: float, step: float) -> str:
+    """The message naming where the pad leaves the arena, or "" if it never does (cached:
+    the configs are frozen, hashable dataclasses)."""
+    from mpc_landing.core.sim.simulator import (
+        build_trajectory,  # world imports this module
+    )
+
+    traj = build_trajectory(platform, seed)
+    half = 0.5 * platform.size_m
+    lim_x, lim_y = half_x - half, half_y - half
+    n = int(math.ceil(time_limit / step))
+    for k in range(n + 1):
+        t = k * step
+        x, y = traj.xy(t)[:2]
+        if abs(x) > lim_x or abs(y) > lim_y:
+            return (f"platform.trajectory: the pad leaves the arena at t = {t:.2f} s "
+                    f"(centre at ({x:.2f}, {y:.2f}) m; arena +-{half_x:g} x "
+                    f"+-{half_y:g} m, pad {platform.size_m:g} m)")
+    return ""
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One fully determined simulated run (see ``docs/scenarios.md``)."""
@@ -523,23 +547,14 @@ class Scenario:
                               f"{self.plant.gear_height:g} m and the ceiling {a.ceiling_m:g} m")
 
     def _check_platform_in_arena(self, step: float = 0.05) -> None:
-        """The whole pad stays inside the arena for the time limit (sampled every ``step``)."""
-        from mpc_landing.core.sim.simulator import (
-            build_trajectory,  # world imports this module
-        )
-
-        traj = build_trajectory(self.platform, self.seed)
-        half = 0.5 * self.platform.size_m
-        lim_x, lim_y = self.arena.half_x_m - half, self.arena.half_y_m - half
-        n = int(math.ceil(self.time_limit_s / step))
-        for k in range(n + 1):
-            t = k * step
-            x, y = traj.xy(t)[:2]
-            if abs(x) > lim_x or abs(y) > lim_y:
-                raise ConfigError(
-                    f"platform.trajectory: the pad leaves the arena at t = {t:.2f} s "
-                    f"(centre at ({x:.2f}, {y:.2f}) m; arena +-{self.arena.half_x_m:g} x "
-                    f"+-{self.arena.half_y_m:g} m, pad {self.platform.size_m:g} m)")
+        """The whole pad stays inside the arena for the time limit (sampled every ``step``).
+        The check depends on the platform, the seed, the arena and the time limit only, and
+        a randomize block's validation builds a scenario per bound: it runs once per key."""
+        a = self.arena
+        error = _pad_leaves_arena(self.platform, self.seed, a.half_x_m,
+                                  a.half_y_m, self.time_limit_s, step)
+        if error:
+            raise ConfigError(error)
 
     def to_dict(self) -> dict:
         """Plain nested dict (lists, not tuples) that :func:`scenario_from_mapping` reads back."""
