@@ -41,7 +41,7 @@ from mpc_landing.core.flight.model import (
 from mpc_landing.core.flight.observer import DisturbanceObserver
 from mpc_landing.core.flight.qp import BACKENDS
 from mpc_landing.core.flight.schema import param, validate
-from mpc_landing.core.flight.state_monitor import FailsafeSettings
+from mpc_landing.core.flight.state_monitor import DISTURBANCE_Z_MAX, FailsafeSettings
 from mpc_landing.core.flight.types import LIFTOFF_M, Reference, VehicleState
 
 MODELS = ("paper", "attitude_lag")
@@ -362,12 +362,12 @@ class PositionMPC:
     def _observe(self, position, x: np.ndarray, u_acting) -> np.ndarray:
         """The observer's update with the measured heading-frame state ``x``; ``position``
         [m; map] the measured position. Until the vehicle has moved ``LIFTOFF_M`` from where
-        it was at the first step after a fresh reset, the vertical disturbance is held at
-        zero: standing on the ground, the ground's reaction to a thrust above hover, or the
-        autopilot's motor spool-up, would read as a push down and wind the thrust up before
-        lift-off. A vehicle started in the air moves that far within a few tenths of a
-        second of any manoeuvre or model error; the horizontal channels learn from the
-        first step (a push in the air is learnt at once)."""
+        it was at the first step after a fresh reset, the vertical disturbance is bounded
+        by ``DISTURBANCE_Z_MAX`` (a 10 % thrust error): standing on the ground, the ground's
+        reaction to a thrust above hover, or the autopilot's motor spool-up, would read as
+        a push down without limit and wind the thrust up before lift-off; a vehicle
+        started in the air learns its model error (a weak battery) within the bound at
+        once. The horizontal channels learn from the first step."""
         p = np.asarray(position, dtype=float)
         if self._rest_pending:
             self._rest_p, self._rest_pending = p.copy(), False
@@ -377,7 +377,8 @@ class PositionMPC:
         d = obs.update(x, u_acting)
         if self._rest_p is None:
             return d
-        obs.xo[self.nx + 2] = 0.0
+        dz = float(obs.xo[self.nx + 2])
+        obs.xo[self.nx + 2] = min(max(dz, -DISTURBANCE_Z_MAX), DISTURBANCE_Z_MAX)
         return obs.disturbance
 
     def _move_bounds(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
