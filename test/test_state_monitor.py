@@ -7,11 +7,8 @@ import pytest
 
 from mpc_landing.core.flight import frames
 from mpc_landing.core.flight.config import ConfigError
-from mpc_landing.core.flight.state_monitor import (
-    FailsafeSettings,
-    Predictor,
-    StateMonitor,
-)
+from mpc_landing.core.flight.predictor import Predictor
+from mpc_landing.core.flight.state_monitor import FailsafeSettings, StateMonitor
 from mpc_landing.core.flight.types import Trust, VehicleState
 
 DT = 0.02
@@ -189,7 +186,7 @@ def test_small_jump_within_the_mocap_bridge_speed_limit_is_caught():
     verdict, _ = f.step(offset=(0.05, 0.0, 0.0))   # it stays: confirmed, one sample later
     assert verdict.level is Trust.NONE and "stepped 0.0" in verdict.reason
     assert float(verdict.reason.split("stepped ")[1].split(" m")[0]) >= 0.045
-    assert "(gate 0.02 m)" in verdict.reason
+    assert "(gate 0.02 m;" in verdict.reason
     assert f.mon.unconfirmed_steps == 0
 
 
@@ -273,3 +270,37 @@ def test_an_unconfirmed_sample_is_forgotten_when_the_predictor_restarts():
         verdict, _ = f.step()
         assert verdict.level is Trust.TRUSTED, verdict.reason
     assert f.mon.counts["jump"] == 0
+
+
+def _receipt_stamped_flight(noise, jitter_s, n, seed=5):
+    """From rest, 3 s at 0.5 m/s^2 forward (a 2.9 deg pitch, commanded), then straight on
+    at 1.5 m/s; sampled every period with ``noise`` [m] and stamped on receipt: the true
+    time plus a delay uniform in [0, jitter_s], never before the sample ahead of it (a
+    FIFO). Yields (verdict, flight) per sample."""
+    pitch = math.atan(0.5 / 9.81)
+    f = Flight(noise=noise, q=frames.quat_from_euler(0.0, pitch, 0.0),
+               thrust=HOVER / math.cos(pitch),
+               cfg=FailsafeSettings(input_delay_s=0.0, drag_per_s=0.0))
+    f.rng = np.random.default_rng(seed)
+    stamp = -1.0
+    for k in range(n):
+        if k == 150:
+            f.q, f.thrust, f.a = LEVEL, HOVER, np.zeros(3)
+        stamp = max(f.t + f.rng.uniform(0.0, jitter_s), stamp + 1e-4)
+        pos = f.p + f.rng.normal(0.0, noise, 3)
+        yield f.step(state=VehicleState(stamp, pos, f.v.copy(), f.q))[0], f
+
+
+@pytest.mark.parametrize("noise,jitter_s", [(0.004, 0.0), (0.002, 0.03)])
+def test_a_noisy_or_receipt_stamped_mocap_is_no_jump_and_a_jump_still_is(noise, jitter_s):
+    """A minute of a 4 mm mocap, or of a 2 mm one stamped on receipt with 30 ms of delay
+    jitter (at 1.5 m/s, steps 4 cm off): trusted throughout (a fixed 2 cm gate reads both
+    as jumps). The gate learnt from them still catches a 10 cm jump that stays."""
+    levels = []
+    for verdict, f in _receipt_stamped_flight(noise, jitter_s, 3000):
+        levels.append(verdict.level)
+    assert levels.count(Trust.TRUSTED) == 3000 and f.mon.counts["jump"] == 0
+    assert f.mon.noise.position_sd == pytest.approx(noise, rel=0.3)
+    for _ in range(2):
+        verdict, _ = f.step(offset=(0.1, 0.0, 0.0))
+    assert verdict.level is Trust.NONE and "jump" in verdict.reason

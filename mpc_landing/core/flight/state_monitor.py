@@ -52,14 +52,13 @@ import collections
 import math
 from dataclasses import dataclass
 
+from mpc_landing.core.flight.predictor import Predictor, thrust_direction
 from mpc_landing.core.flight.schema import param, validate
+from mpc_landing.core.flight.step_noise import StepNoise
 from mpc_landing.core.flight.types import StateTrust, Trust, VehicleState
 
 #: History of commands kept for the predictor [s] (covers the longest gap it bridges).
 HISTORY_S = 30.0
-
-#: Largest integration step of the predictor [s].
-PREDICT_STEP_S = 0.02
 
 #: Bound on the controller's vertical disturbance estimate the predictor takes [m/s^2]: a
 #: 10 % thrust error. An estimate beyond it is the estimator's failure, not the vehicle's.
@@ -158,85 +157,6 @@ class FailsafeSettings:
 STEP_PERIOD_S = 0.02
 
 
-def thrust_direction(q) -> tuple[float, float, float]:
-    """Body +z of attitude ``q`` (w, x, y, z) FLU -> map, in ``map``."""
-    w, x, y, z = (float(c) for c in q)
-    n = w * w + x * x + y * y + z * z
-    if n <= 0.0:
-        return 0.0, 0.0, 1.0
-    s = 2.0 / n
-    return s * (x * z + w * y), s * (y * z - w * x), 1.0 - s * (x * x + y * y)
-
-
-class Predictor:
-    """Position/velocity of the vehicle from the commanded acceleration, with covariance.
-
-    t [s]; p, v [m, m/s; map]; a_h: the horizontal thrust acceleration the vehicle has now
-    (the command through the attitude lag) [m/s^2; map]; pp, pv, vv: the shared per-axis
-    covariance [m^2, m^2/s, m^2/s^2].
-    """
-
-    def __init__(self, t: float, p, v, a_h=(0.0, 0.0), pos_var: float = 1e-5,
-                 vel_var: float = 1e-2):
-        self.t = float(t)
-        self.p = [float(x) for x in p]
-        self.v = [float(x) for x in v]
-        self.a_h = [float(a_h[0]), float(a_h[1])]
-        self.pp, self.pv, self.vv = pos_var, 0.0, vel_var
-
-    def copy(self) -> "Predictor":
-        out = Predictor.__new__(Predictor)
-        out.t, out.p, out.v, out.a_h = self.t, list(self.p), list(self.v), list(self.a_h)
-        out.pp, out.pv, out.vv = self.pp, self.pv, self.vv
-        return out
-
-    def advance(self, t: float, accel, accel_noise: float, tau: float, drag: float) -> None:
-        """Propagate to ``t`` [s] (no-op backwards). ``accel(t) -> (thrust_acc (3,), dz)``:
-        the commanded thrust acceleration vector acting at ``t`` [m/s^2; map] and the
-        vertical disturbance [m/s^2]."""
-        q2 = accel_noise * accel_noise
-        while self.t < t - 1e-9:
-            dt = min(PREDICT_STEP_S, t - self.t)
-            (fx, fy, fz), dz = accel(self.t)
-            k = 1.0 - math.exp(-dt / tau)
-            ax, ay = self.a_h
-            ax += (fx - ax) * k
-            ay += (fy - ay) * k
-            self.a_h = [ax, ay]
-            # The vertical thrust follows the thrust magnitude at once and the lagged tilt.
-            f2 = fx * fx + fy * fy + fz * fz
-            h2 = ax * ax + ay * ay
-            az = math.sqrt(max(f2 - h2, 0.0)) - 9.81 + dz
-            p, v = self.p, self.v
-            acc = (ax - drag * v[0], ay - drag * v[1], az)
-            for i in range(3):
-                p[i] += v[i] * dt + 0.5 * acc[i] * dt * dt
-                v[i] += acc[i] * dt
-            # Covariance of [p, v] per axis: F P F' + G G' q.
-            pp, pv, vv = self.pp, self.pv, self.vv
-            pp = pp + 2.0 * dt * pv + dt * dt * vv + 0.25 * dt ** 4 * q2
-            pv = pv + dt * vv + 0.5 * dt ** 3 * q2
-            vv = vv + dt * dt * q2
-            self.pp, self.pv, self.vv = pp, pv, vv
-            self.t += dt
-
-    def innovation(self, z, r: float) -> tuple[float, float]:
-        """(|z - p| [m], its predicted standard deviation [m]) for a position ``z``."""
-        d = math.sqrt(sum((float(z[i]) - self.p[i]) ** 2 for i in range(3)))
-        return d, math.sqrt(self.pp + r)
-
-    def update(self, z, r: float) -> None:
-        """Fuse position ``z`` [m; map] with measurement variance ``r`` [m^2]."""
-        s = self.pp + r
-        k0, k1 = self.pp / s, self.pv / s
-        for i in range(3):
-            nu = float(z[i]) - self.p[i]
-            self.p[i] += k0 * nu
-            self.v[i] += k1 * nu
-        pp, pv, vv = self.pp, self.pv, self.vv
-        self.pp, self.pv, self.vv = (1.0 - k0) * pp, (1.0 - k0) * pv, vv - k1 * pv
-
-
 class StateMonitor:
     """The state judgement of the module docstring; one per controller.
 
@@ -256,6 +176,8 @@ class StateMonitor:
         self.max_step_m = 0.0
         #: Single samples beyond the step gate that the next sample did not confirm.
         self.unconfirmed_steps = 0
+        #: The mocap's step scatter, learnt over the flights (kept by :meth:`reset`).
+        self.noise = StepNoise(cfg.position_noise_m)
         self.reset()
 
     # --- state -----------------------------------------------------------------------
@@ -383,6 +305,15 @@ class StateMonitor:
             self._set(t, Trust.NONE, reason)
             self._lost_t = t
             self._recent.clear()
+            self.noise.forget_pending()
+
+    def _measurement_var(self, v) -> float:
+        """A sample's position variance [m^2] per axis for a vehicle at ``v`` [m/s]: the
+        configured noise or the learnt one if larger, and the learnt stamp error times the
+        speed, on every axis (it is along the track only: a conservative bound)."""
+        nz = self.noise
+        speed2 = sum(float(x) ** 2 for x in v)
+        return max(self._r, nz.position_sd ** 2) + nz.stamp_sd ** 2 * speed2
 
     def _advance(self, pr: Predictor, t: float) -> None:
         cfg = self.cfg
@@ -442,11 +373,12 @@ class StateMonitor:
             self._lose(s.t, f"frozen: {self._same} bit-identical poses while flying")
             self._recent.clear()
             return
-        d, sd = pr.innovation(pos, self._r)
+        r_meas = self._measurement_var(pr.v)
+        d, sd = pr.innovation(pos, r_meas)
         gate = max(cfg.gate_min_m, cfg.gate_sigmas * sd)
         if self.level is not Trust.NONE:
             # Step: the move since the previous sample against the predicted move.
-            step = 0.0
+            step, rvec = 0.0, None
             if self._suspect is not None and (self._suspect[1] is not pr
                                               or self._suspect[2] != prev_t):
                 # The predictor or the reference sample changed since (a re-start on the
@@ -458,8 +390,8 @@ class StateMonitor:
                 # last good sample over both intervals (prev is that sample).
                 before = self._suspect[0]
             if prev is not None:
-                step = math.sqrt(sum((pos[i] - prev[i] - (pr.p[i] - before[i])) ** 2
-                                     for i in range(3)))
+                rvec = [pos[i] - prev[i] - (pr.p[i] - before[i]) for i in range(3)]
+                step = math.sqrt(sum(x * x for x in rvec))
             # The gate is per pipeline period: a sample interval n periods long (a sample
             # skipped on a loaded machine, the lockstep graph across processes) gets n times
             # the gate, since the prediction error grows with the interval.
@@ -469,7 +401,12 @@ class StateMonitor:
             # prediction error grows with it; seen in CI when the lockstep graph stalled).
             periods = 1.0 if prev_t is None else max(1.0, (float(s.t) - prev_t) / STEP_PERIOD_S
                                                       - (0.0 if self._suspect is None else 1.0))
+            # ... at least the learnt scatter's gate (noise, stamp error x speed, model
+            # error: step_noise), so that a noisier, slower or receipt-stamped mocap does
+            # not read as jumps.
             step_gate = cfg.step_gate_m * periods
+            if rvec is not None:
+                step_gate = max(step_gate, self.noise.gate(rvec, pr.v))
             self.max_step_m = max(self.max_step_m, step) if step <= step_gate \
                 else self.max_step_m
             if step > step_gate and self._suspect is None and prev is not None:
@@ -499,14 +436,19 @@ class StateMonitor:
             self._prev2 = (prev, moved, pr, float(s.t)) if prev is not None else None
             if step > step_gate:
                 self.counts["jump"] += 1
+                nz = self.noise
                 self._lose(s.t, f"jump: the position stepped {step:.3f} m beyond the predicted "
-                                f"move in one sample (gate {step_gate:.3g} m)")
+                                f"move in one sample (gate {step_gate:.3g} m; mocap noise "
+                                f"{nz.position_sd * 1e3:.1f} mm, stamps "
+                                f"{nz.stamp_sd * 1e3:.0f} ms)")
                 self._recent.clear()
                 self._recent.append((float(s.t), pos))
                 return
+            if rvec is not None and not was_suspect:
+                self.noise.accept(rvec, pr.v)
             if d <= gate:
                 self.max_innovation_sigmas = max(self.max_innovation_sigmas, d / sd)
-                pr.update(pos, self._r)
+                pr.update(pos, r_meas)
                 return
             # Moving consistently, but away from what was commanded.
             self.counts["diverged"] += 1
@@ -525,8 +467,12 @@ class StateMonitor:
         if len(hist) >= 2:
             (t0, p0), (t1, p1) = hist[-2], hist[-1]
             k = (s.t - t1) / (t1 - t0) if t1 > t0 else 0.0
-            dev = math.sqrt(sum((pos[i] - p1[i] - k * (p1[i] - p0[i])) ** 2 for i in range(3)))
-            if dev > cfg.step_gate_m:
+            dvec = [pos[i] - p1[i] - k * (p1[i] - p0[i]) for i in range(3)]
+            line_v = [(p1[i] - p0[i]) / (t1 - t0) if t1 > t0 else 0.0 for i in range(3)]
+            dev = math.sqrt(sum(x * x for x in dvec))
+            # The deviation from the line through two samples scatters as three samples'
+            # noise and stamp errors: three steps' variance.
+            if dev > max(cfg.step_gate_m, self.noise.gate(dvec, line_v, scale=3.0)):
                 hist.clear()
         hist.append((float(s.t), pos))
         if len(hist) < cfg.recovery_samples:
