@@ -141,6 +141,7 @@
       geofence_reaction_time: 0.25  # [s] time before the braking starts [the MPC's input delay and attitude lag, 0.08 + 0.165 s]; in [0, 10]
       reference_speed_max: 2.0      # [m/s] bound on the horizontal reference speed [choice]; in (0, 5]
       pose_timeout: 0.2             # [s] UAV pose older than this -> FAILSAFE_DESCEND (the controller flies level and descends on its own) [safety: stale input]; in (0, 5]
+      failsafe_recover_time: 1.0    # [s] FAILSAFE_DESCEND -> FAILSAFE_HOLD only once the UAV state has been trusted again this long, doubled at each further loss of the flight (at most 16 x): a state that comes and goes is not flown on again at once [hysteresis; meanwhile the reference holds the last trusted position]; in [0, 60]
       implausible_depth: 0.15       # [m] the gear measured this far below the floor (or the pad top while over the pad) means the position is wrong -> FAILSAFE_DESCEND [choice]; in (0, 2]
       join_height: 0.15             # [m] a guidance that starts (or restarts) with the gear this far above the floor, moving vertically faster than join_speed, joins the flight in FAILSAFE_HOLD instead of starting IDLE (the autopilot's armed state and fresh controller setpoints, when known, decide first) [choice]; in (0, 5]
       join_speed: 0.2               # [m/s] the vertical speed of the join_height rule [choice]; in (0, 5]

@@ -678,9 +678,12 @@ def test_stale_uav_pose_goes_to_failsafe_descend_and_holds_last_reference():
     assert "UAV state lost" in w.g.transitions[-1].reason
     np.testing.assert_allclose(out.reference.position, last.position)
     np.testing.assert_allclose(out.reference.velocity, np.zeros(3))
-    # Fresh again: hold, then land in place; never back to the patrol.
+    # Fresh again: hold, then land in place; never back to the patrol. Not at once: the
+    # state must stay good for failsafe_recover_time first (hysteresis).
     w.t += DT
     w.run_for(0.1)
+    assert w.g.mode == Mode.FAILSAFE_DESCEND
+    w.run_for(w.cfg.failsafe_recover_time)
     assert w.g.mode == Mode.FAILSAFE_HOLD and "trusted again" in w.g.transitions[-1].reason
     w.run_until(lambda w: w.g.finished, t_max=w.t + 20.0)
     assert w.g.mode == Mode.FAILSAFE_HOLD and not w.out.armed
@@ -754,11 +757,34 @@ def test_controller_verdict_switches_to_failsafe_and_never_back_to_landing():
     assert w.g.mode == Mode.FAILSAFE_DESCEND and w.out.armed
     w.trust = StateTrust(w.t, Trust.TRUSTED, "consistent again after 3.1 s")
     w.follow = True
-    w.step()
+    w.run_for(w.cfg.failsafe_recover_time + 0.1)
     assert w.g.mode == Mode.FAILSAFE_HOLD and "trusted again" in w.g.transitions[-1].reason
     w.run_until(lambda w: w.g.finished, t_max=w.t + 30.0)
     assert Mode.LANDING not in w.modes()[w.modes().index(Mode.FAILSAFE_DESCEND):]
     assert w.g.mode == Mode.FAILSAFE_HOLD and not w.out.armed and "landed" in w.g.end_reason
+
+
+def test_a_state_that_comes_and_goes_gives_one_failsafe_not_a_flapping_one():
+    """The trust lost and back every 0.2 s for 10 s (a mocap glitching on a busy
+    computer): one FAILSAFE_DESCEND, no FAILSAFE_HOLD until the state has stayed good for
+    failsafe_recover_time; a second loss from the hold waits twice as long."""
+    w = landing_world()
+    w.run_for(0.3)
+    for k in range(50):
+        level = Trust.NONE if k % 2 == 0 else Trust.TRUSTED
+        w.trust = StateTrust(w.t, level, "jump: test" if level is Trust.NONE else "")
+        w.run_for(0.2)
+    into = [tr.to_mode for tr in w.g.transitions]
+    assert into.count(Mode.FAILSAFE_DESCEND) == 1 and Mode.FAILSAFE_HOLD not in into
+    w.run_for(w.cfg.failsafe_recover_time + 0.1)
+    assert w.g.mode == Mode.FAILSAFE_HOLD
+    w.trust = StateTrust(w.t, Trust.NONE, "jump: test")
+    w.step()
+    w.trust = StateTrust(w.t, Trust.TRUSTED, "")
+    w.run_for(1.5 * w.cfg.failsafe_recover_time)
+    assert w.g.mode == Mode.FAILSAFE_DESCEND and w.g.failsafe_losses == 2
+    w.run_for(0.6 * w.cfg.failsafe_recover_time)
+    assert w.g.mode == Mode.FAILSAFE_HOLD
 
 
 def test_velocity_only_lands_without_position_and_stays_untrusted():

@@ -67,8 +67,10 @@ Modes (``types.Mode``) and their switching conditions:
   descends on its own; the reference holds the last trusted position. Motors off only
   when the velocity is trusted (trust VELOCITY_ONLY) and the unknown-surface detector
   confirms (standstill under ``unknown_surface_speed`` at a thrust at or below
-  ``unknown_surface_thrust_max`` for ``unknown_surface_time``). Trust back -> FAILSAFE_HOLD,
-  unless the position was lost (then FAILSAFE_DESCEND to the ground).
+  ``unknown_surface_thrust_max`` for ``unknown_surface_time``). Trust back for
+  ``failsafe_recover_time`` (doubled at each further loss of the flight: hysteresis; the
+  reference meanwhile holds the last trusted position) -> FAILSAFE_HOLD, unless the
+  position was lost (then FAILSAFE_DESCEND to the ground).
 
 No single signal switches the motors off: the land detector needs the height *and* the
 relative velocity *and* a low commanded thrust held through its stages; without a height
@@ -321,6 +323,10 @@ class Guidance:
         self.events: list[tuple[float, str]] = []
         #: The position was found wrong this flight: never trusted again before a landing.
         self.position_lost = False
+        #: Entries into FAILSAFE_DESCEND this flight, and since when the state is trusted
+        #: again in it [s] (the hysteresis of failsafe_recover_time).
+        self.failsafe_losses = 0
+        self._trusted_again: float | None = None
         #: Why the motors went off (or the mission ended), for the operator.
         self.end_reason = ""
         self._handlers = {
@@ -380,6 +386,7 @@ class Guidance:
         """No usable UAV state this tick (the node's stale rule): in flight, FAILSAFE_DESCEND
         (the controller flies level and descends on its own); the last reference held."""
         t = float(t)
+        self._trusted_again = None
         if self.armed and self.mode in FLYING_MODES and self.mode is not Mode.FAILSAFE_DESCEND:
             self._switch(t, Mode.FAILSAFE_DESCEND, f"UAV state lost: {reason}", self._last_p)
         ref = self._last_ref if self._last_ref is not None else Reference(t, self._last_p.copy())
@@ -530,6 +537,7 @@ class Guidance:
         if tr is not None and tr.level is Trust.VELOCITY_ONLY:
             self.position_lost = True
         if tr is not None and not tr.trusted:
+            self._trusted_again = None
             if self.mode is not Mode.FAILSAFE_DESCEND:
                 self._switch(t, Mode.FAILSAFE_DESCEND,
                              f"UAV state {tr.level.value}: {tr.reason}", p)
@@ -543,8 +551,14 @@ class Guidance:
                              f"under it", p)
             return
         if self.mode is Mode.FAILSAFE_DESCEND and not self.position_lost:
+            if self._trusted_again is None:
+                self._trusted_again = t
+            wait = c.failsafe_recover_time * 2.0 ** min(max(self.failsafe_losses - 1, 0), 4)
+            if t - self._trusted_again < wait:
+                return
             why = tr.reason if tr is not None and tr.reason else "fresh again"
-            self._switch(t, Mode.FAILSAFE_HOLD, f"UAV state trusted again ({why}): hold, then "
+            self._switch(t, Mode.FAILSAFE_HOLD, f"UAV state trusted again ({why}) for "
+                                                f"{t - self._trusted_again:.1f} s: hold, then "
                                                 f"land in place", p)
 
     def _depth_below_surface(self, p: np.ndarray) -> float:
@@ -633,6 +647,8 @@ class Guidance:
             self._abort_since = t
             self._reset_land()
         elif to == Mode.FAILSAFE_DESCEND:
+            self.failsafe_losses += 1
+            self._trusted_again = None
             # The last position that was trusted: the reference holds it (the controller
             # flies its own descent while the state is not trusted).
             last = self._last_ref.position if self._last_ref is not None else p

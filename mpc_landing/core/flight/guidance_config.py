@@ -309,6 +309,12 @@ class GuidanceConfig:
                                 "controller flies level and descends on its own) [safety: "
                                 "stale input]", "(0, 5]")
     # --- failsafe and restart
+    failsafe_recover_time: float = param(1.0, "s", "FAILSAFE_DESCEND -> FAILSAFE_HOLD only once "
+                                         "the UAV state has been trusted again this long, "
+                                         "doubled at each further loss of the flight (at most "
+                                         "16 x): a state that comes and goes is not flown on "
+                                         "again at once [hysteresis; meanwhile the reference "
+                                         "holds the last trusted position]", "[0, 60]")
     implausible_depth: float = param(0.15, "m", "the gear measured this far below the floor (or "
                                      "the pad top while over the pad) means the position is "
                                      "wrong -> FAILSAFE_DESCEND [choice]", "(0, 2]")
