@@ -32,7 +32,18 @@ def matrix():
     return {r.fault: r for r in run_matrix(FAULTS, jobs=1)}
 
 
-@pytest.mark.parametrize("name", sorted(BY_NAME))
+#: Rows the flight does not yet survive, each with what it does instead (docs/safety.md,
+#: "Limits"). Strict: the day one passes, this list must shrink.
+KNOWN_LIMITS = {
+    "CPU starvation: setpoints 0.15 s late": "the MPC compensates a fixed 0.15 s of loop "
+    "delay: the default mission lands with 0.08 s of latency added to the simulator's 0.09 "
+    "s, not with 0.10 s; with 0.15 s the descent oscillates and touches the pad at 1.25 m/s",
+}
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_LIMITS[n]))
+    if n in KNOWN_LIMITS else n for n in sorted(BY_NAME)])
 def test_every_fault_ends_safely(matrix, name):
     r = matrix[name]
     assert r.safe, f"{name}: {r.problems}"

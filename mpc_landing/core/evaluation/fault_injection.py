@@ -22,6 +22,12 @@ kind                          target                     effect while active
 ``offset``                    same                       position + ``magnitude`` (3,) [m]
                                                          (use ``duration_s = inf``)
 ``stamp``                     same                       stamp + ``magnitude`` [s]
+``receipt``                   ``mocap_uav`` /            stamped on receipt, the delivery
+                              ``mocap_platform``         ``magnitude`` [s] of jitter late
+``backlog``                   same                       nothing received, then all of it
+                                                         at the end, in one bunch
+``stall``                     ``companion``              no onboard code runs (a busy
+                                                         CPU); the mocap in a backlog
 ``restart``                   ``guidance`` /             the node dead for ``duration_s``,
                               ``controller``             then a new core object
 ``drop``                      ``setpoints``              setpoints lost (offboard loss)
@@ -47,6 +53,7 @@ STREAM_TARGETS = ("mocap_uav", "mocap_platform", "uav_state")
 KINDS = {
     "nan": STREAM_TARGETS, "frozen": STREAM_TARGETS, "drop": STREAM_TARGETS + ("setpoints",),
     "jump": STREAM_TARGETS, "offset": STREAM_TARGETS, "stamp": STREAM_TARGETS,
+    "receipt": STREAM_TARGETS[:2], "backlog": STREAM_TARGETS[:2], "stall": ("companion",),
     "restart": ("guidance", "controller"), "delay": ("setpoints",), "starve": ("controller",),
     "raise": ("qp",), "force": ("plant",),
 }
@@ -168,6 +175,32 @@ class FaultInjector:
             elif f.kind == "stamp":
                 out = TwistSample(out.t + float(f.magnitude), out.linear, out.angular)
         return out
+
+    # --- timing (core.sim.timing) ------------------------------------------------------
+
+    def _window(self, i: int) -> tuple[float, float]:
+        t0 = self._t0[i]
+        return t0, t0 + self.faults[i].duration_s
+
+    def stamp_jitter(self, target: str, t: float) -> float:
+        """Extra delivery jitter [s] of a ``receipt`` fault on ``target`` at ``t``."""
+        return sum(float(f.magnitude) for _, f in self._matching(target, t)
+                   if f.kind == "receipt")
+
+    def receipt_stamps(self, target: str, t: float) -> bool:
+        """A ``receipt`` fault stamps ``target``'s samples on arrival at ``t``."""
+        return any(f.kind == "receipt" for _, f in self._matching(target, t))
+
+    def backlog_end(self, target: str, t: float) -> float | None:
+        """Until when [s] ``target``'s samples taken at ``t`` are held back (a ``backlog``
+        on it, or a companion ``stall``), None: not held."""
+        ends = [self._window(i)[1] for i, f in self._matching(target, t) if f.kind == "backlog"]
+        ends += [b for _, b in self.stalls(t)]
+        return max(ends) if ends else None
+
+    def stalls(self, t: float) -> list[tuple[float, float]]:
+        """The (start, end) [s] of each companion ``stall`` active at ``t``."""
+        return [self._window(i) for i, f in self._matching("companion", t) if f.kind == "stall"]
 
     # --- nodes -----------------------------------------------------------------------
 

@@ -99,6 +99,18 @@ FAULTS = (
           mode="TRACKING"),
     Fault("vehicle lags the descent (0.25 mg up)", "force", "plant", 0.3, 4.0,
           (0.0, 0.0, 0.25 * 0.538 * 9.81), mode="LANDING"),
+    # Timing (core.sim.timing): a driver that stamps on receipt, on a busy companion; the
+    # mocap arriving in a backlog; the whole companion stalled (no onboard code runs).
+    Fault("mocap stamped on receipt, 20 ms jitter", "receipt", "mocap_uav", 0.0, INF, 0.02),
+    Fault("mocap stamped on receipt, 50 ms jitter", "receipt", "mocap_uav", 0.0, INF, 0.05),
+    Fault("mocap backlog 0.3 s in the descent", "backlog", "mocap_uav", 1.5, 0.3,
+          mode="LANDING"),
+    Fault("companion stall 0.2 s at take-off", "stall", "companion", 0.5, 0.2, mode="TAKEOFF"),
+    Fault("companion stall 0.2 s in the descent", "stall", "companion", 1.5, 0.2,
+          mode="LANDING"),
+    # 5.9 s into LANDING: the nominal run touches down about 6 s in.
+    Fault("companion stall 0.2 s at touchdown", "stall", "companion", 5.9, 0.2,
+          mode="LANDING"),
     # A leg caught, or the autopilot's spool-up: the vehicle's weight again on it.
     Fault("held on the ground 1.8 s at take-off", "force", "plant", 0.0, 1.8,
           (0.0, 0.0, -0.538 * 9.81), mode="TAKEOFF"),
@@ -269,6 +281,8 @@ def judge(name: str, runner: MissionRunner, watch: Watch) -> FaultResult:
            math.sqrt(sum(float(v) ** 2 for v in
                          e.relative_velocity + sim.trajectory.state(e.t).velocity))
            for e in truth.touchdowns]
+    if tds and max(tds) > CONTACT_SPEED_MAX_MPS:
+        problems.append(f"contact at {max(tds):.2f} m/s (at most {CONTACT_SPEED_MAX_MPS:g})")
     gc = runner.guidance_config
     overshoot = watch.takeoff_peak_m - gc.z_track if math.isfinite(watch.takeoff_peak_m) \
         else None

@@ -60,6 +60,7 @@ from mpc_landing.core.flight.safe_controller import SafeController
 from mpc_landing.core.flight.types import AttitudeThrustSetpoint, Mode, VehicleState
 from mpc_landing.core.sim.scenarios import Scenario, load_scenario
 from mpc_landing.core.sim.simulator import Simulator
+from mpc_landing.core.sim.timing import Delivery, stall_windows
 
 #: Position controllers that can fly the mission (``--controller``).
 CONTROLLERS = ("mpc", "mpc_paper", "pid", "lqr", "backstepping")
@@ -276,6 +277,10 @@ class MissionRunner:
         #: Every guidance core of the run (a restart builds a new one).
         self.guidances = [self.guidance]
         self.faults = FaultInjector(faults)
+        rng = np.random.default_rng([scenario.seed, 8])
+        #: The companion's receive queue and stalls (the scenario's ``timing:``).
+        self.delivery = Delivery(scenario.timing,
+                                 stall_windows(scenario.timing, scenario.time_limit_s, rng), rng)
         self.log = MissionLog() if log else None
         #: Every setpoint sent to the plant (checked by the fault suite).
         self.setpoints: list[SetpointRecord] = []
@@ -303,22 +308,29 @@ class MissionRunner:
         max_tilt = 0.0
         first_detection = None
         inj = self.faults
+        est = None
         for k in range(n + 1):
             t = k * self.ts
             inj.update_mode(t, self.guidance.mode.value)
-            self._read_mocap(t)
-            measurement = None
-            if self._bridge_uav is not None and self._pad is not None:
-                if self.camera.detect(self._bridge_uav, self._pad.position).detected:
-                    measurement = self._pad
-            est = self.estimator.update(t, measurement)
-            if est.detected and first_detection is None:
-                first_detection = t
-            if self._uav is None:
+            self._receive(t)
+            out = None
+            if not self.delivery.stalled(t, inj.stalls(t)):
+                self._read_mocap(t)
+                measurement = None
+                if self._bridge_uav is not None and self._pad is not None:
+                    if self.camera.detect(self._bridge_uav, self._pad.position).detected:
+                        measurement = self._pad
+                est = self.estimator.update(t, measurement)
+                if est.detected and first_detection is None:
+                    first_detection = t
+                if self._uav is None:
+                    self.sim.advance(self.ts)
+                    continue
+                out = self._guidance_tick(t, est)
+                self._controller_tick(t, k)
+            elif self._uav is None or est is None:
                 self.sim.advance(self.ts)
                 continue
-            out = self._guidance_tick(t, est)
-            self._controller_tick(t, k)
             truth = self.sim.truth()
             tilt = math.degrees(truth.uav.tilt)
             max_tilt = max(max_tilt, tilt) if truth.contact is None else max_tilt
@@ -426,9 +438,18 @@ class MissionRunner:
             self.sim.send_setpoint(t + delay, AttitudeThrustSetpoint(t, cmd.orientation,
                                                                      cmd.thrust))
 
-    def _read_mocap(self, t: float) -> None:
+    def _receive(self, t: float) -> None:
+        """The cameras' new samples into the companion's receive queue (they keep coming
+        while the companion stalls)."""
         inj = self.faults
         for body, pose in self.sim.mocap_samples():
+            target = "mocap_uav" if body == "uav" else "mocap_platform"
+            self.delivery.push(body, pose, inj.stamp_jitter(target, t),
+                               inj.backlog_end(target, t))
+
+    def _read_mocap(self, t: float) -> None:
+        inj = self.faults
+        for body, pose in self.delivery.pop(t, receipt=inj.receipt_stamps("mocap_uav", t)):
             pose = inj.pose("mocap_uav" if body == "uav" else "mocap_platform", pose, t)
             if pose is None:
                 continue

@@ -35,6 +35,7 @@ from mpc_landing.core.flight.config import (
 )
 from mpc_landing.core.sim.quadrotor_params import QuadrotorParams
 from mpc_landing.core.sim.randomize import draw_values, parse_block, set_path
+from mpc_landing.core.sim.timing import TimingConfig
 
 #: Plant imperfections of a real lab, applied under whatever a scenario's ``plant`` says:
 #: a 2 % weaker vehicle than the controller believes and a 0.5 deg mis-levelled IMU.
@@ -472,6 +473,7 @@ class Scenario:
     link: LinkConfig = field(default_factory=LinkConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
     #: Per-seed distributions of some keys (:mod:`mpc_landing.core.sim.randomize`): a sorted
     #: tuple of (key, Distribution), given as a mapping; applied by :meth:`realize` only.
     randomize: tuple = ()

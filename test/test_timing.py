@@ -1,0 +1,86 @@
+"""The companion's timing model: delivery delay and jitter in order, receipt stamps, stalls
+that deliver a backlog; and the velocity the mocap bridge makes of such samples."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_landing.core.flight.config import ConfigError
+from mpc_landing.core.flight.filters import FilteredDifferentiator
+from mpc_landing.core.flight.types import PoseSample
+from mpc_landing.core.sim.timing import BACKLOG_SPACING_S, Delivery, TimingConfig, stall_windows
+
+Q = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _feed(delivery, n=300, period=0.01, tick=0.02):
+    """Samples every ``period`` of a body moving at 1 m/s in x, read every ``tick``:
+    [(tick time, stamp, true time)]."""
+    out, k = [], 0
+    for j in range(1, int(n * period / tick) + 1):
+        t = j * tick
+        while k * period <= t + 1e-9 and k < n:
+            delivery.push("uav", PoseSample(k * period, np.array([k * period, 0, 1.0]), Q))
+            k += 1
+        out += [(t, p.t, p.position[0]) for _, p in delivery.pop(t)]
+    return out
+
+
+def test_source_stamps_with_no_delay_are_delivered_as_taken():
+    rows = _feed(Delivery(TimingConfig()))
+    assert len(rows) == 300
+    assert all(stamp == true for _, stamp, true in rows)
+    assert all(0.0 <= t - stamp < 0.02 + 1e-9 for t, stamp, _ in rows)
+
+
+def test_receipt_stamps_carry_the_delivery_delay_and_stay_in_order():
+    cfg = TimingConfig(mocap_stamp="receipt", mocap_delay_s=0.01, mocap_jitter_s=0.03)
+    rows = _feed(Delivery(cfg, rng=np.random.default_rng(1)))
+    stamps = np.array([s for _, s, _ in rows])
+    late = stamps - np.array([x for _, _, x in rows])
+    assert 296 <= len(rows) < 300                  # the last few still in flight
+    assert np.all(np.diff(stamps) >= BACKLOG_SPACING_S - 1e-12)   # FIFO, strictly later
+    assert late.min() >= 0.01 - 1e-12 and late.max() <= 0.04 + 0.02
+    # Uniform [0, 30 ms] on top of 10 ms: the mean 25 ms, a FIFO only delays.
+    assert late.mean() == pytest.approx(0.025, abs=0.004)
+
+
+def test_a_stall_delivers_its_backlog_at_its_end():
+    cfg = TimingConfig()
+    d = Delivery(cfg, windows=[(1.0, 1.3)])
+    rows = _feed(d)
+    assert d.stalled(1.1) and not d.stalled(1.3) and not d.stalled(0.99)
+    at_end = [r for r in rows if abs(r[0] - 1.3) < 1e-9]
+    # Everything taken in [1.0, 1.3) (30 samples) and the one at 1.3 arrive at 1.3.
+    assert len(at_end) == 31 and not [r for r in rows if 1.0 < r[0] < 1.3 - 1e-9]
+    assert d.backlogged == 30
+
+
+def test_random_stalls_follow_their_rate_and_bad_values_are_named():
+    cfg = TimingConfig(stall_rate_hz=0.5, stall_s=0.2)
+    w = stall_windows(cfg, 2000.0, np.random.default_rng(3))
+    assert len(w) == pytest.approx(0.5 * 2000.0 / (1.0 + 0.5 * 0.2), rel=0.1)
+    assert all(b - a == pytest.approx(0.2) for a, b in w)
+    with pytest.raises(ConfigError, match="mocap_stamp"):
+        TimingConfig(mocap_stamp="camera")
+    with pytest.raises(ConfigError, match="stall_s"):
+        TimingConfig(stall_rate_hz=1.0)
+
+
+def test_a_backlog_stamped_on_receipt_does_not_blow_up_the_velocity():
+    """Ten samples of a body at rest (1.5 mm noise) read off the socket 0.1 ms apart: the
+    differentiator's input is held over each difference's own interval, so the 2 mm / 0.1 ms
+    differences are short impulses (their integral is the position's change), not steps
+    held until the next sample."""
+    rng = np.random.default_rng(0)
+    diff = FilteredDifferentiator(10.0, max_dt=0.5)
+    t, peak = 0.0, 0.0
+    for k in range(400):
+        t += 0.01 if k % 20 else 0.2                   # every 20th: a 0.2 s stall ...
+        n = 10 if k % 20 == 0 and k else 1             # ... then a backlog of 10
+        for j in range(n):
+            v = diff.update(t + j * BACKLOG_SPACING_S, rng.normal(0.0, 0.0015, 3))
+            peak = max(peak, float(np.abs(v).max()))
+    assert peak < 0.4          # measured 0.12; 6.7 with the interpolated input
+    assert math.isfinite(peak)
