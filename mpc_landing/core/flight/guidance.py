@@ -265,6 +265,7 @@ class Guidance:
         self._hold_since: float | None = None
         self._climb_since: float | None = None    # the take-off climb started at [s]
         self._climb_z0 = 0.0                      # [m] and from this height
+        self._lifted = False                      # the vehicle has left that height
         self._takeoff_z = 0.0                       # UAV height at the take-off request [m]
         # patrol
         #: Radius of the camera footprint on the pad top at z_track [m] (patrol_tilt_margin_deg
@@ -860,16 +861,21 @@ class Guidance:
             return (Reference(t, np.array([self._home[0], self._home[1], float(p[2])])),
                     f"waiting for the autopilot (armed {ap.armed}, OFFBOARD {ap.offboard})")
         if self._climb_since is None:
-            self._climb_since, self._climb_z0 = t, float(p[2])
+            self._climb_since, self._climb_z0, self._lifted = t, float(p[2]), False
+        if not self._lifted and p[2] > self._climb_z0 + LIFTOFF_M:
+            # Lift-off: the climb goes on from where the vehicle is. The lead the reference
+            # took while the motors spooled up and the ground held the vehicle would
+            # throw it up (a catch-up faster than vz_track).
+            self._lifted = True
+            self._z_cmd = min(self._z_cmd, float(p[2]))
         z_ref, vz_ref = self._climb(dt)
         cap = float(p[2]) + c.descent_lead
         if z_ref > cap:
             # The climb never runs more than descent_lead ahead of the vehicle: held on
             # the ground (the autopilot's spool-up, a stuck leg) the reference stands and
-            # waits for it instead of pulling the thrust up for a jump at lift-off.
-            # Once it has lifted, the climb starts again from where the vehicle is: the
-            # error stored while it was held would throw it up.
-            self._z_cmd = z_ref = float(p[2]) if p[2] > self._climb_z0 + LIFTOFF_M else cap
+            # waits for it instead of pulling the thrust up for a jump at lift-off; held
+            # in the air (a weak vehicle), it waits for the vehicle.
+            self._z_cmd = z_ref = cap
             vz_ref = 0.0
         ref = Reference(t, np.array([self._home[0], self._home[1], z_ref]),
                         np.array([0.0, 0.0, vz_ref]))
