@@ -36,16 +36,38 @@ def test_one_or_two_missed_periods_are_tolerated_a_stall_is_not():
     fr.arrived(0.0, 0.03)
     # Two missed 50 Hz samples: the next one would have come at 0.09; at 0.09 + jitter
     # still fresh; four missed (0.13) too; after 0.1 s without an arrival: stale.
-    assert fr.fresh(0.03 + 3 * DT) and fr.fresh(0.03 + 5 * DT - 1e-6)
+    # The receiver asks at every one of its ticks.
+    for k in range(1, 4):
+        assert fr.fresh(0.03 + k * DT)
+    assert fr.fresh(0.03 + 4 * DT) and fr.fresh(0.03 + 5 * DT - 1e-6)
     assert not fr.fresh(0.03 + 0.1 + 1e-6)
+    for k in range(7, 24):
+        fr.age(0.03 + k * DT)
     assert fr.age(0.5) == pytest.approx(0.47)
     assert Freshness(0.1).age(1.0) == math.inf and not Freshness(0.1).fresh(1.0)
+
+
+def test_the_receivers_own_stall_is_not_the_inputs_fault():
+    """The receiver did not run for 0.25 s (a busy CPU): the input, which could not come
+    meanwhile, gets a timeout from the moment it runs again; one lost before the stall is
+    stale one timeout after it."""
+    fr = Freshness(0.1, max_latency_s=0.0)
+    for k in range(10):
+        fr.arrived(k * DT, k * DT)
+        assert fr.fresh(k * DT)
+    t_resume = 9 * DT + 0.25                          # nothing asked in between
+    assert fr.age(t_resume) == 0.0 and fr.fresh(t_resume + 0.05)
+    for k in range(1, 6):
+        fr.age(t_resume + k * DT)
+    assert not fr.fresh(t_resume + 0.1 + 1e-6)         # nothing came after it: stale
 
 
 def test_a_backlog_sample_is_stale_although_it_just_arrived():
     fr = Freshness(0.1, max_latency_s=0.25)
     fr.arrived(10.0 - 0.2, 10.0)                    # 0.2 s late: within the bound
-    assert fr.fresh(10.0) and fr.fresh(10.09)
+    assert fr.fresh(10.0) and fr.fresh(10.02) and fr.fresh(10.04)
+    for k in range(3, 26):                          # the receiver asks at every tick
+        fr.age(10.0 + k * DT)
     fr.arrived(10.5 - 0.6, 10.5)                    # 0.6 s late: a queue after a stall
     assert fr.age(10.5) == pytest.approx(0.35) and not fr.fresh(10.5)
     assert MAX_LATENCY_S == 0.25
@@ -55,11 +77,11 @@ def test_without_a_latency_bound_it_is_the_stamp_rule():
     """max_latency_s = 0 (sim time, lockstep): fresh iff now - stamp <= timeout, as the
     nodes judged before, whatever the arrival."""
     rng = np.random.default_rng(3)
-    fr = Freshness(0.1, max_latency_s=0.0)
     for _ in range(300):
         stamp = rng.uniform(0.0, 10.0)
         arrival = stamp + rng.uniform(0.0, 0.2)
         now = arrival + rng.uniform(0.0, 0.2)
+        fr = Freshness(0.1, max_latency_s=0.0)       # asked once: no stall of its own
         fr.arrived(stamp, arrival)
         assert fr.fresh(now) == InputGuard.fresh(stamp, now, 0.1)
     with pytest.raises(ValueError, match="timeout_s"):

@@ -64,8 +64,14 @@ def test_240hz_input_averages_50hz_output():
 def test_gap_skips_missed_ticks_without_burst():
     proc = MocapProcessor()
     feed(proc, 100.0, 1.0, velocity=(0.1, 0, 0))
-    outs = feed(proc, 100.0, 1.0, velocity=(0.1, 0, 0), t0=1.5)  # 0.5 s gap, then resume
-    gaps = np.diff([o.pose.t for o in outs])
+    # 0.5 s gap, then resume. The first sample after the gap is refused (it might head a
+    # backlog stamped on receipt), the next one is the output of the 1.50 tick; then the
+    # grid again.
+    assert not proc.push(1.5, np.array([0.15, 0.0, 1.0]), Q_ID, t_now=1.5).accepted
+    assert proc.rejected["backlog"] == 1
+    outs = feed(proc, 100.0, 0.99, velocity=(0.1, 0, 0), p0=(0.151, 0.0, 1.0), t0=1.51)
+    assert outs[0].pose.t == pytest.approx(1.51)
+    gaps = np.diff([o.pose.t for o in outs[1:]])
     np.testing.assert_allclose(gaps, 0.02, atol=1e-9)
 
 

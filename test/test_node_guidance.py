@@ -136,13 +136,20 @@ def test_autostart_takes_off_arms_and_climbs_toward_z_track():
             twists = [conv.twist_from_msg(m) for m in rig.ref_twist[n0 - 1:]]
             z = np.array([p.position[2] for p in poses])
             t = np.array([p.t for p in poses])
-            assert np.all(np.diff(z) > 0) and z[-1] < z_track
-            # z_cmd starts at the UAV's height and is slewed at vz_track: z - z0 = vz (t - t0).
-            np.testing.assert_allclose(z - z[0], vz * (t - t[0]), atol=1e-6)
+            # z_cmd starts at the UAV's height and is slewed at vz_track: z - z0 = vz (t - t0),
+            # until it is descent_lead above a vehicle that does not lift (this one stands):
+            # then it waits for it.
+            lead = rig.node.cfg.descent_lead
+            waiting = np.array([tw.linear[2] == 0.0 for tw in twists])
+            waiting[0] = False
+            climbing = ~waiting
+            assert np.all(np.diff(z[climbing]) > 0) and z[-1] < z_track and waiting[-1]
+            np.testing.assert_allclose(z[climbing] - z[0], vz * (t[climbing] - t[0]), atol=1e-6)
+            np.testing.assert_allclose(z[waiting], z[0] + lead, atol=1e-9)
             assert z[0] == pytest.approx(rig.uav[2], abs=1e-9)
-            for p, tw in zip(poses[1:], twists[1:]):
+            for p, tw, up in zip(poses[1:], twists[1:], climbing[1:]):
                 np.testing.assert_allclose(p.position[:2], rig.uav[:2], atol=1e-12)
-                np.testing.assert_allclose(tw.linear, [0.0, 0.0, vz], atol=1e-12)
+                np.testing.assert_allclose(tw.linear, [0.0, 0.0, vz if up else 0.0], atol=1e-12)
                 assert frames.yaw_from_quat(p.orientation) == pytest.approx(YAW, abs=1e-9)
             assert all(m.header.frame_id == "map" for m in rig.ref_pose)
             for a, b, c in zip(rig.ref_pose, rig.ref_twist, rig.ref_accel):   # one stamp
@@ -249,8 +256,11 @@ def test_stale_uav_pose_stops_references_goes_failsafe_and_keeps_the_motors_on()
             assert rig.node.guidance.transitions[-1].reason.startswith("UAV state lost")
             rig.send_pose = True
             assert rig.run(2.0, until=lambda: len(rig.ref_pose) > n + 5)
-            # Back: hold, then land in place; never back to the take-off.
-            assert rig.modes[-1] == "FAILSAFE_HOLD" and rig.arm[-1] is True
+            # Back, and good for failsafe_recover_time (hysteresis): hold, then land in
+            # place; never back to the take-off.
+            wait = rig.node.cfg.failsafe_recover_time
+            assert rig.run(wait + 2.0, until=lambda: rig.modes[-1] == "FAILSAFE_HOLD")
+            assert rig.arm[-1] is True
         finally:
             rig.close()
 

@@ -84,3 +84,56 @@ def test_a_backlog_stamped_on_receipt_does_not_blow_up_the_velocity():
             peak = max(peak, float(np.abs(v).max()))
     assert peak < 0.4          # measured 0.12; 6.7 with the interpolated input
     assert math.isfinite(peak)
+
+
+def test_a_backlog_stamped_on_receipt_is_refused_and_the_stream_resumes():
+    """100 Hz, 1 m/s, a 0.2 s stall, the backlog read off 0.1 ms apart and stamped so: the
+    bridge refuses the backlog (its head a whole stall behind its stamp), outputs nothing
+    from it, and resumes on the first sample that arrives on its own; no velocity of the
+    backlog's tens of metres per second."""
+    from mpc_landing.core.flight.mocap import MocapProcessor
+
+    proc = MocapProcessor()
+    outs, k, stamp = [], 0, 0.0
+    while k < 300:
+        t = k * 0.01
+        if 1.0 <= t < 1.2:                        # stalled: queued
+            k += 1
+            continue
+        if abs(t - 1.2) < 1e-9:                   # the backlog: 20 queued + this one
+            for j in range(21):
+                kk = 100 + j
+                stamp = 1.2 + j * 1e-4
+                res = proc.push(stamp, np.array([kk * 0.01, 0.0, 1.0]), Q, t_now=stamp)
+                assert res.output is None
+            k += 1
+            continue
+        stamp = t
+        res = proc.push(stamp, np.array([t, 0.0, 1.0]), Q, t_now=stamp)
+        if res.output is not None:
+            outs.append(res.output)
+        k += 1
+    assert proc.rejected["backlog"] == 21
+    # The velocity filter restarts after the gap (velocity_max_dt) and has settled 0.1 s on.
+    assert max(abs(o.twist.linear[0] - 1.0) for o in outs if o.pose.t > 1.35) < 0.01
+    assert max(abs(o.twist.linear[0]) for o in outs) < 1.2
+    # Every output's position is where the body was at its stamp.
+    assert max(abs(o.pose.position[0] - o.pose.t) for o in outs) < 1e-9
+
+
+def test_the_first_velocity_is_a_difference_over_a_baseline_not_two_close_samples():
+    """A body at rest, 4 mm of noise, the first two samples 5 ms apart (receipt jitter): the
+    mocap bridge's velocity starts on a difference over 50 ms (half a cutoff period), not
+    on those two (up to 1-2 m/s of noise)."""
+    from mpc_landing.core.flight.mocap import MocapProcessor
+
+    worst = 0.0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        proc = MocapProcessor()
+        for t in (0.0, 0.005, 0.02, 0.04, 0.06, 0.08, 0.1):
+            res = proc.push(t, np.array([0.0, 0.0, 0.05]) + rng.normal(0.0, 0.004, 3), Q,
+                            t_now=t)
+            if res.output is not None:
+                worst = max(worst, float(np.abs(res.output.twist.linear).max()))
+    assert worst < 0.4                 # measured 0.24; 1.7 started on the first difference

@@ -48,6 +48,7 @@ from mpc_landing.core.flight.config import ConfigError, config_dir
 from mpc_landing.core.flight.estimator import EstimatorConfig, TargetEstimator
 from mpc_landing.core.flight.guidance import Guidance
 from mpc_landing.core.flight.guidance_config import GuidanceConfig
+from mpc_landing.core.flight.input_guards import Freshness
 from mpc_landing.core.flight.mocap import (
     CameraConfig,
     CameraModel,
@@ -286,6 +287,10 @@ class MissionRunner:
         self.setpoints: list[SetpointRecord] = []
         self._armed = False                   # guidance/arm as last published (latched)
         self._uav = self._twist = self._pad = None
+        # The guidance's and the controller's stale rule on uav/pose (sim time: the stamp's,
+        # with the grace after their own stall), as the nodes' Freshness.
+        self._fresh_g = Freshness(NODE_STALE_TIMEOUT_S, 0.0)
+        self._fresh_c = Freshness(NODE_STALE_TIMEOUT_S, 0.0)
         self._bridge_uav = None                # the bridge's own UAV pose (its camera)
         self._ref = None                       # last published reference and its time
         self._ref_t: float | None = None
@@ -380,7 +385,7 @@ class MissionRunner:
             self._restarted_guidance = True
         g = self.guidance
         fresh = NODE_STALE_TIMEOUT_S
-        if t - self._uav.t > fresh or t - self._twist.t > fresh:
+        if self._fresh_g.age(t) > fresh:         # uav/twist comes with uav/pose, same stamp
             out = g.state_lost(t, f"uav/pose {t - self._uav.t:.2f} s old (node stale rule)")
         else:
             thrust = (self._thrust if self._thrust_t is not None and t - self._thrust_t <= fresh
@@ -421,7 +426,7 @@ class MissionRunner:
                              self._uav.orientation)
         ref = (self._ref if self._ref_t is not None and t - self._ref_t <= NODE_STALE_TIMEOUT_S
                else None)
-        co = self.safe.step(t, state, ref)
+        co = self.safe.step(t, state, ref, state_age_s=self._fresh_c.age(t))
         self._trust = co.trust
         cmd = co.command
         if cmd is None or cmd.status is Status.INVALID_INPUT:
@@ -467,6 +472,8 @@ class MissionRunner:
                 if self._uav is not None and (p.t < self._uav.t or p.t > t + 0.05):
                     continue                   # time going back / future stamp: rejected
                 self._uav, self._twist = p, tw
+                self._fresh_g.arrived(p.t, t)
+                self._fresh_c.arrived(p.t, t)
             else:
                 self._pad = res.output.pose
 

@@ -268,18 +268,24 @@ class FilteredDifferentiator:
     """The paper's velocity estimate: finite difference of samples, then a 2nd-order LPF.
 
     ``update(t, x)`` returns d x / d t [unit of x per s]. The first sample only stores the
-    position (the output is zero); the first finite difference initialises the low-pass at
-    rest on that value so a target already moving is not reported as accelerating from
-    zero. A gap longer than ``max_dt`` [s] restarts the filter, because a difference over a
-    long gap is an average, not a velocity. Inputs are scalars or 1-D vectors, as for
+    position (the output is zero); the first finite difference over at least
+    ``init_baseline_s`` [s] (from that first sample) initialises the low-pass at rest on
+    that value so a target already moving is not reported as accelerating from zero, and
+    the outputs before it are zero. A baseline keeps noise and stamp jitter out of the
+    start: two samples 5 ms apart with 4 mm of noise differ by 1 m/s. A gap longer than
+    ``max_dt`` [s] restarts the filter, because a difference over a long gap is an
+    average, not a velocity. Inputs are scalars or 1-D vectors, as for
     :class:`SecondOrderLowPass`.
     """
 
     def __init__(self, cutoff_hz: float, damping: float = BUTTERWORTH_DAMPING,
-                 max_dt: float = math.inf) -> None:
+                 max_dt: float = math.inf, init_baseline_s: float = 0.0) -> None:
         if not (max_dt > 0.0):
             raise ValueError(f"max_dt: must be > 0, got {max_dt!r}")
+        if not (init_baseline_s >= 0.0):
+            raise ValueError(f"init_baseline_s: must be >= 0, got {init_baseline_s!r}")
         self.max_dt = float(max_dt)
+        self.init_baseline_s = float(init_baseline_s)
         self._lpf = SecondOrderLowPass(cutoff_hz, damping)
         self.reset()
 
@@ -310,6 +316,7 @@ class FilteredDifferentiator:
                              f"{(len(self._x),)}")
         if self._x is None:
             self._t, self._x, self._out = float(t), list(x), [0.0] * len(x)
+            self._t0, self._x0 = self._t, list(x)
             return list(self._out)
         dt = float(t) - self._t
         if not dt > 0.0:
@@ -317,6 +324,16 @@ class FilteredDifferentiator:
         if dt > self.max_dt:
             self.reset()
             return self._update(t, x)
+        if not self._lpf.initialized:
+            # Not started yet: the difference from the first sample, once long enough.
+            base = float(t) - self._t0
+            if base < self.init_baseline_s:
+                self._t, self._x = float(t), list(x)
+                return list(self._out)
+            fd = [(a - b) / base for a, b in zip(x, self._x0)]
+            self._t, self._x = float(t), list(x)
+            self._out = self._lpf._update(t, fd)
+            return list(self._out)
         fd = [(a - b) / dt for a, b in zip(x, self._x)]
         self._t, self._x = float(t), list(x)
         # The difference is the mean velocity over (t - dt, t]: the filter's input is held at

@@ -328,6 +328,8 @@ class Guidance:
         #: again in it [s] (the hysteresis of failsafe_recover_time).
         self.failsafe_losses = 0
         self._trusted_again: float | None = None
+        self._asked: float | None = None         # the previous update [s]
+        self._resumed: float | None = None       # the first update after a stall [s]
         #: Why the motors went off (or the mission ended), for the operator.
         self.end_reason = ""
         self._handlers = {
@@ -441,6 +443,14 @@ class Guidance:
         self._restart_search_count(t)
 
         stale = max(t - float(uav_pose.t), t - float(uav_twist.t))
+        # Its own stall is not the state's fault: not run for longer than half pose_timeout
+        # (a busy CPU), the state gets pose_timeout from now on to come (as the nodes'
+        # Freshness).
+        if self._asked is not None and t - self._asked > 0.5 * self.cfg.pose_timeout:
+            self._resumed = t
+        self._asked = t
+        if self._resumed is not None:
+            stale = min(stale, t - self._resumed)
         if self.mode is Mode.IDLE:
             evidence = self._airborne_evidence(p, v, stale)
             if evidence:

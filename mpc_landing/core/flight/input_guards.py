@@ -92,8 +92,8 @@ class Freshness:
     """Staleness of one input stream judged at its *arrival* on the receiver's clock.
 
     Each hop asks whether its own input still comes, not how old the mocap sample behind it
-    is (issue 8: 0.1 s from the mocap stamp at every hop, in real time, made every stage
-    stale in turn): the newest sample must have *arrived* within ``timeout_s`` [s] (the
+    is (0.1 s from the mocap stamp at every hop, in real time, made every stage stale in
+    turn): the newest sample must have *arrived* within ``timeout_s`` [s] (the
     stream's period times the missed periods tolerated, plus jitter: 0.1 s at 50 Hz tolerates
     four missed samples), and it must not have been older than ``max_latency_s`` [s] when it
     arrived (the pipeline latency measured upstream, with margin: a backlog after a stall,
@@ -103,6 +103,11 @@ class Freshness:
     (``latency_s`` running mean, ``max_seen_latency_s``). With ``max_latency_s`` = 0 (sim
     time, where the lockstep plant waits for the pipeline) the rule is the stamp's:
     ``now - stamp <= timeout_s``.
+
+    The node's own stall is not the input's fault: when the receiver has not asked for
+    longer than half ``timeout_s`` (its process did not run: a busy CPU), the input gets
+    ``timeout_s`` from the moment it runs again to arrive, ``age = min(age, now -
+    resumed)``; an input lost before the stall is stale one timeout after it.
 
     Time: ``stamp`` and ``now`` [s] on the node clock (sim time under ``use_sim_time``).
     """
@@ -117,6 +122,8 @@ class Freshness:
         self.arrival: float | None = None      # ... and when it arrived [s]
         self.latency_s: float | None = None    # running stamp-to-arrival latency [s]
         self.max_seen_latency_s = 0.0          # largest single latency seen [s]
+        self._asked: float | None = None       # when the age was last asked for [s]
+        self._resumed: float | None = None     # when the receiver ran again after a stall
 
     def arrived(self, stamp: float, now: float) -> None:
         """A sample stamped ``stamp`` [s] arrived at ``now`` [s]."""
@@ -128,9 +135,16 @@ class Freshness:
 
     def age(self, now: float) -> float:
         """The effective age of the newest sample at ``now`` [s] (inf before the first)."""
+        now = float(now)
+        if self._asked is not None and now - self._asked > 0.5 * self.timeout_s:
+            self._resumed = now
+        self._asked = now
         if self.arrival is None:
             return math.inf
-        return max(float(now) - self.arrival, float(now) - self.stamp - self.max_latency_s)
+        age = max(now - self.arrival, now - self.stamp - self.max_latency_s)
+        if self._resumed is not None:
+            age = min(age, now - self._resumed)
+        return age
 
     def fresh(self, now: float) -> bool:
         """True if a sample arrived and its effective age is at most ``timeout_s``."""

@@ -9,7 +9,8 @@ Frames touched:
   orientations (w, x, y, z) rotating body FLU into ``map``;
 - body FLU of the UAV for the camera: the camera looks along body -z (down when level).
 
-:class:`MocapProcessor` (one per rigid body) rejects bad samples with a counted reason,
+:class:`MocapProcessor` (one per rigid body) rejects bad samples with a counted reason
+(among them a backlog stamped on receipt: :mod:`backlog`),
 estimates the linear velocity by finite difference + second-order low-pass, and
 decimates the input stream (100-240 Hz) to the 50 Hz pipeline rate on a grid of stamps.
 :class:`CameraModel` decides whether the platform is visible from the UAV, so that
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_landing.core.flight import frames
+from mpc_landing.core.flight.backlog import BacklogGuard
 from mpc_landing.core.flight.config import check_range
 from mpc_landing.core.flight.filters import BUTTERWORTH_DAMPING, FilteredDifferentiator
 from mpc_landing.core.flight.schema import param, validate
@@ -38,8 +40,9 @@ REJECT_FUTURE = "future_stamp"            # stamped later than the receiver's cl
 REJECT_FROZEN = "frozen"                  # identical pose repeated in motion, or the
                                           # system's frame counter did not advance
 REJECT_JUMP = "jump"                      # implied speed above max_speed
+REJECT_BACKLOG = "backlog"                # bunched receipt stamps, or the first after a gap
 REJECT_REASONS = (REJECT_NON_FINITE, REJECT_BAD_QUATERNION, REJECT_TIME_BACKWARDS,
-                  REJECT_STALE, REJECT_FUTURE, REJECT_FROZEN, REJECT_JUMP)
+                  REJECT_STALE, REJECT_FUTURE, REJECT_FROZEN, REJECT_JUMP, REJECT_BACKLOG)
 
 
 @dataclass(frozen=True)
@@ -138,8 +141,11 @@ class MocapProcessor:
         self.cfg = cfg if cfg is not None else MocapConfig()
         self.name = name
         self._period = 1.0 / self.cfg.output_rate_hz
+        # Started on a difference over half a cutoff period (50 ms at 10 Hz), not on the
+        # first two samples' (noise and stamp jitter).
         self._diff = FilteredDifferentiator(self.cfg.velocity_cutoff_hz, self.cfg.velocity_damping,
-                                            max_dt=self.cfg.velocity_max_dt)
+                                            max_dt=self.cfg.velocity_max_dt,
+                                            init_baseline_s=0.5 / self.cfg.velocity_cutoff_hz)
         self.rejected: dict[str, int] = {r: 0 for r in REJECT_REASONS}
         self.accepted = 0
         self.outputs = 0
@@ -152,6 +158,8 @@ class MocapProcessor:
         self._last_frame: int | None = None
         self._jumps_in_row = 0
         self._next_tick: float | None = None
+        #: The stream's timing: bunched receipt stamps (:mod:`backlog`).
+        self.backlog = BacklogGuard()
 
     @property
     def rejected_total(self) -> int:
@@ -239,6 +247,9 @@ class MocapProcessor:
                                                   f"{self.cfg.max_age:g} s")
             if t - t_now > self.cfg.future_tolerance:
                 return self._reject(REJECT_FUTURE, f"stamp {t - t_now:.3f} s ahead of the clock")
+        why = self.backlog.check(t)
+        if why:
+            return self._reject(REJECT_BACKLOG, why)
         last = self._last
         pos = (px, py, pz)
         quat = (qw, qx, qy, qz)
