@@ -37,7 +37,7 @@ def matrix():
 KNOWN_LIMITS = {
     "CPU starvation: setpoints 0.15 s late": "the MPC compensates a fixed 0.15 s of loop "
     "delay: the default mission lands with 0.08 s of latency added to the simulator's 0.09 "
-    "s, not with 0.10 s; with 0.15 s the descent oscillates and touches the pad at 1.25 m/s",
+    "s, not with 0.10 s; with 0.15 s the descent oscillates and touches the pad at 1.46 m/s",
 }
 
 

@@ -69,10 +69,11 @@ def test_random_stalls_follow_their_rate_and_bad_values_are_named():
 
 
 def test_a_backlog_stamped_on_receipt_does_not_blow_up_the_velocity():
-    """Ten samples of a body at rest (1.5 mm noise) read off the socket 0.1 ms apart: the
-    differentiator's input is held over each difference's own interval, so the 2 mm / 0.1 ms
-    differences are short impulses (their integral is the position's change), not steps
-    held until the next sample."""
+    """Ten samples of a body at rest (1.5 mm noise) read off the socket 0.1 ms apart: at an
+    uneven interval the differentiator's input is held over the difference's own interval,
+    so the 2 mm / 0.1 ms differences are short impulses (their integral is the position's
+    change), not steps interpolated over the next sample's interval. Evenly spaced samples
+    are interpolated as before (bit for bit: the paper's differentiator)."""
     rng = np.random.default_rng(0)
     diff = FilteredDifferentiator(10.0, max_dt=0.5)
     t, peak = 0.0, 0.0
@@ -82,7 +83,7 @@ def test_a_backlog_stamped_on_receipt_does_not_blow_up_the_velocity():
         for j in range(n):
             v = diff.update(t + j * BACKLOG_SPACING_S, rng.normal(0.0, 0.0015, 3))
             peak = max(peak, float(np.abs(v).max()))
-    assert peak < 0.4          # measured 0.12; 6.7 with the interpolated input
+    assert peak < 0.4          # measured 0.22; 6.7 with the input always interpolated
     assert math.isfinite(peak)
 
 
@@ -137,3 +138,20 @@ def test_the_first_velocity_is_a_difference_over_a_baseline_not_two_close_sample
             if res.output is not None:
                 worst = max(worst, float(np.abs(res.output.twist.linear).max()))
     assert worst < 0.4                 # measured 0.24; 1.7 started on the first difference
+
+
+def test_evenly_spaced_samples_are_differentiated_as_before():
+    """The hold only applies at uneven intervals: on a 100 Hz grid the output is the
+    first-order-hold filter's, checked against the low-pass fed the differences directly."""
+    from mpc_landing.core.flight.filters import SecondOrderLowPass
+
+    rng = np.random.default_rng(4)
+    diff, lpf = FilteredDifferentiator(10.0), SecondOrderLowPass(10.0)
+    x_prev = None
+    for k in range(200):
+        t, x = k * 0.01, rng.normal(0.0, 0.002, 3)
+        out = diff.update(t, x)
+        if x_prev is not None:
+            ref = lpf.update(t, (x - x_prev) / 0.01)
+            np.testing.assert_allclose(out, ref, atol=1e-12)
+        x_prev = x

@@ -264,6 +264,11 @@ class SecondOrderLowPass:
         return y_new
 
 
+#: A sample interval this fraction longer or shorter than the one before it is uneven:
+#: the differentiator holds its difference instead of interpolating it.
+IRREGULAR = 0.25
+
+
 class FilteredDifferentiator:
     """The paper's velocity estimate: finite difference of samples, then a 2nd-order LPF.
 
@@ -317,6 +322,7 @@ class FilteredDifferentiator:
         if self._x is None:
             self._t, self._x, self._out = float(t), list(x), [0.0] * len(x)
             self._t0, self._x0 = self._t, list(x)
+            self._dt = math.inf
             return list(self._out)
         dt = float(t) - self._t
         if not dt > 0.0:
@@ -336,15 +342,16 @@ class FilteredDifferentiator:
             return list(self._out)
         fd = [(a - b) / dt for a, b in zip(x, self._x)]
         self._t, self._x = float(t), list(x)
-        # The difference is the mean velocity over (t - dt, t]: the filter's input is held at
-        # it over that interval (not interpolated from the previous difference), so that the
-        # input's integral is the position's change whatever the stamps' spacing. Two
-        # samples stamped 0.1 ms apart (a backlog read off a socket, stamped on receipt)
-        # give a huge difference over a tiny interval: a small impulse, not a step held
-        # until the next sample (measured: 20 ms of receipt jitter gave 0.2-0.65 m/s rms
-        # of velocity error interpolated). The LPF's own lag dominates: no midpoint
-        # correction.
-        if self._lpf.initialized:
+        # The difference is the mean velocity over (t - dt, t]. Evenly spaced samples: the
+        # filter's input is interpolated between consecutive differences (first-order
+        # hold). Unevenly spaced ones (stamp jitter, a sample lost, a backlog): it is held
+        # at the difference over that interval, so that its integral is the position's
+        # change whatever the spacing; interpolated, a difference over a short interval
+        # would last the whole next one (measured: 20 ms of receipt jitter at 1 m/s gave
+        # 0.65 m/s rms of velocity error interpolated, 0.14 held). The LPF's own lag
+        # dominates: no midpoint correction.
+        if self._lpf.initialized and abs(dt - self._dt) > IRREGULAR * self._dt:
             self._lpf._u = list(fd)
+        self._dt = dt
         self._out = self._lpf._update(t, fd)
         return list(self._out)
