@@ -76,7 +76,7 @@ def test_sim_mavlink_profile_lands_through_px4_bridge():
     assert "LANDING -> LANDED" in log and "mission ended: LANDED, motors off" in log
     # The disarm rule: touchdown -> low thrust -> PX4's land detector -> a normal disarm.
     assert "MAVLink peer: land detector: landed" in log and "command disarm" in log
-    assert "PX4 disarmed in OFFBOARD (landed state ON_GROUND)" in log
+    assert "PX4 flew OFFBOARD, then disarmed (now OFFBOARD, landed state ON_GROUND)" in log
     assert "disarmed (forced)" not in log
     assert_clean_exits(log, ("sim_plant", "mocap_bridge", "target_estimator", "guidance",
                              "mpc_controller", "px4_bridge"))

@@ -342,6 +342,8 @@ class _ModeMonitor:
         self.mode = None
         self.armed = None
         self.px4: Px4Status | None = None
+        #: Every PX4 mode reported while armed, in order, each once per stretch.
+        self.px4_armed_modes: list[str] = []
         self.errors = 0
         self.node.create_subscription(String, "guidance/mode", self._on_mode, latched_qos())
         self.node.create_subscription(Bool, "guidance/arm", self._on_arm, latched_qos())
@@ -441,6 +443,9 @@ class _ModeMonitor:
     def _on_px4(self, msg) -> None:
         try:
             self.px4 = Px4Status.from_json(msg.data)
+            modes = self.px4_armed_modes
+            if self.px4.known and self.px4.armed and (not modes or modes[-1] != self.px4.mode):
+                modes.append(self.px4.mode)
         except (TypeError, ValueError) as exc:
             print(f"[orchestrator] px4/state not understood: {exc}", flush=True)
 
@@ -695,12 +700,17 @@ def _wait_for_autopilot(monitor: _ModeMonitor, nodes, deadline: float, dead=()) 
     ended. ``dead``: nodes already gone (not waited for)."""
     until = min(deadline, time.monotonic() + AUTOPILOT_WAIT_S)
     gone = {n.name for n in dead}
+    since = len(monitor.px4_armed_modes) - 1
     while time.monotonic() < until:
         monitor.spin_once(0.1)
         if any(n.proc.poll() is not None for n in nodes if n.name not in gone):
             return "; a node exited while the autopilot flew"
         if monitor.px4 is not None and monitor.px4.known and not monitor.px4.armed:
-            return f"; PX4 disarmed in {monitor.px4.mode} (landed state {monitor.px4.landed_state})"
+            # What PX4 flew on its own before it disarmed (its AUTO.LAND), not only the mode
+            # it reports once disarmed.
+            flown = " -> ".join(monitor.px4_armed_modes[max(since, 0):]) or monitor.px4.mode
+            return (f"; PX4 flew {flown}, then disarmed (now {monitor.px4.mode}, landed state "
+                    f"{monitor.px4.landed_state})")
     px4 = monitor.px4
     return (f"; PX4 still armed in {px4.mode if px4 else 'UNKNOWN'} after "
             f"{AUTOPILOT_WAIT_S:g} s")
