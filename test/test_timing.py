@@ -75,7 +75,7 @@ def test_a_backlog_stamped_on_receipt_does_not_blow_up_the_velocity():
     change), not steps interpolated over the next sample's interval. Evenly spaced samples
     are interpolated as before (bit for bit: the paper's differentiator)."""
     rng = np.random.default_rng(0)
-    diff = FilteredDifferentiator(10.0, max_dt=0.5)
+    diff = FilteredDifferentiator(10.0, max_dt=0.5, hold_uneven=True)
     t, peak = 0.0, 0.0
     for k in range(400):
         t += 0.01 if k % 20 else 0.2                   # every 20th: a 0.2 s stall ...
@@ -146,7 +146,7 @@ def test_evenly_spaced_samples_are_differentiated_as_before():
     from mpc_landing.core.flight.filters import SecondOrderLowPass
 
     rng = np.random.default_rng(4)
-    diff, lpf = FilteredDifferentiator(10.0), SecondOrderLowPass(10.0)
+    diff, lpf = FilteredDifferentiator(10.0, hold_uneven=True), SecondOrderLowPass(10.0)
     x_prev = None
     for k in range(200):
         t, x = k * 0.01, rng.normal(0.0, 0.002, 3)

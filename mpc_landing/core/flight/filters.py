@@ -279,18 +279,21 @@ class FilteredDifferentiator:
     the outputs before it are zero. A baseline keeps noise and stamp jitter out of the
     start: two samples 5 ms apart with 4 mm of noise differ by 1 m/s. A gap longer than
     ``max_dt`` [s] restarts the filter, because a difference over a long gap is an
-    average, not a velocity. Inputs are scalars or 1-D vectors, as for
-    :class:`SecondOrderLowPass`.
+    average, not a velocity. With ``hold_uneven``, a difference over an interval 25 % off
+    the one before is held over its own interval instead of interpolated (below). Inputs
+    are scalars or 1-D vectors, as for :class:`SecondOrderLowPass`.
     """
 
     def __init__(self, cutoff_hz: float, damping: float = BUTTERWORTH_DAMPING,
-                 max_dt: float = math.inf, init_baseline_s: float = 0.0) -> None:
+                 max_dt: float = math.inf, init_baseline_s: float = 0.0,
+                 hold_uneven: bool = False) -> None:
         if not (max_dt > 0.0):
             raise ValueError(f"max_dt: must be > 0, got {max_dt!r}")
         if not (init_baseline_s >= 0.0):
             raise ValueError(f"init_baseline_s: must be >= 0, got {init_baseline_s!r}")
         self.max_dt = float(max_dt)
         self.init_baseline_s = float(init_baseline_s)
+        self.hold_uneven = bool(hold_uneven)
         self._lpf = SecondOrderLowPass(cutoff_hz, damping)
         self.reset()
 
@@ -344,13 +347,16 @@ class FilteredDifferentiator:
         self._t, self._x = float(t), list(x)
         # The difference is the mean velocity over (t - dt, t]. Evenly spaced samples: the
         # filter's input is interpolated between consecutive differences (first-order
-        # hold). Unevenly spaced ones (stamp jitter, a sample lost, a backlog): it is held
+        # hold). Unevenly spaced ones, with ``hold_uneven`` (the mocap bridge: stamp
+        # jitter, a sample lost, a backlog; not the target estimator's camera frames, whose
+        # gaps are detections missed, as the paper's differentiator has them): it is held
         # at the difference over that interval, so that its integral is the position's
         # change whatever the spacing; interpolated, a difference over a short interval
         # would last the whole next one (measured: 20 ms of receipt jitter at 1 m/s gave
         # 0.65 m/s rms of velocity error interpolated, 0.14 held). The LPF's own lag
         # dominates: no midpoint correction.
-        if self._lpf.initialized and abs(dt - self._dt) > IRREGULAR * self._dt:
+        if (self.hold_uneven and self._lpf.initialized
+                and abs(dt - self._dt) > IRREGULAR * self._dt):
             self._lpf._u = list(fd)
         self._dt = dt
         self._out = self._lpf._update(t, fd)
