@@ -144,7 +144,9 @@ class MocapProcessor:
         # Started on a difference over half a cutoff period (50 ms at 10 Hz), not on the
         # first two samples' (noise and stamp jitter).
         self._diff = FilteredDifferentiator(self.cfg.velocity_cutoff_hz, self.cfg.velocity_damping,
-                                            max_dt=self.cfg.velocity_max_dt)
+                                            max_dt=self.cfg.velocity_max_dt,
+                                            init_baseline_s=0.5 / self.cfg.velocity_cutoff_hz,
+                                            hold_uneven=True)
         self.rejected: dict[str, int] = {r: 0 for r in REJECT_REASONS}
         self.accepted = 0
         self.outputs = 0
