@@ -51,7 +51,7 @@ def test_the_receivers_own_stall_is_not_the_inputs_fault():
     """The receiver did not run for 0.25 s (a busy CPU): the input, which could not come
     meanwhile, gets a timeout from the moment it runs again; one lost before the stall is
     stale one timeout after it."""
-    fr = Freshness(0.1, max_latency_s=0.0)
+    fr = Freshness(0.1, max_latency_s=0.0, stall_grace=True)
     for k in range(10):
         fr.arrived(k * DT, k * DT)
         assert fr.fresh(k * DT)
@@ -60,6 +60,9 @@ def test_the_receivers_own_stall_is_not_the_inputs_fault():
     for k in range(1, 6):
         fr.age(t_resume + k * DT)
     assert not fr.fresh(t_resume + 0.1 + 1e-6)         # nothing came after it: stale
+    strict = Freshness(0.1, max_latency_s=0.0)         # without the grace: the stamp's rule
+    strict.arrived(9 * DT, 9 * DT)
+    assert strict.age(t_resume) == pytest.approx(0.25)
 
 
 def test_a_backlog_sample_is_stale_although_it_just_arrived():

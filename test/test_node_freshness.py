@@ -49,10 +49,13 @@ def test_guidance_publishes_from_late_but_arriving_inputs_and_stops_on_a_stall()
             assert node.counts["skipped_stale"] == 0, node.counts
             assert node.counts["published"] == 50
             assert abs(node.pose_fresh.latency_s - LATENCY) < 1e-6
-            # A stall: no arrival for 0.12 s -> stale, no reference, the failsafe.
-            clock.t += 0.11
-            node._tick()
-            assert node.counts["skipped_stale"] == 1 and node.counts["published"] == 50
+            # The input stalls (the node keeps ticking): no arrival for 0.11 s -> stale, no
+            # reference, the failsafe. (A stall of the node's own is excused: its state
+            # gets a timeout from when it runs again; test_freshness.py.)
+            for _ in range(5):
+                clock.t += DT
+                node._tick()
+            assert node.counts["skipped_stale"] == 1 and node.counts["published"] == 54
             # A backlog sample 0.4 s late (> max_latency_s 0.25) is stale on arrival.
             _feed_state(node, clock, clock.t - 0.4, z=0.0)
             node._tick()
@@ -86,9 +89,11 @@ def test_mpc_controller_trusts_a_late_but_arriving_state_and_reference():
             assert set(actions) == {"NOMINAL"}, actions
             assert node.safe.monitor.verdict.trusted
             assert node.counts["published"] == 50
-            # The state stops arriving: stale after 0.1 s since its arrival -> the failsafe.
-            clock.t += 0.11
-            node._tick()
+            # The state stops arriving (the node keeps ticking): stale after 0.1 s since its
+            # arrival -> the failsafe.
+            for _ in range(5):
+                clock.t += DT
+                node._tick()
             assert not node.safe.monitor.verdict.trusted
             assert "stale" in node.safe.monitor.verdict.reason
         finally:

@@ -39,6 +39,7 @@ randomize:
   uav.start_yaw_deg: {uniform: [-180.0, 180.0]}          # [deg]
   platform.start_phase_s: {uniform: [0.0, 14.0]}         # [s] about one lap of the path
   link.delay_s: {uniform: [0.02, 0.06]}                  # [s]
+  link.jitter_s: {uniform: [0.002, 0.015]}               # [s]
   mocap.pos_noise_std_m: {uniform: [0.001, 0.005]}       # [m]
   mocap.dropout_prob: {uniform: [0.0, 0.08]}             # [-]
   timing.mocap_stamp: {choice: [source, receipt], weights: [1, 2]}

@@ -25,8 +25,9 @@ class VehicleStateInputs:
         self._pose = self._twist = None
         if self.get_parameter("use_sim_time").value:
             max_latency_s = 0.0
-        self.pose_fresh = Freshness(timeout_s, max_latency_s)
-        self.twist_fresh = Freshness(timeout_s, max_latency_s)
+        # The state is asked for at every tick: a stall of the node's own is excused.
+        self.pose_fresh = Freshness(timeout_s, max_latency_s, stall_grace=True)
+        self.twist_fresh = Freshness(timeout_s, max_latency_s, stall_grace=True)
         self.create_subscription(PoseStamped, "uav/pose", self._on_pose, qos)
         self.create_subscription(TwistStamped, "uav/twist", self._on_twist, qos)
 

@@ -202,8 +202,8 @@ class MissionRunner:
         self._uav = self._twist = self._pad = None
         # The guidance's and the controller's stale rule on uav/pose (sim time: the stamp's,
         # with the grace after their own stall), as the nodes' Freshness.
-        self._fresh_g = Freshness(NODE_STALE_TIMEOUT_S, 0.0)
-        self._fresh_c = Freshness(NODE_STALE_TIMEOUT_S, 0.0)
+        self._fresh_g = Freshness(NODE_STALE_TIMEOUT_S, 0.0, stall_grace=True)
+        self._fresh_c = Freshness(NODE_STALE_TIMEOUT_S, 0.0, stall_grace=True)
         self._bridge_uav = None                # the bridge's own UAV pose (its camera)
         self._ref = None                       # last published reference and its time
         self._ref_t: float | None = None

@@ -104,15 +104,18 @@ class Freshness:
     time, where the lockstep plant waits for the pipeline) the rule is the stamp's:
     ``now - stamp <= timeout_s``.
 
-    The node's own stall is not the input's fault: when the receiver has not asked for
-    longer than half ``timeout_s`` (its process did not run: a busy CPU), the input gets
+    With ``stall_grace`` (the UAV state in the onboard nodes, asked at every tick), the
+    node's own stall is not the input's fault: when the receiver has not asked for longer
+    than half ``timeout_s`` (its process did not run: a busy CPU), the input gets
     ``timeout_s`` from the moment it runs again to arrive, ``age = min(age, now -
-    resumed)``; an input lost before the stall is stale one timeout after it.
+    resumed)``; an input lost before the stall is stale one timeout after it. Without it
+    (px4_bridge's setpoints, which PX4 itself times out) the rule is strict.
 
     Time: ``stamp`` and ``now`` [s] on the node clock (sim time under ``use_sim_time``).
     """
 
-    def __init__(self, timeout_s: float, max_latency_s: float = MAX_LATENCY_S):
+    def __init__(self, timeout_s: float, max_latency_s: float = MAX_LATENCY_S,
+                 stall_grace: bool = False):
         if not (timeout_s > 0.0 and max_latency_s >= 0.0):
             raise ValueError(f"Freshness: timeout_s {timeout_s} must be > 0 and max_latency_s "
                              f"{max_latency_s} >= 0")
@@ -122,6 +125,7 @@ class Freshness:
         self.arrival: float | None = None      # ... and when it arrived [s]
         self.latency_s: float | None = None    # running stamp-to-arrival latency [s]
         self.max_seen_latency_s = 0.0          # largest single latency seen [s]
+        self.stall_grace = bool(stall_grace)
         self._asked: float | None = None       # when the age was last asked for [s]
         self._resumed: float | None = None     # when the receiver ran again after a stall
 
@@ -136,7 +140,8 @@ class Freshness:
     def age(self, now: float) -> float:
         """The effective age of the newest sample at ``now`` [s] (inf before the first)."""
         now = float(now)
-        if self._asked is not None and now - self._asked > 0.5 * self.timeout_s:
+        if (self.stall_grace and self._asked is not None
+                and now - self._asked > 0.5 * self.timeout_s):
             self._resumed = now
         self._asked = now
         if self.arrival is None:
