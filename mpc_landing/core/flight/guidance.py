@@ -99,6 +99,7 @@ import numpy as np
 from mpc_landing.core.flight.estimator import extrapolate
 from mpc_landing.core.flight.filters import FirstOrderLowPass
 from mpc_landing.core.flight.guidance_config import MAX_STEP, GuidanceConfig
+from mpc_landing.core.flight.input_guards import Freshness
 from mpc_landing.core.flight.land_detector import (
     LandDetector,
     LandStage,
@@ -328,8 +329,7 @@ class Guidance:
         #: again in it [s] (the hysteresis of failsafe_recover_time).
         self.failsafe_losses = 0
         self._trusted_again: float | None = None
-        self._asked: float | None = None         # the previous update [s]
-        self._resumed: float | None = None       # the first update after a stall [s]
+        self._pose_fresh = Freshness(c.pose_timeout, 0.0, stall_grace=True)
         #: Why the motors went off (or the mission ended), for the operator.
         self.end_reason = ""
         self._handlers = {
@@ -442,15 +442,11 @@ class Guidance:
             self._tracked_since = None
         self._restart_search_count(t)
 
-        stale = max(t - float(uav_pose.t), t - float(uav_twist.t))
-        # Its own stall is not the state's fault: not run for longer than half pose_timeout
-        # (a busy CPU), the state gets pose_timeout from now on to come (as the nodes'
-        # Freshness).
-        if self._asked is not None and t - self._asked > 0.5 * self.cfg.pose_timeout:
-            self._resumed = t
-        self._asked = t
-        if self._resumed is not None:
-            stale = min(stale, t - self._resumed)
+        # By the stamps (the older of pose and twist), with the grace after a stall of its
+        # own (a busy CPU): the state gets pose_timeout from when it runs again.
+        stamp = min(float(uav_pose.t), float(uav_twist.t))
+        self._pose_fresh.arrived(stamp, stamp)
+        stale = self._pose_fresh.age(t)
         if self.mode is Mode.IDLE:
             evidence = self._airborne_evidence(p, v, stale)
             if evidence:
