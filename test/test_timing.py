@@ -155,3 +155,36 @@ def test_evenly_spaced_samples_are_differentiated_as_before():
             ref = lpf.update(t, (x - x_prev) / 0.01)
             np.testing.assert_allclose(out, ref, atol=1e-12)
         x_prev = x
+
+
+def _receipt_velocity_error(hold_uneven: bool, jitter_s: float = 0.02) -> float:
+    """RMS along-track error [m/s] of the mocap bridge's velocity for a body at 1 m/s, 100
+    Hz, 1.5 mm of noise, stamped on receipt after a uniform [0, jitter_s] delay (a FIFO),
+    read at 50 Hz ticks."""
+    from mpc_landing.core.flight.mocap import MocapProcessor
+
+    rng = np.random.default_rng(0)
+    proc = MocapProcessor()
+    proc._diff.hold_uneven = hold_uneven
+    d = Delivery(TimingConfig(mocap_stamp="receipt", mocap_jitter_s=jitter_s), rng=rng)
+    err, k = [], 0
+    for j in range(1, 1500):
+        t = j * 0.02
+        while k * 0.01 <= t + 1e-9:
+            p = np.array([k * 0.01, 0.0, 1.0]) + rng.normal(0.0, 0.0015, 3)
+            d.push("uav", PoseSample(k * 0.01, p, Q))
+            k += 1
+        for _, pose in d.pop(t):
+            res = proc.push(pose.t, pose.position, Q, t_now=t)
+            if res.output is not None and t > 1.0:
+                err.append(res.output.twist.linear[0] - 1.0)
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+def test_receipt_jitter_velocity_is_held_at_uneven_intervals():
+    """20 ms of receipt jitter at 1 m/s: holding each difference over its own uneven
+    interval halves the bridge's velocity error against interpolating it."""
+    held, interpolated = _receipt_velocity_error(True), _receipt_velocity_error(False)
+    print(f"velocity rms along track: held {held:.3f}, interpolated {interpolated:.3f} m/s")
+    assert held < 0.22 and interpolated > 1.5 * held
+    assert _receipt_velocity_error(True, jitter_s=0.0) < 0.06     # on time: noise only

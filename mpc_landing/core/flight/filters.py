@@ -237,8 +237,10 @@ class SecondOrderLowPass:
         """
         return np.array(self._update(t, _float_list(u, "SecondOrderLowPass.update")))
 
-    def _update(self, t: float, u: list) -> list:
-        """:meth:`update` on a list of floats, returning a new list (the caller's hot path)."""
+    def _update(self, t: float, u: list, hold: bool = False) -> list:
+        """:meth:`update` on a list of floats, returning a new list (the caller's hot path).
+        ``hold``: the input was ``u`` over the whole interval since the previous sample
+        (zero-order), not a ramp from the previous input (first-order)."""
         if not _all_finite(u):
             raise ValueError(f"SecondOrderLowPass.update: non-finite input {list(u)}")
         if not math.isfinite(t):
@@ -254,6 +256,8 @@ class SecondOrderLowPass:
         if dt <= 0.0:
             raise ValueError(f"SecondOrderLowPass.update: stamp {t!r} is not after {self._t!r}")
         self._matrices(dt)
+        if hold:
+            self._u = list(u)
         a0, a1, b0, b1 = self._g
         # x+ = (phi @ x) + outer(g0, u0) + outer(g1, u1), the outer products per component.
         m0, m1 = (self._phi @ self._x).tolist()
@@ -352,12 +356,9 @@ class FilteredDifferentiator:
         # gaps are detections missed, as the paper's differentiator has them): it is held
         # at the difference over that interval, so that its integral is the position's
         # change whatever the spacing; interpolated, a difference over a short interval
-        # would last the whole next one (measured: 20 ms of receipt jitter at 1 m/s gave
-        # 0.65 m/s rms of velocity error interpolated, 0.14 held). The LPF's own lag
-        # dominates: no midpoint correction.
-        if (self.hold_uneven and self._lpf.initialized
-                and abs(dt - self._dt) > IRREGULAR * self._dt):
-            self._lpf._u = list(fd)
+        # would last the whole next one (test_timing.py: 20 ms of receipt jitter at 1 m/s).
+        # The LPF's own lag dominates: no midpoint correction.
+        hold = self.hold_uneven and abs(dt - self._dt) > IRREGULAR * self._dt
         self._dt = dt
-        self._out = self._lpf._update(t, fd)
+        self._out = self._lpf._update(t, fd, hold=hold)
         return list(self._out)

@@ -401,8 +401,8 @@ class StateMonitor:
             # prediction error grows with it; seen in CI when the lockstep graph stalled).
             periods = 1.0 if prev_t is None else max(1.0, (float(s.t) - prev_t) / STEP_PERIOD_S
                                                       - (0.0 if self._suspect is None else 1.0))
-            # ... at least the learnt scatter's gate (noise, stamp error x speed, model
-            # error: step_noise), so that a noisier, slower or receipt-stamped mocap does
+            # ... at least the learnt scatter's gate (the mocap's noise, its stamps' error
+            # x speed: step_noise), so that a noisier, slower or receipt-stamped mocap does
             # not read as jumps.
             step_gate = cfg.step_gate_m * periods
             if rvec is not None:
