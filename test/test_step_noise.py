@@ -47,14 +47,19 @@ def test_it_learns_the_stamp_error_along_the_track_only():
 
 
 def test_a_brute_force_count_of_gated_noise_matches_the_chi_square():
-    """Of a million noise steps, the fraction beyond the gate is chi-square(3)'s tail at
-    SIGMAS^2 (1.5e-5 for 5 sigmas): counted, not assumed."""
+    """Of 600 000 steps drawn with the learnt scatter (2 mm of noise, 15 ms of stamp error at
+    1.3 m/s: 2.8 times wider along the track), the fraction beyond ``gate()`` in each
+    step's own direction is chi-square(3)'s tail at SIGMAS^2 (1.54e-5): counted, not
+    assumed (measured 13). A gate that ignored the along-track spread would flag 6 steps in
+    10 (measured 374 596)."""
     noise = StepNoise(position_noise_m=0.002)
-    rng = np.random.default_rng(2)
-    r = rng.normal(0.0, math.sqrt(2.0) * 0.002, (1_000_000, 3))
-    gates = SIGMAS * math.sqrt(noise.noise_var)
-    beyond = int(np.count_nonzero(np.linalg.norm(r, axis=1) > gates))
-    assert 5 <= beyond <= 35              # expected 15.4
+    noise.stamp_var = 2.0 * 0.015 ** 2
+    r = _steps(600_000, 0.002, 0.015, ALONG, seed=2)
+    norms = np.linalg.norm(r, axis=1)
+    beyond = sum(1 for ri, n in zip(r, norms) if n > noise.gate(ri, ALONG))
+    assert 2 <= beyond <= 22                     # expected 9.3
+    isotropic = SIGMAS * math.sqrt(noise.noise_var)
+    assert int(np.count_nonzero(norms > isotropic)) > 300_000
 
 
 def test_a_faults_first_steps_are_not_learnt_and_one_outlier_is_clipped():
